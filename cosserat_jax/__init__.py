@@ -1,0 +1,78 @@
+"""cosserat-jax: nonlinear elastic rods as connected Cosserat points (Rubin 2001), in JAX.
+
+Float64: importing this package enables JAX's 64-bit mode (``jax_enable_x64``), because
+every result of this library is meant to be float64 and JAX defaults to float32.  This
+is a process-wide JAX setting; it is documented in the README and checked by the tests.
+Set the environment variable ``COSSERAT_JAX_NO_X64=1`` before import to opt out; the
+entry points then raise instead of computing silently in float32.
+"""
+
+import os as _os
+
+import jax as _jax
+
+if _os.environ.get("COSSERAT_JAX_NO_X64", "") not in ("1", "true", "True"):
+    _jax.config.update("jax_enable_x64", True)
+
+from ._constants import (
+    BEAM_FREE_FREE_K,
+    INERTIA_PRESETS,
+    PaperPsi,
+    QuadraticPsi,
+    director_inertia,
+    galerkin_constants,
+    paper_constants,
+    torsion_function,
+)
+from ._energy import (
+    Rod,
+    element_couples,
+    element_energies,
+    element_energy,
+    element_stress,
+    internal_forces,
+    make_rod,
+    strain_energy,
+)
+from ._geometry import ElementReference, ReferenceRod, arc_rod, curved_rod, helix_rod, straight_rod
+from ._kinematics import Kinematics, element_directors, element_kinematics, rod_kinematics
+from ._mass import MassOperator, block_tridiagonal_solve, mass_operator
+from ._material import AbstractMaterial, MooneyRivlin, NeoHookean, StVenantKirchhoff
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AbstractMaterial",
+    "BEAM_FREE_FREE_K",
+    "ElementReference",
+    "INERTIA_PRESETS",
+    "Kinematics",
+    "MassOperator",
+    "MooneyRivlin",
+    "NeoHookean",
+    "PaperPsi",
+    "QuadraticPsi",
+    "ReferenceRod",
+    "Rod",
+    "StVenantKirchhoff",
+    "arc_rod",
+    "block_tridiagonal_solve",
+    "curved_rod",
+    "director_inertia",
+    "element_couples",
+    "element_directors",
+    "element_energies",
+    "element_energy",
+    "element_kinematics",
+    "element_stress",
+    "galerkin_constants",
+    "helix_rod",
+    "internal_forces",
+    "make_rod",
+    "mass_operator",
+    "paper_constants",
+    "rod_kinematics",
+    "straight_rod",
+    "strain_energy",
+    "torsion_function",
+]

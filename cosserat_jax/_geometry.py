@@ -1,0 +1,333 @@
+"""Reference configuration of a rod divided into N Cosserat-point elements.
+
+The unknowns of the model are the nodal directors ``X[I] = (d0*, d1*, d2*)`` of the
+N+1 cross-sections; their reference values ``D0*, D1*, D2*`` are stored in
+`ReferenceRod.nodes`.  Each element I joins nodes I and I+1; its reference directors
+``D_0..D_5`` follow from Eq. (68), and the element constants ``D^{1/2} V`` (C.9),
+``V^alpha`` (C.12) and the integrated director inertias ``y^{ij}`` (B.1) are computed by
+Gauss-Legendre quadrature over the element region
+
+    |theta^1| <= H/2,  |theta^2| <= W/2,  |theta3bar| <= L/2,
+
+with the position field of Eq. (A.1).  Under (A.1) every integrand is a polynomial of
+degree <= 7 in each coordinate, so 4-point Gauss-Legendre is exact (up to round-off).
+
+Everything here is plain `jax.numpy`, so a reference rod built inside a function is
+differentiable with respect to its section sizes, length and node positions.
+"""
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._validate import check_int_at_least, check_positive, concrete
+
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
+
+
+class ElementReference(eqx.Module):
+    """Reference constants of the elements (leading axis: element).
+
+    Attributes:
+        length: ``L`` (N,), distance between the reference centroids [m] (B.8).
+        directors: ``D_0..D_5`` (N, 6, 3) of Eq. (68).
+        reciprocal: (N, 3, 3), row i is the reciprocal vector ``D^{i+1}`` (15).
+        dhalf: ``D^{1/2} = D_1 x D_2 . D_3`` (N,) (14).
+        volume: ``V`` (N,) with ``D^{1/2} V`` the reference volume [m^3] (C.9).
+        v_alpha: ``V^1, V^2`` (N, 2, 3) of Eq. (C.12) [m].
+        inertia: integrated ``y^{ij}`` (N, 6, 6) of Eq. (B.1) (ratios to m).
+    """
+
+    length: Float[Array, " elements"]
+    directors: Float[Array, "elements 6 3"]
+    reciprocal: Float[Array, "elements 3 3"]
+    dhalf: Float[Array, " elements"]
+    volume: Float[Array, " elements"]
+    v_alpha: Float[Array, "elements 2 3"]
+    inertia: Float[Array, "elements 6 6"]
+
+
+def _element_reference(n1, n2, height, width):
+    """Reference constants of one element from its two nodal director triples."""
+    length = jnp.linalg.norm(n2[0] - n1[0])
+    d0 = 0.5 * (n1[0] + n2[0])
+    d1 = 0.5 * (n1[1] + n2[1])
+    d2 = 0.5 * (n1[2] + n2[2])
+    d3 = (n2[0] - n1[0]) / length
+    d4 = (n2[1] - n1[1]) / length
+    d5 = (n2[2] - n1[2]) / length
+    directors = jnp.stack([d0, d1, d2, d3, d4, d5])
+    dmat = jnp.stack([d1, d2, d3], axis=1)  # columns D_1, D_2, D_3
+    reciprocal = jnp.linalg.inv(dmat)  # rows D^1, D^2, D^3 (15)
+    dhalf = jnp.dot(jnp.cross(d1, d2), d3)
+
+    gx = jnp.asarray(_GAUSS_X)
+    gw = jnp.asarray(_GAUSS_W)
+    t1 = 0.5 * height * gx
+    t2 = 0.5 * width * gx
+    t3 = 0.5 * length * gx
+    w1 = 0.5 * height * gw
+    w2 = 0.5 * width * gw
+    w3 = 0.5 * length * gw
+
+    def at_point(a, b, c):
+        # Covariant base vectors of (A.1) and their reciprocals (A.5).
+        g1 = d1 + c * d4
+        g2 = d2 + c * d5
+        g3 = d3 + a * d4 + b * d5
+        ghalf = jnp.dot(jnp.cross(g1, g2), g3)
+        # G^1 G^{1/2} = G_2 x G_3, G^2 G^{1/2} = G_3 x G_1, G^3 G^{1/2} = G_1 x G_2
+        c1 = jnp.cross(g2, g3)
+        c2 = jnp.cross(g3, g1)
+        c3 = jnp.cross(g1, g2)
+        va1 = c1 * c + c3 * a  # (C.12) integrand times G^{1/2}
+        va2 = c2 * c + c3 * b
+        phi = jnp.array([1.0, a, b, c, a * c, b * c])  # weights of (B.1)
+        return ghalf, jnp.stack([va1, va2]), ghalf * jnp.outer(phi, phi)
+
+    pts = jax.vmap(
+        lambda a, wa: jax.vmap(
+            lambda b, wb: jax.vmap(lambda c, wc: (wa * wb * wc, at_point(a, b, c)))(t3, w3)
+        )(t2, w2)
+    )(t1, w1)
+    weights, (ghalf, va, yy) = pts
+    vol = jnp.sum(weights * ghalf)  # D^{1/2} V
+    v_alpha = jnp.einsum("abc,abcij->ij", weights, va) / vol
+    inertia = jnp.einsum("abc,abcij->ij", weights, yy) / vol
+    return directors, reciprocal, dhalf, vol / dhalf, v_alpha, inertia, length
+
+
+class ReferenceRod(eqx.Module):
+    """Stress-free reference configuration of a rod of N elements.
+
+    Attributes:
+        nodes: reference nodal directors ``(D0*, D1*, D2*)``, shape (N+1, 3, 3);
+            ``D0*`` in m, the section vectors dimensionless.
+        height: section size ``H`` along ``D1*`` [m] (Eq. 77).
+        width: section size ``W`` along ``D2*`` [m] (Eq. 77).
+        elements: per-element reference constants (`ElementReference`).
+    """
+
+    nodes: Float[Array, "nodes 3 3"]
+    height: Float[Array, ""]
+    width: Float[Array, ""]
+    elements: ElementReference
+
+    def __init__(self, nodes, height, width):
+        check_positive("height", height)
+        check_positive("width", width)
+        nodes = jnp.asarray(nodes, dtype=jnp.float64)
+        if nodes.ndim != 3 or nodes.shape[1:] != (3, 3) or nodes.shape[0] < 2:
+            raise ValueError(
+                f"nodes must have shape (N+1, 3, 3) with N >= 1, got {tuple(nodes.shape)}"
+            )
+        self.nodes = nodes
+        self.height = jnp.asarray(height, dtype=jnp.float64)
+        self.width = jnp.asarray(width, dtype=jnp.float64)
+        out = jax.vmap(_element_reference, in_axes=(0, 0, None, None))(
+            nodes[:-1], nodes[1:], self.height, self.width
+        )
+        directors, reciprocal, dhalf, volume, v_alpha, inertia, length = out
+        self.elements = ElementReference(
+            length=length,
+            directors=directors,
+            reciprocal=reciprocal,
+            dhalf=dhalf,
+            volume=volume,
+            v_alpha=v_alpha,
+            inertia=inertia,
+        )
+        for name, arr, msg in (
+            ("element length L", length, "> 0 (coincident reference centroids)"),
+            ("D^{1/2}", dhalf, "> 0 (D_1, D_2, D_3 must be right-handed and independent)"),
+            ("D^{1/2} V", dhalf * volume, "> 0 (the element region folds over itself)"),
+        ):
+            v = concrete(arr)
+            if v is not None and not np.all(v > 0):
+                bad = int(np.argmin(v))
+                raise ValueError(
+                    f"reference {name} must be {msg}; element {bad} has {v[bad]!r}"
+                )
+
+    @property
+    def n_elements(self) -> int:
+        return self.nodes.shape[0] - 1
+
+    @property
+    def area(self) -> Float[Array, ""]:
+        """Reference cross-sectional area ``A = H W`` [m^2]."""
+        return self.height * self.width
+
+    @property
+    def total_length(self) -> Float[Array, ""]:
+        """Sum of the element lengths ``L`` [m]."""
+        return jnp.sum(self.elements.length)
+
+
+def straight_rod(
+    n_elements: int,
+    length=1.0,
+    height=0.1,
+    width=0.1,
+    *,
+    node_positions=None,
+) -> ReferenceRod:
+    """Straight rod along ``e3`` with a rectangular ``H x W`` section (Eqs. 76-78).
+
+    Arguments:
+        n_elements: number of elements N >= 1.
+        length: reference length ``L0`` [m].
+        height: ``H`` [m], along ``D1* = e1``.
+        width: ``W`` [m], along ``D2* = e2``.
+        node_positions: optional increasing coordinates (N+1,) of the nodes along
+            ``e3`` from 0 to ``length``; uniform (Eq. 151) by default.
+
+    Returns:
+        The `ReferenceRod`; ``D^{1/2} = 1``, ``V = L H W`` and ``V^alpha = 0`` (79).
+    """
+    check_int_at_least("n_elements", n_elements, 1)
+    check_positive("length", length)
+    if node_positions is None:
+        z = jnp.linspace(0.0, 1.0, n_elements + 1) * jnp.asarray(length, jnp.float64)
+    else:
+        z = jnp.asarray(node_positions, dtype=jnp.float64)
+        zc = concrete(z)
+        if z.shape != (n_elements + 1,):
+            raise ValueError(
+                f"node_positions must have shape ({n_elements + 1},), got {tuple(z.shape)}"
+            )
+        if zc is not None and not np.all(np.diff(zc) > 0):
+            raise ValueError("node_positions must be strictly increasing")
+    n = z.shape[0]
+    e = jnp.eye(3)
+    d0 = jnp.zeros((n, 3)).at[:, 2].set(z)
+    nodes = jnp.stack([d0, jnp.broadcast_to(e[0], (n, 3)), jnp.broadcast_to(e[1], (n, 3))], 1)
+    return ReferenceRod(nodes, height, width)
+
+
+def curved_rod(
+    centerline: Callable,
+    frame: Callable,
+    node_parameters,
+    height=0.1,
+    width=0.1,
+) -> ReferenceRod:
+    """General curved rod from user functions of a curve parameter ``s``.
+
+    Arguments:
+        centerline: ``s -> (3,)`` position of the section centroid [m].
+        frame: ``s -> (d1, d2)``, the section vectors (each (3,)) at ``s``; they must
+            make ``d1 x d2 . t > 0`` with ``t`` the direction of increasing ``s``.
+        node_parameters: increasing values of ``s`` at the N+1 nodes.
+        height, width: section sizes ``H`` (along ``d1``) and ``W`` (along ``d2``) [m].
+
+    Returns:
+        The `ReferenceRod` whose elements interpolate the nodal directors as in (A.1).
+    """
+    s = jnp.asarray(node_parameters, dtype=jnp.float64)
+    sc = concrete(s)
+    if s.ndim != 1 or s.shape[0] < 2:
+        raise ValueError(f"node_parameters must be a 1-D array of >= 2 values, got {s.shape}")
+    if sc is not None and not np.all(np.diff(sc) > 0):
+        raise ValueError("node_parameters must be strictly increasing")
+    d0 = jax.vmap(lambda t: jnp.asarray(centerline(t), jnp.float64))(s)
+    d1, d2 = jax.vmap(lambda t: tuple(jnp.asarray(v, jnp.float64) for v in frame(t)))(s)
+    return ReferenceRod(jnp.stack([d0, d1, d2], axis=1), height, width)
+
+
+def _plane_basis(plane: str):
+    planes = {"xy": (0, 1, 2), "yz": (1, 2, 0), "zx": (2, 0, 1), "xz": (0, 2, 1)}
+    if plane not in planes:
+        raise ValueError(f"plane must be one of {sorted(planes)}, got {plane!r}")
+    i, j, k = planes[plane]
+    e = np.eye(3)
+    u, v = e[i], e[j]
+    w = np.cross(u, v)
+    return jnp.asarray(u), jnp.asarray(v), jnp.asarray(w)
+
+
+def arc_rod(
+    n_elements: int,
+    radius=1.0,
+    angle=np.pi / 2,
+    height=0.1,
+    width=0.1,
+    *,
+    plane: str = "xy",
+) -> ReferenceRod:
+    """Circular arc starting at the origin, tangent along the plane's second axis.
+
+    For ``plane="xy"`` the centroid line is ``(R - R cos(s/R), R sin(s/R), 0)``: it
+    starts with tangent ``+y`` and curves towards ``+x`` (centre at ``(R, 0, 0)``).
+    ``d2*`` is the plane normal (``+z``) and ``d1* = d2* x t`` lies in the plane.
+
+    Arguments:
+        n_elements: N >= 1.
+        radius: ``R`` [m].
+        angle: subtended angle [rad] in (0, 2 pi].
+        height, width: ``H`` (in-plane, along ``d1*``) and ``W`` (out of plane) [m].
+        plane: ``"xy"``, ``"yz"``, ``"zx"`` or ``"xz"``.
+    """
+    check_int_at_least("n_elements", n_elements, 1)
+    check_positive("radius", radius)
+    a = concrete(angle)
+    if a is not None and not (0 < a <= 2 * np.pi):
+        raise ValueError(f"angle must lie in (0, 2 pi] rad, got {angle!r}")
+    u, v, w = _plane_basis(plane)
+    radius = jnp.asarray(radius, jnp.float64)
+
+    def centerline(s):
+        phi = s / radius
+        return radius * (1 - jnp.cos(phi)) * u + radius * jnp.sin(phi) * v
+
+    def frame(s):
+        phi = s / radius
+        t = jnp.sin(phi) * u + jnp.cos(phi) * v
+        return jnp.cross(w, t), w
+
+    s = jnp.linspace(0.0, 1.0, n_elements + 1) * radius * angle
+    return curved_rod(centerline, frame, s, height, width)
+
+
+def helix_rod(
+    n_elements: int,
+    radius=0.1,
+    pitch=0.05,
+    turns=3.0,
+    height=0.01,
+    width=0.01,
+) -> ReferenceRod:
+    """Right-handed helix about ``e3``: ``(R cos phi, R sin phi, pitch phi / 2 pi)``.
+
+    ``d1*`` is the principal normal (towards the axis), ``d2*`` the binormal, so
+    ``d1* x d2*`` is the tangent.
+
+    Arguments:
+        n_elements: N >= 1.
+        radius: coil radius ``R`` [m].
+        pitch: rise per turn [m] (> 0).
+        turns: number of turns (> 0).
+        height, width: wire section sizes [m] along the normal and binormal.
+    """
+    check_int_at_least("n_elements", n_elements, 1)
+    check_positive("radius", radius)
+    check_positive("pitch", pitch)
+    check_positive("turns", turns)
+    radius = jnp.asarray(radius, jnp.float64)
+    c = jnp.asarray(pitch, jnp.float64) / (2 * jnp.pi)
+
+    def centerline(phi):
+        return jnp.array([radius * jnp.cos(phi), radius * jnp.sin(phi), c * phi])
+
+    def frame(phi):
+        t = jnp.array([-radius * jnp.sin(phi), radius * jnp.cos(phi), c])
+        t = t / jnp.linalg.norm(t)
+        n = jnp.array([-jnp.cos(phi), -jnp.sin(phi), 0.0])
+        return n, jnp.cross(t, n)
+
+    phi = jnp.linspace(0.0, 1.0, n_elements + 1) * 2 * jnp.pi * turns
+    return curved_rod(centerline, frame, phi, height, width)

@@ -1,0 +1,132 @@
+"""Three-dimensional strain-energy functions ``rho_0* Sigma*(C)`` (per unit reference volume).
+
+A material is any `eqx.Module` with ``__call__(C) -> W`` returning the strain energy per
+unit reference volume [Pa] of the right Cauchy-Green tensor ``C`` (3, 3).  The element code
+(`cosserat_jax.element_energy`) only calls it, so any isotropic law plugs in without
+touching element code.  Each material also exposes `young` and `shear` (small-strain
+moduli) used by the constitutive constants of Section 8.
+"""
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._validate import check_open_interval, check_positive
+
+
+class AbstractMaterial(eqx.Module):
+    """Isotropic hyperelastic material: ``W(C)`` per unit reference volume [Pa]."""
+
+    @abc.abstractmethod
+    def __call__(self, C: Float[Array, "3 3"]) -> Float[Array, ""]:
+        """Strain energy per unit reference volume [Pa]."""
+
+    @property
+    @abc.abstractmethod
+    def young(self) -> Float[Array, ""]:
+        """Small-strain Young's modulus ``E*`` [Pa]."""
+
+    @property
+    @abc.abstractmethod
+    def shear(self) -> Float[Array, ""]:
+        """Small-strain shear modulus ``mu*`` [Pa]."""
+
+
+def _moduli_from_mu_nu(mu, nu):
+    bulk = 2 * mu * (1 + nu) / (3 * (1 - 2 * nu))  # Eq. (89)
+    young = 2 * mu * (1 + nu)
+    return bulk, young
+
+
+class MooneyRivlin(AbstractMaterial):
+    """Generalized compressible Mooney-Rivlin material of Eq. (58).
+
+    ``2 W = 2 K* [J - 1 - ln J] + mu* (J^{-2/3} tr C - 3)`` with ``J = sqrt(det C)``
+    (Eq. 59: the unimodular ``C' = J^{-2/3} C``).
+
+    Attributes:
+        mu: ``mu*`` [Pa] (> 0).
+        nu: Poisson's ratio ``nu*`` in (-1, 0.5).
+    """
+
+    mu: Float[Array, ""]
+    nu: Float[Array, ""]
+
+    def __init__(self, mu=1.0e10, nu=0.25):
+        check_positive("mu", mu)
+        check_open_interval("nu", nu, -1.0, 0.5)
+        self.mu = jnp.asarray(mu, jnp.float64)
+        self.nu = jnp.asarray(nu, jnp.float64)
+
+    @property
+    def bulk(self):
+        """``K*`` of Eq. (89) [Pa]."""
+        return _moduli_from_mu_nu(self.mu, self.nu)[0]
+
+    @property
+    def young(self):
+        return _moduli_from_mu_nu(self.mu, self.nu)[1]
+
+    @property
+    def shear(self):
+        return self.mu
+
+    def __call__(self, C):
+        J = jnp.sqrt(jnp.linalg.det(C))
+        return self.bulk * (J - 1 - jnp.log(J)) + 0.5 * self.mu * (
+            J ** (-2.0 / 3.0) * jnp.trace(C) - 3
+        )
+
+
+class NeoHookean(AbstractMaterial):
+    """Compressible neo-Hookean: ``W = mu/2 (tr C - 3) - mu ln J + lam/2 (ln J)^2``."""
+
+    mu: Float[Array, ""]
+    nu: Float[Array, ""]
+
+    def __init__(self, mu=1.0e10, nu=0.25):
+        check_positive("mu", mu)
+        check_open_interval("nu", nu, -1.0, 0.5)
+        self.mu = jnp.asarray(mu, jnp.float64)
+        self.nu = jnp.asarray(nu, jnp.float64)
+
+    @property
+    def young(self):
+        return 2 * self.mu * (1 + self.nu)
+
+    @property
+    def shear(self):
+        return self.mu
+
+    def __call__(self, C):
+        lam = 2 * self.mu * self.nu / (1 - 2 * self.nu)
+        lnJ = 0.5 * jnp.log(jnp.linalg.det(C))
+        return 0.5 * self.mu * (jnp.trace(C) - 3) - self.mu * lnJ + 0.5 * lam * lnJ**2
+
+
+class StVenantKirchhoff(AbstractMaterial):
+    """St Venant-Kirchhoff: ``W = lam/2 (tr E)^2 + mu tr(E^2)``, ``E = (C - I)/2``."""
+
+    mu: Float[Array, ""]
+    nu: Float[Array, ""]
+
+    def __init__(self, mu=1.0e10, nu=0.25):
+        check_positive("mu", mu)
+        check_open_interval("nu", nu, -1.0, 0.5)
+        self.mu = jnp.asarray(mu, jnp.float64)
+        self.nu = jnp.asarray(nu, jnp.float64)
+
+    @property
+    def young(self):
+        return 2 * self.mu * (1 + self.nu)
+
+    @property
+    def shear(self):
+        return self.mu
+
+    def __call__(self, C):
+        lam = 2 * self.mu * self.nu / (1 - 2 * self.nu)
+        E = 0.5 * (C - jnp.eye(3))
+        return 0.5 * lam * jnp.trace(E) ** 2 + self.mu * jnp.sum(E * E)

@@ -1,0 +1,85 @@
+"""Independent NumPy oracles and small utilities shared by the tests.
+
+Nothing here imports the library's kinematics: the oracles recompute ``F``, ``beta``,
+``kappa`` and the paper's explicit force formulas from scratch.
+"""
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def random_rotation(rng):
+    return Rotation.random(random_state=rng).as_matrix()
+
+
+def random_stretch(rng, amount=0.2):
+    """A random F with det F > 0: rotation times symmetric positive stretch."""
+    A = rng.normal(size=(3, 3)) * amount
+    U = np.eye(3) + 0.5 * (A + A.T)
+    w, v = np.linalg.eigh(U)
+    U = v @ np.diag(np.clip(w, 0.5, None)) @ v.T
+    return random_rotation(rng) @ U
+
+
+def element_directors_np(x1, x2, L):
+    """(69) for one element from nodal triples (3, 3)."""
+    return np.array(
+        [
+            0.5 * (x1[0] + x2[0]),
+            0.5 * (x1[1] + x2[1]),
+            0.5 * (x1[2] + x2[2]),
+            (x2[0] - x1[0]) / L,
+            (x2[1] - x1[1]) / L,
+            (x2[2] - x1[2]) / L,
+        ]
+    )
+
+
+def paper_couples_np(d, D, L, dV, Valpha, K, mu, k):
+    """t^1..t^5 from the explicit formulas (64) and (37) (with the d^{1/2} T slip fixed).
+
+    d, D: (6, 3) present and reference element directors; dV = D^{1/2} V; k = (k1..k6).
+    Returns (t (5, 3) for i = 1..5, T (3, 3)).
+    """
+    dm = np.stack([d[1], d[2], d[3]], 1)
+    Dm = np.stack([D[1], D[2], D[3]], 1)
+    Drec = np.linalg.inv(Dm)  # rows D^i
+    F = dm @ Drec
+    Finv = np.linalg.inv(F)
+    drec = np.linalg.inv(dm)  # rows d^i
+    beta = np.array([Finv @ d[4] - D[4], Finv @ d[5] - D[5]])
+    kap = L * beta @ Drec.T  # kap[a, i] = L D^i . beta_a
+    w1 = 0.5 * (kap[0, 1] - kap[1, 0])
+    w2 = 0.5 * (kap[0, 1] + kap[1, 0])
+    Fb = F @ (np.eye(3) + np.outer(beta[0], Valpha[0]) + np.outer(beta[1], Valpha[1]))
+    Jb = np.linalg.det(Fb)
+    Cb = Fb.T @ Fb
+    Bb = Fb @ Fb.T * Jb ** (-2 / 3)
+    dhalf = np.linalg.det(dm)
+    dT = dV * K * (Jb - 1) * np.eye(3) + dV * mu * (Bb - np.trace(Bb) / 3 * np.eye(3))
+    FbinvT = np.linalg.inv(Fb).T
+    hom = lambda Va: dV * K * (Jb - 1) * FbinvT @ Va + dV * mu * Jb ** (-2 / 3) * (
+        Fb - np.trace(Cb) / 3 * FbinvT
+    ) @ Va
+    k1, k2, k3, k4, k5, k6 = k[:6]
+    t4 = hom(Valpha[0]) + L * dV * (
+        k4 * kap[0, 0] * drec[0] + 0.5 * (k3 * w1 + k6 * w2) * drec[1] + k1 * kap[0, 2] * drec[2]
+    )
+    t5 = hom(Valpha[1]) + L * dV * (
+        0.5 * (-k3 * w1 + k6 * w2) * drec[0] + k5 * kap[1, 1] * drec[1] + k2 * kap[1, 2] * drec[2]
+    )
+    M = dT - np.outer(t4, d[4]) - np.outer(t5, d[5])
+    t123 = np.array([M @ drec[i] for i in range(3)])
+    return np.concatenate([t123, [t4, t5]]), dT / dhalf
+
+
+def mooney_rivlin_kirchhoff(F, K, mu):
+    """J T* for the Mooney-Rivlin law (58): K (J-1) I + mu J^{-2/3} dev(B)."""
+    J = np.linalg.det(F)
+    B = F @ F.T
+    return K * (J - 1) * np.eye(3) + mu * J ** (-2 / 3) * (B - np.trace(B) / 3 * np.eye(3))
+
+
+def relerr(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)
