@@ -38,10 +38,45 @@ from ._geometry import ElementReference, ReferenceRod, arc_rod, curved_rod, heli
 from ._kinematics import Kinematics, element_directors, element_kinematics, rod_kinematics
 from ._mass import MassOperator, block_tridiagonal_solve, mass_operator
 from ._material import AbstractMaterial, MooneyRivlin, NeoHookean, StVenantKirchhoff
+from ._boundary import Boundary, rotation_matrix
+from ._elastica import ElasticaSolution, elastica, elastica_directors
+from ._postprocess import (
+    axial_stretches,
+    bending_stiffness,
+    clamp_curvature,
+    hourglass_indicator,
+    nodal_stretches,
+    section_angle,
+    section_couples,
+    section_moments,
+    strains,
+)
+from ._solution import RESULTS, StaticSolution
+from ._static import gravity_work, min_jacobian, solve_equilibrium, total_potential
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "Boundary",
+    "ElasticaSolution",
+    "RESULTS",
+    "StaticSolution",
+    "axial_stretches",
+    "bending_stiffness",
+    "clamp_curvature",
+    "elastica",
+    "elastica_directors",
+    "gravity_work",
+    "hourglass_indicator",
+    "min_jacobian",
+    "nodal_stretches",
+    "rotation_matrix",
+    "section_angle",
+    "section_couples",
+    "section_moments",
+    "solve_equilibrium",
+    "strains",
+    "total_potential",
     "AbstractMaterial",
     "BEAM_FREE_FREE_K",
     "ElementReference",

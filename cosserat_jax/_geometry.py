@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._validate import check_int_at_least, check_positive, concrete
+from ._validate import check_int_at_least, check_positive, concrete, require_x64
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
 
@@ -118,6 +118,7 @@ class ReferenceRod(eqx.Module):
     elements: ElementReference
 
     def __init__(self, nodes, height, width):
+        require_x64()
         check_positive("height", height)
         check_positive("width", width)
         nodes = jnp.asarray(nodes, dtype=jnp.float64)

@@ -36,3 +36,15 @@ def check_open_interval(name: str, value, lo: float, hi: float) -> None:
 def check_int_at_least(name: str, value, lo: int) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
         raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+
+
+def require_x64() -> None:
+    """Raise instead of computing silently in float32 (see the package docstring)."""
+    import jax
+
+    if not jax.config.jax_enable_x64:
+        raise RuntimeError(
+            "cosserat_jax computes in float64, but jax_enable_x64 is off (COSSERAT_JAX_NO_X64 "
+            "was set or the flag was reset). Enable it with "
+            "jax.config.update('jax_enable_x64', True)."
+        )

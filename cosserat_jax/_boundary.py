@@ -1,0 +1,231 @@
+"""Boundary conditions as data: a pair of maps between free unknowns and full ``X``.
+
+For every node I and director j in ``(d0*, d1*, d2*)`` each Cartesian component -- taken in
+a per-(node, director) orthonormal *frame* (the global basis by default) -- is either
+prescribed or free (Eqs. 140, 149, 156: mixed per component).  Free components carry the
+applied dead loads (``m^{0*}`` forces [N], ``m^{1*}, m^{2*}`` director couples [N m],
+Eq. 143) given in global components.  With load factor ``lam``:
+
+* prescribed local components are ``start + lam (value - start)`` (``start`` = reference);
+* frames are rotated by ``exp(lam [omega]_x)`` where ``omega`` is a rotation vector
+  (a prescribed end rotation ramped with the load factor);
+* loads and the body force are multiplied by ``lam``.
+
+The physics never sees any of this: `Boundary.full` maps the free unknowns to the full
+nodal director array, and the energy is assembled over all elements, so the interior
+coupling (139) comes from assembly.  Index arrays are built once, so shapes are static.
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from ._geometry import ReferenceRod
+
+DIRECTORS = {"d0": 0, "d1": 1, "d2": 2}
+
+
+def _director_index(director) -> int:
+    if isinstance(director, str):
+        if director not in DIRECTORS:
+            raise ValueError(f"unknown director {director!r}; expected one of {list(DIRECTORS)}")
+        return DIRECTORS[director]
+    if director not in (0, 1, 2):
+        raise ValueError(f"director index must be 0, 1 or 2, got {director!r}")
+    return int(director)
+
+
+def _components(components) -> list[int]:
+    names = {"x": 0, "y": 1, "z": 2, "e1": 0, "e2": 1, "e3": 2}
+    if components is None:
+        return [0, 1, 2]
+    if isinstance(components, (int, str)):
+        components = [components]
+    out = []
+    for c in components:
+        c = names.get(c, c) if isinstance(c, str) else c
+        if c not in (0, 1, 2):
+            raise ValueError(f"component must be 0, 1, 2 (or x/y/z, e1/e2/e3), got {c!r}")
+        out.append(int(c))
+    return out
+
+
+def rotation_matrix(omega: Float[Array, "... 3"]) -> Float[Array, "... 3 3"]:
+    """Rodrigues' formula ``exp([omega]_x)`` for rotation vectors (any leading shape)."""
+    theta2 = jnp.sum(omega * omega, axis=-1)[..., None, None]
+    small = theta2 < 1e-24
+    theta = jnp.sqrt(jnp.where(small, 1.0, theta2))
+    a = jnp.where(small, 1.0, jnp.sin(theta) / theta)
+    b = jnp.where(small, 0.5, (1 - jnp.cos(theta)) / jnp.where(small, 1.0, theta2))
+    wx, wy, wz = omega[..., 0], omega[..., 1], omega[..., 2]
+    z = jnp.zeros_like(wx)
+    K = jnp.stack(
+        [jnp.stack([z, -wz, wy], -1), jnp.stack([wz, z, -wx], -1), jnp.stack([-wy, wx, z], -1)], -2
+    )
+    eye = jnp.broadcast_to(jnp.eye(3), K.shape)
+    return eye + a * K + b * (K @ K)
+
+
+class Boundary(eqx.Module):
+    """Mixed boundary conditions and dead loads for a rod with N+1 nodes.
+
+    Build with `Boundary.free(reference)` and the chaining methods `fix`, `load`,
+    `rotate`, `gravity` (each returns a new, immutable `Boundary`).
+
+    Attributes:
+        fixed: (N+1, 3, 3) bool, prescribed local components.
+        start: (N+1, 3, 3) local values at load factor 0 (the reference values).
+        value: (N+1, 3, 3) local values of prescribed components at load factor 1.
+        frame: (N+1, 3, 3, 3) ``frame[I, j, a]`` is the local axis ``a`` (global xyz).
+        rotation: (N+1, 3, 3) rotation vectors applied to the frames at load factor 1.
+        loads: (N+1, 3, 3) dead loads at load factor 1, global components.
+        body_force: (3,) body force per unit mass at load factor 1 [m/s^2].
+        free_index: (n_free,) flat indices of the free local components.
+    """
+
+    fixed: Bool[Array, "nodes 3 3"]
+    start: Float[Array, "nodes 3 3"]
+    value: Float[Array, "nodes 3 3"]
+    frame: Float[Array, "nodes 3 3 3"]
+    rotation: Float[Array, "nodes 3 3"]
+    loads: Float[Array, "nodes 3 3"]
+    body_force: Float[Array, "3"]
+    free_index: Int[Array, " free"]
+
+    @classmethod
+    def free(cls, reference: ReferenceRod) -> "Boundary":
+        """All components free, no loads."""
+        X0 = reference.nodes
+        n = X0.shape[0]
+        frame = jnp.broadcast_to(jnp.eye(3), (n, 3, 3, 3))
+        fixed = np.zeros((n, 3, 3), bool)
+        return cls(
+            fixed=jnp.asarray(fixed),
+            start=X0,
+            value=X0,
+            frame=frame,
+            rotation=jnp.zeros((n, 3, 3)),
+            loads=jnp.zeros((n, 3, 3)),
+            body_force=jnp.zeros(3),
+            free_index=jnp.asarray(np.flatnonzero(~fixed)),
+        )
+
+    @property
+    def n_nodes(self) -> int:
+        return self.fixed.shape[0]
+
+    @property
+    def n_free(self) -> int:
+        return self.free_index.shape[0]
+
+    def _node(self, node: int) -> int:
+        n = self.n_nodes
+        if not isinstance(node, (int, np.integer)) or not -n <= node < n:
+            raise ValueError(f"node must be an integer in [-{n}, {n - 1}], got {node!r}")
+        return int(node) % n
+
+    def with_frame(self, node: int, director, axes) -> "Boundary":
+        """Use the orthonormal rows of ``axes`` (3, 3) as the local basis of a director.
+
+        The local components of the start values are recomputed from the reference.
+        """
+        i, j = self._node(node), _director_index(director)
+        R = np.asarray(axes, float)
+        if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-12):
+            raise ValueError("axes must be a (3, 3) matrix with orthonormal rows")
+        frame = self.frame.at[i, j].set(jnp.asarray(R))
+        glob = jnp.einsum("ab,b->a", jnp.asarray(R), self._global_start(i, j))
+        return eqx.tree_at(
+            lambda b: (b.frame, b.start, b.value),
+            self,
+            (frame, self.start.at[i, j].set(glob), self.value.at[i, j].set(glob)),
+        )
+
+    def _global_start(self, i, j):
+        return jnp.einsum("ab,a->b", self.frame[i, j], self.start[i, j])
+
+    def fix(self, node: int, director, components=None, value=None) -> "Boundary":
+        """Prescribe local components of a nodal director.
+
+        Arguments:
+            node: node index (negative counts from the end).
+            director: ``"d0"``, ``"d1"``, ``"d2"`` (or 0, 1, 2).
+            components: local components (0, 1, 2 or ``"x"``...), default all three.
+            value: their values at load factor 1 (default: the reference values, i.e. held).
+        """
+        i, j = self._node(node), _director_index(director)
+        comps = _components(components)
+        fixed = np.array(self.fixed)
+        fixed[i, j, comps] = True
+        new_value = self.value
+        if value is not None:
+            v = jnp.broadcast_to(jnp.asarray(value, jnp.float64), (len(comps),))
+            new_value = self.value.at[i, j, jnp.asarray(comps)].set(v)
+        return eqx.tree_at(
+            lambda b: (b.fixed, b.value, b.free_index),
+            self,
+            (jnp.asarray(fixed), new_value, jnp.asarray(np.flatnonzero(~fixed))),
+        )
+
+    def clamp(self, node: int) -> "Boundary":
+        """Fully clamp a node: ``d0*, d1*, d2*`` all held at their reference values."""
+        b = self
+        for j in range(3):
+            b = b.fix(node, j)
+        return b
+
+    def load(self, node: int, director, vector) -> "Boundary":
+        """Add a dead load (global components) on a nodal director at load factor 1."""
+        i, j = self._node(node), _director_index(director)
+        v = jnp.asarray(vector, jnp.float64)
+        if v.shape != (3,):
+            raise ValueError(f"load vector must have shape (3,), got {tuple(v.shape)}")
+        return eqx.tree_at(lambda b: b.loads, self, self.loads.at[i, j].add(v))
+
+    def rotate(self, node: int, omega, directors=("d1", "d2")) -> "Boundary":
+        """Rotate the local frames of a node's directors by the rotation vector ``omega``
+        [rad] at load factor 1 (ramped: ``lam * omega``).  Prescribed components then
+        follow the rotation: a fixed ``d1*`` becomes ``exp(lam [omega]_x) D1*``.  Including
+        ``"d0"`` rotates a prescribed position about the global origin."""
+        i = self._node(node)
+        w = jnp.asarray(omega, jnp.float64)
+        if w.shape != (3,):
+            raise ValueError(f"omega must have shape (3,), got {tuple(w.shape)}")
+        rot = self.rotation
+        for d in directors:
+            rot = rot.at[i, _director_index(d)].set(w)
+        return eqx.tree_at(lambda b: b.rotation, self, rot)
+
+    def gravity(self, g) -> "Boundary":
+        """Uniform body force per unit mass ``g`` (3,) [m/s^2], enters through ``B^i`` (B.2)."""
+        g = jnp.asarray(g, jnp.float64)
+        if g.shape != (3,):
+            raise ValueError(f"gravity must have shape (3,), got {tuple(g.shape)}")
+        return eqx.tree_at(lambda b: b.body_force, self, g)
+
+    # ------------------------------------------------------------------ the two maps
+
+    def frames_at(self, lam) -> Float[Array, "nodes 3 3 3"]:
+        """Local frames at load factor ``lam``."""
+        R = rotation_matrix(lam * self.rotation)  # (n, 3, 3, 3)
+        return jnp.einsum("njab,njcb->njca", R, self.frame)
+
+    def full(self, u: Float[Array, " free"], lam) -> Float[Array, "nodes 3 3"]:
+        """Free local components ``u`` -> full nodal directors ``X`` at load factor ``lam``."""
+        local = self.start + lam * (self.value - self.start)
+        flat = local.reshape(-1).at[self.free_index].set(u)
+        local = flat.reshape(self.start.shape)
+        return jnp.einsum("njab,nja->njb", self.frames_at(lam), local)
+
+    def reduce(self, X: Float[Array, "nodes 3 3"], lam) -> Float[Array, " free"]:
+        """Full ``X`` -> its free local components at load factor ``lam``."""
+        local = jnp.einsum("njab,njb->nja", self.frames_at(lam), X)
+        return local.reshape(-1)[self.free_index]
+
+    def check(self, reference: ReferenceRod) -> None:
+        """Raise `ValueError` if the boundary does not fit the reference rod."""
+        if self.n_nodes != reference.nodes.shape[0]:
+            raise ValueError(
+                f"boundary has {self.n_nodes} nodes but the rod has {reference.nodes.shape[0]}"
+            )

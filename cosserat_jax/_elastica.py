@@ -1,0 +1,135 @@
+"""The planar elastica cantilever of Appendix E, by shooting with diffrax + optimistix.
+
+``dx1/ds = sin theta``, ``dx3/ds = cos theta``, ``theta'' + (P / E*I*) sin(theta + alpha) = 0``
+(E.6 written for a force at angle ``alpha``, consistent with (E.5)); ``x(0) = 0``,
+``theta(0) = 0``, ``theta'(L0) = 0`` (E.7).  The unknown clamp curvature ``kappa(0)`` (E.8)
+is found by `optimistix.Newton` on the end-moment residual, differentiating through the
+`diffrax` solve in forward mode.  Everything is nondimensional internally (``s/L0``,
+``q = P L0^2 / E*I*``).
+"""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+from jaxtyping import Array, Bool, Float
+
+
+class ElasticaSolution(eqx.Module):
+    """Elastica equilibrium.
+
+    Attributes:
+        s: arclength samples (M,) [m].
+        x1, x3: centreline coordinates (M,) [m].
+        theta: tangent angle (M,) [rad] (E.2a).
+        kappa0: clamp curvature ``theta'(0)`` [1/m] (E.8).
+        tip: tip position (3,) [m] (``x1 e1 + x3 e3``).
+        tip_angle: ``theta(L0)`` [rad].
+        converged: the shooting residual converged.
+    """
+
+    s: Float[Array, " M"]
+    x1: Float[Array, " M"]
+    x3: Float[Array, " M"]
+    theta: Float[Array, " M"]
+    kappa0: Float[Array, ""]
+    tip: Float[Array, "3"]
+    tip_angle: Float[Array, ""]
+    converged: Bool[Array, ""]
+
+
+def _integrate(k0, q, alpha, ts):
+    def rhs(s, y, args):
+        x1, x3, th, dth = y
+        return jnp.stack([jnp.sin(th), jnp.cos(th), dth, -q * jnp.sin(th + alpha)])
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(rhs),
+        diffrax.Tsit5(),
+        0.0,
+        1.0,
+        0.01,
+        jnp.stack([0.0, 0.0, 0.0, k0]),
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=1e-13, atol=1e-13),
+        adjoint=diffrax.ForwardMode(),
+        max_steps=100_000,
+    )
+    return sol.ys
+
+
+@eqx.filter_jit
+def _shoot(q, alpha, k_guess, ts):
+    def end_moment(k0, args):
+        return _integrate(k0, q, alpha, jnp.array([1.0]))[-1, 3]
+
+    sol = optx.root_find(end_moment, optx.Newton(rtol=1e-13, atol=1e-13), k_guess, max_steps=60, throw=False)
+    ys = _integrate(sol.value, q, alpha, ts)
+    ok = (sol.result == optx.RESULTS.successful) & (jnp.abs(ys[-1, 3]) < 1e-9)
+    return sol.value, ys, ok
+
+
+@eqx.filter_jit
+def _elastica_core(q, alpha, guess, n_points, steps, use_guess):
+    ts = jnp.linspace(0.0, 1.0, n_points)
+    if use_guess:
+        k_guess = guess
+    else:
+        def step(k, frac):
+            k_new, _, ok = _shoot(frac * q, alpha, k, ts[-1:])
+            return jnp.where(ok, k_new, k), ok
+
+        fracs = jnp.linspace(1.0 / steps, 1.0, steps)
+        k_guess, _ = jax.lax.scan(step, jnp.asarray(0.0), fracs[:-1])
+    return _shoot(q, alpha, k_guess, ts)
+
+
+def elastica(
+    P,
+    bending_stiffness,
+    length=1.0,
+    alpha_deg=90.0,
+    *,
+    n_points: int = 101,
+    kappa0_guess=None,
+    continuation_steps: int = 20,
+) -> ElasticaSolution:
+    """Elastica cantilever under an end force ``P (sin a e1 - cos a e3)``.
+
+    Arguments:
+        P: force magnitude [N].
+        bending_stiffness: ``E* I*`` [N m^2].
+        length: ``L0`` [m].
+        alpha_deg: force angle [deg] (90: vertical; 0: compressive; 180: tensile).
+        n_points: number of equally spaced arclength samples returned.
+        kappa0_guess: starting ``kappa(0)`` [1/m] selecting a branch; by default the
+            load is ramped from zero in `continuation_steps` steps (branch I).
+        continuation_steps: steps of the load ramp when no guess is given.
+    """
+    q = jnp.asarray(P, jnp.float64) * length**2 / bending_stiffness
+    alpha = jnp.deg2rad(jnp.asarray(alpha_deg, jnp.float64))
+    use_guess = kappa0_guess is not None
+    guess = jnp.asarray(0.0 if kappa0_guess is None else kappa0_guess, jnp.float64) * length
+    k0, ys, ok = _elastica_core(q, alpha, guess, n_points, continuation_steps, use_guess)
+    x1, x3, th = ys[:, 0] * length, ys[:, 1] * length, ys[:, 2]
+    return ElasticaSolution(
+        s=jnp.linspace(0.0, 1.0, n_points) * length,
+        x1=x1,
+        x3=x3,
+        theta=th,
+        kappa0=k0 / length,
+        tip=jnp.stack([x1[-1], 0.0, x3[-1]]),
+        tip_angle=th[-1],
+        converged=ok,
+    )
+
+
+def elastica_directors(sol: ElasticaSolution) -> Float[Array, "M 3 3"]:
+    """Nodal directors of an elastica state (154) with unit section stretches."""
+    c, s = jnp.cos(sol.theta), jnp.sin(sol.theta)
+    z = jnp.zeros_like(c)
+    d0 = jnp.stack([sol.x1, z, sol.x3], -1)
+    d1 = jnp.stack([c, z, -s], -1)
+    d2 = jnp.stack([z, jnp.ones_like(c), z], -1)
+    return jnp.stack([d0, d1, d2], axis=1)

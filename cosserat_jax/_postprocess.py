@@ -1,0 +1,99 @@
+"""Post-processing of equilibria: section forces and couples, moments, curvature, strains."""
+
+import jax
+import jax.numpy as jnp
+
+from ._custom_types import Directors
+from ._energy import Rod, element_energy
+from ._kinematics import element_directors, rod_kinematics
+
+
+def _element_node_gradients(rod: Rod, X: Directors, g=None):
+    """d(m Sigma - body-force work)/d(X_I, X_{I+1}) of every element: (N, 2, 3, 3)."""
+    L = rod.reference.elements.length
+    g = jnp.zeros(3) if g is None else g
+
+    def energy_of_pair(pair, eref, psi_e, m, y0):
+        d = element_directors(pair, eref.length[None])[0]
+        return element_energy(d, eref, rod.material, psi_e) - m * jnp.einsum("i,ik,k->", y0, d, g)
+
+    pairs = jnp.stack([X[:-1], X[1:]], axis=1)
+    del L
+    return jax.vmap(jax.grad(energy_of_pair))(
+        pairs, rod.reference.elements, rod.psi, rod.mass, rod.inertia[:, 0, :]
+    )
+
+
+def section_couples(rod: Rod, X: Directors, body_force=None) -> Directors:
+    """Forces and director couples ``m^{0*}, m^{1*}, m^{2*}`` on every section (143, 148).
+
+    ``m^{j*}_I`` acts on the element side whose outward normal makes an acute angle with
+    ``d_3`` of element I: at node 1 it is ``-d E_1/d X_1``, at node I >= 2 it is
+    ``d E_{I-1}/d X_I`` (static form of (148), body force included when given).
+
+    Returns:
+        (N+1, 3, 3): ``[node, j, xyz]``; [N] for ``j = 0``, [N m] for ``j = 1, 2``.
+    """
+    grads = _element_node_gradients(rod, X, body_force)
+    return jnp.concatenate([-grads[:1, 0], grads[:, 1]], axis=0)
+
+
+def section_moments(X: Directors, couples: Directors) -> jax.Array:
+    """Moments ``m*_I = d1*_I x m^{1*}_I + d2*_I x m^{2*}_I`` (144), (N+1, 3) [N m]."""
+    return jnp.cross(X[:, 1], couples[:, 1]) + jnp.cross(X[:, 2], couples[:, 2])
+
+
+def bending_stiffness(rod: Rod):
+    """``E* I*`` with ``I* = H^3 W / 12`` (E.3) [N m^2]."""
+    ref = rod.reference
+    return rod.material.young * ref.height**3 * ref.width / 12
+
+
+def clamp_curvature(rod: Rod, X: Directors, body_force=None) -> jax.Array:
+    """``kappa(0) = m*_1 . e2 / (E* I*)`` (163) [1/m]."""
+    m = section_moments(X, section_couples(rod, X, body_force))
+    return m[0, 1] / bending_stiffness(rod)
+
+
+def nodal_stretches(X: Directors) -> jax.Array:
+    """Section stretches ``(lambda_1, lambda_2) = (|d1*|, |d2*|)`` per node (N+1, 2)."""
+    return jnp.linalg.norm(X[:, 1:], axis=-1)
+
+
+def axial_stretches(rod: Rod, X: Directors) -> jax.Array:
+    """Axial stretch ``lambda_3 = |d_3|`` of every element (N,)."""
+    d = element_directors(X, rod.reference.elements.length)
+    return jnp.linalg.norm(d[:, 3], axis=-1)
+
+
+def strains(rod: Rod, X: Directors) -> dict:
+    """Engineering strains (84): ``eps1, eps2`` per node, ``eps3`` and ``epsv = J - 1`` per element."""
+    lam = nodal_stretches(X)
+    kin = rod_kinematics(X, rod.reference)
+    return {
+        "eps1": lam[:, 0] - 1,
+        "eps2": lam[:, 1] - 1,
+        "eps3": axial_stretches(rod, X) - 1,
+        "epsv": kin.J - 1,
+    }
+
+
+def section_angle(X: Directors) -> jax.Array:
+    """In-plane rotation ``theta`` of every section, ``d1* ~ cos t e1 - sin t e3`` (154) [rad]."""
+    return jnp.arctan2(-X[:, 1, 2], X[:, 1, 0])
+
+
+def hourglass_indicator(X: Directors) -> jax.Array:
+    """Alternation of the nodal section stretches ``|d1*|``, ``|d2*|``.
+
+    The max over both families of ``max_I |lambda_{I+1} - 2 lambda_I + lambda_{I-1}| / 4``
+    restricted to sign-alternating second differences: 0 for smooth fields, the hour-glass
+    amplitude for the checkerboard modes ``kappa^1_1``/``kappa^2_2``.
+    """
+    lam = nodal_stretches(X)
+    if lam.shape[0] < 3:
+        return jnp.array(0.0)
+    second = lam[2:] - 2 * lam[1:-1] + lam[:-2]
+    alternating = second[1:] * second[:-1] < 0
+    amp = jnp.where(alternating, jnp.minimum(jnp.abs(second[1:]), jnp.abs(second[:-1])), 0.0)
+    return jnp.max(amp) / 4

@@ -1,0 +1,65 @@
+"""Result codes and solution types (failure as data, as in optimistix/lineax)."""
+
+import equinox as eqx
+import optimistix as optx
+from jaxtyping import Array, Bool, Float, Int
+
+
+class RESULTS(optx.RESULTS):  # pyright: ignore
+    """Result codes; ``RESULTS[code]`` is the human-readable reason."""
+
+    successful = ""
+    load_step_failed = (
+        "Newton's method did not converge even with the smallest allowed load increment."
+    )
+    not_adaptive = "Newton's method did not converge and adaptive load stepping is disabled."
+    max_load_steps = "The maximum number of load increments was reached before the target load."
+    nonpositive_jacobian = "Every trial state had an element with J <= 0 or det(Fbar) <= 0."
+    singular_tangent = (
+        "The tangent stiffness is singular at the solution: the state is not determined "
+        "(zero-energy modes, e.g. hour-glass modes with k = 0); see `null_modes`."
+    )
+    limit_point = "A limit point (fold) of the load path was met before the target load."
+    nonfinite_state = "The solver produced a non-finite state."
+
+
+class StaticSolution(eqx.Module):
+    """An equilibrium (or the last accepted state of a failed load path).
+
+    Attributes:
+        X: nodal directors (N+1, 3, 3) at `load_factor`.
+        load_factor: load factor reached (equals the target when `converged`).
+        target: the requested load factor.
+        converged: True only when the target was reached with a converged Newton
+            solve and a non-singular tangent.
+        result: a `RESULTS` code; ``RESULTS[sol.result]`` (or `reason`) explains it.
+        iterations: total Newton iterations over all load increments.
+        load_steps: accepted load increments.
+        residual: max-norm of the scaled residual at `X` (dimensionless, see `scales`).
+        min_jacobian: smallest element ``J`` at `X`.
+        min_eigenvalues: the lowest (algebraic, ascending) eigenvalues of the scaled
+            tangent on the free dofs (NaN when not computed); all > 0 means stable.
+        null_modes: eigenvectors of `min_eigenvalues` as (k, N+1, 3, 3) displacements.
+    """
+
+    X: Float[Array, "nodes 3 3"]
+    load_factor: Float[Array, ""]
+    target: Float[Array, ""]
+    converged: Bool[Array, ""]
+    result: RESULTS
+    iterations: Int[Array, ""]
+    load_steps: Int[Array, ""]
+    residual: Float[Array, ""]
+    min_jacobian: Float[Array, ""]
+    min_eigenvalues: Float[Array, " k"]
+    null_modes: Float[Array, "k nodes 3 3"]
+
+    @property
+    def stable(self):
+        """Positive-definite tangent on the free dofs (dead loads: minimum of the potential)."""
+        return self.min_eigenvalues[0] > 0
+
+    @property
+    def reason(self) -> str:
+        """Why the solve ended (empty when successful); concrete results only."""
+        return RESULTS[self.result]

@@ -1,0 +1,302 @@
+"""Static equilibrium: Newton with the exact tangent (``jax.jacfwd``), through optimistix.
+
+Equilibrium is stationarity of the total potential ``Pi(X) = E(X) - lam * W_ext(X)`` over the
+free components (dead loads are conservative, so the tangent is the Hessian of ``Pi``).  The
+unknowns are scaled (``d0*`` by the rod length, ``d1*, d2*`` as they are) and the residual is
+the gradient of ``Pi / (E* V_rod)``, so tolerances are dimensionless.
+
+`solve_equilibrium` runs adaptive load stepping in a single jitted `lax.while_loop`: each
+increment is an `optimistix.root_find` with `optimistix.Newton` from a secant predictor; an
+increment whose Newton solve fails -- including one whose iterates reach ``J <= 0``, where
+the residual is NaN by construction -- is cut in half and retried.  A final Newton solve at
+the load reached carries the implicit-function adjoint, so `jax.grad` of anything computed
+from the solution differentiates the equilibrium, not the iterations.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from ._boundary import Boundary
+from ._custom_types import Directors
+from ._energy import Rod, element_energies
+from ._kinematics import element_directors, rod_kinematics
+from ._solution import RESULTS, StaticSolution
+from ._validate import require_x64
+
+N_EIGEN = 6
+
+
+def gravity_work(rod: Rod, X: Directors, g) -> jax.Array:
+    """Work of a uniform body force ``g`` per unit mass: ``sum_e m sum_i y^{0i} g . d_i`` [J].
+
+    With ``b*`` uniform, (B.2) gives ``m B^i = m y^{0i} b*`` (``y^{00} = 1``).
+    """
+    d = element_directors(X, rod.reference.elements.length)
+    return jnp.einsum("n,ni,nik,k->", rod.mass, rod.inertia[:, 0, :], d, g)
+
+
+def external_work(rod: Rod, boundary: Boundary, X: Directors, lam) -> jax.Array:
+    """Work of the dead loads and body force at load factor ``lam`` [J]."""
+    return lam * (jnp.sum(boundary.loads * X) + gravity_work(rod, X, boundary.body_force))
+
+
+def total_potential(rod: Rod, boundary: Boundary, X: Directors, lam) -> jax.Array:
+    """``Pi = E(X) - W_ext(X)`` [J]; ``+inf`` when an element has ``J <= 0``."""
+    return jnp.sum(element_energies(rod, X)) - external_work(rod, boundary, X, lam)
+
+
+class Scales(eqx.Module):
+    """Scales of the unknowns (``d0*`` / length) and of the potential (energy)."""
+
+    length: jax.Array
+    energy: jax.Array
+
+
+def default_scales(rod: Rod) -> Scales:
+    el = rod.reference.elements
+    return Scales(
+        length=rod.reference.total_length,
+        energy=rod.material.young * jnp.sum(el.dhalf * el.volume),
+    )
+
+
+def _unknown_scale(boundary: Boundary, scales: Scales):
+    s = jnp.ones(boundary.start.shape).at[:, 0, :].set(scales.length)
+    return s.reshape(-1)[boundary.free_index]
+
+
+def to_state(boundary: Boundary, scales: Scales, u, lam) -> Directors:
+    """Scaled free unknowns -> nodal directors."""
+    return boundary.full(u * _unknown_scale(boundary, scales), lam)
+
+
+def to_unknowns(boundary: Boundary, scales: Scales, X, lam):
+    """Nodal directors -> scaled free unknowns."""
+    return boundary.reduce(X, lam) / _unknown_scale(boundary, scales)
+
+
+def _scaled_potential(u, args):
+    rod, boundary, lam, scales = args
+    X = to_state(boundary, scales, u, lam)
+    return total_potential(rod, boundary, X, lam) / scales.energy
+
+
+def residual(u, args):
+    """Scaled residual: gradient of ``Pi / E_scale`` w.r.t. the scaled free unknowns.
+
+    NaN wherever an element has ``J <= 0`` (infinite energy), so Newton rejects such states.
+    """
+    val, g = jax.value_and_grad(_scaled_potential)(u, args)
+    return jnp.where(jnp.isfinite(val), g, jnp.nan)
+
+
+def tangent(u, args):
+    """Exact tangent ``d residual / d u`` by forward-mode autodiff (``jax.jacfwd``)."""
+    return jax.jacfwd(residual)(u, args)
+
+
+def min_jacobian(rod: Rod, X: Directors) -> jax.Array:
+    """Smallest of ``J`` and ``det Fbar`` over the elements."""
+    kin = rod_kinematics(X, rod.reference)
+    return jnp.minimum(jnp.min(kin.J), jnp.min(kin.Jbar))
+
+
+def default_solver(rtol=1e-10, atol=1e-10):
+    """`optimistix.Newton` with dimensionless tolerances suited to the scaled residual."""
+    return optx.Newton(rtol=rtol, atol=atol)
+
+
+def _lowest_modes(K, boundary, scales, lam, k=N_EIGEN):
+    """The k algebraically lowest eigenpairs of the symmetric tangent, modes as X-shaped."""
+    K = 0.5 * (K + K.T)
+    w, v = jnp.linalg.eigh(K)  # ascending
+    k = min(k, w.shape[0])
+    idx = jnp.arange(k)
+    modes = jax.vmap(lambda vec: to_state(boundary, scales, vec, lam) - to_state(boundary, scales, 0 * vec, lam))(
+        v[:, idx].T
+    )
+    return w, idx, modes
+
+
+@eqx.filter_jit
+def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg):
+    (load_steps, adaptive, continuation, max_newton, max_increments, min_increment,
+     check_tangent, singular_tol) = cfg
+    load = jnp.asarray(load, jnp.float64)
+    u0 = to_unknowns(boundary, scales, X0, load_start if continuation else load)
+
+    def attempt(u_pred, lam):
+        sol = optx.root_find(
+            residual, solver, u_pred, (rod, boundary, lam, scales),
+            max_steps=max_newton, throw=False, adjoint=optx.RecursiveCheckpointAdjoint(),
+        )
+        X = to_state(boundary, scales, sol.value, lam)
+        r = residual(sol.value, (rod, boundary, lam, scales))
+        ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(r))
+        ok = ok & (min_jacobian(rod, X) > 0)
+        return sol.value, ok, sol.stats["num_steps"]
+
+    if continuation:
+        dlam0 = (load - load_start) / load_steps
+        # carry: lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code
+        def cond(c):
+            return c[8] == 0
+
+        def body(c):
+            lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code = c
+            lam_try = jnp.where(jnp.abs(load - lam) <= jnp.abs(dlam), load, lam + dlam)
+            slope = jnp.where(steps > 0, (u - u_prev) / jnp.where(steps > 0, lam - lam_prev, 1.0), 0.0)
+            u_pred = u + (lam_try - lam) * slope
+            u_new, ok, n_it = attempt(u_pred, lam_try)
+            iters = iters + n_it
+            attempts = attempts + 1
+            lam_n = jnp.where(ok, lam_try, lam)
+            u_prev_n = jnp.where(ok, u, u_prev)
+            lam_prev_n = jnp.where(ok, lam, lam_prev)
+            u_n = jnp.where(ok, u_new, u)
+            steps = steps + ok.astype(steps.dtype)
+            grow = jnp.where(n_it <= 4, 1.5, 1.0)
+            dlam_n = jnp.where(ok, jnp.sign(dlam0) * jnp.minimum(jnp.abs(dlam * grow), jnp.abs(dlam0)),
+                               0.5 * dlam)
+            done = ok & (lam_try == load)
+            too_small = (~ok) & (jnp.abs(dlam_n) < min_increment * jnp.abs(load - load_start))
+            fail_now = (~ok) & (not adaptive)
+            out_of_steps = attempts >= max_increments
+            status_n = jnp.where(done, 1, jnp.where(fail_now | too_small | out_of_steps, 2, 0))
+            code_n = RESULTS.where(
+                done, RESULTS.successful,
+                RESULTS.where(fail_now, RESULTS.not_adaptive,
+                              RESULTS.where(too_small, RESULTS.load_step_failed,
+                                            RESULTS.where(out_of_steps, RESULTS.max_load_steps, code))))
+            return (lam_n, dlam_n, u_n, u_prev_n, lam_prev_n, steps, iters, attempts, status_n, code_n)
+
+        zero_i = jnp.array(0)
+        init = (load_start, dlam0, u0, u0, load_start, zero_i, zero_i, zero_i,
+                jnp.where(load == load_start, 1, 0), RESULTS.successful)
+        lam, _, u, _, _, steps, iters, _, status, code = jax.lax.while_loop(cond, body, init)
+        loop_ok = status == 1
+    else:
+        u, loop_ok, iters = attempt(u0, load)
+        lam = jnp.where(loop_ok, load, 0.0)
+        steps = loop_ok.astype(jnp.int32)
+        code = RESULTS.where(loop_ok, RESULTS.successful, RESULTS.not_adaptive)
+        u = jnp.where(loop_ok, u, u0)
+
+    # Final Newton solve at the load reached, carrying the implicit adjoint.
+    lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(lam))
+    args = (rod, boundary, lam_f, scales)
+    polish = optx.root_find(
+        residual, solver, jax.lax.stop_gradient(u), args,
+        max_steps=max_newton, throw=False, adjoint=optx.ImplicitAdjoint(),
+    )
+    pol_ok = polish.result == optx.RESULTS.successful
+    u_f = jnp.where(loop_ok & pol_ok, polish.value, u)
+    iters = iters + polish.stats["num_steps"]
+    X = to_state(boundary, scales, u_f, lam_f)
+    r = residual(u_f, args)
+    res_norm = jnp.max(jnp.abs(r)) if r.size else jnp.array(0.0)
+    finite = jnp.all(jnp.isfinite(X)) & jnp.isfinite(res_norm)
+
+    if check_tangent:
+        K = tangent(u_f, args)
+        w, idx, modes = _lowest_modes(K, boundary, scales, lam_f)
+        scale = jnp.max(jnp.abs(w))
+        singular = jnp.min(jnp.abs(w)) <= singular_tol * scale
+        min_eigs = w[idx]
+    else:
+        singular = jnp.array(False)
+        min_eigs = jnp.full((N_EIGEN,), jnp.nan)
+        modes = jnp.full((N_EIGEN,) + X.shape, jnp.nan)
+
+    converged = loop_ok & pol_ok & finite & ~singular
+    code = RESULTS.where(~finite, RESULTS.nonfinite_state, code)
+    code = RESULTS.where(loop_ok & ~pol_ok & finite, RESULTS.load_step_failed, code)
+    code = RESULTS.where(singular, RESULTS.singular_tangent, code)
+    return StaticSolution(
+        X=X,
+        load_factor=lam_f,
+        target=load,
+        converged=converged,
+        result=code,
+        iterations=iters,
+        load_steps=steps,
+        residual=res_norm,
+        min_jacobian=min_jacobian(rod, X),
+        min_eigenvalues=min_eigs,
+        null_modes=modes,
+    )
+
+
+def solve_equilibrium(
+    rod: Rod,
+    boundary: Boundary,
+    *,
+    load=1.0,
+    X0: Directors | None = None,
+    load_start=0.0,
+    solver: optx.AbstractRootFinder | None = None,
+    load_steps: int = 10,
+    adaptive: bool = True,
+    continuation: bool = True,
+    max_newton: int = 25,
+    max_increments: int = 400,
+    min_increment: float = 1e-7,
+    check_tangent: bool = True,
+    singular_tol: float = 1e-11,
+    scales: Scales | None = None,
+    throw: bool = True,
+) -> StaticSolution:
+    """Solve for static equilibrium at load factor `load`.
+
+    Arguments:
+        rod: the rod model.
+        boundary: boundary conditions and dead loads (`Boundary`), scaled by the load factor.
+        load: target load factor (a JAX scalar is fine: one compilation serves all loads,
+            and `jax.vmap` over it batches load cases).
+        load_start: load factor at which the continuation starts from `X0` (an
+            equilibrium there); 0 by default.
+        X0: initial state (N+1, 3, 3); defaults to the reference.  With
+            ``continuation=False`` it is the Newton starting guess at the full load (the
+            paper's procedure with an elastica guess).
+        solver: an optimistix root finder; default `optimistix.Newton(rtol=atol=1e-10)`.
+        load_steps: nominal number of equal load increments (also the largest increment).
+        adaptive: cut a failed increment in half and retry (otherwise fail at once).
+        continuation: step the load from 0 (True) or solve directly at `load` (False).
+        max_newton: Newton iterations allowed per increment.
+        max_increments: total increments attempted before giving up.
+        min_increment: smallest increment, relative to `load`.
+        check_tangent: compute the lowest tangent eigenvalues (dense, O(n^3)) and flag a
+            singular tangent (`RESULTS.singular_tangent`) instead of returning an
+            arbitrary state.
+        singular_tol: relative size below which a tangent eigenvalue counts as zero.
+        scales: scales of unknowns and residual (default: rod length, ``E* V_rod``).
+        throw: raise if the solve did not converge; use ``throw=False`` under `vmap`.
+
+    Returns:
+        A `StaticSolution` (``X``, load factor reached, converged flag, result code,
+        iterations, residual, lowest eigenvalues and their modes).
+    """
+    require_x64()
+    boundary.check(rod.reference)
+    if not (isinstance(load_steps, int) and load_steps >= 1):
+        raise ValueError(f"load_steps must be an integer >= 1, got {load_steps!r}")
+    if not (isinstance(max_newton, int) and max_newton >= 1):
+        raise ValueError(f"max_newton must be an integer >= 1, got {max_newton!r}")
+    if boundary.n_free == 0:
+        raise ValueError("the boundary prescribes every component: nothing to solve")
+    X0 = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
+    if X0.shape != rod.reference.nodes.shape:
+        raise ValueError(f"X0 must have shape {tuple(rod.reference.nodes.shape)}, got {tuple(X0.shape)}")
+    solver = default_solver() if solver is None else solver
+    scales = default_scales(rod) if scales is None else scales
+    cfg = (load_steps, bool(adaptive), bool(continuation), max_newton, max_increments,
+           float(min_increment), bool(check_tangent), float(singular_tol))
+    load = jnp.asarray(load, jnp.float64)  # an array, so new loads reuse the compilation
+    load_start = jnp.asarray(load_start, jnp.float64)
+    sol = _solve(rod, boundary, load, load_start, X0, scales, solver, cfg)
+    if throw:
+        X = sol.result.error_if(sol.X, ~sol.converged)
+        sol = eqx.tree_at(lambda s: s.X, sol, X)
+    return sol

@@ -1,0 +1,180 @@
+"""Command-line interface ``cosserat-jax`` (JSON contracts documented in the README).
+
+Exit status: 0 success; 2 bad arguments; 1 a solve that did not converge; 3 a limit point
+met below the requested load (cantilever continuation).
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+
+def _fail(msg: str, code: int) -> int:
+    print(f"cosserat-jax: error: {msg}", file=sys.stderr)
+    return code
+
+
+def _cantilever(args) -> int:
+    from . import problems
+    from ._elastica import elastica
+    from ._postprocess import bending_stiffness
+
+    if args.elastica:
+        rod = problems.paper_rod(args.elements, args.slenderness, k=args.k)
+        P = args.load * 1.0e10 * float(rod.reference.area)
+        el = elastica(P, float(bending_stiffness(rod)), 1.0, args.angle)
+        out = {
+            "tip": [float(v) for v in el.tip],
+            "tip_angle": float(el.tip_angle),
+            "kappa0": float(el.kappa0),
+            "converged": bool(el.converged),
+        }
+        code = 0 if out["converged"] else 1
+    else:
+        res = problems.cantilever(
+            args.elements, args.load, args.angle, slenderness=args.slenderness, k=args.k,
+            start=args.start,
+        )
+        out = res.to_json()
+        if out["limit_load"] is not None:
+            code = 3
+        else:
+            code = 0 if out["converged"] else 1
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for key, val in out.items():
+            print(f"{key:>16}: {val}")
+    if code == 1:
+        print(f"cosserat-jax: error: not converged: {out.get('reason', '')}", file=sys.stderr)
+    elif code == 3:
+        print(f"cosserat-jax: error: limit point at P/(mu* A) = {out['limit_load']:.8g} below the "
+              f"requested load", file=sys.stderr)
+    return code
+
+
+def _bisect(f, lo, hi, tol=1e-15):
+    """Root of a scalar function with a sign change on [lo, hi] (no SciPy at run time)."""
+    flo = f(lo)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        fm = f(mid)
+        if (fm > 0) == (flo > 0):
+            lo, flo = mid, fm
+        else:
+            hi = mid
+        if hi - lo < tol:
+            break
+    return 0.5 * (lo + hi)
+
+
+def _figures(args) -> int:
+    import numpy as np
+
+    from . import plotting, problems
+    from ._elastica import elastica
+    from ._material import MooneyRivlin
+    from ._postprocess import bending_stiffness
+
+    os.makedirs(args.out, exist_ok=True)
+    t0 = time.time()
+    summary = {"density_kg_m3": 7800.0, "note": "density not given by the paper; 7800 used"}
+
+    def progress(msg):
+        print(f"[{time.time() - t0:6.1f} s] {msg}", flush=True)
+
+    # Fig. 3: closed-form uniaxial stress (87)-(88), and the one-element model by Newton.
+    progress("Fig. 3: uniaxial stress")
+    mat = MooneyRivlin()
+    K, mu, E = float(mat.bulk), float(mat.mu), float(mat.young)
+    eps3 = np.linspace(-0.3, 0.3, 61)
+    l1 = []
+    for e3 in eps3:
+        l3 = 1 + e3
+        f = lambda a: K * (a * a * l3 - 1) + (a * a * l3) ** (-2 / 3) * mu * (a * a - l3 * l3) / 3
+        l1.append(_bisect(f, 0.3, 3.0))
+    l1 = np.array(l1)
+    J = l1**2 * (1 + eps3)
+    PA = (K * (J - 1) + 2 / 3 * J ** (-2 / 3) * mu * ((1 + eps3) ** 2 - l1**2)) / (1 + eps3)
+    loads = [-0.2, -0.1, 0.1, 0.2, 0.3] if args.fast else [-0.3, -0.2, -0.1, 0.1, 0.2, 0.3]
+    m_e3, m_P = [], []
+    for p in loads:
+        rod, b, sol = problems.uniaxial(1, abs(p), tension=p > 0)
+        m_e3.append(float(sol.X[-1, 0, 2]) - 1)
+        m_P.append(p)
+    plotting.figure3(eps3, PA / E, PA / (l1**2) / E, l1 - 1, m_e3, m_P,
+                     path=os.path.join(args.out, "fig3_uniaxial.png"))
+    summary["fig7_tension_stretch"] = float(problems.uniaxial(10, 0.3, tension=True)[2].X[-1, 0, 2])
+    summary["fig7_compression_stretch"] = float(problems.uniaxial(10, 0.3, tension=False)[2].X[-1, 0, 2])
+
+    # Fig. 8: N = 32 cantilever, paper's procedure (Newton from the elastica), and the elastica.
+    progress("Fig. 8: cantilever vs elastica (N = 32, Newton from the elastica)")
+    loads8 = [0.001, 0.01, 0.05] if args.fast else [0.001, 0.005, 0.01, 0.02, 0.05]
+    states, elas, rows = [], [], []
+    for p in loads8:
+        res = problems.cantilever(32, p, 90.0, start="elastica")
+        rod = res.rod
+        el = elastica(p * 1e10 * 0.01, float(bending_stiffness(rod)), 1.0, 90.0)
+        states.append(res.solution.X)
+        elas.append((np.asarray(el.x1), np.asarray(el.x3)))
+        row = res.to_json()
+        row["elastica_tip"] = [float(v) for v in el.tip]
+        rows.append(row)
+        progress(f"  P/(mu A) = {p:g}: tip {row['tip'][0]:.5f}, {row['tip'][2]:.5f}; "
+                 f"stable {row['stable']}")
+    plotting.figure8(states, elas, loads8, path=os.path.join(args.out, "fig8_cantilever.png"))
+    summary["fig8"] = rows
+    with open(os.path.join(args.out, "summary.json"), "w") as fh:
+        json.dump(summary, fh, indent=2)
+    progress(f"wrote {args.out}/fig3_uniaxial.png, fig8_cantilever.png, summary.json")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="cosserat-jax", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    c = sub.add_parser("cantilever", help="cantilever under an end force (Section 10)")
+    c.add_argument("--elements", type=int, default=32)
+    c.add_argument("--load", type=float, required=True, help="P / (mu* A)")
+    c.add_argument("--angle", type=float, default=90.0, help="force angle alpha [deg]")
+    c.add_argument("--slenderness", type=float, default=10.0, help="L0 / H")
+    c.add_argument("--k", type=float, default=0.001, help="hour-glass constant (121)")
+    c.add_argument("--start", choices=["zero", "elastica"], default="zero")
+    c.add_argument("--elastica", action="store_true", help="report the elastica instead")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=_cantilever)
+
+    f = sub.add_parser("figures", help="regenerate the paper's figures as PNG")
+    f.add_argument("--out", default="figures_out")
+    f.add_argument("--fast", action="store_true")
+    f.set_defaults(func=_figures)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed one line on stderr
+        return int(exc.code or 0)
+    if args.command == "cantilever":
+        if args.elements < 1:
+            return _fail(f"--elements must be an integer >= 1, got {args.elements}", 2)
+        if not (math.isfinite(args.load) and args.load >= 0):
+            return _fail(f"--load must be finite and >= 0, got {args.load}", 2)
+        if not args.slenderness > 0:
+            return _fail(f"--slenderness must be > 0, got {args.slenderness}", 2)
+        if not args.k >= 0:
+            return _fail(f"--k must be >= 0, got {args.k}", 2)
+    try:
+        return args.func(args)
+    except ValueError as exc:
+        return _fail(str(exc), 2)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

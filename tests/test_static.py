@@ -1,0 +1,246 @@
+"""Issue 3: boundary conditions, Newton with the exact tangent, elastica, paper's static problems."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+import pytest
+from scipy.optimize import brentq
+from scipy.special import ellipeinc, ellipe, ellipk, ellipkinc
+
+import cosserat_jax as cj
+from cosserat_jax import problems
+from cosserat_jax._boundary import Boundary
+from cosserat_jax._elastica import elastica
+from cosserat_jax._solution import RESULTS
+from cosserat_jax._static import default_scales, residual, solve_equilibrium, tangent, to_unknowns
+from cosserat_jax.cli import main
+from test_element import uniaxial_closed_form
+
+MAT = cj.MooneyRivlin()
+K, MU, E = float(MAT.bulk), float(MAT.mu), float(MAT.young)
+
+
+# ----------------------------------------------------------------------------- Fig. 7
+
+
+@pytest.mark.parametrize("tension", [True, False])
+def test_fig7_uniform_state_equals_closed_form(tension):
+    rod, b, sol = problems.uniaxial(10, 0.3, tension=tension)
+    assert bool(sol.converged)
+    # 0.3 E*A is ~150 times the Euler load of this L0/H = 10 column (164): the straight
+    # compressed state is an equilibrium, but an unstable one; in tension it is stable.
+    assert bool(sol.stable) == tension
+    P_A = 0.3 * E * (1 if tension else -1)
+    eps3 = brentq(lambda e: uniaxial_closed_form(e, K, MU)[1] - P_A, -0.6, 0.9, xtol=1e-15)
+    l1, _ = uniaxial_closed_form(eps3, K, MU)
+    X = np.asarray(sol.X)
+    # Newton tolerance 1e-10 on the scaled residual -> states to ~1e-12; 1e-8 as required
+    np.testing.assert_allclose(X[:, 0, 2], (1 + eps3) * np.linspace(0, 1, 11), atol=1e-8)
+    np.testing.assert_allclose(np.linalg.norm(X[:, 1], axis=1), l1, rtol=1e-8)
+    np.testing.assert_allclose(np.linalg.norm(X[:, 2], axis=1), l1, rtol=1e-8)
+    if tension:
+        assert eps3 > 0.3
+    else:
+        assert -0.3 < eps3 < 0
+
+
+@pytest.mark.parametrize("tension", [True, False])
+def test_fig7_k_zero_tangent_is_singular_and_reported(tension):
+    rod, b, sol = problems.uniaxial(10, 0.3, tension=tension, k=0.0)
+    assert not bool(sol.converged)
+    assert sol.reason == RESULTS[RESULTS.singular_tangent]
+    w = np.asarray(sol.min_eigenvalues)
+    zero = np.abs(w) < 1e-12  # exact zero-energy modes: round-off only
+    assert zero.sum() >= 2
+    # the null modes are the hour-glass (alternating) section stretches kappa^1_1, kappa^2_2
+    for mode in np.asarray(sol.null_modes)[zero]:
+        a1 = mode[:, 1, 0]
+        a2 = mode[:, 2, 1]
+        amp = a1 if np.abs(a1).max() > np.abs(a2).max() else a2
+        nz = amp[np.abs(amp) > 1e-3 * np.abs(amp).max()]
+        assert np.all(np.sign(nz[1:]) != np.sign(nz[:-1]))
+
+
+# ----------------------------------------------------------------------------- elastica
+
+
+def exact_vertical_elastica(q):
+    """Elliptic-integral solution of theta'' + q cos theta = 0, theta(0)=0, theta'(1)=0."""
+    p = np.sqrt(q)
+
+    def length_residual(thL):
+        k = np.sqrt((1 + np.sin(thL)) / 2)
+        phi0 = np.arcsin(1 / (np.sqrt(2) * k))
+        return (ellipk(k**2) - ellipkinc(phi0, k**2)) / p - 1.0
+
+    thL = brentq(length_residual, 1e-9, np.pi / 2 - 1e-12, xtol=1e-15)
+    k = np.sqrt((1 + np.sin(thL)) / 2)
+    phi0 = np.arcsin(1 / (np.sqrt(2) * k))
+    x3 = np.sqrt(2 * np.sin(thL)) / p
+    x1 = (p - 2 * (ellipe(k**2) - ellipeinc(phi0, k**2))) / p
+    return x1, x3, thL, np.sqrt(2 * np.sin(thL)) * p
+
+
+@pytest.mark.parametrize("q", [1.0, 2.0, 5.0, 10.0])
+def test_elastica_matches_elliptic_integrals(q):
+    el = elastica(q, 1.0, 1.0, 90.0)
+    x1, x3, thL, k0 = exact_vertical_elastica(q)
+    assert bool(el.converged)
+    # shooting with rtol = atol = 1e-13 in diffrax: 1e-6 required, 1e-9 observed
+    assert abs(float(el.tip[0]) - x1) < 1e-6
+    assert abs(float(el.tip[2]) - x3) < 1e-6
+    assert abs(float(el.tip_angle) - thL) < 1e-6
+    assert abs(float(el.kappa0) - k0) < 1e-6
+
+
+# ----------------------------------------------------------------------------- Newton
+
+
+def _tension_problem(N=4):
+    rod, b, _ = None, None, None
+    rod = problems.paper_rod(N, 10.0)
+    b = problems.cantilever_boundary(rod.reference, 0.2 * E * 0.01, 45.0)
+    return rod, b
+
+
+def test_jacfwd_tangent_equals_finite_differences():
+    rod, b = _tension_problem(3)
+    sc = default_scales(rod)
+    rng = np.random.default_rng(0)
+    X = rod.reference.nodes + 0.01 * jnp.asarray(rng.normal(size=rod.reference.nodes.shape))
+    u = to_unknowns(b, sc, X, 0.7)
+    args = (rod, b, jnp.asarray(0.7), sc)
+    Kt = np.asarray(tangent(u, args))
+    h = 1e-6  # central differences: error O(h^2 * r''') ~ 1e-12, round-off ~ eps/h ~ 1e-10
+    fd = np.stack([
+        (np.asarray(residual(u + h * e, args)) - np.asarray(residual(u - h * e, args))) / (2 * h)
+        for e in np.eye(u.shape[0])
+    ], axis=1)
+    assert np.max(np.abs(Kt - fd)) < 1e-7 * np.max(np.abs(Kt))
+    assert np.max(np.abs(Kt - Kt.T)) < 1e-12 * np.max(np.abs(Kt))  # Hessian of the potential
+
+
+def test_newton_converges_quadratically():
+    rod, b = _tension_problem(4)
+    sc = default_scales(rod)
+    args = (rod, b, jnp.asarray(0.002), sc)
+    solver = optx.Newton(rtol=1e-14, atol=1e-14)
+    u = to_unknowns(b, sc, rod.reference.nodes, 0.002)
+    fn = lambda y, a: (residual(y, a), None)
+    state = solver.init(fn, u, args, {}, jax.eval_shape(lambda: u), None, frozenset())
+    history = [float(jnp.max(jnp.abs(residual(u, args))))]
+    for _ in range(20):
+        u, state, _ = solver.step(fn, u, args, {}, state, frozenset())
+        history.append(float(jnp.max(jnp.abs(residual(u, args)))))
+        if history[-1] < 1e-14:
+            break
+    r = np.array(history)
+    assert r[-1] < 1e-13
+    # quadratic rate on the converging tail: r_{k+1} / r_k^2 bounded while r_k < 1e-3
+    # quadratic rate: once r_k < 1e-5 each step squares the residual (r_{k+1} <= C r_k^2),
+    # judged on steps whose result lies above the round-off floor (~1e-14) of the residual.
+    tail = [(a, c) for a, c in zip(r[:-1], r[1:]) if a < 1e-5 and c > 1e-14]
+    assert len(tail) >= 1, r
+    assert all(c < 1e2 * a**2 for a, c in tail), r
+    assert len(r) <= 12, r
+
+
+def test_unconvergeable_request_reports_failure():
+    rod, b, _ = problems.uniaxial(4, 0.3, tension=True)
+    sol = solve_equilibrium(rod, b, load=1.0, load_steps=1, adaptive=False, max_newton=2, throw=False)
+    assert not bool(sol.converged)
+    assert sol.reason == RESULTS[RESULTS.not_adaptive]
+    assert float(sol.load_factor) < 1.0
+    with pytest.raises(Exception, match="adaptive load stepping is disabled"):
+        solve_equilibrium(rod, b, load=1.0, load_steps=1, adaptive=False, max_newton=2, throw=True)
+
+
+def test_adaptive_stepping_recovers_where_one_step_fails():
+    rod, b, _ = problems.uniaxial(4, 0.3, tension=True)
+    sol = solve_equilibrium(rod, b, load=1.0, load_steps=1, max_newton=4, throw=False)
+    assert bool(sol.converged) and int(sol.load_steps) > 1
+
+
+def test_unconstrained_rod_is_reported_singular():
+    ref = cj.straight_rod(3)
+    rod = cj.make_rod(ref)
+    b = Boundary.free(ref).load(-1, "d0", [1.0, 0, 0])
+    sol = solve_equilibrium(rod, b, load=1.0, throw=False)
+    assert not bool(sol.converged)
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda b: b.fix(0, "d3"), "unknown director"),
+        (lambda b: b.fix(0, "d1", ["w"]), "component"),
+        (lambda b: b.load(-1, "d0", [1.0, 2.0]), "shape"),
+        (lambda b: b.fix(7, "d0"), "node"),
+        (lambda b: b.gravity([0, 9.81]), "shape"),
+    ],
+)
+def test_invalid_boundary_conditions_raise(call, match):
+    b = Boundary.free(cj.straight_rod(3))
+    with pytest.raises(ValueError, match=match):
+        call(b)
+
+
+def test_boundary_of_wrong_rod_raises():
+    rod = cj.make_rod(cj.straight_rod(3))
+    with pytest.raises(ValueError, match="nodes"):
+        solve_equilibrium(rod, Boundary.free(cj.straight_rod(4)).clamp(0))
+    with pytest.raises(ValueError, match="X0"):
+        solve_equilibrium(rod, Boundary.free(rod.reference).clamp(0), X0=jnp.zeros((2, 3, 3)))
+
+
+# ----------------------------------------------------------------------------- cantilever
+
+
+def test_timoshenko_limit_at_small_load():
+    """Tip deflection -> P L^3/(3 E I) + P L/(mu A) (shear coefficient 1) as N grows."""
+    load = 1e-6  # P/(mu A): linear regime, geometric nonlinearity ~ (deflection)^2 ~ 1e-7
+    errs = []
+    I = 0.1**4 / 12
+    P = load * MU * 0.01
+    exact = P / (3 * E * I) + P / (MU * 0.01)
+    for N in (4, 8, 16):
+        res = problems.cantilever(N, load, 90.0, slenderness=10.0, load_steps=1)
+        assert bool(res.solution.converged)
+        errs.append(abs(float(res.tip[0]) / exact - 1))
+    # discretisation error decreases with N; measured ~ N^-2 plus the k-stiffening of the clamp
+    assert errs[2] < errs[1] < errs[0]
+    assert errs[2] < 2e-2
+
+
+def test_fig8_paper_procedure_and_continuation_agree_at_small_load():
+    a = problems.cantilever(8, 0.001, 90.0, start="zero")
+    b = problems.cantilever(8, 0.001, 90.0, start="elastica")
+    assert bool(a.solution.converged) and bool(b.solution.converged)
+    np.testing.assert_allclose(a.tip, b.tip, atol=1e-9)
+    ja = a.to_json()
+    assert ja["stable"] and ja["limit_load"] is None
+
+
+def test_cli_cantilever_json_contract(capsys):
+    code = main(["cantilever", "--elements", "4", "--load", "0.001", "--angle", "90", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    for key in ["tip", "tip_angle", "kappa0", "stretch1_clamp", "converged", "iterations",
+                "residual", "stable", "min_eigenvalue", "hourglass", "limit_load"]:
+        assert key in out
+    assert out["converged"] is True and len(out["tip"]) == 3 and out["limit_load"] is None
+    code = main(["cantilever", "--elements", "4", "--load", "0.001", "--elastica", "--json"])
+    el = json.loads(capsys.readouterr().out)
+    assert code == 0 and set(el) >= {"tip", "tip_angle", "kappa0"}
+
+
+@pytest.mark.parametrize("argv", [["cantilever", "--elements", "0", "--load", "0.01"],
+                                  ["cantilever", "--load", "-1"],
+                                  ["cantilever", "--load", "0.01", "--k", "-2"]])
+def test_cli_bad_arguments(argv, capsys):
+    code = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "must be" in err[0]
