@@ -10,7 +10,6 @@ from ._kinematics import element_directors, rod_kinematics
 
 def _element_node_gradients(rod: Rod, X: Directors, g=None):
     """d(m Sigma - body-force work)/d(X_I, X_{I+1}) of every element: (N, 2, 3, 3)."""
-    L = rod.reference.elements.length
     g = jnp.zeros(3) if g is None else g
 
     def energy_of_pair(pair, eref, psi_e, m, y0):
@@ -18,7 +17,6 @@ def _element_node_gradients(rod: Rod, X: Directors, g=None):
         return element_energy(d, eref, rod.material, psi_e) - m * jnp.einsum("i,ik,k->", y0, d, g)
 
     pairs = jnp.stack([X[:-1], X[1:]], axis=1)
-    del L
     return jax.vmap(jax.grad(energy_of_pair))(
         pairs, rod.reference.elements, rod.psi, rod.mass, rod.inertia[:, 0, :]
     )
