@@ -145,7 +145,7 @@ class Boundary(eqx.Module):
     def _global_start(self, i, j):
         return jnp.einsum("ab,a->b", self.frame[i, j], self.start[i, j])
 
-    def fix(self, node: int, director, components=None, value=None) -> "Boundary":
+    def fix(self, node: int, director, components=None, value=None, *, ramp=True) -> "Boundary":
         """Prescribe local components of a nodal director.
 
         Arguments:
@@ -153,19 +153,23 @@ class Boundary(eqx.Module):
             director: ``"d0"``, ``"d1"``, ``"d2"`` (or 0, 1, 2).
             components: local components (0, 1, 2 or ``"x"``...), default all three.
             value: their values at load factor 1 (default: the reference values, i.e. held).
+            ramp: interpolate from the reference value at load factor 0 to `value` at 1
+                (default); ``False`` imposes `value` at every load factor.
         """
         i, j = self._node(node), _director_index(director)
         comps = _components(components)
         fixed = np.array(self.fixed)
         fixed[i, j, comps] = True
-        new_value = self.value
+        new_value, new_start = self.value, self.start
         if value is not None:
             v = jnp.broadcast_to(jnp.asarray(value, jnp.float64), (len(comps),))
             new_value = self.value.at[i, j, jnp.asarray(comps)].set(v)
+            if not ramp:
+                new_start = self.start.at[i, j, jnp.asarray(comps)].set(v)
         return eqx.tree_at(
-            lambda b: (b.fixed, b.value, b.free_index),
+            lambda b: (b.fixed, b.value, b.start, b.free_index),
             self,
-            (jnp.asarray(fixed), new_value, jnp.asarray(np.flatnonzero(~fixed))),
+            (jnp.asarray(fixed), new_value, new_start, jnp.asarray(np.flatnonzero(~fixed))),
         )
 
     def clamp(self, node: int) -> "Boundary":

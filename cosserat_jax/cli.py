@@ -43,17 +43,43 @@ def _cantilever(args) -> int:
             code = 3
         else:
             code = 0 if out["converged"] else 1
-    if args.json:
-        print(json.dumps(out))
-    else:
-        for key, val in out.items():
-            print(f"{key:>16}: {val}")
+    _print(out, args.json)
     if code == 1:
         print(f"cosserat-jax: error: not converged: {out.get('reason', '')}", file=sys.stderr)
     elif code == 3:
         print(f"cosserat-jax: error: limit point at P/(mu* A) = {out['limit_load']:.8g} below the "
               f"requested load", file=sys.stderr)
     return code
+
+
+def _ring_torsion(args) -> int:
+    from . import problems
+
+    if args.command == "ring":
+        fn = problems.ring_chain if args.chain else problems.ring_element
+        r = fn(args.elements, args.slenderness, k=args.k)
+        out = {"moment_normalized": r.normalized, "eps1": r.eps1, "eps2": r.eps2,
+               "eps3": r.eps3, "epsv": r.epsv, "closure_gap": r.closure_gap}
+    else:
+        fn = problems.torsion_chain if args.chain else problems.torsion_element
+        r = fn(args.elements, args.slenderness, k=args.k)
+        out = {"torque_normalized": r.normalized, "eps1": r.eps1, "eps2": r.eps2,
+               "eps3": r.eps3, "epsv": r.epsv}
+    out["converged"] = r.converged
+    out["construction"] = "chain" if args.chain else "element-wise"
+    out["stable"] = bool(r.solution.min_eigenvalues[0] > 0)
+    _print(out, args.json)
+    if not r.converged:
+        return _fail(f"not converged: {r.solution.reason}", 1)
+    return 0
+
+
+def _print(out: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(out))
+    else:
+        for key, val in out.items():
+            print(f"{key:>18}: {val}")
 
 
 def _bisect(f, lo, hi, tol=1e-15):
@@ -148,6 +174,16 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=_cantilever)
 
+    for name, what in (("ring", "pure bending into a ring (Fig. 4)"),
+                       ("torsion", "pure torsion by 2 pi (Fig. 5)")):
+        r = sub.add_parser(name, help=what)
+        r.add_argument("--elements", type=int, required=True)
+        r.add_argument("--slenderness", type=float, required=True, help="L0 / H")
+        r.add_argument("--chain", action="store_true", help="connected chain, not element-wise")
+        r.add_argument("--k", type=float, default=0.001)
+        r.add_argument("--json", action="store_true")
+        r.set_defaults(func=_ring_torsion)
+
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG")
     f.add_argument("--out", default="figures_out")
     f.add_argument("--fast", action="store_true")
@@ -161,10 +197,10 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed one line on stderr
         return int(exc.code or 0)
-    if args.command == "cantilever":
+    if args.command in ("cantilever", "ring", "torsion", "buckling"):
         if args.elements < 1:
             return _fail(f"--elements must be an integer >= 1, got {args.elements}", 2)
-        if not (math.isfinite(args.load) and args.load >= 0):
+        if hasattr(args, "load") and not (math.isfinite(args.load) and args.load >= 0):
             return _fail(f"--load must be finite and >= 0, got {args.load}", 2)
         if not args.slenderness > 0:
             return _fail(f"--slenderness must be > 0, got {args.slenderness}", 2)

@@ -24,6 +24,7 @@ from ._postprocess import (
 )
 from ._solution import RESULTS, StaticSolution
 from ._static import solve_equilibrium
+from ._constants import torsion_function
 from ._validate import check_int_at_least, check_positive
 
 
@@ -194,3 +195,242 @@ def uniaxial(n_elements=10, load=0.3, *, tension=True, k=0.001, slenderness=10.0
     boundary = cantilever_boundary(rod.reference, P, 180.0 if tension else 0.0)
     sol = solve_equilibrium(rod, boundary, load=1.0, load_steps=10, throw=False)
     return rod, boundary, sol
+
+
+# ----------------------------------------------------------------------------- Figs. 4, 5
+
+def _secant(f, x0, x1, tol, max_iter=80):
+    """Root of an increasing scalar function with ``f(0) < 0``: bracket, then Illinois.
+
+    Returns (x, f(x), converged).  A NaN (failed solve) shrinks the step towards the
+    bracket's lower end.
+    """
+    lo, flo = 0.0, -np.inf
+    hi, fhi = None, None
+    x = x0
+    for _ in range(max_iter):  # bracket the root by expanding from x0
+        fx = f(x)
+        if np.isnan(fx):
+            x = 0.5 * (lo + x)
+            continue
+        if abs(fx) < tol:
+            return x, fx, True
+        if fx < 0:
+            lo, flo = x, fx
+            x = x1 if x < x1 else 2 * x
+        else:
+            hi, fhi = x, fx
+            break
+    if hi is None:
+        return x, fx, False
+    if not np.isfinite(flo):
+        flo = f(lo)
+    side = 0
+    for _ in range(max_iter):  # Illinois (modified regula falsi)
+        x = hi - fhi * (hi - lo) / (fhi - flo)
+        fx = f(x)
+        if np.isnan(fx):
+            x = 0.5 * (lo + hi)
+            fx = f(x)
+        if abs(fx) < tol:
+            return x, fx, True
+        if fx < 0:
+            lo, flo = x, fx
+            if side == -1:
+                fhi *= 0.5
+            side = -1
+        else:
+            hi, fhi = x, fx
+            if side == 1:
+                flo *= 0.5
+            side = 1
+    return x, fx, abs(fx) < tol
+
+
+def _single_element(slenderness, n_elements, length=1.0, k=0.001):
+    """One element of length ``L0 / N`` of the paper's rod (``H = W = L0 / S``)."""
+    H = length / slenderness
+    ref = straight_rod(1, length / n_elements, H, H)
+    return make_rod(ref, MooneyRivlin(), k=k)
+
+
+@dataclasses.dataclass(frozen=True)
+class RingTorsionResult:
+    """Normalized moment/torque and strains of Figs. 4 and 5 (``eps_i = lambda_i - 1``)."""
+
+    normalized: float
+    eps1: float
+    eps2: float
+    eps3: float
+    epsv: float
+    closure_gap: float
+    converged: bool
+    solution: StaticSolution
+    rod: Rod
+
+
+def ring_element(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsionResult:
+    """Fig. 4, the paper's element-wise construction: one element under the couples (94).
+
+    The element (length ``L0/N``) is posed in the frame of its chord, where (94) become dead
+    couples ``+c e3`` on ``d1*_1`` and ``-c e3`` on ``d1*_2`` (``c = M / lambdabar_1``).  The
+    library's Newton solver gives the equilibrium for each ``c``; a secant iteration on
+    ``c`` makes the bending angle ``beta`` equal ``2 pi / N`` (102b).  The constraints
+    (``d0*_1 = 0``, ``d0*_2`` on the ``e3`` axis, planar sections) remove rigid motions;
+    their reactions vanish by symmetry.
+    """
+    check_int_at_least("elements", n_elements, 1)
+    rod = _single_element(slenderness, n_elements, k=k)
+    ref = rod.reference
+    e3 = jnp.array([0.0, 0.0, 1.0])
+    b = (Boundary.free(ref).fix(0, "d0").fix(1, "d0", [0, 1])
+         .fix(0, "d1", [1]).fix(1, "d1", [1]).fix(0, "d2", [0, 2]).fix(1, "d2", [0, 2])
+         .load(0, "d1", e3).load(1, "d1", -e3))
+    target = 2 * np.pi / n_elements
+    state = {"X": ref.nodes, "lam": 0.0, "sol": None}
+
+    def beta_error(c):
+        sol = solve_equilibrium(rod, b, load=c, X0=state["X"], load_start=state["lam"],
+                                load_steps=4, throw=False)
+        if not bool(sol.converged):
+            return np.nan
+        state.update(X=sol.X, lam=c, sol=sol)
+        d1 = np.asarray(sol.X[0, 1])
+        return 2 * np.arctan2(d1[2], d1[0]) - target
+
+    E, I, L = float(rod.material.young), float(ref.height) ** 4 / 12, float(ref.elements.length[0])
+    c0 = E * I * target / L  # linear estimate (98): M = V k1 beta
+    c, err, ok = _secant(beta_error, 0.5 * c0, c0, 1e-13)
+    sol = state["sol"]
+    X = np.asarray(sol.X)
+    dbar = 0.5 * (X[0, 1] + X[1, 1])
+    lbar1 = float(np.linalg.norm(dbar))
+    M = c * lbar1
+    H = float(ref.height)
+    Mbar = 6 * 1.0 * M / (E * H**4 * np.pi)  # (103) with L0 = 1, W = H
+    lam3 = float(np.linalg.norm(X[1, 0] - X[0, 0])) / L
+    J = float(rod_kinematics_J(rod, sol.X))
+    # N identical elements with chord lam3 L and turning angle beta close by construction
+    beta = 2 * np.arctan2(X[0, 1, 2], X[0, 1, 0])
+    chords = np.exp(1j * beta * np.arange(n_elements)).sum() * lam3 * L
+    return RingTorsionResult(Mbar, float(np.linalg.norm(X[0, 1])) - 1, float(np.linalg.norm(X[0, 2])) - 1,
+                             lam3 - 1, J - 1, float(abs(chords)), bool(ok), sol, rod)
+
+
+def rod_kinematics_J(rod: Rod, X):
+    """Mean element ``J`` (the element-wise constructions are uniform)."""
+    from ._kinematics import rod_kinematics
+
+    return jnp.mean(rod_kinematics(jnp.asarray(X), rod.reference).J)
+
+
+def torsion_element(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsionResult:
+    """Fig. 5, the element-wise construction: one element under the couples (110).
+
+    Posed in the bisector frame ``(e1', e2')`` of (107), (110) are dead couples of size
+    ``c = T / (2 lambdabar)``.  The directions of the four section vectors are held at the
+    kinematics (106) (``d1*, d2*`` turned by ``-gamma/2`` at node 1 and ``+gamma/2`` at node
+    2, ``gamma = 2 pi / N``), their lengths free; ``c`` is found by a bracketed secant
+    iteration so that the reactions of those direction constraints vanish, i.e. the dead
+    couples (110) alone hold the element in the twisted state.
+    """
+    check_int_at_least("elements", n_elements, 1)
+    rod = _single_element(slenderness, n_elements, k=k)
+    ref = rod.reference
+    g = 2 * np.pi / n_elements
+
+    def frame(phi):
+        c_, s_ = np.cos(phi), np.sin(phi)
+        return np.array([[c_, s_, 0.0], [-s_, c_, 0.0], [0.0, 0.0, 1.0]])
+
+    A, B = frame(-g / 2), frame(g / 2)
+    e1, e2 = jnp.eye(3)[0], jnp.eye(3)[1]
+    b = Boundary.free(ref).fix(0, "d0").fix(1, "d0", [0, 1])
+    for node, R in ((0, A), (1, B)):
+        b = (b.with_frame(node, "d1", R).fix(node, "d1", [1, 2], 0.0, ramp=False)
+             .with_frame(node, "d2", R).fix(node, "d2", [0, 2], 0.0, ramp=False))
+    b = b.load(0, "d1", -e2).load(0, "d2", e1).load(1, "d1", e2).load(1, "d2", -e1)
+    X0 = ref.nodes.at[0, 1].set(A[0]).at[0, 2].set(A[1]).at[1, 1].set(B[0]).at[1, 2].set(B[1])
+    from ._energy import internal_forces
+
+    mu = float(rod.material.mu)
+    H, L = float(ref.height), float(ref.elements.length[0])
+    gfun = float(torsion_function(1.0))
+    scale = mu * H**4 / L  # torque scale [N m]
+    state = {"X": X0, "lam": 0.0, "sol": None}
+
+    def reaction(c):
+        sol = solve_equilibrium(rod, b, load=c, X0=state["X"], load_start=state["lam"],
+                                load_steps=1, throw=False)
+        if not bool(sol.converged):
+            return np.nan
+        state.update(X=sol.X, lam=c, sol=sol)
+        f = np.asarray(internal_forces(rod, sol.X))[0, 1] - c * np.asarray(b.loads[0, 1])
+        return float(A[1] @ f) / scale
+
+    sign = -1.0 if reaction(0.0) > 0 else 1.0
+    c0 = 0.5 * mu * H**4 * gfun / 3 / L * g  # (113): T = V k3 gamma, c = T / 2
+    c, err, ok = _secant(lambda c: sign * reaction(c), 0.5 * c0, c0, 1e-12)
+    sol = state["sol"]
+    X = np.asarray(sol.X)
+    lbar = float(np.linalg.norm(0.5 * (X[0, 1] + X[1, 1])))
+    T = 2 * c * lbar
+    Tbar = T / (2 * mu * H**4 * gfun * np.pi / 3.0)  # (118), L0 = 1
+    lam3 = float(np.linalg.norm(X[1, 0] - X[0, 0])) / L
+    J = float(rod_kinematics_J(rod, sol.X))
+    return RingTorsionResult(Tbar, float(np.linalg.norm(X[0, 1])) - 1, float(np.linalg.norm(X[0, 2])) - 1,
+                             lam3 - 1, J - 1, 0.0, bool(ok), sol, rod)
+
+
+def _chain(n_elements, slenderness, axis, k=0.001, load_steps=16):
+    rod = paper_rod(n_elements, slenderness, k=k)
+    ref = rod.reference
+    omega = 2 * np.pi * np.asarray(axis, float)
+    b = (Boundary.free(ref).fix(0, "d0").fix(0, "d1", [1, 2]).fix(0, "d2", [0, 2])
+         .rotate(-1, omega).fix(-1, "d1", [1, 2]).fix(-1, "d2", [0, 2]))
+    if axis[2] == 1.0:
+        b = b.fix(-1, "d0", [0, 1])
+    sol = solve_equilibrium(rod, b, load=1.0, load_steps=load_steps, throw=False)
+    return rod, b, sol
+
+
+def ring_chain(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsionResult:
+    """Fig. 4 for the connected chain: N elements, the end section turned by ``2 pi`` about
+    ``e2`` with free section stretches, so the end couples carry only a moment (75).
+
+    The chain deforms uniformly and closes into a ring; `closure_gap` is
+    ``|d0*_{N+1} - d0*_1| / L0``.
+    """
+    from ._postprocess import section_couples, section_moments
+
+    rod, b, sol = _chain(n_elements, slenderness, (0.0, 1.0, 0.0), k)
+    X = sol.X
+    m = section_moments(X, section_couples(rod, X))
+    E, H = float(rod.material.young), float(rod.reference.height)
+    Mbar = 6 * abs(float(m[-1, 1])) / (E * H**4 * np.pi)
+    Xn = np.asarray(X)
+    L = 1.0 / n_elements
+    lam3 = np.linalg.norm(Xn[1:, 0] - Xn[:-1, 0], axis=1) / L
+    return RingTorsionResult(Mbar, float(np.mean(np.linalg.norm(Xn[:, 1], axis=1))) - 1,
+                             float(np.mean(np.linalg.norm(Xn[:, 2], axis=1))) - 1,
+                             float(np.mean(lam3)) - 1, float(rod_kinematics_J(rod, X)) - 1,
+                             float(np.linalg.norm(Xn[-1, 0] - Xn[0, 0])), bool(sol.converged), sol, rod)
+
+
+def torsion_chain(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsionResult:
+    """Fig. 5 for the connected chain: the end section turned by ``2 pi`` about ``e3`` with
+    free section stretches (pure end torque), end centroid on the axis."""
+    from ._postprocess import section_couples, section_moments
+
+    rod, b, sol = _chain(n_elements, slenderness, (0.0, 0.0, 1.0), k)
+    X = sol.X
+    m = section_moments(X, section_couples(rod, X))
+    mu, H = float(rod.material.mu), float(rod.reference.height)
+    Tbar = abs(float(m[-1, 2])) / (2 * mu * H**4 * float(torsion_function(1.0)) * np.pi / 3.0)
+    Xn = np.asarray(X)
+    L = 1.0 / n_elements
+    lam3 = np.linalg.norm(Xn[1:, 0] - Xn[:-1, 0], axis=1) / L
+    return RingTorsionResult(Tbar, float(np.mean(np.linalg.norm(Xn[:, 1], axis=1))) - 1,
+                             float(np.mean(np.linalg.norm(Xn[:, 2], axis=1))) - 1,
+                             float(np.mean(lam3)) - 1, float(rod_kinematics_J(rod, X)) - 1,
+                             0.0, bool(sol.converged), sol, rod)
