@@ -52,6 +52,17 @@ def _cantilever(args) -> int:
     return code
 
 
+def _buckling(args) -> int:
+    from . import problems
+
+    res = problems.buckling(args.elements, args.load_ratio, slenderness=args.slenderness, k=args.k)
+    out = res.to_json()
+    _print(out, args.json)
+    if not out["converged"]:
+        return _fail(f"not converged: {out['reason']}", 1)
+    return 0
+
+
 def _ring_torsion(args) -> int:
     from . import problems
 
@@ -184,6 +195,14 @@ def build_parser() -> argparse.ArgumentParser:
         r.add_argument("--json", action="store_true")
         r.set_defaults(func=_ring_torsion)
 
+    bk = sub.add_parser("buckling", help="compressive end force (Fig. 12)")
+    bk.add_argument("--elements", type=int, default=32)
+    bk.add_argument("--load-ratio", type=float, required=True, help="P / Pcr, Pcr of (164)")
+    bk.add_argument("--slenderness", type=float, default=10.0)
+    bk.add_argument("--k", type=float, default=0.001)
+    bk.add_argument("--json", action="store_true")
+    bk.set_defaults(func=_buckling)
+
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG")
     f.add_argument("--out", default="figures_out")
     f.add_argument("--fast", action="store_true")
@@ -202,6 +221,8 @@ def main(argv=None) -> int:
             return _fail(f"--elements must be an integer >= 1, got {args.elements}", 2)
         if hasattr(args, "load") and not (math.isfinite(args.load) and args.load >= 0):
             return _fail(f"--load must be finite and >= 0, got {args.load}", 2)
+        if hasattr(args, "load_ratio") and not (math.isfinite(args.load_ratio) and args.load_ratio > 0):
+            return _fail(f"--load-ratio must be finite and > 0, got {args.load_ratio}", 2)
         if not args.slenderness > 0:
             return _fail(f"--slenderness must be > 0, got {args.slenderness}", 2)
         if not args.k >= 0:

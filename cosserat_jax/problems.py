@@ -28,21 +28,27 @@ from ._constants import torsion_function
 from ._validate import check_int_at_least, check_positive
 
 
-def cantilever_boundary(reference, P, alpha_deg) -> Boundary:
+def cantilever_boundary(reference, P, alpha_deg, *, planar: bool = False) -> Boundary:
     """The partial clamp of (156) in 3-D and the end force ``P (sin a e1 - cos a e3)``.
 
     Node 1: ``d0* = 0``; ``d1* . e2 = d1* . e3 = 0`` (``lambda_1`` free); ``d2* . e1 =
     d2* . e3 = 0`` (``lambda_2`` free).  Node N+1: the force, zero director couples.
+    With ``planar=True`` every node is held in the planar kinematics (154) of the paper
+    (``d0* . e2 = d1* . e2 = 0``, ``d2* || e2``): the 5(N+1) unknowns of Section 10.
     """
     a = np.deg2rad(alpha_deg)
     force = jnp.stack([P * jnp.sin(a), 0.0 * P, -P * jnp.cos(a)])
-    return (
+    b = (
         Boundary.free(reference)
         .fix(0, "d0")
         .fix(0, "d1", [1, 2])
         .fix(0, "d2", [0, 2])
         .load(-1, "d0", force)
     )
+    if planar:
+        for node in range(1, reference.nodes.shape[0]):
+            b = b.fix(node, "d0", [1]).fix(node, "d1", [1]).fix(node, "d2", [0, 2])
+    return b
 
 
 def paper_rod(n_elements=32, slenderness=10.0, *, k=0.001, length=1.0, mu=1.0e10, nu=0.25,
@@ -434,3 +440,104 @@ def torsion_chain(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsio
                              float(np.mean(np.linalg.norm(Xn[:, 2], axis=1))) - 1,
                              float(np.mean(lam3)) - 1, float(rod_kinematics_J(rod, X)) - 1,
                              0.0, bool(sol.converged), sol, rod)
+
+
+# ----------------------------------------------------------------------------- Fig. 12
+
+def euler_load(rod: Rod, length=1.0):
+    """``Pcr = pi^2 E* I* / (4 L0^2)`` (164) [N]."""
+    return float(np.pi**2 * bending_stiffness(rod) / (4 * length**2))
+
+
+def _agm(a, b):
+    for _ in range(60):
+        a, b = 0.5 * (a + b), np.sqrt(a * b)
+    return a
+
+
+def compressed_elastica_kappa0(q: float) -> float:
+    """Exact clamp curvature ``kappa(0) L0`` of the buckled elastica (fixed-free, ``alpha=0``).
+
+    ``sqrt(q) = K(k)`` with ``k = sin(theta_L / 2)`` and ``kappa(0) L0 = 2 k sqrt(q)``
+    (``theta'^2 = 2 q (cos theta - cos theta_L)``); ``K`` by the arithmetic-geometric mean.
+    Zero below the Euler load ``q = pi^2 / 4``.
+    """
+    if q <= np.pi**2 / 4:
+        return 0.0
+    K = lambda k: np.pi / (2 * _agm(1.0, np.sqrt(1 - k * k)))
+    lo, hi = 0.0, 1.0 - 1e-16
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if K(mid) < np.sqrt(q):
+            lo = mid
+        else:
+            hi = mid
+    return 2 * 0.5 * (lo + hi) * np.sqrt(q)
+
+
+def critical_load_ratio(n_elements=32, slenderness=10.0, *, k=0.001, rtol=1e-7) -> float:
+    """Discrete critical load ``P / Pcr`` of the straight compressed cantilever: where the
+    lowest tangent eigenvalue of the straight state crosses zero (bisection to `rtol`)."""
+    rod = paper_rod(n_elements, slenderness, k=k)
+    Pcr = euler_load(rod)
+    b = cantilever_boundary(rod.reference, Pcr, 0.0)
+
+    def lowest(r):
+        sol = solve_equilibrium(rod, b, load=r, load_steps=4, throw=False)
+        return float(sol.min_eigenvalues[0])
+
+    lo, hi = 0.5, 1.5
+    if not (lowest(lo) > 0 > lowest(hi)):
+        raise RuntimeError("critical load not bracketed in P/Pcr in [0.5, 1.5]")
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        if lowest(mid) > 0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def buckling(n_elements=32, load_ratio=1.5, *, slenderness=10.0, k=0.001) -> CantileverResult:
+    """Fig. 12: the cantilever under a compressive end force ``P = load_ratio * Pcr``.
+
+    The straight state is followed from zero load; when it is unstable (above the discrete
+    critical load) the bent state is found by the paper's procedure: Newton started from the
+    buckled elastica (exact clamp curvature from `compressed_elastica_kappa0`).  Close to the
+    critical load, where the elastica guess is too far off, a documented imperfection is
+    used instead: a lateral tip force ``2e-2 P`` continued from zero load, then Newton on
+    the perfect problem from that state (``procedure = "imperfection"``).  Each state
+    carries its (in-plane) stability.  The problem is posed in the planar kinematics (154):
+    for the square section the bent states in 3-D form a continuous family (the plane of
+    bending can turn about ``e3``), whose neutral mode would make the 3-D tangent singular.
+    """
+    check_positive("load_ratio", load_ratio)
+    rod = paper_rod(n_elements, slenderness, k=k)
+    Pcr = euler_load(rod)
+    P = float(load_ratio) * Pcr
+    b = cantilever_boundary(rod.reference, P, 0.0, planar=True)
+    sol = solve_equilibrium(rod, b, load=1.0, load_steps=4, throw=False)
+    procedure = "straight"
+    if bool(sol.converged) and float(sol.min_eigenvalues[0]) < 0:
+        EI = float(bending_stiffness(rod))
+        q = P / EI
+        k0 = compressed_elastica_kappa0(q)
+        if k0 > 0:
+            el = elastica(P, EI, 1.0, 0.0, n_points=n_elements + 1, kappa0_guess=k0)
+            bent = solve_equilibrium(rod, b, load=1.0, X0=elastica_directors(el),
+                                     continuation=False, throw=False)
+            if bool(bent.converged):
+                sol, procedure = bent, "elastica"
+        if procedure == "straight":
+            # imperfection: a lateral tip force eps P (eps = 2e-2) continued from zero load,
+            # then eps reduced to 0 in steps, each a Newton solve from the previous state
+            X, ok = None, True
+            for eps in (2e-2, 1e-2, 5e-3, 2e-3, 1e-3, 0.0):
+                bi = b.load(-1, "d0", jnp.array([eps * P, 0.0, 0.0]))
+                imp = solve_equilibrium(rod, bi, load=1.0, X0=X, continuation=X is None,
+                                        load_steps=20, throw=False)
+                ok = ok and bool(imp.converged)
+                X = imp.X
+            if ok and float(imp.X[-1, 0, 0]) > 1e-6:
+                sol, procedure = imp, "imperfection"
+    return CantileverResult(rod, b, sol, float(load_ratio), procedure, None)
