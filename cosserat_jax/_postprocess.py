@@ -89,7 +89,7 @@ def hourglass_indicator(X: Directors) -> jax.Array:
     amplitude for the checkerboard modes ``kappa^1_1``/``kappa^2_2``.
     """
     lam = nodal_stretches(X)
-    if lam.shape[0] < 3:
+    if lam.shape[0] < 4:  # alternation needs two second differences
         return jnp.array(0.0)
     second = lam[2:] - 2 * lam[1:-1] + lam[:-2]
     alternating = second[1:] * second[:-1] < 0

@@ -541,3 +541,89 @@ def buckling(n_elements=32, load_ratio=1.5, *, slenderness=10.0, k=0.001) -> Can
             if ok and float(imp.X[-1, 0, 0]) > 1e-6:
                 sol, procedure = imp, "imperfection"
     return CantileverResult(rod, b, sol, float(load_ratio), procedure, None)
+
+
+# ----------------------------------------------------------------------------- Figs. 8, 11
+
+def branch_one(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, angle_deg=90.0,
+               slenderness=10.0, k=0.001, steps=8, rtol=1e-6):
+    """Branch I by continuation from zero load through the given ``P / (mu* A)`` values.
+
+    Each load is reached from the previous state (adaptive, `steps` nominal increments);
+    the stability of every state is checked, and at the first loss of stability the
+    crossing is bisected to `rtol` relative in load.
+
+    Returns:
+        ``(states, limit_load)``: `states` maps each load below the limit to its
+        `CantileverResult`; `limit_load` is ``None`` when all loads were reached.
+    """
+    rod = paper_rod(n_elements, slenderness, k=k)
+    unit = float(rod.material.mu) * float(rod.reference.area)  # P for P/(mu* A) = 1
+    b = cantilever_boundary(rod.reference, unit, angle_deg)
+
+    def solve(p, X, p0):
+        return solve_equilibrium(rod, b, load=p, X0=X, load_start=p0, load_steps=steps, throw=False)
+
+    def good(s):
+        return bool(s.converged) and float(s.min_eigenvalues[0]) > 0
+
+    states, X, p_prev = {}, rod.reference.nodes, 0.0
+    for p in sorted(loads):
+        s = solve(p, X, p_prev)
+        if good(s):
+            states[p] = CantileverResult(rod, b, s, p, "zero")
+            X, p_prev = s.X, p
+            continue
+        lo, hi = p_prev, p
+        while hi - lo > rtol * hi:
+            mid = 0.5 * (lo + hi)
+            sm = solve(mid, X, lo)
+            if good(sm):
+                lo, X = mid, sm.X
+            else:
+                hi = mid
+        return states, 0.5 * (lo + hi)
+    return states, None
+
+
+def fig8_table(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, k=0.001):
+    """Fig. 8 as a table: for each ``P / (mu* A)`` the branch-I state (continuation from
+    zero; a limit point below the load is reported instead of a state), the paper's
+    procedure (Newton from the elastica) and the elastica.  Rows of plain numbers."""
+    states, limit = branch_one(n_elements, loads, k=k)
+    rows = []
+    for p in loads:
+        paper = cantilever(n_elements, p, 90.0, k=k, start="elastica")
+        rod = paper.rod
+        el = elastica(p * float(rod.material.mu) * float(rod.reference.area),
+                      float(bending_stiffness(rod)), 1.0, 90.0)
+        zero = states.get(p)
+        rows.append({
+            "load": p,
+            "zero": zero.to_json() if zero is not None else {"limit_load": limit},
+            "elastica_start": paper.to_json(),
+            "elastica": {"tip": [float(v) for v in el.tip], "tip_angle": float(el.tip_angle),
+                         "kappa0": float(el.kappa0)},
+            "centerline_zero": None if zero is None else np.asarray(zero.solution.X[:, 0]).tolist(),
+            "centerline_elastica_start": np.asarray(paper.solution.X[:, 0]).tolist(),
+        })
+    return rows, limit
+
+
+def fig11_table(n_values=(2, 4, 8, 16, 32, 64), loads=(0.001, 0.01), *, k=0.001, top=0.05):
+    """Fig. 11(a, b): tip position against N at the given ``P / (mu* A)``, each with the
+    procedure that produced it (branch-I continuation when reachable, else Newton from the
+    elastica) and its stability; plus the branch-I limit load per N (continuation to `top`)."""
+    rows = []
+    for n in n_values:
+        states, limit = branch_one(n, tuple(loads) + (top,), k=k)
+        entry = {"elements": n, "limit_load": limit, "states": {}}
+        for p in loads:
+            res = states.get(p)
+            if res is None:
+                res = cantilever(n, p, 90.0, k=k, start="elastica")
+            j = res.to_json()
+            entry["states"][str(p)] = {"tip": j["tip"], "procedure": res.procedure,
+                                       "stable": j["stable"], "converged": j["converged"]}
+        rows.append(entry)
+    return rows

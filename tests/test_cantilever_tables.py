@@ -1,0 +1,43 @@
+"""Issue 3, Figs. 8 and 11 on small N: both procedures, stability, branch-I limit point."""
+
+import numpy as np
+
+from cosserat_jax import problems
+from cosserat_jax._static import solve_equilibrium
+
+
+def test_fig8_table_small_n():
+    rows, limit = problems.fig8_table(4, loads=(0.001, 0.05))
+    small, big = rows
+    # at small load both procedures give the same stable state, close to the elastica
+    assert small["zero"]["converged"] and small["zero"]["stable"]
+    np.testing.assert_allclose(small["zero"]["tip"], small["elastica_start"]["tip"], atol=1e-9)
+    assert abs(small["zero"]["tip"][0] - small["elastica"]["tip"][0]) < 0.02 * small["elastica"]["tip"][0]
+    # branch I stops at a limit point below 0.05: reported instead of a state
+    assert limit is not None and 0.001 < limit < 0.05
+    assert big["zero"] == {"limit_load": limit}
+    # the paper's procedure at N = 4 and the highest load: Newton from the elastica may fail,
+    # and then says so (flag + reason), never a state labelled converged
+    e = big["elastica_start"]
+    assert e["converged"] or e["reason"]
+
+
+def test_branch_one_limit_is_located_to_1e6():
+    states, limit = problems.branch_one(4, loads=(0.001, 0.05), rtol=1e-7)
+    rod = problems.paper_rod(4)
+    b = problems.cantilever_boundary(rod.reference, float(rod.material.mu) * 0.01, 90.0)
+    X = states[0.001].solution.X
+    below = solve_equilibrium(rod, b, load=limit * (1 - 1e-6), X0=X, load_start=0.001, throw=False)
+    above = solve_equilibrium(rod, b, load=limit * (1 + 1e-6), X0=X, load_start=0.001, throw=False)
+    assert bool(below.converged) and float(below.min_eigenvalues[0]) > 0
+    assert not (bool(above.converged) and float(above.min_eigenvalues[0]) > 0)
+
+
+def test_fig11_rows_small():
+    rows = problems.fig11_table((2, 4), loads=(0.001,))
+    for r in rows:
+        s = r["states"]["0.001"]
+        assert s["converged"] and s["procedure"] in ("zero", "elastica")
+    # convergence in N at small load: the tips of N = 2 and 4 differ by under 2 %
+    t2, t4 = (r["states"]["0.001"]["tip"][0] for r in rows)
+    assert abs(t2 - t4) < 0.02 * t4
