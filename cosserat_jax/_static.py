@@ -121,9 +121,9 @@ def _lowest_modes(K, boundary, scales, lam, k=N_EIGEN):
 
 
 @eqx.filter_jit
-def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg):
-    (load_steps, adaptive, continuation, max_newton, max_increments, min_increment,
-     check_tangent, singular_tol) = cfg
+def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
+    adaptive, continuation, max_newton, check_tangent = cfg
+    load_steps, max_increments, min_increment, singular_tol = dyn
     load = jnp.asarray(load, jnp.float64)
     u0 = to_unknowns(boundary, scales, X0, load_start if continuation else load)
 
@@ -291,11 +291,13 @@ def solve_equilibrium(
         raise ValueError(f"X0 must have shape {tuple(rod.reference.nodes.shape)}, got {tuple(X0.shape)}")
     solver = default_solver() if solver is None else solver
     scales = default_scales(rod) if scales is None else scales
-    cfg = (load_steps, bool(adaptive), bool(continuation), max_newton, max_increments,
-           float(min_increment), bool(check_tangent), float(singular_tol))
+    # static configuration (changes the compiled program) and dynamic (traced) settings
+    cfg = (bool(adaptive), bool(continuation), max_newton, bool(check_tangent))
+    dyn = (jnp.asarray(load_steps, jnp.float64), jnp.asarray(max_increments),
+           jnp.asarray(min_increment, jnp.float64), jnp.asarray(singular_tol, jnp.float64))
     load = jnp.asarray(load, jnp.float64)  # an array, so new loads reuse the compilation
     load_start = jnp.asarray(load_start, jnp.float64)
-    sol = _solve(rod, boundary, load, load_start, X0, scales, solver, cfg)
+    sol = _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn)
     if throw:
         X = sol.result.error_if(sol.X, ~sol.converged)
         sol = eqx.tree_at(lambda s: s.X, sol, X)

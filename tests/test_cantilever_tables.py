@@ -34,10 +34,19 @@ def test_branch_one_limit_is_located_to_1e6():
 
 
 def test_fig11_rows_small():
-    rows = problems.fig11_table((2, 4), loads=(0.001,))
-    for r in rows:
+    rows = problems.fig11_table((2, 4, 8), loads=(0.001,))
+    r2, r4, r8 = rows
+    # N = 2 is too coarse: branch I meets an hour-glass limit point below 0.001 (the clamp
+    # section contracts by ~20 %), and Newton from the elastica fails -- both reported
+    assert r2["limit_load"] is not None and r2["limit_load"] < 0.001
+    assert not r2["states"]["0.001"]["converged"]
+    for r in (r4, r8):
         s = r["states"]["0.001"]
-        assert s["converged"] and s["procedure"] in ("zero", "elastica")
-    # convergence in N at small load: the tips of N = 2 and 4 differ by under 2 %
-    t2, t4 = (r["states"]["0.001"]["tip"][0] for r in rows)
-    assert abs(t2 - t4) < 0.02 * t4
+        assert s["converged"] and s["stable"] and s["procedure"] == "zero"
+    # "four elements are sufficient for a nominal load of 0.001" (Fig. 11a, a graphical
+    # statement): the N = 4 and N = 8 tip deflections differ by 1.0 % (measured); the bound
+    # 1.5 % keeps this within plotting accuracy and fails if the element degrades
+    t4, t8 = (r["states"]["0.001"]["tip"][0] for r in (r4, r8))
+    assert abs(t4 - t8) < 0.015 * t8
+    # the branch-I limit load grows with N (NOTES.md)
+    assert r2["limit_load"] < r4["limit_load"] < r8["limit_load"]

@@ -2,6 +2,7 @@
 
 import json
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -113,10 +114,11 @@ def test_jacfwd_tangent_equals_finite_differences():
     X = rod.reference.nodes + 0.01 * jnp.asarray(rng.normal(size=rod.reference.nodes.shape))
     u = to_unknowns(b, sc, X, 0.7)
     args = (rod, b, jnp.asarray(0.7), sc)
-    Kt = np.asarray(tangent(u, args))
+    Kt = np.asarray(jax.jit(tangent)(u, args))
+    res = jax.jit(residual)
     h = 1e-6  # central differences: error O(h^2 * r''') ~ 1e-12, round-off ~ eps/h ~ 1e-10
     fd = np.stack([
-        (np.asarray(residual(u + h * e, args)) - np.asarray(residual(u - h * e, args))) / (2 * h)
+        (np.asarray(res(u + h * e, args)) - np.asarray(res(u - h * e, args))) / (2 * h)
         for e in np.eye(u.shape[0])
     ], axis=1)
     assert np.max(np.abs(Kt - fd)) < 1e-7 * np.max(np.abs(Kt))
@@ -131,10 +133,12 @@ def test_newton_converges_quadratically():
     u = to_unknowns(b, sc, rod.reference.nodes, 0.002)
     fn = lambda y, a: (residual(y, a), None)
     state = solver.init(fn, u, args, {}, jax.eval_shape(lambda: u), None, frozenset())
-    history = [float(jnp.max(jnp.abs(residual(u, args))))]
+    step = eqx.filter_jit(lambda y, st: solver.step(fn, y, args, {}, st, frozenset())[:2])
+    rnorm = jax.jit(lambda y: jnp.max(jnp.abs(residual(y, args))))
+    history = [float(rnorm(u))]
     for _ in range(20):
-        u, state, _ = solver.step(fn, u, args, {}, state, frozenset())
-        history.append(float(jnp.max(jnp.abs(residual(u, args)))))
+        u, state = step(u, state)
+        history.append(float(rnorm(u)))
         if history[-1] < 1e-14:
             break
     r = np.array(history)
