@@ -248,3 +248,22 @@ def test_cli_bad_arguments(argv, capsys):
     code = main(argv)
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "must be" in err[0]
+
+
+def test_gravity_self_weight_cantilever():
+    """Self-weight through B^i (B.2): clamp reaction = total weight (exact), and the tip
+    deflection -> q L^4/(8 E I) + q L^2/(2 mu A) (Timoshenko, shear coefficient 1)."""
+    rod = problems.paper_rod(16, 10.0)
+    g = np.array([-9.81, 0.0, 0.0])
+    b = problems.cantilever_boundary(rod.reference, 0.0, 90.0).gravity(g)
+    sol = solve_equilibrium(rod, b, load=1.0, load_steps=1)
+    f = np.asarray(cj.internal_forces(rod, sol.X))
+    fg = np.asarray(jax.grad(lambda X: cj.gravity_work(rod, X, jnp.asarray(g)))(sol.X))
+    weight = float(jnp.sum(rod.mass)) * g
+    # sum over nodes of d(E - W_g)/d d0* = -M g; at free nodes it vanishes (equilibrium)
+    np.testing.assert_allclose((f - fg)[0, 0], -weight, rtol=1e-9, atol=1e-9 * abs(weight[0]))
+    q = float(rod.density) * 0.01 * 9.81
+    I = 0.1**4 / 12
+    w = q / (8 * E * I) + q / (2 * MU * 0.01)
+    # N = 16: discretisation error ~1 % as for the tip load (test_timoshenko_limit_at_small_load)
+    assert abs(-float(sol.X[-1, 0, 0]) / w - 1) < 2e-2
