@@ -184,7 +184,9 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
         code = RESULTS.where(loop_ok, RESULTS.successful, RESULTS.not_adaptive)
         u = jnp.where(loop_ok, u, u0)
 
-    # Final Newton solve at the load reached, carrying the implicit adjoint.
+    # Final Newton solve at the load reached, carrying the implicit adjoint: nothing of the
+    # load stepping is differentiated.
+    u = jax.lax.stop_gradient(u)
     lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(lam))
     args = (rod, boundary, lam_f, scales)
     polish = optx.root_find(
@@ -200,7 +202,7 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
     finite = jnp.all(jnp.isfinite(X)) & jnp.isfinite(res_norm)
 
     if check_tangent:
-        K = tangent(u_f, args)
+        K = jax.lax.stop_gradient(tangent(u_f, args))
         w, idx, modes = _lowest_modes(K, boundary, scales, lam_f)
         scale = jnp.max(jnp.abs(w))
         singular = jnp.min(jnp.abs(w)) <= singular_tol * scale
@@ -223,7 +225,7 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
         iterations=iters,
         load_steps=steps,
         residual=res_norm,
-        min_jacobian=min_jacobian(rod, X),
+        min_jacobian=jax.lax.stop_gradient(min_jacobian(rod, X)),
         min_eigenvalues=min_eigs,
         null_modes=modes,
     )

@@ -93,6 +93,13 @@ def _print(out: dict, as_json: bool) -> None:
             print(f"{key:>18}: {val}")
 
 
+def _ring_row(r) -> dict:
+    """Plain numbers of a `RingTorsionResult` for tables and summary.json."""
+    return {"normalized": r.normalized, "eps1": r.eps1, "eps2": r.eps2, "eps3": r.eps3,
+            "epsv": r.epsv, "closure_gap": r.closure_gap, "converged": r.converged,
+            "stable": bool(r.solution.min_eigenvalues[0] > 0)}
+
+
 def _bisect(f, lo, hi, tol=1e-15):
     """Root of a scalar function with a sign change on [lo, hi] (no SciPy at run time)."""
     flo = f(lo)
@@ -113,6 +120,7 @@ def _figures(args) -> int:
 
     from . import plotting, problems
     from ._elastica import elastica
+
     from ._material import MooneyRivlin
     from ._postprocess import bending_stiffness
 
@@ -164,9 +172,77 @@ def _figures(args) -> int:
                  f"stable {row['stable']}")
     plotting.figure8(states, elas, loads8, path=os.path.join(args.out, "fig8_cantilever.png"))
     summary["fig8"] = rows
+
+    # Fig. 7: N = 10 uniaxial tension and compression; k = 0 is reported singular.
+    progress("Fig. 7: uniaxial tension/compression, N = 10")
+    rod_t, _, sol_t = problems.uniaxial(10, 0.3, tension=True)
+    _, _, sol_c = problems.uniaxial(10, 0.3, tension=False)
+    _, _, sol_0 = problems.uniaxial(10, 0.3, tension=False, k=0.0)
+    # k = 0: the state is not determined (the solver flags the singular tangent; its X is
+    # arbitrary along the null modes).  Draw state (b) plus the zero mode that moves d1*.
+    zero = np.abs(np.asarray(sol_0.min_eigenvalues)) < 1e-12
+    modes = np.asarray(sol_0.null_modes)[zero]
+    mode = modes[int(np.argmax(np.abs(modes[:, :, 1, 0]).max(axis=1)))]
+    hg = np.asarray(sol_c.X) + 0.3 * mode / np.abs(mode[:, 1, 0]).max()
+    plotting.figure7([sol_t.X, sol_c.X, hg],
+                     ["(a) tension, k = 0.001", "(b) compression, k = 0.001",
+                      "(c) k = 0: singular tangent (reported); (b) + 0.3 x its hour-glass null mode"],
+                     float(rod_t.reference.height), path=os.path.join(args.out, "fig7_uniaxial_n10.png"))
+    summary["fig7_k0_reason"] = sol_0.reason
+    summary["fig7_k0_zero_eigenvalues"] = int(np.sum(np.abs(np.asarray(sol_0.min_eigenvalues)) < 1e-12))
+
+    # Figs. 4 and 5: element-wise constructions and connected chains.
+    Ns = [4, 8, 16, 32, 64]
+    Ss = [5.0, 10.0, 100.0]
+    chain_Ns = [4, 8] if args.fast else [4, 8, 16, 32]
+    for kind, elem_fn, chain_fn in (("ring", problems.ring_element, problems.ring_chain),
+                                    ("torsion", problems.torsion_element, problems.torsion_chain)):
+        progress(f"Fig. {4 if kind == 'ring' else 5}: {kind}, element-wise and chain")
+        table = {}
+        for S in Ss:
+            table[("element-wise", S)] = [(n, _ring_row(elem_fn(n, S))) for n in Ns]
+        for S in ([10.0] if args.fast else Ss):
+            table[("chain", S)] = [(n, _ring_row(chain_fn(n, S))) for n in chain_Ns]
+        plotting.figure_ring_torsion(table, kind, path=os.path.join(
+            args.out, "fig4_ring.png" if kind == "ring" else "fig5_torsion.png"))
+        summary[f"fig{4 if kind == 'ring' else 5}"] = {
+            f"{c}, L0/H={S:g}": rows for (c, S), rows in table.items()}
+
+    # Fig. 12: buckling.
+    progress("Fig. 12: buckling, N = 32")
+    ratios = [0.9, 1.05, 1.5, 3.0] if args.fast else [0.9, 1.05, 1.2, 1.5, 2.0, 3.0]
+    curves, rows12 = [], []
+    for r in ratios:
+        res = problems.buckling(32, r)
+        X = np.asarray(res.solution.X)
+        curves.append((X[:, 0, 2], X[:, 0, 0], "o", f"P/Pcr={r:g} ({res.procedure}, "
+                       f"{'stable' if bool(res.solution.stable) else 'unstable'})"))
+        rows12.append({"load_ratio": r, **res.to_json()})
+        if r > 1:
+            EI = float(bending_stiffness(res.rod))
+            P = r * problems.euler_load(res.rod)
+            el = elastica(P, EI, 1.0, 0.0, kappa0_guess=problems.compressed_elastica_kappa0(P / EI))
+            curves.append((np.asarray(el.x3), np.asarray(el.x1), "-", f"elastica {r:g}"))
+    plotting.figure_centerlines(curves, title="Fig. 12: compressive end force, N = 32",
+                                path=os.path.join(args.out, "fig12_buckling.png"))
+    summary["fig12"] = rows12
+    summary["fig12_critical_ratio_n8"] = problems.critical_load_ratio(8, 10.0)
+
+    # Fig. 11 (a, b): convergence in N, and the branch-I limit load per N.
+    progress("Fig. 11: convergence in N")
+    n11 = (2, 4, 8) if args.fast else (2, 4, 8, 16, 32)
+    rows11 = problems.fig11_table(n11, loads=(0.001, 0.01))
+    curves = []
+    summary["fig11"] = rows11
+    for row in rows11:
+        for p, st in row["states"].items():
+            curves.append(([0.0, st["tip"][2]], [0.0, st["tip"][0]], "o-" if st["stable"] else "x--",
+                           f"N={row['elements']}, P/muA={p} ({st['procedure']})"))
+    plotting.figure_centerlines(curves, title="Fig. 11: tip positions (lines: clamp to tip)",
+                                path=os.path.join(args.out, "fig11_convergence.png"))
     with open(os.path.join(args.out, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=2)
-    progress(f"wrote {args.out}/fig3_uniaxial.png, fig8_cantilever.png, summary.json")
+    progress(f"wrote the figures and summary.json to {args.out}")
     return 0
 
 

@@ -41,3 +41,66 @@ def figure8(states, elasticas, loads, path=None):
     if path:
         fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def figure_ring_torsion(table, kind, path=None):
+    """Figs. 4/5: normalized moment (torque) and strains against N for several ``L0/H``.
+
+    `table` maps ``(construction, S)`` to lists of (N, result dict); element-wise solid,
+    chain dashed.
+    """
+    keys = ["normalized", "eps1", "eps3", "epsv"] if kind == "torsion" else [
+        "normalized", "eps1", "eps2", "eps3", "epsv"]
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.2))
+    label = r"$\bar T$" if kind == "torsion" else r"$\bar M$"
+    for (construction, S), rows in sorted(table.items()):
+        Ns = [n for n, _ in rows]
+        style = "-o" if construction == "element-wise" else "--s"
+        for ax, key in zip(axes, keys):
+            ax.plot(Ns, [r[key] for _, r in rows], style, ms=3,
+                    label=f"{construction}, $L_0/H$={S:g}")
+    for ax, key in zip(axes, keys):
+        ax.set_xscale("log", base=2)
+        ax.set_xlabel("N")
+        ax.set_title(label if key == "normalized" else key)
+    axes[0].legend(fontsize=6)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def figure7(states, titles, H, path=None):
+    """Fig. 7: each element drawn as its deformed quadrilateral ``d0* +- (H/2) d1*``."""
+    fig, axes = plt.subplots(len(states), 1, figsize=(7, 1.6 * len(states)))
+    for ax, X, title in zip(np.atleast_1d(axes), states, titles):
+        X = np.asarray(X)
+        top = X[:, 0] + 0.5 * H * X[:, 1]
+        bot = X[:, 0] - 0.5 * H * X[:, 1]
+        for i in range(X.shape[0] - 1):
+            quad = np.array([bot[i], bot[i + 1], top[i + 1], top[i], bot[i]])
+            ax.plot(quad[:, 2], quad[:, 0], "k-", lw=0.8)
+        ax.set_aspect("equal")
+        ax.set_title(title, fontsize=8)
+        ax.set_xlim(-0.05, 1.5)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def figure_centerlines(curves, xlabel=r"$x_3/L_0$", ylabel=r"$x_1/L_0$", title=None, path=None):
+    """Centrelines: a list of ``(x3, x1, style, label)``."""
+    fig, ax = plt.subplots(figsize=(5, 5))
+    for x3, x1, style, label in curves:
+        ax.plot(x3, x1, style, ms=3, lw=1, label=label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_aspect("equal")
+    if title:
+        ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+    plt.close(fig)

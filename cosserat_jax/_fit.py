@@ -1,0 +1,117 @@
+"""Fitting model parameters by gradient-based optimisation with optax.
+
+The user supplies a parameter pytree, an *observable* ``params -> (prediction, ok)`` (``ok``
+a boolean array saying which load cases converged), target data and an optax optimiser.
+Gradients come from `jax.value_and_grad` of the loss, i.e. through the implicit adjoint of
+`solve_equilibrium` (or through eigen-analyses, diffrax solves...).  The loop stops with a
+clear message when an equilibrium did not converge (which iteration, which load case) or
+when the loss becomes non-finite or grows by a factor `divergence` over its best value.
+"""
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+
+class FitResult(eqx.Module):
+    """Outcome of `fit`.
+
+    Attributes:
+        params: fitted parameters (the last good iterate).
+        loss_history: loss at every completed iteration (list of floats).
+        converged: the loss fell below `tol` or the step became negligible.
+        message: why the loop stopped.
+        iterations: completed iterations.
+    """
+
+    params: object
+    loss_history: list = eqx.field(static=True)
+    converged: bool = eqx.field(static=True)
+    message: str = eqx.field(static=True)
+    iterations: int = eqx.field(static=True)
+
+
+class FitError(RuntimeError):
+    """A fit that had to stop (unconverged equilibrium or divergence)."""
+
+
+def relative_mse(prediction, target, scale=None):
+    """Mean squared error relative to ``scale`` (default: RMS of the target)."""
+    scale = jnp.sqrt(jnp.mean(target**2)) if scale is None else scale
+    return jnp.mean(((prediction - target) / scale) ** 2)
+
+
+def fit(
+    observable: Callable,
+    params0,
+    target,
+    optimizer: optax.GradientTransformation | None = None,
+    *,
+    steps: int = 200,
+    tol: float = 1e-20,
+    loss: Callable = relative_mse,
+    divergence: float = 1e6,
+    raise_on_failure: bool = False,
+) -> FitResult:
+    """Minimise ``loss(observable(params)[0], target)`` over `params` with optax.
+
+    Arguments:
+        observable: ``params -> (prediction, ok)``; `ok` flags the converged load cases
+            (a boolean array of any shape, or a scalar).
+        params0: initial parameter pytree (float arrays).
+        target: target data, same shape as the prediction.
+        optimizer: an optax optimiser; default `optax.lbfgs()` (uses the loss value).
+        steps: maximum iterations.
+        tol: stop when the loss is below `tol`.
+        loss: ``(prediction, target) -> scalar``.
+        divergence: stop when the loss exceeds ``divergence * best``.
+        raise_on_failure: raise `FitError` instead of returning the message.
+    """
+    optimizer = optax.lbfgs() if optimizer is None else optimizer
+    target = jnp.asarray(target, jnp.float64)
+
+    def value(p):
+        pred, ok = observable(p)
+        return loss(pred, target), ok
+
+    value_and_grad = eqx.filter_jit(jax.value_and_grad(value, has_aux=True))
+    params = params0
+    state = optimizer.init(params)
+    history, best = [], np.inf
+    message, converged = f"reached the maximum of {steps} iterations", False
+    for it in range(steps):
+        (val, ok), grad = value_and_grad(params)
+        ok = np.atleast_1d(np.asarray(ok))
+        if not ok.all():
+            bad = [int(i) for i in np.flatnonzero(~ok)]
+            message = f"iteration {it}: the equilibrium of load case(s) {bad} did not converge"
+            break
+        val = float(val)
+        if not np.isfinite(val) or val > divergence * best:
+            message = f"iteration {it}: the loss diverged ({val!r}, best {best!r})"
+            break
+        history.append(val)
+        best = min(best, val)
+        if val < tol:
+            message, converged = f"loss {val:.3e} below tol {tol:.1e}", True
+            break
+        try:  # optimisers with a line search (optax.lbfgs) need the value and value_fn
+            updates, state = optimizer.update(
+                grad, state, params, value=jnp.asarray(val), grad=grad, value_fn=lambda p: value(p)[0]
+            )
+        except TypeError:
+            updates, state = optimizer.update(grad, state, params)
+        new = optax.apply_updates(params, updates)
+        step = max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(params)))
+        params = new
+        if step == 0.0:
+            message, converged = f"iteration {it}: the step vanished", True
+            break
+    if raise_on_failure and not converged and "maximum" not in message:
+        raise FitError(message)
+    return FitResult(params=params, loss_history=history, converged=converged, message=message,
+                     iterations=len(history))
