@@ -78,7 +78,17 @@ def fit(
         pred, ok = observable(p)
         return loss(pred, target), ok
 
+    value_only = eqx.filter_jit(lambda p: value(p)[0])
     value_and_grad = eqx.filter_jit(jax.value_and_grad(value, has_aux=True))
+
+    @eqx.filter_jit
+    def update(grad, state, params, val):
+        try:  # optimisers with a line search (optax.lbfgs) need value and value_fn
+            updates, state = optimizer.update(grad, state, params, value=val, grad=grad, value_fn=value_only)
+        except TypeError:
+            updates, state = optimizer.update(grad, state, params)
+        return optax.apply_updates(params, updates), state
+
     params = params0
     state = optimizer.init(params)
     history, best = [], np.inf
@@ -99,13 +109,7 @@ def fit(
         if val < tol:
             message, converged = f"loss {val:.3e} below tol {tol:.1e}", True
             break
-        try:  # optimisers with a line search (optax.lbfgs) need the value and value_fn
-            updates, state = optimizer.update(
-                grad, state, params, value=jnp.asarray(val), grad=grad, value_fn=lambda p: value(p)[0]
-            )
-        except TypeError:
-            updates, state = optimizer.update(grad, state, params)
-        new = optax.apply_updates(params, updates)
+        new, state = update(grad, state, params, jnp.asarray(val))
         step = max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(params)))
         params = new
         if step == 0.0:

@@ -52,6 +52,18 @@ def _cantilever(args) -> int:
     return code
 
 
+def _sensitivity(args) -> int:
+    from . import problems
+
+    wrt = [w.strip() for w in args.wrt.split(",") if w.strip()]
+    out = problems.cantilever_sensitivity(args.elements, args.load, args.angle, wrt,
+                                          slenderness=args.slenderness, k=args.k)
+    _print(out, args.json)
+    if not out["converged"]:
+        return _fail("the equilibrium did not converge; derivatives are meaningless", 1)
+    return 0
+
+
 def _buckling(args) -> int:
     from . import problems
 
@@ -271,6 +283,17 @@ def build_parser() -> argparse.ArgumentParser:
         r.add_argument("--json", action="store_true")
         r.set_defaults(func=_ring_torsion)
 
+    se = sub.add_parser("sensitivity", help="derivatives of tip and kappa(0) (implicit adjoint)")
+    se.add_argument("--elements", type=int, default=8)
+    se.add_argument("--load", type=float, required=True, help="P / (mu* A)")
+    se.add_argument("--angle", type=float, default=90.0)
+    se.add_argument("--slenderness", type=float, default=10.0)
+    se.add_argument("--k", type=float, default=0.001)
+    se.add_argument("--wrt", default="load,k,k1,k3,mu,nu,height",
+                    help="comma-separated subset of load,k,k1,k3,mu,nu,height")
+    se.add_argument("--json", action="store_true")
+    se.set_defaults(func=_sensitivity)
+
     bk = sub.add_parser("buckling", help="compressive end force (Fig. 12)")
     bk.add_argument("--elements", type=int, default=32)
     bk.add_argument("--load-ratio", type=float, required=True, help="P / Pcr, Pcr of (164)")
@@ -292,7 +315,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed one line on stderr
         return int(exc.code or 0)
-    if args.command in ("cantilever", "ring", "torsion", "buckling"):
+    if args.command in ("cantilever", "ring", "torsion", "buckling", "sensitivity"):
         if args.elements < 1:
             return _fail(f"--elements must be an integer >= 1, got {args.elements}", 2)
         if hasattr(args, "load") and not (math.isfinite(args.load) and args.load >= 0):

@@ -1,0 +1,142 @@
+"""Issue 6: implicit differentiation through equilibria, vmap(grad), fitting with optax."""
+
+import json
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+import cosserat_jax as cj
+from cosserat_jax import problems
+from cosserat_jax._fit import fit
+from cosserat_jax._vibration import natural_frequencies
+from cosserat_jax.cli import main
+
+P0 = {"load": jnp.asarray(0.0005), "k": jnp.asarray(0.001), "k1": jnp.asarray(0.0),
+      "k3": jnp.asarray(0.0), "mu": jnp.asarray(1e10), "nu": jnp.asarray(0.25),
+      "height": jnp.asarray(0.1)}
+N = 4
+
+
+@eqx.filter_jit
+def observe(p):
+    tip, k0, ok = problems.cantilever_observables(p, n_elements=N)
+    return jnp.concatenate([tip[::2], k0[None]]), ok
+
+
+def test_implicit_gradients_match_central_differences():
+    jac = jax.jacrev(lambda p: observe(p)[0])(P0)
+    assert bool(observe(P0)[1])
+    for name in ("k1", "mu", "height", "load"):
+        # relative step 1e-4 (absolute 1e3 Pa for the k1 increment, k1 ~ 2e8 Pa): central
+        # differences err O(h^2) ~ 1e-8 and the Newton tolerance (1e-10 on the scaled
+        # residual) contributes ~1e-12/h ~ 1e-8; both far below the 1e-6 required
+        h = 1e3 if name == "k1" else 1e-4 * float(P0[name])
+        up = dict(P0, **{name: P0[name] + h})
+        dn = dict(P0, **{name: P0[name] - h})
+        fd = (np.asarray(observe(up)[0]) - np.asarray(observe(dn)[0])) / (2 * h)
+        ad = np.asarray(jac[name])
+        big = np.abs(fd) > 1e-6 * np.max(np.abs(fd))
+        np.testing.assert_allclose(ad[big], fd[big], rtol=1e-6)
+
+
+def test_vmap_grad_over_loads_equals_per_load():
+    loads = jnp.array([0.0002, 0.0005, 0.0008])
+
+    def tip_x(load, k1):
+        p = dict(P0, load=load, k1=k1)
+        return observe(p)[0][0]
+
+    g_batch = jax.vmap(jax.grad(tip_x, argnums=(0, 1)), in_axes=(0, None))(loads, jnp.asarray(0.0))
+    for i, lo in enumerate(loads):
+        g = jax.grad(tip_x, argnums=(0, 1))(lo, jnp.asarray(0.0))
+        np.testing.assert_allclose([g_batch[0][i], g_batch[1][i]], g, rtol=1e-10)
+
+
+def test_fit_recovers_known_constants_noise_free():
+    """Case (a): k1, k3, k4 recovered to 1e-6 from synthetic data of the model itself.
+
+    Data: tip of a vertical load (k1, k4 through the shear/hour-glass response at the
+    clamp) and the twist under an end torque (k3), at loads below the branch-I limit."""
+    ref = cj.straight_rod(N, 1.0, 0.1, 0.1)
+    base = cj.make_rod(ref)
+    bend = problems.cantilever_boundary(ref, 1e8, 90.0)
+    e1, e2 = jnp.eye(3)[0], jnp.eye(3)[1]
+    twist = (cj.Boundary.free(ref).fix(0, "d0").fix(0, "d1", [1, 2]).fix(0, "d2", [0, 2])
+             .load(-1, "d1", -e2).load(-1, "d2", e1))
+    loads = jnp.array([0.3, 0.6, 1.0])
+
+    def observable(p):
+        k = base.psi.k.at[:, 0].mul(p["k1"]).at[:, 2].mul(p["k3"]).at[:, 3].mul(p["k4"])
+        rod = eqx.tree_at(lambda r: r.psi, base, cj.PaperPsi(k))
+        solve = lambda b, lam: cj.solve_equilibrium(rod, b, load=lam, load_steps=2,
+                                                    throw=False, check_tangent=False)
+        sb = jax.vmap(lambda lam: solve(bend, lam))(loads)
+        st = jax.vmap(lambda lam: solve(twist, 2e3 * lam))(loads)
+        pred = jnp.concatenate([sb.X[:, -1, 0, 0], sb.X[:, -1, 0, 2],
+                                jnp.linalg.norm(sb.X[:, 0, 1], axis=-1), st.X[:, -1, 1, 1]])
+        return pred, jnp.concatenate([sb.converged, st.converged])
+
+    true = {"k1": jnp.asarray(1.3), "k3": jnp.asarray(0.8), "k4": jnp.asarray(0.7)}
+    target, ok = eqx.filter_jit(observable)(true)
+    assert bool(np.all(ok))
+    p0 = {"k1": jnp.asarray(1.0), "k3": jnp.asarray(1.0), "k4": jnp.asarray(1.0)}
+    res = fit(observable, p0, target, steps=60, tol=1e-26)
+    assert res.converged, res.message
+    for key in true:
+        assert abs(float(res.params[key]) / float(true[key]) - 1) < 1e-6, (key, res.params)
+    assert res.loss_history[-1] < res.loss_history[0]
+
+
+def test_fit_y44_recovers_eq_134():
+    """Case (c): fit y^44 so that one element's bending frequency is Bernoulli-Euler's (132)."""
+    H, W, L = 0.1, 0.1, 1.0
+    ref = cj.straight_rod(1, L, H, W)
+    base = cj.make_rod(ref, inertia="integrated")
+    b = cj.Boundary.free(ref)
+    E = float(base.material.young)
+    target = E * H**2 / (12 * float(base.density)) * (cj.BEAM_FREE_FREE_K / L) ** 4  # (132)
+    p = np.zeros((2, 3, 3))
+    p[0, 1, 2], p[1, 1, 2] = 1.0, -1.0  # symmetric bending pattern (125)
+
+    def observable(params):
+        y = base.inertia.at[:, 4, 4].set(params["y44"] * 1e-4)
+        rod = eqx.tree_at(lambda r: r.inertia, base, y)
+        vib = natural_frequencies(rod, b, ref.nodes, 0.0)
+        overlap = jnp.abs(jnp.einsum("mijk,ijk->m", vib.modes, jnp.asarray(p)))
+        w2 = vib.omega2[jnp.argmax(overlap)]
+        return jnp.atleast_1d(w2 / target), jnp.asarray(True)
+
+    res = fit(observable, {"y44": jnp.asarray(H**2 * L**2 / 144 * 1e4)}, jnp.ones(1),
+              steps=100, tol=1e-24)
+    assert res.converged, res.message
+    y44 = float(res.params["y44"]) * 1e-4
+    assert abs(y44 / (L / cj.BEAM_FREE_FREE_K) ** 4 - 1) < 1e-6  # Eq. (134)
+
+
+def test_fit_stops_on_unconverged_equilibrium():
+    def observable(p):
+        q = dict(P0, k1=p["k1"])
+        tip, k0, ok = problems.cantilever_observables(dict(q, load=jnp.asarray(0.05)), n_elements=N,
+                                                      load_steps=1)
+        return tip, jnp.atleast_1d(ok)
+
+    ref = cj.straight_rod(N)
+    res = fit(observable, {"k1": jnp.asarray(0.0)}, jnp.zeros(3), optax.adam(1e-3), steps=3)
+    assert not res.converged
+    assert "iteration 0" in res.message and "load case(s) [0]" in res.message
+    del ref
+
+
+def test_cli_sensitivity_contract(capsys):
+    code = main(["sensitivity", "--elements", "4", "--load", "0.0005", "--angle", "90",
+                 "--wrt", "load,k1,mu", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert set(out) >= {"tip", "kappa0", "d_tip", "d_kappa0"}
+    assert set(out["d_tip"]) == {"load", "k1", "mu"} and len(out["d_tip"]["k1"]) == 3
+    assert out["d_tip"]["load"][0] > 0 and out["d_tip"]["k1"][0] < 0
+    assert main(["sensitivity", "--elements", "4", "--load", "0.001", "--wrt", "bogus"]) == 2
