@@ -51,12 +51,21 @@ from ._postprocess import (
     section_moments,
     strains,
 )
+from ._fit import FitError, FitResult, fit, relative_mse
 from ._solution import RESULTS, StaticSolution
+from ._vibration import Vibration, free_matrices, natural_frequencies
 from ._static import gravity_work, min_jacobian, solve_equilibrium, total_potential
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "FitError",
+    "FitResult",
+    "Vibration",
+    "fit",
+    "free_matrices",
+    "natural_frequencies",
+    "relative_mse",
     "Boundary",
     "ElasticaSolution",
     "RESULTS",

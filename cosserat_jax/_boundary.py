@@ -16,10 +16,12 @@ nodal director array, and the energy is assembled over all elements, so the inte
 coupling (139) comes from assembly.  Index arrays are built once, so shapes are static.
 """
 
+import dataclasses
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, Float, Int
 
 from ._geometry import ReferenceRod
 
@@ -74,7 +76,9 @@ class Boundary(eqx.Module):
     `rotate`, `gravity` (each returns a new, immutable `Boundary`).
 
     Attributes:
-        fixed: (N+1, 3, 3) bool, prescribed local components.
+        mask: the prescribed local components, a static tuple of bools in the order of
+            ``X.reshape(-1)`` (see the `fixed` property for the (N+1, 3, 3) array); static
+            so that boundaries can be built and modified inside `jit`/`grad`.
         start: (N+1, 3, 3) local values at load factor 0 (the reference values).
         value: (N+1, 3, 3) local values of prescribed components at load factor 1.
         frame: (N+1, 3, 3, 3) ``frame[I, j, a]`` is the local axis ``a`` (global xyz).
@@ -84,7 +88,7 @@ class Boundary(eqx.Module):
         free_index: (n_free,) flat indices of the free local components.
     """
 
-    fixed: Bool[Array, "nodes 3 3"]
+    mask: tuple = eqx.field(static=True)
     start: Float[Array, "nodes 3 3"]
     value: Float[Array, "nodes 3 3"]
     frame: Float[Array, "nodes 3 3 3"]
@@ -101,7 +105,7 @@ class Boundary(eqx.Module):
         frame = jnp.broadcast_to(jnp.eye(3), (n, 3, 3, 3))
         fixed = np.zeros((n, 3, 3), bool)
         return cls(
-            fixed=jnp.asarray(fixed),
+            mask=tuple(bool(v) for v in fixed.reshape(-1)),
             start=X0,
             value=X0,
             frame=frame,
@@ -112,8 +116,13 @@ class Boundary(eqx.Module):
         )
 
     @property
+    def fixed(self) -> np.ndarray:
+        """(N+1, 3, 3) bool mask of the prescribed local components."""
+        return np.array(self.mask, dtype=bool).reshape(self.start.shape)
+
+    @property
     def n_nodes(self) -> int:
-        return self.fixed.shape[0]
+        return self.start.shape[0]
 
     @property
     def n_free(self) -> int:
@@ -166,10 +175,12 @@ class Boundary(eqx.Module):
             new_value = self.value.at[i, j, jnp.asarray(comps)].set(v)
             if not ramp:
                 new_start = self.start.at[i, j, jnp.asarray(comps)].set(v)
-        return eqx.tree_at(
-            lambda b: (b.fixed, b.value, b.start, b.free_index),
+        return dataclasses.replace(
             self,
-            (jnp.asarray(fixed), new_value, new_start, jnp.asarray(np.flatnonzero(~fixed))),
+            mask=tuple(bool(v) for v in fixed.reshape(-1)),
+            value=new_value,
+            start=new_start,
+            free_index=jnp.asarray(np.flatnonzero(~fixed)),
         )
 
     def clamp(self, node: int) -> "Boundary":

@@ -79,6 +79,7 @@ def fit(
         return loss(pred, target), ok
 
     value_only = eqx.filter_jit(lambda p: value(p)[0])
+    value_ok = eqx.filter_jit(value)
     value_and_grad = eqx.filter_jit(jax.value_and_grad(value, has_aux=True))
 
     @eqx.filter_jit
@@ -89,12 +90,26 @@ def fit(
             updates, state = optimizer.update(grad, state, params)
         return optax.apply_updates(params, updates), state
 
-    params = params0
-    state = optimizer.init(params)
+    def canonical(tree):
+        # strong dtypes and arrays everywhere, so the jitted steps compile once
+        def fix(x):
+            if isinstance(x, (bool, int, float)) or eqx.is_array(x):
+                a = jnp.asarray(x)
+                return jnp.array(a, dtype=a.dtype)
+            return x
+
+        return jax.tree.map(fix, tree)
+
+    params = canonical(params0)
+    state = canonical(optimizer.init(params))
     history, best = [], np.inf
     message, converged = f"reached the maximum of {steps} iterations", False
     for it in range(steps):
-        (val, ok), grad = value_and_grad(params)
+        try:
+            (val, ok), grad = value_and_grad(params)
+        except Exception:  # noqa: BLE001  the adjoint of an unconverged equilibrium may fail
+            val, ok = value_ok(params)
+            grad = None
         ok = np.atleast_1d(np.asarray(ok))
         if not ok.all():
             bad = [int(i) for i in np.flatnonzero(~ok)]
@@ -109,7 +124,8 @@ def fit(
         if val < tol:
             message, converged = f"loss {val:.3e} below tol {tol:.1e}", True
             break
-        new, state = update(grad, state, params, jnp.asarray(val))
+        new, state = update(grad, state, params, jnp.asarray(val, jnp.float64))
+        new, state = canonical(new), canonical(state)
         step = max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(params)))
         params = new
         if step == 0.0:

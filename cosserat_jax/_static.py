@@ -125,28 +125,34 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
     adaptive, continuation, max_newton, check_tangent = cfg
     load_steps, max_increments, min_increment, singular_tol = dyn
     load = jnp.asarray(load, jnp.float64)
-    u0 = to_unknowns(boundary, scales, X0, load_start if continuation else load)
+    u0 = jax.lax.stop_gradient(to_unknowns(boundary, scales, X0, load_start if continuation else load))
+    load_sg, load_start = jax.lax.stop_gradient((load, load_start))
+
+    # The load path is not differentiated (only the final solve below is), so its inputs
+    # are cut from autodiff: this keeps jvp/vjp away from the iterations altogether.
+    rod_c, boundary_c, scales_c = jax.lax.stop_gradient((rod, boundary, scales))
 
     def attempt(u_pred, lam):
+        lam = jax.lax.stop_gradient(lam)
         sol = optx.root_find(
-            residual, solver, u_pred, (rod, boundary, lam, scales),
+            residual, solver, u_pred, (rod_c, boundary_c, lam, scales_c),
             max_steps=max_newton, throw=False, adjoint=optx.RecursiveCheckpointAdjoint(),
         )
-        X = to_state(boundary, scales, sol.value, lam)
-        r = residual(sol.value, (rod, boundary, lam, scales))
+        X = to_state(boundary_c, scales_c, sol.value, lam)
+        r = residual(sol.value, (rod_c, boundary_c, lam, scales_c))
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(r))
-        ok = ok & (min_jacobian(rod, X) > 0)
+        ok = ok & (min_jacobian(rod_c, X) > 0)
         return sol.value, ok, sol.stats["num_steps"]
 
     if continuation:
-        dlam0 = (load - load_start) / load_steps
+        dlam0 = (load_sg - load_start) / load_steps
         # carry: lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code
         def cond(c):
             return c[8] == 0
 
         def body(c):
             lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code = c
-            lam_try = jnp.where(jnp.abs(load - lam) <= jnp.abs(dlam), load, lam + dlam)
+            lam_try = jnp.where(jnp.abs(load_sg - lam) <= jnp.abs(dlam), load_sg, lam + dlam)
             slope = jnp.where(steps > 0, (u - u_prev) / jnp.where(steps > 0, lam - lam_prev, 1.0), 0.0)
             u_pred = u + (lam_try - lam) * slope
             u_new, ok, n_it = attempt(u_pred, lam_try)
@@ -160,8 +166,8 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
             grow = jnp.where(n_it <= 4, 1.5, 1.0)
             dlam_n = jnp.where(ok, jnp.sign(dlam0) * jnp.minimum(jnp.abs(dlam * grow), jnp.abs(dlam0)),
                                0.5 * dlam)
-            done = ok & (lam_try == load)
-            too_small = (~ok) & (jnp.abs(dlam_n) < min_increment * jnp.abs(load - load_start))
+            done = ok & (lam_try == load_sg)
+            too_small = (~ok) & (jnp.abs(dlam_n) < min_increment * jnp.abs(load_sg - load_start))
             fail_now = (~ok) & (not adaptive)
             out_of_steps = attempts >= max_increments
             status_n = jnp.where(done, 1, jnp.where(fail_now | too_small | out_of_steps, 2, 0))
@@ -174,12 +180,12 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
 
         zero_i = jnp.array(0)
         init = (load_start, dlam0, u0, u0, load_start, zero_i, zero_i, zero_i,
-                jnp.where(load == load_start, 1, 0), RESULTS.successful)
+                jnp.where(load_sg == load_start, 1, 0), RESULTS.successful)
         lam, _, u, _, _, steps, iters, _, status, code = jax.lax.while_loop(cond, body, init)
         loop_ok = status == 1
     else:
-        u, loop_ok, iters = attempt(u0, load)
-        lam = jnp.where(loop_ok, load, 0.0)
+        u, loop_ok, iters = attempt(u0, load_sg)
+        lam = jnp.where(loop_ok, load_sg, 0.0)
         steps = loop_ok.astype(jnp.int32)
         code = RESULTS.where(loop_ok, RESULTS.successful, RESULTS.not_adaptive)
         u = jnp.where(loop_ok, u, u0)

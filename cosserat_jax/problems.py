@@ -586,11 +586,11 @@ def branch_one(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, angle_d
     return states, None
 
 
-def fig8_table(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, k=0.001):
+def fig8_table(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, k=0.001, rtol=1e-6):
     """Fig. 8 as a table: for each ``P / (mu* A)`` the branch-I state (continuation from
     zero; a limit point below the load is reported instead of a state), the paper's
     procedure (Newton from the elastica) and the elastica.  Rows of plain numbers."""
-    states, limit = branch_one(n_elements, loads, k=k)
+    states, limit = branch_one(n_elements, loads, k=k, rtol=rtol)
     rows = []
     for p in loads:
         paper = cantilever(n_elements, p, 90.0, k=k, start="elastica")
@@ -610,13 +610,14 @@ def fig8_table(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, k=0.001
     return rows, limit
 
 
-def fig11_table(n_values=(2, 4, 8, 16, 32, 64), loads=(0.001, 0.01), *, k=0.001, top=0.05):
+def fig11_table(n_values=(2, 4, 8, 16, 32, 64), loads=(0.001, 0.01), *, k=0.001, top=0.05,
+                rtol=1e-6):
     """Fig. 11(a, b): tip position against N at the given ``P / (mu* A)``, each with the
     procedure that produced it (branch-I continuation when reachable, else Newton from the
     elastica) and its stability; plus the branch-I limit load per N (continuation to `top`)."""
     rows = []
     for n in n_values:
-        states, limit = branch_one(n, tuple(loads) + (top,), k=k)
+        states, limit = branch_one(n, tuple(loads) + (top,), k=k, rtol=rtol)
         entry = {"elements": n, "limit_load": limit, "states": {}}
         for p in loads:
             res = states.get(p)
@@ -689,7 +690,9 @@ def cantilever_sensitivity(n_elements=8, load=0.001, angle_deg=90.0, wrt=SENSITI
         return jnp.concatenate([tip, k0[None]]), ok
 
     (val, ok) = obs(p0)
-    jac = jax.jacfwd(lambda p: obs(p)[0])(p0)
+    # forward mode over the requested parameters only (one tangent each)
+    sub = {name: p0[name] for name in wrt}
+    jac = jax.jacfwd(lambda q: obs({**p0, **q})[0])(sub)
     out = {"tip": [float(v) for v in val[:3]], "kappa0": float(val[3]), "converged": bool(ok),
            "d_tip": {}, "d_kappa0": {}}
     for name in wrt:

@@ -7,7 +7,8 @@ from cosserat_jax._static import solve_equilibrium
 
 
 def test_fig8_table_small_n():
-    rows, limit = problems.fig8_table(4, loads=(0.001, 0.05))
+    # the limit is located to 1e-6 in test_branch_one_limit_is_located_to_1e6; 1e-3 here
+    rows, limit = problems.fig8_table(4, loads=(0.001, 0.05), rtol=1e-3)
     small, big = rows
     # at small load both procedures give the same stable state, close to the elastica
     assert small["zero"]["converged"] and small["zero"]["stable"]
@@ -34,7 +35,7 @@ def test_branch_one_limit_is_located_to_1e6():
 
 
 def test_fig11_rows_small():
-    rows = problems.fig11_table((2, 4, 8), loads=(0.001,))
+    rows = problems.fig11_table((2, 4, 8), loads=(0.001,), rtol=1e-3)
     r2, r4, r8 = rows
     # N = 2 is too coarse: branch I meets an hour-glass limit point below 0.001 (the clamp
     # section contracts by ~20 %), and Newton from the elastica fails -- both reported

@@ -37,10 +37,18 @@ def test_implicit_gradients_match_central_differences():
         h = 1e3 if name == "k1" else 1e-4 * float(P0[name])
         up = dict(P0, **{name: P0[name] + h})
         dn = dict(P0, **{name: P0[name] - h})
-        fd = (np.asarray(observe(up)[0]) - np.asarray(observe(dn)[0])) / (2 * h)
+        f_up, f_dn = np.asarray(observe(up)[0]), np.asarray(observe(dn)[0])
+        fd = (f_up - f_dn) / (2 * h)
         ad = np.asarray(jac[name])
-        big = np.abs(fd) > 1e-6 * np.max(np.abs(fd))
-        np.testing.assert_allclose(ad[big], fd[big], rtol=1e-6)
+        # noise floor of the difference quotient: solution error (~1e-12 relative after
+        # Newton) of the O(1) observables divided by h; components below it are ~0
+        floor = 1e-12 * np.max(np.abs(f_up)) / h
+        np.testing.assert_allclose(ad, fd, rtol=1e-6, atol=floor)
+    # forward mode through the implicit adjoint agrees with reverse mode
+    tangent = {k: jnp.zeros_like(v) for k, v in P0.items()}
+    tangent["load"] = jnp.asarray(1.0)
+    _, jv = jax.jvp(lambda p: observe(p)[0], (P0,), (tangent,))
+    np.testing.assert_allclose(jv, jac["load"], rtol=1e-10, atol=1e-12 * np.max(np.abs(jac["load"])))
 
 
 def test_vmap_grad_over_loads_equals_per_load():
@@ -59,26 +67,21 @@ def test_vmap_grad_over_loads_equals_per_load():
 def test_fit_recovers_known_constants_noise_free():
     """Case (a): k1, k3, k4 recovered to 1e-6 from synthetic data of the model itself.
 
-    Data: tip of a vertical load (k1, k4 through the shear/hour-glass response at the
-    clamp) and the twist under an end torque (k3), at loads below the branch-I limit."""
-    ref = cj.straight_rod(N, 1.0, 0.1, 0.1)
+    Data (N = 2, one load each, below the branch-I limit): tip and clamp-section stretch
+    under a vertical force (k1, k4) and the end twist under a torque (k3)."""
+    ref = cj.straight_rod(2, 1.0, 0.1, 0.1)
     base = cj.make_rod(ref)
-    bend = problems.cantilever_boundary(ref, 1e8, 90.0)
+    bend = problems.cantilever_boundary(ref, 3e4, 90.0)  # P/(mu* A) = 3e-4 (mu* A = 1e8 N)
     e1, e2 = jnp.eye(3)[0], jnp.eye(3)[1]
     twist = (cj.Boundary.free(ref).fix(0, "d0").fix(0, "d1", [1, 2]).fix(0, "d2", [0, 2])
              .load(-1, "d1", -e2).load(-1, "d2", e1))
-    loads = jnp.array([0.3, 0.6, 1.0])
-
     def observable(p):
         k = base.psi.k.at[:, 0].mul(p["k1"]).at[:, 2].mul(p["k3"]).at[:, 3].mul(p["k4"])
         rod = eqx.tree_at(lambda r: r.psi, base, cj.PaperPsi(k))
-        solve = lambda b, lam: cj.solve_equilibrium(rod, b, load=lam, load_steps=2,
-                                                    throw=False, check_tangent=False)
-        sb = jax.vmap(lambda lam: solve(bend, lam))(loads)
-        st = jax.vmap(lambda lam: solve(twist, 2e3 * lam))(loads)
-        pred = jnp.concatenate([sb.X[:, -1, 0, 0], sb.X[:, -1, 0, 2],
-                                jnp.linalg.norm(sb.X[:, 0, 1], axis=-1), st.X[:, -1, 1, 1]])
-        return pred, jnp.concatenate([sb.converged, st.converged])
+        sb = cj.solve_equilibrium(rod, bend, load=1.0, load_steps=4, throw=False, check_tangent=False)
+        st = cj.solve_equilibrium(rod, twist, load=2e3, load_steps=4, throw=False, check_tangent=False)
+        pred = jnp.stack([sb.X[-1, 0, 0], sb.X[-1, 0, 2], jnp.linalg.norm(sb.X[0, 1]), st.X[-1, 1, 1]])
+        return pred, jnp.stack([sb.converged, st.converged])
 
     true = {"k1": jnp.asarray(1.3), "k3": jnp.asarray(0.8), "k4": jnp.asarray(0.7)}
     target, ok = eqx.filter_jit(observable)(true)
@@ -118,17 +121,23 @@ def test_fit_y44_recovers_eq_134():
 
 
 def test_fit_stops_on_unconverged_equilibrium():
-    def observable(p):
-        q = dict(P0, k1=p["k1"])
-        tip, k0, ok = problems.cantilever_observables(dict(q, load=jnp.asarray(0.05)), n_elements=N,
-                                                      load_steps=1)
-        return tip, jnp.atleast_1d(ok)
-
     ref = cj.straight_rod(N)
-    res = fit(observable, {"k1": jnp.asarray(0.0)}, jnp.zeros(3), optax.adam(1e-3), steps=3)
+    base = cj.make_rod(ref)
+    b = problems.cantilever_boundary(ref, 1e8, 90.0)  # P/(mu* A) = 1, far beyond reach
+
+    def observable(p):
+        rod = eqx.tree_at(lambda r: r.psi, base, cj.PaperPsi(base.psi.k.at[:, 0].mul(p["k1"])))
+        sols = jax.vmap(lambda lam: cj.solve_equilibrium(
+            rod, b, load=lam, load_steps=1, adaptive=False, max_newton=3, throw=False,
+            check_tangent=False))(jnp.array([1e-7, 1.0]))
+        return sols.X[:, -1, 0, 0], sols.converged
+
+    res = fit(observable, {"k1": jnp.asarray(1.0)}, jnp.array([1e-3, 0.5]), optax.adam(1e-3), steps=3)
     assert not res.converged
-    assert "iteration 0" in res.message and "load case(s) [0]" in res.message
-    del ref
+    assert res.message == "iteration 0: the equilibrium of load case(s) [1] did not converge"
+    with pytest.raises(cj.FitError, match="load case"):
+        fit(observable, {"k1": jnp.asarray(1.0)}, jnp.array([1e-3, 0.5]), optax.adam(1e-3),
+            steps=3, raise_on_failure=True)
 
 
 def test_cli_sensitivity_contract(capsys):
