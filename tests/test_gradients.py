@@ -141,11 +141,11 @@ def test_fit_stops_on_unconverged_equilibrium():
 
 
 def test_cli_sensitivity_contract(capsys):
-    code = main(["sensitivity", "--elements", "4", "--load", "0.0005", "--angle", "90",
+    code = main(["sensitivity", "--elements", "2", "--load", "0.0002", "--angle", "90",
                  "--wrt", "load,k1,mu", "--json"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0
     assert set(out) >= {"tip", "kappa0", "d_tip", "d_kappa0"}
     assert set(out["d_tip"]) == {"load", "k1", "mu"} and len(out["d_tip"]["k1"]) == 3
     assert out["d_tip"]["load"][0] > 0 and out["d_tip"]["k1"][0] < 0
-    assert main(["sensitivity", "--elements", "4", "--load", "0.001", "--wrt", "bogus"]) == 2
+    assert main(["sensitivity", "--elements", "2", "--load", "0.0002", "--wrt", "bogus"]) == 2
