@@ -54,11 +54,35 @@ from ._postprocess import (
 from ._fit import FitError, FitResult, fit, relative_mse
 from ._solution import RESULTS, StaticSolution
 from ._vibration import Vibration, free_matrices, natural_frequencies
+from ._dynamics import (
+    DYNAMICS_RESULTS,
+    Damping,
+    Trajectory,
+    angular_momentum,
+    damping_forces,
+    director_velocities,
+    dissipation_rate,
+    dissipative_couples,
+    kinetic_energy,
+    linear_momentum,
+    simulate,
+)
 from ._static import gravity_work, min_jacobian, solve_equilibrium, total_potential
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "DYNAMICS_RESULTS",
+    "Damping",
+    "Trajectory",
+    "angular_momentum",
+    "damping_forces",
+    "director_velocities",
+    "dissipation_rate",
+    "dissipative_couples",
+    "kinetic_energy",
+    "linear_momentum",
+    "simulate",
     "FitError",
     "FitResult",
     "Vibration",

@@ -80,6 +80,59 @@ def mass_operator(rod) -> MassOperator:
     return MassOperator(diag=diag, upper=Me[:, :3, 3:])
 
 
+class BlockTridiagonalFactor(eqx.Module):
+    """Thomas-algorithm factors of a symmetric block-tridiagonal matrix.
+
+    Factor once (`block_tridiagonal_factor`), then each `solve` is two scans of small
+    matrix products -- what a time integrator needs at every right-hand-side evaluation.
+
+    Attributes:
+        pivot_inv: (n, b, b) inverses of the eliminated diagonal blocks.
+        c: (n, b, b) the eliminated super-diagonal blocks ``pivot^{-1} upper``.
+        lower: (n, b, b) sub-diagonal blocks (``lower[0] = 0``).
+    """
+
+    pivot_inv: Float[Array, "n b b"]
+    c: Float[Array, "n b b"]
+    lower: Float[Array, "n b b"]
+
+    def solve(self, rhs: Float[Array, "n b k"]) -> Float[Array, "n b k"]:
+        """Solve for (n, b, k) right-hand sides, O(n b^2 k)."""
+
+        def forward(d_prev, xs):
+            pinv, a, r = xs
+            d = pinv @ (r - a @ d_prev)
+            return d, d
+
+        zero = jnp.zeros(rhs.shape[1:], rhs.dtype)
+        _, d = jax.lax.scan(forward, zero, (self.pivot_inv, self.lower, rhs))
+
+        def backward(x_next, xs):
+            c, dd = xs
+            x = dd - c @ x_next
+            return x, x
+
+        _, x = jax.lax.scan(backward, zero, (self.c, d), reverse=True)
+        return x
+
+
+def block_tridiagonal_factor(diag, upper) -> BlockTridiagonalFactor:
+    """Factor a symmetric block-tridiagonal matrix: diag (n, b, b), upper (n-1, b, b)."""
+    lower = jnp.swapaxes(upper, 1, 2)
+    upper_ext = jnp.concatenate([upper, jnp.zeros_like(diag[:1])], axis=0)
+    lower_ext = jnp.concatenate([jnp.zeros_like(diag[:1]), lower], axis=0)
+
+    def forward(c_prev, xs):
+        b, a, c = xs
+        pinv = jnp.linalg.inv(b - a @ c_prev)
+        c_new = pinv @ c
+        return c_new, (pinv, c_new)
+
+    bsz = diag.shape[1]
+    _, (pinv, c) = jax.lax.scan(forward, jnp.zeros((bsz, bsz), diag.dtype), (diag, lower_ext, upper_ext))
+    return BlockTridiagonalFactor(pivot_inv=pinv, c=c, lower=lower_ext)
+
+
 def block_tridiagonal_solve(diag, upper, rhs):
     """Solve a symmetric block-tridiagonal system with blocks (b, b) by the Thomas algorithm.
 
@@ -89,28 +142,7 @@ def block_tridiagonal_solve(diag, upper, rhs):
         rhs: (n, b, k) right-hand sides.
 
     Returns:
-        (n, b, k) solution.  Cost O(n b^3); a `lax.scan` in each direction.
+        (n, b, k) solution.  Cost O(n b^3); see `block_tridiagonal_factor` to reuse the
+        elimination for many right-hand sides.
     """
-    lower = jnp.swapaxes(upper, 1, 2)
-    upper_ext = jnp.concatenate([upper, jnp.zeros_like(diag[:1])], axis=0)
-    lower_ext = jnp.concatenate([jnp.zeros_like(diag[:1]), lower], axis=0)
-
-    def forward(carry, xs):
-        c_prev, d_prev = carry
-        b, a, c, d = xs
-        s = b - a @ c_prev
-        c_new = jnp.linalg.solve(s, c)
-        d_new = jnp.linalg.solve(s, d - a @ d_prev)
-        return (c_new, d_new), (c_new, d_new)
-
-    bsz, k = diag.shape[1], rhs.shape[2]
-    init = (jnp.zeros((bsz, bsz)), jnp.zeros((bsz, k)))
-    _, (cp, dp) = jax.lax.scan(forward, init, (diag, lower_ext, upper_ext, rhs))
-
-    def backward(x_next, xs):
-        c, d = xs
-        x = d - c @ x_next
-        return x, x
-
-    _, x = jax.lax.scan(backward, jnp.zeros((bsz, k)), (cp, dp), reverse=True)
-    return x
+    return block_tridiagonal_factor(diag, upper).solve(rhs)

@@ -97,6 +97,36 @@ def _ring_torsion(args) -> int:
     return 0
 
 
+def _vibrate(args) -> int:
+    from . import motion
+
+    if args.modes < 1:
+        return _fail(f"--modes must be an integer >= 1, got {args.modes}", 2)
+    out = motion.vibration(args.elements, args.slenderness, support=args.support,
+                           inertia=args.inertia, modes=args.modes, k=args.k, density=args.density)
+    _print(out, args.json)
+    return 0
+
+
+def _release(args) -> int:
+    from . import motion
+
+    if not (math.isfinite(args.periods) and args.periods > 0):
+        return _fail(f"--periods must be finite and > 0, got {args.periods}", 2)
+    if not args.load > 0:
+        return _fail(f"--load must be finite and > 0, got {args.load}", 2)
+    res = motion.released_cantilever(
+        args.elements, args.load, args.periods, slenderness=args.slenderness, k=args.k,
+        inertia=args.inertia, density=args.density, rtol=args.rtol, atol=args.atol,
+        samples_per_period=args.samples_per_period, progress=args.progress,
+    )
+    out = res.to_json()
+    _print(out, args.json)
+    if not out["completed"]:
+        return _fail(f"the integration stopped early: {res.trajectory.reason}", 1)
+    return 0
+
+
 def _print(out: dict, as_json: bool) -> None:
     if as_json:
         print(json.dumps(out))
@@ -302,6 +332,32 @@ def build_parser() -> argparse.ArgumentParser:
     bk.add_argument("--json", action="store_true")
     bk.set_defaults(func=_buckling)
 
+    vb = sub.add_parser("vibrate", help="natural frequencies and mode kinds (eigen-analysis)")
+    vb.add_argument("--elements", type=int, default=32)
+    vb.add_argument("--slenderness", type=float, default=10.0, help="L0 / H")
+    vb.add_argument("--support", choices=["cantilever", "free"], default="cantilever")
+    vb.add_argument("--inertia", choices=["paper", "integrated", "diagonal"], default="paper")
+    vb.add_argument("--modes", type=int, default=6, help="number of elastic modes reported")
+    vb.add_argument("--k", type=float, default=0.001)
+    vb.add_argument("--density", type=float, default=7800.0, help="rho_0* [kg/m^3]")
+    vb.add_argument("--json", action="store_true")
+    vb.set_defaults(func=_vibrate)
+
+    rl = sub.add_parser("release", help="cantilever released from a static deflection")
+    rl.add_argument("--elements", type=int, default=32)
+    rl.add_argument("--load", type=float, required=True, help="P / (mu* A) of the deflection")
+    rl.add_argument("--periods", type=float, default=5.0, help="duration in first-mode periods")
+    rl.add_argument("--slenderness", type=float, default=10.0)
+    rl.add_argument("--inertia", choices=["paper", "integrated", "diagonal"], default="paper")
+    rl.add_argument("--k", type=float, default=0.001)
+    rl.add_argument("--density", type=float, default=7800.0, help="rho_0* [kg/m^3]")
+    rl.add_argument("--rtol", type=float, default=1e-8, help="Tsit5 relative tolerance")
+    rl.add_argument("--atol", type=float, default=1e-12, help="Tsit5 absolute tolerance (SI)")
+    rl.add_argument("--samples-per-period", type=int, default=100)
+    rl.add_argument("--progress", action="store_true", help="diffrax's progress meter")
+    rl.add_argument("--json", action="store_true")
+    rl.set_defaults(func=_release)
+
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG")
     f.add_argument("--out", default="figures_out")
     f.add_argument("--fast", action="store_true")
@@ -315,7 +371,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed one line on stderr
         return int(exc.code or 0)
-    if args.command in ("cantilever", "ring", "torsion", "buckling", "sensitivity"):
+    if args.command in ("cantilever", "ring", "torsion", "buckling", "sensitivity", "vibrate", "release"):
         if args.elements < 1:
             return _fail(f"--elements must be an integer >= 1, got {args.elements}", 2)
         if hasattr(args, "load") and not (math.isfinite(args.load) and args.load >= 0):
@@ -326,6 +382,8 @@ def main(argv=None) -> int:
             return _fail(f"--slenderness must be > 0, got {args.slenderness}", 2)
         if not args.k >= 0:
             return _fail(f"--k must be >= 0, got {args.k}", 2)
+    if hasattr(args, "density") and not (math.isfinite(args.density) and args.density > 0):
+        return _fail(f"--density must be finite and > 0, got {args.density}", 2)
     try:
         return args.func(args)
     except ValueError as exc:
