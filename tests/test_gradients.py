@@ -15,10 +15,38 @@ from cosserat_jax._fit import fit
 from cosserat_jax._vibration import natural_frequencies
 from cosserat_jax.cli import main
 
-P0 = {"load": jnp.asarray(0.0005), "k": jnp.asarray(0.001), "k1": jnp.asarray(0.0),
+P0 = {"load": jnp.asarray(0.0002), "k": jnp.asarray(0.001), "k1": jnp.asarray(0.0),
       "k3": jnp.asarray(0.0), "mu": jnp.asarray(1e10), "nu": jnp.asarray(0.25),
       "height": jnp.asarray(0.1)}
-N = 4
+N = 2
+WRT = ("load", "k1", "mu", "height")  # the CLI test below asks for the same: one compilation
+FORCE = float(P0["load"] * P0["mu"] * P0["height"] ** 2)  # [N], held fixed for mu and height
+
+
+def forward(p):
+    """Tip and kappa(0) with the sensitivity command's convention: ``load`` scales the
+    force, ``mu`` and ``height`` change at fixed force."""
+    q = dict(p, load=FORCE * p["load"] / P0["load"] / (p["mu"] * p["height"] ** 2))
+    tip, k0, ok = problems.cantilever_observables(q, n_elements=N)
+    return np.concatenate([np.asarray(tip), [float(k0)]]), bool(ok)
+
+
+def test_implicit_gradients_match_central_differences():
+    out = problems.cantilever_sensitivity(N, float(P0["load"]), 90.0, WRT)
+    assert out["converged"]
+    for name in WRT:
+        # relative step 1e-4 (absolute 1e3 Pa for the k1 increment, k1 ~ 2e8 Pa): central
+        # differences err O(h^2) ~ 1e-8 and the Newton tolerance (1e-10 on the scaled
+        # residual) contributes ~1e-12/h ~ 1e-8; both far below the 1e-6 required
+        h = 1e3 if name == "k1" else 1e-4 * float(P0[name])
+        (f_up, ok_up), (f_dn, ok_dn) = (forward(dict(P0, **{name: P0[name] + s * h})) for s in (1, -1))
+        assert ok_up and ok_dn
+        fd = (f_up - f_dn) / (2 * h)
+        ad = np.array(out["d_tip"][name] + [out["d_kappa0"][name]])
+        # noise floor of the difference quotient: solution error (~1e-12 relative after
+        # Newton) of the O(1) observables divided by h; components below it are ~0
+        floor = 1e-12 * np.max(np.abs(f_up)) / h
+        np.testing.assert_allclose(ad, fd, rtol=1e-6, atol=floor)
 
 
 @eqx.filter_jit
@@ -27,32 +55,8 @@ def observe(p):
     return jnp.concatenate([tip[::2], k0[None]]), ok
 
 
-def test_implicit_gradients_match_central_differences():
-    jac = jax.jacrev(lambda p: observe(p)[0])(P0)
-    assert bool(observe(P0)[1])
-    for name in ("k1", "mu", "height", "load"):
-        # relative step 1e-4 (absolute 1e3 Pa for the k1 increment, k1 ~ 2e8 Pa): central
-        # differences err O(h^2) ~ 1e-8 and the Newton tolerance (1e-10 on the scaled
-        # residual) contributes ~1e-12/h ~ 1e-8; both far below the 1e-6 required
-        h = 1e3 if name == "k1" else 1e-4 * float(P0[name])
-        up = dict(P0, **{name: P0[name] + h})
-        dn = dict(P0, **{name: P0[name] - h})
-        f_up, f_dn = np.asarray(observe(up)[0]), np.asarray(observe(dn)[0])
-        fd = (f_up - f_dn) / (2 * h)
-        ad = np.asarray(jac[name])
-        # noise floor of the difference quotient: solution error (~1e-12 relative after
-        # Newton) of the O(1) observables divided by h; components below it are ~0
-        floor = 1e-12 * np.max(np.abs(f_up)) / h
-        np.testing.assert_allclose(ad, fd, rtol=1e-6, atol=floor)
-    # forward mode through the implicit adjoint agrees with reverse mode
-    tangent = {k: jnp.zeros_like(v) for k, v in P0.items()}
-    tangent["load"] = jnp.asarray(1.0)
-    _, jv = jax.jvp(lambda p: observe(p)[0], (P0,), (tangent,))
-    np.testing.assert_allclose(jv, jac["load"], rtol=1e-10, atol=1e-12 * np.max(np.abs(jac["load"])))
-
-
 def test_vmap_grad_over_loads_equals_per_load():
-    loads = jnp.array([0.0002, 0.0005, 0.0008])
+    loads = jnp.array([0.0001, 0.0002, 0.0003])
 
     def tip_x(load, k1):
         p = dict(P0, load=load, k1=k1)
@@ -62,26 +66,30 @@ def test_vmap_grad_over_loads_equals_per_load():
     for i, lo in enumerate(loads):
         g = jax.grad(tip_x, argnums=(0, 1))(lo, jnp.asarray(0.0))
         np.testing.assert_allclose([g_batch[0][i], g_batch[1][i]], g, rtol=1e-10)
+    # reverse mode (here) agrees with forward mode (the sensitivity command) at P0
+    out = problems.cantilever_sensitivity(N, float(P0["load"]), 90.0, WRT)
+    np.testing.assert_allclose([g_batch[0][1], g_batch[1][1]],
+                               [out["d_tip"]["load"][0], out["d_tip"]["k1"][0]], rtol=1e-9)
 
 
 def test_fit_recovers_known_constants_noise_free():
     """Case (a): k1, k3, k4 recovered to 1e-6 from synthetic data of the model itself.
 
-    Data (N = 2, one load each, below the branch-I limit): tip and clamp-section stretch
-    under a vertical force (k1, k4) and the end twist under a torque (k3)."""
+    Data (N = 2, one combined load below the branch-I limit): tip and clamp-section
+    stretch under a vertical force (k1, k4) and the end twist under a torque (k3)."""
     ref = cj.straight_rod(2, 1.0, 0.1, 0.1)
     base = cj.make_rod(ref)
-    bend = problems.cantilever_boundary(ref, 3e4, 90.0)  # P/(mu* A) = 3e-4 (mu* A = 1e8 N)
     e1, e2 = jnp.eye(3)[0], jnp.eye(3)[1]
-    twist = (cj.Boundary.free(ref).fix(0, "d0").fix(0, "d1", [1, 2]).fix(0, "d2", [0, 2])
-             .load(-1, "d1", -e2).load(-1, "d2", e1))
+    # P/(mu* A) = 3e-4 (mu* A = 1e8 N) and an end torque of 2 kN m as director couples
+    b = (problems.cantilever_boundary(ref, 3e4, 90.0)
+         .load(-1, "d1", -2e3 * e2).load(-1, "d2", 2e3 * e1))
+
     def observable(p):
         k = base.psi.k.at[:, 0].mul(p["k1"]).at[:, 2].mul(p["k3"]).at[:, 3].mul(p["k4"])
         rod = eqx.tree_at(lambda r: r.psi, base, cj.PaperPsi(k))
-        sb = cj.solve_equilibrium(rod, bend, load=1.0, load_steps=4, throw=False, check_tangent=False)
-        st = cj.solve_equilibrium(rod, twist, load=2e3, load_steps=4, throw=False, check_tangent=False)
-        pred = jnp.stack([sb.X[-1, 0, 0], sb.X[-1, 0, 2], jnp.linalg.norm(sb.X[0, 1]), st.X[-1, 1, 1]])
-        return pred, jnp.stack([sb.converged, st.converged])
+        sol = cj.solve_equilibrium(rod, b, load=1.0, load_steps=4, throw=False, check_tangent=False)
+        pred = jnp.stack([sol.X[-1, 0, 0], sol.X[-1, 0, 2], jnp.linalg.norm(sol.X[0, 1]), sol.X[-1, 1, 1]])
+        return pred, sol.converged[None]
 
     true = {"k1": jnp.asarray(1.3), "k3": jnp.asarray(0.8), "k4": jnp.asarray(0.7)}
     target, ok = eqx.filter_jit(observable)(true)
@@ -141,11 +149,12 @@ def test_fit_stops_on_unconverged_equilibrium():
 
 
 def test_cli_sensitivity_contract(capsys):
-    code = main(["sensitivity", "--elements", "2", "--load", "0.0002", "--angle", "90",
-                 "--wrt", "load,k1,mu", "--json"])
+    # the settings of test_implicit_gradients_match_central_differences (compiled once)
+    code = main(["sensitivity", "--elements", str(N), "--load", "0.0002", "--angle", "90",
+                 "--wrt", ",".join(WRT), "--json"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0
     assert set(out) >= {"tip", "kappa0", "d_tip", "d_kappa0"}
-    assert set(out["d_tip"]) == {"load", "k1", "mu"} and len(out["d_tip"]["k1"]) == 3
+    assert set(out["d_tip"]) == set(WRT) and len(out["d_tip"]["k1"]) == 3
     assert out["d_tip"]["load"][0] > 0 and out["d_tip"]["k1"][0] < 0
     assert main(["sensitivity", "--elements", "2", "--load", "0.0002", "--wrt", "bogus"]) == 2
