@@ -95,3 +95,42 @@ def hourglass_indicator(X: Directors) -> jax.Array:
     alternating = second[1:] * second[:-1] < 0
     amp = jnp.where(alternating, jnp.minimum(jnp.abs(second[1:]), jnp.abs(second[:-1])), 0.0)
     return jnp.max(amp) / 4
+
+
+def _segment_distance(p0, p1, q0, q1):
+    """Smallest distance between segments [p0, p1] and [q0, q1] (clamped closest points)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = jnp.dot(d1, d1), jnp.dot(d2, d2), jnp.dot(d2, r)
+    b, c = jnp.dot(d1, d2), jnp.dot(d1, r)
+    den = a * e - b * b
+    s = jnp.clip(jnp.where(den > 1e-30 * a * e, (b * f - c * e) / jnp.where(den > 0, den, 1.0), 0.0), 0.0, 1.0)
+    t = jnp.clip((b * s + f) / e, 0.0, 1.0)
+    s = jnp.clip((b * t - c) / a, 0.0, 1.0)
+    return jnp.linalg.norm(p0 + s * d1 - q0 - t * d2)
+
+
+def self_contact(rod: Rod, X: Directors, *, thickness=None, exclude=None):
+    """Self-contact check of the deformed lateral surface (no contact forces).
+
+    The rod is taken as a tube of diameter `thickness` (default the section height ``H``,
+    the dimension in the bending plane of Section 10) around its centreline polygon; two
+    segments farther apart than `exclude` in reference arclength (default ``2 H``, so that
+    neighbours, which always touch, are ignored) are in contact when closer than
+    `thickness`.
+
+    Returns:
+        ``(touching, gap)``: a bool and the smallest ``distance - thickness`` [m] over the
+        checked pairs (negative: the surfaces overlap).
+    """
+    ref = rod.reference
+    h = ref.height if thickness is None else thickness
+    ex = 2.0 * ref.height if exclude is None else exclude
+    c = X[:, 0]
+    s = jnp.concatenate([jnp.zeros(1), jnp.cumsum(ref.elements.length)])
+    mid = 0.5 * (s[:-1] + s[1:])
+    n = c.shape[0] - 1
+    i, j = jnp.triu_indices(n, k=1)
+    dist = jax.vmap(lambda a, b: _segment_distance(c[a], c[a + 1], c[b], c[b + 1]))(i, j)
+    far = jnp.abs(mid[j] - mid[i]) - 0.5 * (ref.elements.length[i] + ref.elements.length[j]) > ex
+    gap = jnp.min(jnp.where(far, dist, jnp.inf)) - h
+    return gap < 0, gap

@@ -63,3 +63,12 @@ class StaticSolution(eqx.Module):
     def reason(self) -> str:
         """Why the solve ended (empty when successful); concrete results only."""
         return RESULTS[self.result]
+
+
+def result_messages(result) -> list:
+    """The messages of a batched `RESULTS` item (e.g. ``solve_batch(...).result``), one per
+    case ("" for success)."""
+    import numpy as np
+
+    values = np.atleast_1d(np.asarray(result._value))
+    return [result._enumeration._index_to_message[int(v)] for v in values]

@@ -127,6 +127,25 @@ def _release(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from . import problems
+
+    try:
+        start, stop, count = args.loads.split(":")
+        start, stop, count = float(start), float(stop), int(count)
+    except ValueError:
+        return _fail(f"--loads must be START:STOP:COUNT (e.g. 0.001:0.05:20), got {args.loads!r}", 2)
+    if not (count >= 1 and 0 < start <= stop and math.isfinite(stop)):
+        return _fail(f"--loads needs 0 < START <= STOP and COUNT >= 1, got {args.loads!r}", 2)
+    import numpy as np
+
+    loads = np.linspace(start, stop, count) if count > 1 else np.array([start])
+    out = problems.cantilever_sweep(args.elements, loads, args.angle, branch=args.branch,
+                                    slenderness=args.slenderness, k=args.k)
+    _print(out, args.json)
+    return 0
+
+
 def _print(out: dict, as_json: bool) -> None:
     if as_json:
         print(json.dumps(out))
@@ -332,6 +351,16 @@ def build_parser() -> argparse.ArgumentParser:
     bk.add_argument("--json", action="store_true")
     bk.set_defaults(func=_buckling)
 
+    sw = sub.add_parser("sweep", help="equilibria at many loads on one branch (continuation)")
+    sw.add_argument("--loads", required=True, help="START:STOP:COUNT of P / (mu* A)")
+    sw.add_argument("--angle", type=float, default=90.0)
+    sw.add_argument("--elements", type=int, default=32)
+    sw.add_argument("--branch", choices=["I", "II", "III"], default="I")
+    sw.add_argument("--slenderness", type=float, default=10.0)
+    sw.add_argument("--k", type=float, default=0.001)
+    sw.add_argument("--json", action="store_true")
+    sw.set_defaults(func=_sweep)
+
     vb = sub.add_parser("vibrate", help="natural frequencies and mode kinds (eigen-analysis)")
     vb.add_argument("--elements", type=int, default=32)
     vb.add_argument("--slenderness", type=float, default=10.0, help="L0 / H")
@@ -371,7 +400,8 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed one line on stderr
         return int(exc.code or 0)
-    if args.command in ("cantilever", "ring", "torsion", "buckling", "sensitivity", "vibrate", "release"):
+    if args.command in ("cantilever", "ring", "torsion", "buckling", "sensitivity", "vibrate", "release",
+                        "sweep"):
         if args.elements < 1:
             return _fail(f"--elements must be an integer >= 1, got {args.elements}", 2)
         if hasattr(args, "load") and not (math.isfinite(args.load) and args.load >= 0):

@@ -630,6 +630,68 @@ def fig11_table(n_values=(2, 4, 8, 16, 32, 64), loads=(0.001, 0.01), *, k=0.001,
     return rows
 
 
+# ----------------------------------------------------------------------------- sweeps
+
+
+def cantilever_sweep(n_elements=32, loads=(0.001, 0.01, 0.05), angle_deg=90.0, *, branch="I",
+                     slenderness=10.0, k=0.001, load_steps=2) -> dict:
+    """Equilibria of the cantilever at several ``P / (mu* A)`` on one branch (CLI ``sweep``).
+
+    Branch I is traced by pseudo-arclength continuation from zero load up to the largest
+    load or its first limit point (fold); every requested load on that stretch is then
+    solved in one vmapped call, each from the path state just below it.  Loads beyond the
+    limit point are not on branch I: ``converged`` is False there and their entries are
+    ``None``.
+
+    Returns:
+        JSON-ready arrays ``{"load", "tip", "kappa0", "converged", "stable", "hourglass",
+        "limit_points", "branch", "gap", "touching"}`` (``gap``/``touching``: `self_contact`).
+    """
+    from ._continuation import continue_load, solve_batch
+    from ._postprocess import self_contact
+
+    if branch != "I":
+        raise ValueError(f"branch must be 'I' (II and III are not available yet), got {branch!r}")
+    loads = np.asarray(sorted(float(p) for p in loads))
+    if loads.size == 0 or np.any(loads <= 0) or not np.all(np.isfinite(loads)):
+        raise ValueError("loads must be finite and > 0")
+    rod = paper_rod(n_elements, slenderness, k=k)
+    unit = float(rod.material.mu) * float(rod.reference.area)
+    b = cantilever_boundary(rod.reference, unit, angle_deg)
+    top = float(loads[-1])
+    lp = continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.02, stop_at_first_fold=True)
+    limits = lp.limit_points
+    end = lp.path.folds[0].index + 1 if limits else len(lp.lam)
+    lam_path, X_path = lp.lam[:end], lp.X[:end]
+    reach = limits[0] if limits else top
+    on = loads <= reach
+    start = np.searchsorted(lam_path, loads[on], side="right") - 1
+    out = {"load": loads.tolist(), "branch": branch, "limit_points": [float(v) for v in limits],
+           "tip": [None] * loads.size, "kappa0": [None] * loads.size, "converged": [False] * loads.size,
+           "stable": [False] * loads.size, "hourglass": [None] * loads.size,
+           "gap": [None] * loads.size, "touching": [None] * loads.size}
+    if on.any():
+        vals = (jnp.asarray(loads[on]), jnp.asarray(X_path[start]), jnp.asarray(lam_path[start]))
+        sols = solve_batch(lambda v: (rod, b, v[0], v[1], v[2]), vals, load_steps=load_steps)
+        idx = np.flatnonzero(on)
+        import jax
+
+        k0 = np.asarray(jax.vmap(lambda x: clamp_curvature(rod, x))(sols.X))
+        hg = np.asarray(jax.vmap(hourglass_indicator)(sols.X))
+        touch, gap = (np.asarray(a) for a in jax.vmap(lambda x: self_contact(rod, x))(sols.X))
+        for j, i in enumerate(idx):
+            ok = bool(sols.converged[j])
+            out["converged"][i] = ok
+            if ok:
+                out["tip"][i] = [float(v) for v in sols.X[j, -1, 0]]
+                out["kappa0"][i] = float(k0[j])
+                out["stable"][i] = bool(sols.min_eigenvalues[j, 0] > 0)
+                out["hourglass"][i] = float(hg[j])
+                out["gap"][i] = float(gap[j])
+                out["touching"][i] = bool(touch[j])
+    return out
+
+
 # ----------------------------------------------------------------------------- sensitivities
 
 SENSITIVITY_PARAMETERS = ("load", "k", "k1", "k3", "mu", "nu", "height")

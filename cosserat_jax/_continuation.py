@@ -1,0 +1,424 @@
+"""Continuation: batched solves, and pseudo-arclength paths that pass limit points.
+
+`pseudo_arclength` follows the solution curve of any residual ``R(u, lam) = 0`` (u: (m,),
+lam: scalar) by arclength: a bordered tangent predictor (nonsingular at folds, where
+``dR/du`` is), an `optimistix.Newton` corrector on the augmented system
+``[R(u, lam); t . (y - y_i) - ds] = 0`` with its exact Jacobian by ``jax.jacfwd``, and step-size
+control (halve on failure, grow after easy steps).  Between consecutive points the lowest
+eigenvalues of the symmetric ``dR/du`` are compared; a sign change is a *fold* when the load
+component of the tangent changes sign too, a *bifurcation* otherwise, and is located by
+regula falsi on the arclength to the requested tolerance in ``lam``.
+
+`continue_load` applies it to a rod (``lam`` = load factor of a `Boundary`), `solve_batch`
+vmaps `solve_equilibrium` over a batch of parameters in one jitted call.
+"""
+
+import dataclasses
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from ._boundary import Boundary
+from ._energy import Rod
+from ._postprocess import clamp_curvature, hourglass_indicator
+from ._static import default_scales, residual, solve_equilibrium, to_state, to_unknowns
+from ._validate import check_int_at_least, check_positive, require_x64
+
+
+def solve_batch(problem: Callable, values, **solve_kwargs):
+    """Solve one equilibrium per entry of `values` in a single jitted, vmapped call.
+
+    Arguments:
+        problem: ``value -> (rod, boundary, load)`` or ``(rod, boundary, load, X0,
+            load_start)`` written with JAX operations (the `Boundary`'s constrained pattern
+            must not depend on the value).
+        values: array (B,) (or a pytree with leading axis B) of the swept parameter.
+        **solve_kwargs: passed to `solve_equilibrium` (``throw`` is forced to False).
+
+    Returns:
+        A `StaticSolution` whose leaves carry a leading batch axis B; every case has its own
+        ``converged`` flag and ``result`` code, and a failing case leaves the others intact.
+    """
+    solve_kwargs = dict(solve_kwargs, throw=False)
+
+    def one(v):
+        rod, boundary, load, *start = problem(v)
+        if start:
+            X0, load_start = start
+            return solve_equilibrium(rod, boundary, load=load, X0=X0, load_start=load_start,
+                                     **solve_kwargs)
+        return solve_equilibrium(rod, boundary, load=load, **solve_kwargs)
+
+    return eqx.filter_jit(jax.vmap(one))(values)
+
+
+# ------------------------------------------------------------------ pseudo-arclength
+
+
+@dataclasses.dataclass(frozen=True)
+class SpecialPoint:
+    """A fold (limit point) or bifurcation located between path points ``index`` and
+    ``index + 1``: load ``lam`` to within ``lam_tol``; ``u`` the state there."""
+
+    kind: str
+    lam: float
+    lam_tol: float
+    index: int
+    eigenvalue_index: int
+    u: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Path:
+    """A solution curve: per point the unknowns, the parameter, the tangent's parameter
+    component and the lowest eigenvalues of the symmetric ``dR/du``."""
+
+    u: np.ndarray  # (n, m)
+    lam: np.ndarray  # (n,)
+    dlam_ds: np.ndarray  # (n,)
+    eigenvalues: np.ndarray  # (n, k), ascending
+    special: list
+    completed: bool
+    reason: str
+
+    @property
+    def folds(self):
+        return [p for p in self.special if p.kind == "fold"]
+
+    @property
+    def bifurcations(self):
+        return [p for p in self.special if p.kind == "bifurcation"]
+
+
+class _Steps(eqx.Module):
+    """The jitted pieces of one continuation problem; `fun` is static (hashed by identity),
+    its data travel in ``args``, so repeated continuations of one problem family share one
+    compilation."""
+
+    fun: Callable = eqx.field(static=True)
+    lam_scale: float = eqx.field(static=True)
+    n_eigs: int = eqx.field(static=True)
+    max_newton: int = eqx.field(static=True)
+    tol: float = eqx.field(static=True)
+
+    def correct(self, y_pred, y_c, t, ds, args):
+        m = y_pred.shape[0] - 1
+
+        def F(y, _):
+            r = self.fun(y[:m], y[m] * self.lam_scale, args)
+            return jnp.concatenate([r, (jnp.dot(t, y - y_c) - ds)[None]])
+
+        sol = optx.root_find(F, optx.Newton(rtol=self.tol, atol=self.tol), y_pred, None,
+                             max_steps=self.max_newton, throw=False)
+        y = sol.value
+        r = F(y, None)
+        ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(r))
+        return y, ok, sol.stats["num_steps"]
+
+    def tangent_and_eigs(self, u, lam, t_prev, args):
+        """Bordered tangent ``[R_u R_lam; t_prev] t = e`` and the lowest eigenvalues of the
+        symmetric part of ``R_u``, from one Jacobian evaluation."""
+        Ju, Jl = jax.jacfwd(self.fun, argnums=(0, 1))(u, lam, args)
+        m = u.shape[0]
+        A = jnp.zeros((m + 1, m + 1)).at[:m, :m].set(Ju).at[:m, m].set(Jl * self.lam_scale)
+        A = A.at[m].set(t_prev)
+        t = jnp.linalg.solve(A, jnp.zeros(m + 1).at[m].set(1.0))
+        w = jnp.linalg.eigvalsh(0.5 * (Ju + Ju.T))
+        return t / jnp.linalg.norm(t), w[: min(self.n_eigs, w.shape[0])]
+
+
+def pseudo_arclength(
+    fun: Callable,
+    u0,
+    lam0,
+    args=None,
+    *,
+    lam_stop,
+    ds=0.05,
+    ds_min=1e-8,
+    ds_max=0.2,
+    lam_scale=1.0,
+    direction=1.0,
+    max_points=400,
+    n_eigs=6,
+    max_newton=12,
+    tol=1e-10,
+    locate_tol=1e-6,
+    stop_at_first_fold=False,
+) -> Path:
+    """Follow ``R(u, lam) = 0`` from the solution ``(u0, lam0)`` until ``lam`` reaches
+    `lam_stop` (the last point is then exactly at `lam_stop`), `max_points` points, or the
+    first fold if `stop_at_first_fold`.
+
+    Arguments:
+        fun: ``(u (m,), lam, args) -> R (m,)``; its ``dR/du`` should be symmetric (a
+            gradient) for the eigenvalues to mean stability.  Pass one function object
+            (not a fresh closure) for problems of one family: it keys the compilation.
+        u0, lam0: a solution to start from.
+        args: a pytree of arrays passed to `fun` (traced, not compiled in).
+        lam_stop: the parameter value to stop at.
+        ds, ds_min, ds_max: initial, smallest and largest arclength step in the norm of
+            ``(u, lam / lam_scale)``.
+        lam_scale: scale of the parameter in the arclength.
+        direction: initial sign of ``dlam/ds``.
+        n_eigs: number of lowest eigenvalues kept per point.
+        tol: Newton tolerance of the corrector (the residual's own units).
+        locate_tol: special points are located to ``locate_tol * max(|lam|, lam_scale)``.
+
+    Returns:
+        A `Path` with the folds and bifurcations it crossed.
+    """
+    require_x64()
+    check_positive("ds", ds)
+    check_int_at_least("max_points", max_points, 2)
+    steps = _Steps(fun, float(lam_scale), int(n_eigs), int(max_newton), float(tol))
+    # scalars go in as arrays: Python floats would be static and recompile every call
+    f64 = lambda v: jnp.asarray(v, jnp.float64)
+    te_j, correct_j = _jitted(steps)
+    tangent_and_eigs = lambda u, lam, tp: te_j(u, f64(lam), tp, args)
+    tangent = lambda u, lam, tp: tangent_and_eigs(u, lam, tp)[0]
+    eigs = lambda u, lam: tangent_and_eigs(u, lam, jnp.zeros(u.shape[0] + 1).at[-1].set(1.0))[1]
+    correct = lambda yp, yc, t, d: correct_j(yp, yc, t, f64(d), args)
+    u0 = jnp.asarray(u0, jnp.float64)
+    m = u0.shape[0]
+    lam0 = float(lam0)
+    y = jnp.concatenate([u0, jnp.array([lam0 / lam_scale])])
+    t = tangent(u0, lam0, jnp.zeros(m + 1).at[m].set(float(np.sign(direction) or 1.0)))
+    ys, ts, ws = [np.asarray(y)], [np.asarray(t)], [np.asarray(eigs(u0, lam0))]
+    special, reason, completed = [], "", False
+    stop = float(lam_stop) / lam_scale
+    sense = np.sign(stop - y[m]) or 1.0
+    while len(ys) < max_points:
+        y_pred = y + ds * t
+        y_new, ok, its = correct(y_pred, y, t, ds)
+        if not bool(ok):
+            ds *= 0.5
+            if ds < ds_min:
+                reason = f"the corrector failed with the smallest step ds_min = {ds_min:g}"
+                break
+            continue
+        t_new, w_new = tangent_and_eigs(y_new[:m], float(y_new[m]) * lam_scale, t)
+        w_new = np.asarray(w_new)
+        # a corrector that lands far from the predictor, or a sharp turn of the tangent,
+        # means the step jumped to another part of the curve: retry shorter
+        jumped = float(jnp.linalg.norm(y_new - y_pred)) > 0.5 * ds or float(jnp.dot(t, t_new)) < 0.8
+        if jumped:
+            ds *= 0.5
+            if ds < ds_min:
+                reason = f"the path turns too sharply to follow with ds_min = {ds_min:g}"
+                break
+            continue
+        crossed_stop = (float(y_new[m]) - stop) * sense > 0
+        if crossed_stop:
+            # land exactly on lam_stop: solve for the arclength where lam = stop
+            y_new, t_new, w_new, ok_end = _land(steps, correct, tangent, eigs, y, t, ds, stop, m, lam_scale)
+            if not ok_end:
+                reason = "could not land on lam_stop"
+                break
+        n_old, n_new = int(np.sum(ws[-1] < 0)), int(np.sum(w_new < 0))
+        if n_old != n_new:
+            k = min(n_old, n_new)  # in ascending order, the eigenvalue that crossed zero
+            kind = "fold" if np.sign(ts[-1][m]) != np.sign(np.asarray(t_new)[m]) else "bifurcation"
+            special.append(_locate(correct, eigs, y, t, float(jnp.dot(t, y_new - y)), k, kind,
+                                   len(ys) - 1, m, lam_scale, locate_tol))
+        ys.append(np.asarray(y_new))
+        ts.append(np.asarray(t_new))
+        ws.append(w_new)
+        y, t = y_new, t_new
+        if crossed_stop:
+            completed = True
+            break
+        if stop_at_first_fold and any(p.kind == "fold" for p in special):
+            reason = "stopped at the first fold"
+            break
+        ds = min(ds * (1.5 if int(its) <= 4 else 1.0), ds_max)
+    else:
+        reason = f"max_points = {max_points} reached before lam_stop"
+    Y = np.array(ys)
+    return Path(u=Y[:, :m], lam=Y[:, m] * lam_scale, dlam_ds=np.array(ts)[:, m], eigenvalues=np.array(ws),
+                special=special, completed=completed, reason=reason)
+
+
+_JITTED = {}
+
+
+def _jitted(steps):
+    """One pair of jitted functions per distinct `_Steps` (equal fun and settings)."""
+    if steps not in _JITTED:
+        _JITTED[steps] = (eqx.filter_jit(steps.tangent_and_eigs), eqx.filter_jit(steps.correct))
+    return _JITTED[steps]
+
+
+def _land(steps, correct, tangent, eigs, y, t, ds, stop, m, lam_scale):
+    """Correct onto ``lam = stop`` (Newton in u at fixed lam) from the secant point."""
+    frac = (stop - float(y[m])) / max(float(t[m]) * ds, 1e-300)
+    y_guess = y + frac * ds * t
+    # fixed-parameter corrector: constraint lam = stop, i.e. tangent e_lam
+    e = jnp.zeros(m + 1).at[m].set(1.0)
+    anchor = jnp.zeros(m + 1).at[m].set(stop)
+    y_end, ok, _ = correct(y_guess, anchor, e, 0.0)
+    if not bool(ok):
+        return y, t, None, False
+    t_end = tangent(y_end[:m], float(y_end[m]) * lam_scale, t)
+    return y_end, t_end, np.asarray(eigs(y_end[:m], float(y_end[m]) * lam_scale)), True
+
+
+def _locate(correct, eigs, y, t, ds, k, kind, index, m, lam_scale, tol):
+    """Regula falsi (Illinois) on the arclength s in (0, ds) for eigenvalue k = 0."""
+
+    def at(s):
+        y_s, ok, _ = correct(y + s * t, y, t, s)
+        ok = bool(ok) and float(jnp.linalg.norm(y_s - y - s * t)) <= 0.5 * s
+        w = np.asarray(eigs(y_s[:m], float(y_s[m]) * lam_scale))
+        return y_s, float(w[k]), ok
+
+    a, fa = 0.0, float(np.asarray(eigs(y[:m], float(y[m]) * lam_scale))[k])
+    yb, fb, _ = at(ds)
+    b = ds
+    lam_a, lam_b = float(y[m]) * lam_scale, float(yb[m]) * lam_scale
+    side = 0
+    y_s = yb
+    scale = max(abs(lam_a), lam_scale)
+    for _ in range(100):
+        s = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (min(a, b) < s < max(a, b)):
+            s = 0.5 * (a + b)
+        y_s, fs, ok = at(s)
+        if not ok:
+            s = 0.5 * (a + b)
+            y_s, fs, ok = at(s)
+        lam_s = float(y_s[m]) * lam_scale
+        if np.sign(fs) == np.sign(fa):
+            a, fa, lam_a = s, fs, lam_s
+            if side == -1:
+                fb *= 0.5
+            side = -1
+        else:
+            b, fb, lam_b = s, fs, lam_s
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        # at a fold lam is flat in s: the lam bracket closes long before the s bracket,
+        # which is refined too so that the state at the point is accurate
+        if abs(lam_b - lam_a) < tol * scale and abs(b - a) < tol * max(ds, 1.0):
+            break
+    lam = float(y_s[m]) * lam_scale
+    return SpecialPoint(kind=kind, lam=lam, lam_tol=abs(lam_b - lam_a), index=index,
+                        eigenvalue_index=k, u=np.asarray(y_s[:m]))
+
+
+# ------------------------------------------------------------------ rods
+
+
+def _rod_residual(u, lam, args):
+    rod, boundary, scales = args
+    return residual(u, (rod, boundary, lam, scales))
+
+
+@dataclasses.dataclass(frozen=True)
+class LoadPath:
+    """A rod's equilibrium path in the load factor, with per-point observables (SI).
+
+    Attributes:
+        path: the underlying `Path` (scaled unknowns).
+        X: (n, N+1, 3, 3) states; ``lam`` (n,) load factors; ``tip`` (n, 3) last-node ``d0*``;
+        kappa0 (n,) clamp curvature; ``hourglass`` (n,) `hourglass_indicator`;
+        eigenvalues (n, k) lowest eigenvalues of the scaled tangent; ``stable`` (n,).
+    """
+
+    path: Path
+    X: np.ndarray
+    lam: np.ndarray
+    tip: np.ndarray
+    kappa0: np.ndarray
+    hourglass: np.ndarray
+    eigenvalues: np.ndarray
+    stable: np.ndarray
+    boundary: Boundary
+    scales: object
+
+    @property
+    def limit_points(self):
+        return [p.lam for p in self.path.folds]
+
+    def state(self, u, lam):
+        return to_state(self.boundary, self.scales, jnp.asarray(u), lam)
+
+
+def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, ds=0.02,
+                  ds_max=0.1, lam_scale=None, **kwargs) -> LoadPath:
+    """Pseudo-arclength continuation of a rod's equilibria in the load factor.
+
+    Arguments:
+        rod, boundary: the problem (loads and prescribed values scale with the factor).
+        lam_stop: load factor to stop at.
+        X0: an equilibrium at `lam0` (default the reference, an equilibrium at 0).
+        lam_scale: scale of the load factor in the arclength (default ``|lam_stop - lam0|``).
+        **kwargs: passed to `pseudo_arclength` (``stop_at_first_fold``, ``max_points``...).
+    """
+    scales = default_scales(rod)
+    X0 = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
+    lam_scale = abs(float(lam_stop) - float(lam0)) if lam_scale is None else float(lam_scale)
+
+    u0 = to_unknowns(boundary, scales, X0, lam0)
+    path = pseudo_arclength(_rod_residual, u0, lam0, (rod, boundary, scales), lam_stop=lam_stop,
+                            ds=ds, ds_max=ds_max,
+                            lam_scale=lam_scale or 1.0, **kwargs)
+    X = np.asarray(jax.vmap(lambda u, lam: to_state(boundary, scales, u, lam))(
+        jnp.asarray(path.u), jnp.asarray(path.lam)))
+    k0 = np.asarray(jax.vmap(lambda x: clamp_curvature(rod, x))(jnp.asarray(X)))
+    hg = np.asarray(jax.vmap(hourglass_indicator)(jnp.asarray(X)))
+    return LoadPath(path=path, X=X, lam=path.lam, tip=X[:, -1, 0], kappa0=k0, hourglass=hg,
+                    eigenvalues=path.eigenvalues, stable=path.eigenvalues[:, 0] > 0,
+                    boundary=boundary, scales=scales)
+
+
+# ------------------------------------------------------------------ stability
+
+
+@eqx.filter_jit
+def _scaled_tangent(rod, boundary, X, lam):
+    scales = default_scales(rod)
+    u = to_unknowns(boundary, scales, X, lam)
+    return jax.jacfwd(residual)(u, (rod, boundary, lam, scales))
+
+
+def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 0.0), n_eigs=3):
+    """Lowest eigenvalues of the scaled tangent, in-plane and out-of-plane counted apart.
+
+    For a state symmetric about the plane with unit normal `normal` (``e2`` for the
+    cantilever of Section 10), the tangent on the free dofs splits into an in-plane block
+    (``d0*, d1*`` in the plane, ``d2*`` along the normal) and an out-of-plane block (the
+    rest); each block's lowest eigenvalues and number of negative eigenvalues are returned.
+    The boundary's local frames must be the global axes and `normal` a coordinate axis.
+
+    Returns:
+        ``{"in_plane": (k,), "out_of_plane": (k,), "unstable_in_plane": int,
+        "unstable_out_of_plane": int}`` (numbers, not arrays).
+    """
+    nrm = np.asarray(normal, float)
+    axis = int(np.argmax(np.abs(nrm)))
+    if not np.allclose(np.abs(nrm), np.eye(3)[axis]):
+        raise ValueError(f"normal must be a coordinate axis, got {normal!r}")
+    frame = np.asarray(boundary.frame)
+    if not np.array_equal(frame, np.broadcast_to(np.eye(3), frame.shape)):
+        raise ValueError("planar_stability needs the global axes as the boundary's local frames")
+    K = np.asarray(_scaled_tangent(rod, boundary, jnp.asarray(X), jnp.asarray(lam, jnp.float64)))
+    K = 0.5 * (K + K.T)
+    n = boundary.n_nodes
+    comp = np.broadcast_to(np.arange(3), (n, 3, 3))
+    director = np.broadcast_to(np.arange(3)[None, :, None], (n, 3, 3))
+    # out of plane: d0*, d1* along the normal; d2* (the normal director) in the plane
+    out = np.where(director == 2, comp != axis, comp == axis).reshape(-1)[np.asarray(boundary.free_index)]
+    res = {}
+    for name, sel in (("in_plane", ~out), ("out_of_plane", out)):
+        w = np.linalg.eigvalsh(K[np.ix_(sel, sel)]) if sel.any() else np.zeros(0)
+        coupling = np.abs(K[np.ix_(sel, ~sel)]).max() if sel.any() and (~sel).any() else 0.0
+        res[name] = [float(v) for v in w[:n_eigs]]
+        res[f"unstable_{name}"] = int(np.sum(w < 0))
+        res[f"coupling_{name}"] = float(coupling)
+    return res
