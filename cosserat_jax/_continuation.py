@@ -29,31 +29,46 @@ from ._static import default_scales, residual, solve_equilibrium, to_state, to_u
 from ._validate import check_int_at_least, check_positive, require_x64
 
 
-def solve_batch(problem: Callable, values, **solve_kwargs):
-    """Solve one equilibrium per entry of `values` in a single jitted, vmapped call.
+def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
+                batched_rod: bool = False, **solve_kwargs):
+    """Solve one equilibrium per load case in a single jitted, vmapped call.
 
     Arguments:
-        problem: ``value -> (rod, boundary, load)`` or ``(rod, boundary, load, X0,
-            load_start)`` written with JAX operations (the `Boundary`'s constrained pattern
-            must not depend on the value).
-        values: array (B,) (or a pytree with leading axis B) of the swept parameter.
-        **solve_kwargs: passed to `solve_equilibrium` (``throw`` is forced to False).
+        rod: one `Rod`, or with ``batched_rod=True`` a batch of rods (every leaf with a
+            leading axis B), e.g. ``jax.vmap(lambda k: problems.paper_rod(8, k=k))(ks)``
+            for a sweep over the hour-glass constant (any scalar parameter of the model).
+        boundary: the boundary conditions (shared by all cases).
+        load: (B,) load factors.
+        X0: optional (B, N+1, 3, 3) starting states (equilibria at `load_start`).
+        load_start: scalar or (B,) load factors of `X0`.
+        **solve_kwargs: static settings of `solve_equilibrium` (``throw`` is forced off).
 
     Returns:
-        A `StaticSolution` whose leaves carry a leading batch axis B; every case has its own
-        ``converged`` flag and ``result`` code, and a failing case leaves the others intact.
+        A `StaticSolution` whose leaves carry the leading batch axis B; every case has its own
+        ``converged`` flag and ``result`` code (`result_messages`), and a failing case leaves
+        the others intact.  Calls with the same shapes and settings reuse one compilation.
     """
-    solve_kwargs = dict(solve_kwargs, throw=False)
+    load = jnp.atleast_1d(jnp.asarray(load, jnp.float64))
+    B = load.shape[0]
+    nodes = rod.reference.nodes
+    shape = nodes.shape[-3:]
+    X0 = jnp.broadcast_to(nodes if not batched_rod else nodes, (B,) + shape) if X0 is None else X0
+    X0 = jnp.asarray(X0, jnp.float64)
+    if X0.shape != (B,) + shape:
+        raise ValueError(f"X0 must have shape {(B,) + shape}, got {X0.shape}")
+    load_start = jnp.broadcast_to(jnp.asarray(load_start, jnp.float64), (B,))
+    settings = tuple(sorted(dict(solve_kwargs, throw=False).items()))
+    return _batched_solve(rod, boundary, load, X0, load_start, bool(batched_rod), settings)
 
-    def one(v):
-        rod, boundary, load, *start = problem(v)
-        if start:
-            X0, load_start = start
-            return solve_equilibrium(rod, boundary, load=load, X0=X0, load_start=load_start,
-                                     **solve_kwargs)
-        return solve_equilibrium(rod, boundary, load=load, **solve_kwargs)
 
-    return eqx.filter_jit(jax.vmap(one))(values)
+@eqx.filter_jit
+def _batched_solve(rod, boundary, load, X0, load_start, batched_rod, settings):
+    kw = dict(settings)
+
+    def one(r, lo, x, s):
+        return solve_equilibrium(r, boundary, load=lo, X0=x, load_start=s, **kw)
+
+    return jax.vmap(one, in_axes=(0 if batched_rod else None, 0, 0, 0))(rod, load, X0, load_start)
 
 
 # ------------------------------------------------------------------ pseudo-arclength
@@ -100,16 +115,15 @@ class _Steps(eqx.Module):
     compilation."""
 
     fun: Callable = eqx.field(static=True)
-    lam_scale: float = eqx.field(static=True)
     n_eigs: int = eqx.field(static=True)
     max_newton: int = eqx.field(static=True)
     tol: float = eqx.field(static=True)
 
-    def correct(self, y_pred, y_c, t, ds, args):
+    def correct(self, y_pred, y_c, t, ds, args, lam_scale):
         m = y_pred.shape[0] - 1
 
         def F(y, _):
-            r = self.fun(y[:m], y[m] * self.lam_scale, args)
+            r = self.fun(y[:m], y[m] * lam_scale, args)
             return jnp.concatenate([r, (jnp.dot(t, y - y_c) - ds)[None]])
 
         sol = optx.root_find(F, optx.Newton(rtol=self.tol, atol=self.tol), y_pred, None,
@@ -119,12 +133,12 @@ class _Steps(eqx.Module):
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(r))
         return y, ok, sol.stats["num_steps"]
 
-    def tangent_and_eigs(self, u, lam, t_prev, args):
+    def tangent_and_eigs(self, u, lam, t_prev, args, lam_scale):
         """Bordered tangent ``[R_u R_lam; t_prev] t = e`` and the lowest eigenvalues of the
         symmetric part of ``R_u``, from one Jacobian evaluation."""
         Ju, Jl = jax.jacfwd(self.fun, argnums=(0, 1))(u, lam, args)
         m = u.shape[0]
-        A = jnp.zeros((m + 1, m + 1)).at[:m, :m].set(Ju).at[:m, m].set(Jl * self.lam_scale)
+        A = jnp.zeros((m + 1, m + 1)).at[:m, :m].set(Ju).at[:m, m].set(Jl * lam_scale)
         A = A.at[m].set(t_prev)
         t = jnp.linalg.solve(A, jnp.zeros(m + 1).at[m].set(1.0))
         w = jnp.linalg.eigvalsh(0.5 * (Ju + Ju.T))
@@ -175,14 +189,14 @@ def pseudo_arclength(
     require_x64()
     check_positive("ds", ds)
     check_int_at_least("max_points", max_points, 2)
-    steps = _Steps(fun, float(lam_scale), int(n_eigs), int(max_newton), float(tol))
+    steps = _Steps(fun, int(n_eigs), int(max_newton), float(tol))
     # scalars go in as arrays: Python floats would be static and recompile every call
     f64 = lambda v: jnp.asarray(v, jnp.float64)
     te_j, correct_j = _jitted(steps)
-    tangent_and_eigs = lambda u, lam, tp: te_j(u, f64(lam), tp, args)
+    tangent_and_eigs = lambda u, lam, tp: te_j(u, f64(lam), tp, args, f64(lam_scale))
     tangent = lambda u, lam, tp: tangent_and_eigs(u, lam, tp)[0]
     eigs = lambda u, lam: tangent_and_eigs(u, lam, jnp.zeros(u.shape[0] + 1).at[-1].set(1.0))[1]
-    correct = lambda yp, yc, t, d: correct_j(yp, yc, t, f64(d), args)
+    correct = lambda yp, yc, t, d: correct_j(yp, yc, t, f64(d), args, f64(lam_scale))
     u0 = jnp.asarray(u0, jnp.float64)
     m = u0.shape[0]
     lam0 = float(lam0)

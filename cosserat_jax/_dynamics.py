@@ -338,7 +338,7 @@ def _diagnostics(problem: _Problem, t, u, v, e):
 
 @eqx.filter_jit
 def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, progress,
-              jacobian_floor):
+              jacobian_floor, adjoint):
     symplectic = isinstance(solver, diffrax.SemiImplicitEuler)
     factor = _local_mass_factor(problem, t0)
     f_ext = jax.grad(lambda Y: external_work(problem.rod, problem.boundary, Y, 1.0))(
@@ -375,6 +375,7 @@ def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, p
         event=diffrax.Event(broken),
         max_steps=max_steps,
         throw=False,
+        adjoint=adjoint,
         progress_meter=diffrax.TextProgressMeter() if progress else diffrax.NoProgressMeter(),
     )
     u, v, e = unpack(sol.ys)
@@ -430,6 +431,7 @@ def simulate(
     motion=None,
     max_steps: int = 1_000_000,
     jacobian_floor: float = 0.01,
+    adjoint: diffrax.AbstractAdjoint | None = None,
     progress: bool = False,
     throw: bool = True,
 ) -> Trajectory:
@@ -463,6 +465,9 @@ def simulate(
             element's ``J`` or ``det Fbar`` falls to this value: an adaptive solver rejects
             steps into ``J <= 0`` (the rates are NaN there), so it would otherwise creep
             towards the inversion with ever smaller steps.
+        adjoint: how `jax.grad` differentiates the solve: diffrax's
+            `RecursiveCheckpointAdjoint` (default, reverse mode), `ForwardMode` for `jax.jvp`
+            and `jax.jacfwd` (cheaper for few parameters), or `BacksolveAdjoint`.
         progress: show diffrax's text progress meter.
         throw: raise when the run did not reach ``t1`` (use ``throw=False`` under vmap).
 
@@ -524,7 +529,8 @@ def simulate(
     _, Xt, _ = problem.X_and_rate(u0, jnp.zeros_like(u0), t0)
     v0 = jnp.einsum("njab,njb->nja", boundary.frames_at(lam0), V0 - Xt).reshape(-1)[boundary.free_index]
     traj = _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, stepsize_controller, max_steps, progress,
-                     jnp.asarray(jacobian_floor, jnp.float64))
+                     jnp.asarray(jacobian_floor, jnp.float64),
+                     diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint)
     if throw:
         tr = concrete(traj.t_reached)
         if tr is not None and not bool(traj.completed):

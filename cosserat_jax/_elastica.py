@@ -133,3 +133,38 @@ def elastica_directors(sol: ElasticaSolution) -> Float[Array, "M 3 3"]:
     d1 = jnp.stack([c, z, -s], -1)
     d2 = jnp.stack([z, jnp.ones_like(c), z], -1)
     return jnp.stack([d0, d1, d2], axis=1)
+
+
+# --------------------------------------------------------------------- branches
+
+
+def end_moment_residual(u, q, alpha):
+    """Shooting residual ``theta'(1)`` (nondimensional) for ``u = [kappa0 L0]`` at
+    ``q = P L0^2 / E*I*`` and force angle ``alpha`` [rad]: zero on every equilibrium
+    branch.  Shape (1,), for `pseudo_arclength`."""
+    return _integrate(u[0], q, alpha, jnp.array([1.0]))[-1, 3:4]
+
+
+@eqx.filter_jit
+def _residual_scan(k_grid, q, alpha):
+    return jax.vmap(lambda k: end_moment_residual(jnp.atleast_1d(k), q, alpha)[0])(k_grid)
+
+
+def elastica_roots(q, alpha_deg=90.0, *, k_max=40.0, n_grid=801):
+    """All clamp curvatures ``kappa0 L0`` in ``[-k_max, k_max]`` of elastica equilibria at
+    ``q = P L0^2 / E*I*`` (sign changes of the shooting residual on a grid, refined by
+    `optimistix.Newton`), ascending.  Returns a list of floats."""
+    import numpy as np
+
+    alpha = jnp.deg2rad(jnp.asarray(alpha_deg, jnp.float64))
+    q = jnp.asarray(q, jnp.float64)
+    grid = jnp.linspace(-k_max, k_max, n_grid)
+    r = np.asarray(_residual_scan(grid, q, alpha))
+    roots = []
+    ts = jnp.array([1.0])
+    for i in np.flatnonzero(np.sign(r[:-1]) * np.sign(r[1:]) < 0):
+        k_guess = float(grid[i] - r[i] * (grid[i + 1] - grid[i]) / (r[i + 1] - r[i]))
+        k, _, ok = _shoot(q, alpha, jnp.asarray(k_guess), ts)
+        if bool(ok):
+            roots.append(float(k))
+    return sorted(roots)

@@ -671,8 +671,8 @@ def cantilever_sweep(n_elements=32, loads=(0.001, 0.01, 0.05), angle_deg=90.0, *
            "stable": [False] * loads.size, "hourglass": [None] * loads.size,
            "gap": [None] * loads.size, "touching": [None] * loads.size}
     if on.any():
-        vals = (jnp.asarray(loads[on]), jnp.asarray(X_path[start]), jnp.asarray(lam_path[start]))
-        sols = solve_batch(lambda v: (rod, b, v[0], v[1], v[2]), vals, load_steps=load_steps)
+        sols = solve_batch(rod, b, loads[on], X0=X_path[start], load_start=lam_path[start],
+                           load_steps=load_steps)
         idx = np.flatnonzero(on)
         import jax
 
@@ -690,6 +690,68 @@ def cantilever_sweep(n_elements=32, loads=(0.001, 0.01, 0.05), angle_deg=90.0, *
                 out["gap"][i] = float(gap[j])
                 out["touching"][i] = bool(touch[j])
     return out
+
+
+def elastica_branches(q_top, alpha_deg=90.0, *, k_max=40.0, max_points=400):
+    """The elastica's equilibrium curves in ``(kappa0 L0, q = P L0^2/E*I*)`` up to `q_top`:
+    branch I by continuation from zero load, and every other branch through a root of the
+    shooting residual at `q_top`, continued downwards (through its fold, if it has one) and
+    back up to `q_top`.  Returns ``{"I": Path, "curled": [Path, ...]}`` (`Path` of
+    `pseudo_arclength`, ``u = [kappa0 L0]``, ``lam = q``)."""
+    from ._continuation import pseudo_arclength
+    from ._elastica import elastica_roots, end_moment_residual
+
+    alpha = jnp.deg2rad(jnp.asarray(alpha_deg, jnp.float64))
+    scale = float(q_top)
+    one = pseudo_arclength(end_moment_residual, jnp.zeros(1), 0.0, alpha, lam_stop=q_top,
+                           lam_scale=scale, ds=0.05, ds_max=0.1, max_points=max_points)
+    k_one = float(one.u[-1, 0]) if one.completed else None
+    curled = []
+    for k0 in elastica_roots(q_top, alpha_deg, k_max=k_max):
+        if k_one is not None and abs(k0 - k_one) < 1e-6 * max(1.0, abs(k0)):
+            continue
+        if any(np.min(np.abs(p.u[:, 0] - k0)) < 1e-6 * max(1.0, abs(k0)) for p in curled):
+            continue  # already on a traced curve
+        curled.append(pseudo_arclength(end_moment_residual, jnp.array([k0]), q_top, alpha,
+                                       lam_stop=q_top * (1 + 1e-9), direction=-1.0, lam_scale=scale,
+                                       ds=0.05, ds_max=0.1, max_points=max_points))
+    return {"I": one, "curled": curled}
+
+
+def cosserat_curled_branch(n_elements=32, top=0.05, kappa0_l=None, *, angle_deg=90.0,
+                           slenderness=10.0, k=0.001, max_points=300):
+    """Branches II and III of Figs. 9-10: start from a curled elastica solution at
+    ``P/(mu* A) = top`` (clamp curvature `kappa0_l` ``= kappa0 L0``, default the curled root
+    of smallest magnitude), Newton to the Cosserat equilibrium, then pseudo-arclength
+    continuation downwards through the fold and back up to `top`.
+
+    Returns:
+        ``(LoadPath, start_solution)``; the path's fold separates the two branches.
+    """
+    from ._continuation import continue_load
+    from ._elastica import elastica_roots
+
+    rod = paper_rod(n_elements, slenderness, k=k)
+    unit = float(rod.material.mu) * float(rod.reference.area)
+    b = cantilever_boundary(rod.reference, unit, angle_deg)
+    EI = float(bending_stiffness(rod))
+    L = float(rod.reference.total_length)
+    q = top * unit * L**2 / EI
+    if kappa0_l is None:
+        el_one = elastica(top * unit, EI, L, angle_deg)
+        roots = [r for r in elastica_roots(q, angle_deg)
+                 if abs(r - float(el_one.kappa0) * L) > 1e-6 * max(1.0, abs(r))]
+        if not roots:
+            raise ValueError(f"no curled elastica solution at P/(mu* A) = {top}")
+        kappa0_l = min(roots, key=abs)
+    el = elastica(top * unit, EI, L, angle_deg, n_points=n_elements + 1, kappa0_guess=kappa0_l / L)
+    start = solve_equilibrium(rod, b, load=top, X0=elastica_directors(el), continuation=False,
+                              throw=False)
+    if not bool(start.converged):
+        return None, start
+    path = continue_load(rod, b, X0=start.X, lam0=top, lam_stop=top * (1 + 1e-9), direction=-1.0,
+                         lam_scale=top, ds=0.02, ds_max=0.05, max_points=max_points)
+    return path, start
 
 
 # ----------------------------------------------------------------------------- sensitivities

@@ -3,6 +3,7 @@ self-contact."""
 
 import json
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -76,9 +77,9 @@ def test_branch_one_fold_by_arclength_equals_bisection():
 
 def test_batched_solves_equal_single_solves_and_isolate_failures():
     rod, b = _cantilever(4)
-    loads = jnp.array([0.0005, 0.001, 1.0])  # the last, P/(mu* A) = 1, cannot be reached
-    kw = dict(load_steps=4, max_increments=30)
-    batch = solve_batch(lambda p: (rod, b, p), loads, **kw)
+    loads = jnp.array([0.0005, 0.001, 1e3])  # the last, P/(mu* A) = 1000, cannot be reached
+    kw = {"load_steps": 2}  # the sweep command's settings: one compilation for both tests
+    batch = solve_batch(rod, b, loads, **kw)
     conv = np.asarray(batch.converged)
     assert conv.tolist() == [True, True, False]
     msgs = result_messages(batch.result)
@@ -87,9 +88,10 @@ def test_batched_solves_equal_single_solves_and_isolate_failures():
         single = cj.solve_equilibrium(rod, b, load=loads[i], **kw)
         # both converge to the same Newton tolerance (1e-10 on the scaled residual)
         np.testing.assert_allclose(batch.X[i], single.X, rtol=0, atol=1e-9)
-    # any scalar parameter: the hour-glass constant k, one jitted call
-    ks = jnp.array([1e-3, 1e-2])
-    by_k = solve_batch(lambda k: (problems.paper_rod(4, k=k), b, 0.001), ks, **kw)
+    # any scalar parameter: a batch of rods with different hour-glass constants k
+    ks = jnp.array([1e-3, 1e-2, 1e-1])
+    rods = jax.vmap(lambda k: problems.paper_rod(4, k=k))(ks)
+    by_k = solve_batch(rods, b, jnp.full(3, 0.001), batched_rod=True, **kw)
     assert np.all(np.asarray(by_k.converged))
     ref = cj.solve_equilibrium(problems.paper_rod(4, k=1e-2), b, load=0.001, **kw)
     np.testing.assert_allclose(by_k.X[1], ref.X, atol=1e-9)

@@ -158,3 +158,34 @@ def test_cli_sensitivity_contract(capsys):
     assert set(out["d_tip"]) == set(WRT) and len(out["d_tip"]["k1"]) == 3
     assert out["d_tip"]["load"][0] > 0 and out["d_tip"]["k1"][0] < 0
     assert main(["sensitivity", "--elements", "2", "--load", "0.0002", "--wrt", "bogus"]) == 2
+
+
+def test_gradient_through_dynamics_matches_central_differences():
+    """Issue 6 item 2: d/d(y^44) of a time-history observable through diffrax (forward mode).
+
+    One free-free element vibrating in its symmetric bending pattern (125); observable: the
+    first node's director tilt d1* . e3 after 250 semi-implicit Euler steps (about half a
+    period; fixed dt, so the discrete map is smooth in the parameter).  Central differences
+    with relative step 1e-4: truncation O(h^2) ~ 1e-8 relative; round-off of the O(1)
+    directors (~1e-15 absolute) / h against a derivative ~1e-4: ~1e-7; tolerance 1e-6."""
+    import diffrax
+
+    ref = cj.straight_rod(1, 1.0, 0.1, 0.1)
+    base = cj.make_rod(ref)
+    b = cj.Boundary.free(ref)
+    V0 = jnp.zeros((2, 3, 3)).at[0, 1, 2].set(0.1).at[1, 1, 2].set(-0.1)  # tilt ~1e-4 rad
+    y0 = float(base.inertia[0, 4, 4])
+
+    def tilt(scale):
+        y = base.inertia.at[:, 4, 4].mul(scale).at[:, 5, 5].mul(scale)
+        rod = eqx.tree_at(lambda r: r.inertia, base, y)
+        tr = cj.simulate(rod, b, t1=2.5e-3, V0=V0, solver=diffrax.SemiImplicitEuler(), dt0=1e-5,
+                         n_save=2, adjoint=diffrax.ForwardMode(), throw=False)
+        return tr.X[-1, 0, 1, 2]
+
+    one = jnp.asarray(1.0)
+    val, dval = jax.jvp(tilt, (one,), (one,))
+    h = 1e-4
+    fd = (tilt(one + h) - tilt(one - h)) / (2 * h)
+    assert abs(float(val)) > 1e-6 and y0 > 0
+    assert float(dval) == pytest.approx(float(fd), rel=1e-6)

@@ -1,0 +1,96 @@
+"""Issue 4 benchmark: a 256-case load sweep on branch I, vmapped vs a Python loop vs fsolve.
+
+Every case is the cantilever (N = 32 by default, vertical force) at one load between
+P/(mu* A) = 1e-4 and 0.015 (below the branch-I limit 0.0184), each solved independently from
+zero load by adaptive continuation.  Three ways:
+
+* one vmapped, jitted call (`solve_batch`);
+* a Python loop of the single jitted solve (same compiled program for every load);
+* `scipy.optimize.fsolve` (finite-difference Jacobian, MINPACK) in a loop, natural
+  continuation in the load from the previous solution (it fails from zero at these loads).
+
+Usage: python benchmarks/bench_sweep.py [N] [COUNT]   (writes results/sweep.json)
+"""
+
+import json
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.optimize import fsolve
+
+import cosserat_jax as cj
+from cosserat_jax import problems
+from cosserat_jax._continuation import solve_batch
+from cosserat_jax._static import default_scales, residual, to_state, to_unknowns
+
+N = int(sys.argv[1]) if len(sys.argv) > 1 else 32
+COUNT = int(sys.argv[2]) if len(sys.argv) > 2 else 256
+KW = {"load_steps": 4, "check_tangent": False}
+
+
+def main():
+    rod = problems.paper_rod(N)
+    unit = float(rod.material.mu) * float(rod.reference.area)
+    b = problems.cantilever_boundary(rod.reference, unit, 90.0)
+    loads = jnp.linspace(1e-4, 0.015, COUNT)
+
+    t = time.perf_counter()
+    batch = solve_batch(lambda p: (rod, b, p), loads, **KW)
+    jax.block_until_ready(batch.X)
+    t_batch_first = time.perf_counter() - t
+    t = time.perf_counter()
+    batch = solve_batch(lambda p: (rod, b, p), loads, **KW)
+    jax.block_until_ready(batch.X)
+    t_batch = time.perf_counter() - t
+
+    single = lambda p: cj.solve_equilibrium(rod, b, load=p, throw=False, **KW)
+    t = time.perf_counter()
+    jax.block_until_ready(single(loads[0]).X)
+    t_single_compile = time.perf_counter() - t
+    t = time.perf_counter()
+    loop = [single(p) for p in loads]
+    jax.block_until_ready(loop[-1].X)
+    t_loop = time.perf_counter() - t
+    diff = max(float(jnp.max(jnp.abs(s.X - batch.X[i]))) for i, s in enumerate(loop))
+
+    sc = default_scales(rod)
+    res = jax.jit(residual)
+    u = np.asarray(to_unknowns(b, sc, rod.reference.nodes, 0.0))
+    res(jnp.asarray(u), (rod, b, loads[0], sc))
+    t = time.perf_counter()
+    fs_ok, fs_diff = 0, 0.0
+    for i, p in enumerate(loads):
+        args = (rod, b, p, sc)
+        u, info, ier, msg = fsolve(lambda v: np.asarray(res(jnp.asarray(v), args)), u, xtol=1e-12,
+                                   full_output=True)
+        fs_ok += int(ier == 1)
+        fs_diff = max(fs_diff, float(jnp.max(jnp.abs(to_state(b, sc, jnp.asarray(u), p) - batch.X[i]))))
+    t_fsolve = time.perf_counter() - t
+
+    out = {
+        "N": N, "cases": COUNT, "machine": "2-core CPU, no GPU", "jax": jax.__version__,
+        "vmapped_s": t_batch, "vmapped_compile_s": t_batch_first - t_batch,
+        "loop_s": t_loop, "loop_compile_s": t_single_compile,
+        "fsolve_s": t_fsolve, "loop_over_vmapped": t_loop / t_batch, "fsolve_over_vmapped": t_fsolve / t_batch,
+        "converged_vmapped": int(np.sum(np.asarray(batch.converged))),
+        "converged_loop": int(sum(bool(s.converged) for s in loop)), "converged_fsolve": fs_ok,
+        "max_state_difference_loop": diff, "max_state_difference_fsolve": fs_diff,
+    }
+    print(f"{COUNT} load cases, N = {N}")
+    print(f"  vmapped, one call : {t_batch:8.2f} s (compile {out['vmapped_compile_s']:.1f} s), "
+          f"{out['converged_vmapped']} converged")
+    print(f"  loop of jit solves: {t_loop:8.2f} s (compile {t_single_compile:.1f} s), ratio {out['loop_over_vmapped']:.2f}")
+    print(f"  fsolve loop       : {t_fsolve:8.2f} s, ratio {out['fsolve_over_vmapped']:.2f}, {fs_ok} converged")
+    print(f"  max |X_loop - X_vmapped| = {diff:.2e}, max |X_fsolve - X_vmapped| = {fs_diff:.2e}")
+    path = os.path.join(os.path.dirname(__file__), "results", "sweep.json")
+    with open(path, "w") as fh:
+        json.dump(out, fh, indent=2)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
