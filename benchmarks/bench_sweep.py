@@ -39,11 +39,11 @@ def main():
     loads = jnp.linspace(1e-4, 0.015, COUNT)
 
     t = time.perf_counter()
-    batch = solve_batch(lambda p: (rod, b, p), loads, **KW)
+    batch = solve_batch(rod, b, loads, **KW)
     jax.block_until_ready(batch.X)
     t_batch_first = time.perf_counter() - t
     t = time.perf_counter()
-    batch = solve_batch(lambda p: (rod, b, p), loads, **KW)
+    batch = solve_batch(rod, b, loads, **KW)
     jax.block_until_ready(batch.X)
     t_batch = time.perf_counter() - t
 

@@ -144,23 +144,33 @@ def angular_momentum(rod: Rod, X: Directors, Xdot: Directors) -> Float[Array, "3
     return jnp.sum(jnp.cross(d, mw), axis=(0, 1))
 
 
+class _Constant(eqx.Module):
+    """A constant history ``t -> value`` (the value is traced: new values reuse the
+    compilation)."""
+
+    value: Float[Array, ""]
+
+    def __call__(self, t):
+        return self.value
+
+
 def _as_history(f, name) -> Callable:
     if f is None:
-        return lambda t: jnp.asarray(1.0)
+        return _Constant(jnp.asarray(1.0))
     if callable(f):
-        return f
+        return f  # a user function: keyed by identity, pass the same object to reuse
     value = jnp.asarray(f, jnp.float64)
     if value.shape != ():
         raise ValueError(f"{name} must be a scalar or a callable t -> scalar, got shape {value.shape}")
-    return lambda t: value
+    return _Constant(value)
 
 
 class _Problem(eqx.Module):
     rod: Rod
     boundary: Boundary
     damping: Damping
-    load: Callable = eqx.field(static=True)
-    motion: Callable = eqx.field(static=True)
+    load: Callable
+    motion: Callable
     moving: bool = eqx.field(static=True)  # prescribed components or frames move in time
     damped: bool = eqx.field(static=True)
     scalar_mass: bool = eqx.field(static=True)  # 9 decoupled tridiagonal systems (see below)
@@ -497,7 +507,7 @@ def simulate(
     problem = _Problem(
         rod=rod, boundary=boundary, damping=damping,
         load=_as_history(load, "load"), motion=_as_history(motion, "motion"),
-        moving=callable(motion), damped=not damping.is_zero,
+        moving=callable(motion) and not isinstance(motion, _Constant), damped=not damping.is_zero,
         scalar_mass=_mass_structure_is_scalar(rod, boundary),
     )
     if symplectic:

@@ -104,3 +104,44 @@ def figure_centerlines(curves, xlabel=r"$x_3/L_0$", ylabel=r"$x_1/L_0$", title=N
     if path:
         fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def _split_runs(flags):
+    """Index runs of equal consecutive flags: [(start, stop, flag), ...] (stop inclusive+1)."""
+    runs, start = [], 0
+    for i in range(1, len(flags) + 1):
+        if i == len(flags) or flags[i] != flags[start]:
+            runs.append((start, min(i + 1, len(flags)), flags[start]))
+            start = i
+    return runs
+
+
+def figure10(curves, elastica_curves, limit_points, path=None):
+    """Fig. 10: load ``P/(mu* A)`` against the clamp curvature ``kappa(0)`` [1/m].
+
+    Arguments:
+        curves: ``[(label, kappa0 (n,), load (n,), stable (n,) bool), ...]`` of the Cosserat
+            paths: stable stretches solid, unstable dashed.
+        elastica_curves: ``[(label, kappa0, load), ...]`` (thin grey lines).
+        limit_points: ``[(kappa0, load), ...]`` marked with crosses.
+    """
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for label, k0, lo in elastica_curves:
+        ax.plot(k0, lo, "-", color="0.6", lw=1, label=label)
+    for label, k0, lo, stable in curves:
+        k0, lo, stable = np.asarray(k0), np.asarray(lo), np.asarray(stable)
+        color = None
+        for a, b, st in _split_runs(list(stable)):
+            (line,) = ax.plot(k0[a:b], lo[a:b], "-" if st else "--", color=color, lw=1.6,
+                              label=label if color is None else None)
+            color = line.get_color()
+    for k0, lo in limit_points:
+        ax.plot([k0], [lo], "kx", ms=8)
+    ax.set_xlabel(r"$\kappa(0)$ [1/m]")
+    ax.set_ylabel(r"$P/\mu^* A$")
+    ax.set_title("Fig. 10: solid stable, dashed unstable, x limit points")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -637,21 +637,25 @@ def cantilever_sweep(n_elements=32, loads=(0.001, 0.01, 0.05), angle_deg=90.0, *
                      slenderness=10.0, k=0.001, load_steps=2) -> dict:
     """Equilibria of the cantilever at several ``P / (mu* A)`` on one branch (CLI ``sweep``).
 
-    Branch I is traced by pseudo-arclength continuation from zero load up to the largest
-    load or its first limit point (fold); every requested load on that stretch is then
-    solved in one vmapped call, each from the path state just below it.  Loads beyond the
-    limit point are not on branch I: ``converged`` is False there and their entries are
-    ``None``.
+    Branch I is traced by pseudo-arclength continuation from zero load up to the largest load
+    or its first limit point (fold).  Branches II and III (vertical force) are the two sides
+    of the curled curve through the fold near ``P/(mu* A) = 0.022`` (Figs. 9-10), traced by
+    `cosserat_curled_branch` from a curled elastica solution at the largest load; II is the
+    side whose clamp curvature has the sense of branch I (``kappa0 > 0``), III the other
+    (the rod curls back on itself).  Every requested load on the traced stretch is then solved
+    in one vmapped call, each from the nearest path state on its side; loads where the branch
+    does not exist have ``converged`` False and ``None`` entries.
 
     Returns:
         JSON-ready arrays ``{"load", "tip", "kappa0", "converged", "stable", "hourglass",
         "limit_points", "branch", "gap", "touching"}`` (``gap``/``touching``: `self_contact`).
     """
-    from ._continuation import continue_load, solve_batch
-    from ._postprocess import self_contact
+    from ._continuation import continue_load
 
-    if branch != "I":
-        raise ValueError(f"branch must be 'I' (II and III are not available yet), got {branch!r}")
+    if branch not in ("I", "II", "III"):
+        raise ValueError(f"branch must be 'I', 'II' or 'III', got {branch!r}")
+    if branch != "I" and angle_deg != 90.0:
+        raise ValueError("branches II and III are defined for the vertical force (--angle 90)")
     loads = np.asarray(sorted(float(p) for p in loads))
     if loads.size == 0 or np.any(loads <= 0) or not np.all(np.isfinite(loads)):
         raise ValueError("loads must be finite and > 0")
@@ -659,36 +663,56 @@ def cantilever_sweep(n_elements=32, loads=(0.001, 0.01, 0.05), angle_deg=90.0, *
     unit = float(rod.material.mu) * float(rod.reference.area)
     b = cantilever_boundary(rod.reference, unit, angle_deg)
     top = float(loads[-1])
-    lp = continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.02, stop_at_first_fold=True)
-    limits = lp.limit_points
-    end = lp.path.folds[0].index + 1 if limits else len(lp.lam)
-    lam_path, X_path = lp.lam[:end], lp.X[:end]
-    reach = limits[0] if limits else top
-    on = loads <= reach
-    start = np.searchsorted(lam_path, loads[on], side="right") - 1
-    out = {"load": loads.tolist(), "branch": branch, "limit_points": [float(v) for v in limits],
-           "tip": [None] * loads.size, "kappa0": [None] * loads.size, "converged": [False] * loads.size,
-           "stable": [False] * loads.size, "hourglass": [None] * loads.size,
-           "gap": [None] * loads.size, "touching": [None] * loads.size}
-    if on.any():
-        sols = solve_batch(rod, b, loads[on], X0=X_path[start], load_start=lam_path[start],
-                           load_steps=load_steps)
-        idx = np.flatnonzero(on)
-        import jax
+    if branch == "I":
+        lp = continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.02, stop_at_first_fold=True)
+        end = lp.path.folds[0].index + 1 if lp.limit_points else len(lp.lam)
+        lam_seg, X_seg = lp.lam[:end], lp.X[:end]
+        limits = lp.limit_points
+    else:
+        lp, _ = cosserat_curled_branch(n_elements, top, slenderness=slenderness, k=k)
+        if lp is None or not lp.path.folds:
+            return _sweep_rows(rod, b, loads, branch, [], np.zeros(0), np.zeros((0,) + rod.reference.nodes.shape),
+                               load_steps)
+        i = lp.path.folds[0].index + 1
+        sides = [(lp.lam[:i][::-1], lp.X[:i][::-1], lp.kappa0[0]), (lp.lam[i:], lp.X[i:], lp.kappa0[-1])]
+        want_positive = branch == "II"
+        lam_seg, X_seg, _ = next(sd for sd in sides if (sd[2] > 0) == want_positive)
+        limits = lp.limit_points[:1]
+    return _sweep_rows(rod, b, loads, branch, limits, lam_seg, X_seg, load_steps)
 
-        k0 = np.asarray(jax.vmap(lambda x: clamp_curvature(rod, x))(sols.X))
-        hg = np.asarray(jax.vmap(hourglass_indicator)(sols.X))
-        touch, gap = (np.asarray(a) for a in jax.vmap(lambda x: self_contact(rod, x))(sols.X))
-        for j, i in enumerate(idx):
-            ok = bool(sols.converged[j])
-            out["converged"][i] = ok
-            if ok:
-                out["tip"][i] = [float(v) for v in sols.X[j, -1, 0]]
-                out["kappa0"][i] = float(k0[j])
-                out["stable"][i] = bool(sols.min_eigenvalues[j, 0] > 0)
-                out["hourglass"][i] = float(hg[j])
-                out["gap"][i] = float(gap[j])
-                out["touching"][i] = bool(touch[j])
+
+def _sweep_rows(rod, b, loads, branch, limits, lam_seg, X_seg, load_steps):
+    """Solve `loads` from the states of a path stretch with increasing ``lam_seg``."""
+    import jax
+
+    from ._continuation import solve_batch
+    from ._postprocess import self_contact
+
+    n = loads.size
+    out = {"load": loads.tolist(), "branch": branch, "limit_points": [float(v) for v in limits],
+           "tip": [None] * n, "kappa0": [None] * n, "converged": [False] * n, "stable": [False] * n,
+           "hourglass": [None] * n, "gap": [None] * n, "touching": [None] * n}
+    if lam_seg.size == 0:
+        return out
+    on = (loads >= lam_seg[0] * (1 - 1e-12)) & (loads <= lam_seg[-1] * (1 + 1e-12))
+    if not on.any():
+        return out
+    start = np.clip(np.searchsorted(lam_seg, loads[on], side="right") - 1, 0, lam_seg.size - 1)
+    sols = solve_batch(rod, b, loads[on], X0=X_seg[start], load_start=lam_seg[start],
+                       load_steps=load_steps)
+    k0 = np.asarray(jax.vmap(lambda x: clamp_curvature(rod, x))(sols.X))
+    hg = np.asarray(jax.vmap(hourglass_indicator)(sols.X))
+    touch, gap = (np.asarray(a) for a in jax.vmap(lambda x: self_contact(rod, x))(sols.X))
+    for j, i in enumerate(np.flatnonzero(on)):
+        ok = bool(sols.converged[j])
+        out["converged"][i] = ok
+        if ok:
+            out["tip"][i] = [float(v) for v in sols.X[j, -1, 0]]
+            out["kappa0"][i] = float(k0[j])
+            out["stable"][i] = bool(sols.min_eigenvalues[j, 0] > 0)
+            out["hourglass"][i] = float(hg[j])
+            out["gap"][i] = float(gap[j])
+            out["touching"][i] = bool(touch[j])
     return out
 
 

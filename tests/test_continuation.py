@@ -122,3 +122,26 @@ def test_cli_sweep_branch_one(capsys):
     assert len(out["limit_points"]) == 1 and 0.0012 < out["limit_points"][0] < 0.0014
     assert out["converged"] == [True, True, True, False, False]
     assert all(out["stable"][:3])
+
+
+def test_elastica_curled_branch_has_a_fold():
+    # The elastica's curled branch (through the roots of the shooting residual at
+    # P/(mu* A) = 0.05 other than branch I's) turns at a fold: there the residual and its
+    # derivative in kappa(0) both vanish (checked independently of the regula falsi), at
+    # P/(mu* A) ~ 0.0215 (the paper: branches II and III "nearly coincide" at ~0.022).
+    from cosserat_jax._elastica import end_moment_residual
+
+    EI = 2.5e10 * 0.1**4 / 12
+    q_top = 0.05 * 1e8 / EI  # q = P L^2 / EI for the paper's rod
+    br = problems.elastica_branches(q_top, 90.0, max_points=300)
+    assert br["I"].completed and not br["I"].folds  # branch I of the elastica has no fold
+    (curled,) = br["curled"]
+    assert curled.completed
+    (fold,) = curled.folds
+    alpha = jnp.deg2rad(90.0)
+    u = jnp.asarray(fold.u)
+    assert abs(float(end_moment_residual(u, fold.lam, alpha)[0])) < 1e-9
+    dR = float(jax.jacfwd(end_moment_residual)(u, fold.lam, alpha)[0, 0])
+    slope = float(jax.jacfwd(end_moment_residual)(jnp.asarray(curled.u[0]), q_top, alpha)[0, 0])
+    assert abs(dR) < 1e-4 * abs(slope)
+    assert 0.021 < fold.lam * EI / 1e8 < 0.022

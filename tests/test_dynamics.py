@@ -87,6 +87,45 @@ def test_acceleration_matches_dense_constrained_solve():
         np.testing.assert_allclose(np.asarray(a), expected0, rtol=1e-10, atol=1e-10 * np.abs(expected0).max())
 
 
+def test_gravity_accelerates_a_free_rod_uniformly():
+    # (B.2) with uniform b*: at the stress-free reference every centroid accelerates at g
+    # and the section directors not at all (the body force has no couple on them).
+    rod = paper_rod(3, 10.0)
+    g = jnp.array([0.0, -9.81, 0.0])
+    b = cj.Boundary.free(rod.reference).gravity(g)
+    pr = D._Problem(rod=rod, boundary=b, damping=D.Damping(), load=D._Constant(jnp.asarray(1.0)),
+                    motion=D._Constant(jnp.asarray(1.0)), moving=False, damped=False, scalar_mass=True)
+    f_ext = jax.grad(lambda Y: cj.gravity_work(rod, Y, g))(rod.reference.nodes)
+    u = b.reduce(rod.reference.nodes, 1.0)
+    a, _ = D._acceleration(pr, D._local_mass_factor(pr, 0.0), f_ext, 0.0, u, jnp.zeros_like(u))
+    A = np.asarray(b.full(a, 1.0) - b.full(jnp.zeros_like(a), 1.0))
+    # round-off: the internal forces at the stress-free state are ~1e-16 of mu* V_e ~ 1e-8
+    # [N, N m]: ~1e-9 m/s^2 on the ~26 kg node masses, ~1e-7 1/s^2 on the director inertias
+    # m H^2/12 ~ 0.02 kg m^2 (measured 1.3e-9 and 1.4e-7)
+    np.testing.assert_allclose(A[:, 0], np.broadcast_to(np.asarray(g), (4, 3)), atol=1e-8)
+    np.testing.assert_allclose(A[:, 1:], 0.0, atol=1e-6)
+
+
+def test_prescribed_motion_enters_through_the_mass_coupling():
+    # Node 0's d0* is prescribed to move as (t^2) * e1 [m] (motion(t) = t^2, value e1 + ref):
+    # at rest in the reference the free accelerations are -M_ff^{-1} M_fc a_c with
+    # a_c = 2 e1, from the dense mass (independent of the c-term by nested jvp).
+    rod = paper_rod(2, 10.0)
+    X0 = rod.reference.nodes
+    b = cj.Boundary.free(rod.reference).fix(0, "d0", value=X0[0, 0] + jnp.array([1.0, 0, 0]))
+    pr = D._Problem(rod=rod, boundary=b, damping=D.Damping(), load=D._Constant(jnp.asarray(1.0)),
+                    motion=lambda t: t**2, moving=True, damped=False, scalar_mass=False)
+    u = b.reduce(X0, 0.0)
+    a, _ = D._acceleration(pr, None, jnp.zeros_like(X0), jnp.asarray(0.0), u, jnp.zeros_like(u))
+    M = np.asarray(cj.mass_operator(rod).as_dense())
+    fi = np.asarray(b.free_index)
+    ci = np.setdiff1d(np.arange(M.shape[0]), fi)
+    a_c = np.zeros(len(ci))
+    a_c[0] = 2.0  # d0*.e1 of node 0 (first constrained index)
+    expected = -np.linalg.solve(M[np.ix_(fi, fi)], M[np.ix_(fi, ci)] @ a_c)
+    np.testing.assert_allclose(np.asarray(a), expected, rtol=1e-10, atol=1e-12)
+
+
 def _rot(angle):
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
