@@ -6,6 +6,7 @@ Euler), and an 8-element cantilever released from a static deflection.
 """
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -116,7 +117,8 @@ def test_prescribed_motion_enters_through_the_mass_coupling():
     pr = D._Problem(rod=rod, boundary=b, damping=D.Damping(), load=D._Constant(jnp.asarray(1.0)),
                     motion=lambda t: t**2, moving=True, damped=False, scalar_mass=False)
     u = b.reduce(X0, 0.0)
-    a, _ = D._acceleration(pr, None, jnp.zeros_like(X0), jnp.asarray(0.0), u, jnp.zeros_like(u))
+    acc = eqx.filter_jit(D._acceleration)  # compiled: cheaper than the eager nested jvp
+    a, _ = acc(pr, None, jnp.zeros_like(X0), jnp.asarray(0.0), u, jnp.zeros_like(u))
     M = np.asarray(cj.mass_operator(rod).as_dense())
     fi = np.asarray(b.free_index)
     ci = np.setdiff1d(np.arange(M.shape[0]), fi)
