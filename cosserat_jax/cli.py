@@ -176,6 +176,46 @@ def _bisect(f, lo, hi, tol=1e-15):
     return 0.5 * (lo + hi)
 
 
+def _figure10(args, summary, progress):
+    """Fig. 10: load against kappa(0); branch I through its limit point, the curled branch
+    (II + III) through its fold, and the elastica's branches."""
+    from . import plotting, problems
+    from ._continuation import continue_load
+    from ._postprocess import bending_stiffness
+
+    progress("Fig. 10: branches in the (kappa(0), load) plane")
+
+    n10 = 8 if args.fast else 32
+    rod = problems.paper_rod(n10)
+    unit = float(rod.material.mu) * float(rod.reference.area)
+    EI = float(bending_stiffness(rod))
+    b10 = problems.cantilever_boundary(rod.reference, unit, 90.0)
+    one = continue_load(rod, b10, lam_stop=0.05, lam_scale=0.05, ds=0.02,
+                        max_points=60 if args.fast else 150)
+    curves = [(f"branch I, N = {n10}", one.kappa0, one.lam, one.stable)]
+    marks = [(float(one.kappa0[f.index]), f.lam) for f in one.path.folds[:1]]
+    curled_n = 8  # Newton from the curled elastica converges at N = 8, not yet at N = 32
+    lp, _ = problems.cosserat_curled_branch(curled_n, 0.05)
+    if lp is not None:
+        curves.append((f"branches II/III, N = {curled_n}", lp.kappa0, lp.lam, lp.stable))
+        i = lp.path.folds[0].index if lp.path.folds else None
+        if i is not None:
+            marks.append((float(lp.kappa0[i]), float(lp.limit_points[0])))
+    q_top = 0.05 * unit / EI
+    el = problems.elastica_branches(q_top, 90.0)
+    scale = EI / unit  # q -> P/(mu* A)
+    elas = [("elastica I", el["I"].u[:, 0], el["I"].lam * scale)]
+    elas += [("elastica curled", c.u[:, 0], c.lam * scale) for c in el["curled"]]
+    for c in el["curled"]:
+        marks += [(float(f.u[0]), f.lam * scale) for f in c.folds]
+    plotting.figure10(curves, elas, marks, path=os.path.join(args.out, "fig10_branches.png"))
+    summary["fig10"] = {
+        "branch_one_limit": one.limit_points[:1],
+        "curled_fold_cosserat_n8": lp.limit_points[:1] if lp is not None else None,
+        "curled_fold_elastica": [f.lam * scale for c in el["curled"] for f in c.folds],
+    }
+
+
 def _figures(args) -> int:
     import numpy as np
 
@@ -301,41 +341,7 @@ def _figures(args) -> int:
                            f"N={row['elements']}, P/muA={p} ({st['procedure']})"))
     plotting.figure_centerlines(curves, title="Fig. 11: tip positions (lines: clamp to tip)",
                                 path=os.path.join(args.out, "fig11_convergence.png"))
-    # Fig. 10: load against kappa(0), Cosserat branch I through its limit point, the curled
-    # branch (II + III) through its fold, and the elastica's branches.
-    progress("Fig. 10: branches in the (kappa(0), load) plane")
-    from ._continuation import continue_load
-
-    n10 = 8 if args.fast else 32
-    rod = problems.paper_rod(n10)
-    unit = float(rod.material.mu) * float(rod.reference.area)
-    EI = float(bending_stiffness(rod))
-    b10 = problems.cantilever_boundary(rod.reference, unit, 90.0)
-    one = continue_load(rod, b10, lam_stop=0.05, lam_scale=0.05, ds=0.02,
-                        max_points=60 if args.fast else 150)
-    curves = [(f"branch I, N = {n10}", one.kappa0, one.lam, one.stable)]
-    marks = [(float(np.interp(p, one.lam[: f.index + 2], one.kappa0[: f.index + 2])), p)
-             for f, p in zip(one.path.folds[:1], one.limit_points[:1])]
-    curled_n = 8  # Newton from the curled elastica converges at N = 8, not yet at N = 32
-    lp, _ = problems.cosserat_curled_branch(curled_n, 0.05)
-    if lp is not None:
-        curves.append((f"branches II/III, N = {curled_n}", lp.kappa0, lp.lam, lp.stable))
-        i = lp.path.folds[0].index if lp.path.folds else None
-        if i is not None:
-            marks.append((float(lp.kappa0[i]), float(lp.limit_points[0])))
-    q_top = 0.05 * unit / EI
-    el = problems.elastica_branches(q_top, 90.0)
-    scale = EI / unit  # q -> P/(mu* A)
-    elas = [("elastica I", el["I"].u[:, 0], el["I"].lam * scale)]
-    elas += [("elastica curled", c.u[:, 0], c.lam * scale) for c in el["curled"]]
-    for c in el["curled"]:
-        marks += [(float(f.u[0]), f.lam * scale) for f in c.folds]
-    plotting.figure10(curves, elas, marks, path=os.path.join(args.out, "fig10_branches.png"))
-    summary["fig10"] = {
-        "branch_one_limit": one.limit_points[:1],
-        "curled_fold_cosserat_n8": lp.limit_points[:1] if lp is not None else None,
-        "curled_fold_elastica": [f.lam * scale for c in el["curled"] for f in c.folds],
-    }
+    _figure10(args, summary, progress)
 
     with open(os.path.join(args.out, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=2)
