@@ -9,7 +9,8 @@ zero load by adaptive continuation.  Three ways:
 * `scipy.optimize.fsolve` (finite-difference Jacobian, MINPACK) in a loop, natural
   continuation in the load from the previous solution (it fails from zero at these loads).
 
-Usage: python benchmarks/bench_sweep.py [N] [COUNT]   (writes results/sweep.json)
+Usage: python benchmarks/bench_sweep.py [N] [COUNT] [TOP]   (writes results/sweep.json; TOP must
+lie below the branch-I limit of that N: 0.0184 at N = 32, 0.0031 at N = 8)
 """
 
 import json
@@ -29,6 +30,7 @@ from cosserat_jax._static import default_scales, residual, to_state, to_unknowns
 
 N = int(sys.argv[1]) if len(sys.argv) > 1 else 32
 COUNT = int(sys.argv[2]) if len(sys.argv) > 2 else 256
+TOP = float(sys.argv[3]) if len(sys.argv) > 3 else 0.015  # below the branch-I limit of N
 KW = {"load_steps": 4, "check_tangent": False}
 
 
@@ -36,7 +38,7 @@ def main():
     rod = problems.paper_rod(N)
     unit = float(rod.material.mu) * float(rod.reference.area)
     b = problems.cantilever_boundary(rod.reference, unit, 90.0)
-    loads = jnp.linspace(1e-4, 0.015, COUNT)
+    loads = jnp.linspace(1e-4, TOP, COUNT)
 
     t = time.perf_counter()
     batch = solve_batch(rod, b, loads, **KW)
