@@ -416,6 +416,15 @@ def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, p
     )
 
 
+def implicit_solver(tol=1e-6):
+    """`diffrax.Kvaerno5` (L-stable, implicit) for stiff runs, with its chord iteration
+    converged to `tol` instead of the step controller's tolerances: with diffrax's default
+    the iteration is asked for ~1e-10 absolute on states of O(1-10^2) in SI units, fails on
+    round-off, and the controller shrinks the step ~100x (measured: 166791 vs 1370 steps for
+    a thrown N = 2 rod over 2 ms)."""
+    return diffrax.Kvaerno5(root_finder=diffrax.VeryChord(rtol=tol, atol=tol))
+
+
 def default_dynamics_solver():
     """`diffrax.Tsit5` (adaptive explicit, 5th order)."""
     return diffrax.Tsit5()
@@ -460,8 +469,8 @@ def simulate(
         dt0: initial (or, for fixed-step solvers, the) step [s]; required for
             `diffrax.SemiImplicitEuler`.
         solver: a diffrax solver: default `diffrax.Tsit5`; `diffrax.SemiImplicitEuler()`
-            is symplectic (undamped runs, no rotating frames); implicit solvers such as
-            `diffrax.Kvaerno5()` for stiff cases.
+            is symplectic (undamped runs, no rotating frames); `implicit_solver()`
+            (Kvaerno5 with a suitable chord tolerance) for stiff cases.
         rtol, atol: tolerances of the default PID controller (atol in SI units).
         stepsize_controller: overrides the default (`diffrax.PIDController` for adaptive
             solvers, `diffrax.ConstantStepSize` for fixed-step ones).

@@ -320,6 +320,17 @@ def test_blow_up_stops_with_reason_and_time(thrown):
         motion.thrown_rod(4, 10.0, t1=0.02, solver=diffrax.SemiImplicitEuler(), dt0=1e-4)
 
 
+def test_implicit_solver_conserves_and_takes_sensible_steps():
+    # Kvaerno5 through `implicit_solver`: N = 2 thrown rod over 1 ms; momenta to 1e-10 and
+    # energy to 1e-8 (rtol 1e-8), in well under 2000 steps (measured ~700; diffrax's
+    # default chord tolerances need ~100x more)
+    _, tr = motion.thrown_rod(2, 10.0, t1=0.001, solver=cj.implicit_solver(), rtol=1e-8, atol=1e-10,
+                              n_save=11)
+    assert bool(tr.completed) and int(tr.steps) < 2000
+    assert _rel_drift(tr.momentum) < 1e-10 and _rel_drift(tr.angular_momentum) < 1e-10
+    assert _rel_drift(tr.total) < 1e-8
+
+
 def test_energy_drift_bounds(thrown):
     # Tsit5 (rtol 1e-10): drift ~ tolerance.  Semi-implicit Euler is first order and
     # symplectic: a bounded energy error proportional to dt (measured ratio ~2 when dt
