@@ -25,7 +25,7 @@ import optimistix as optx
 from ._boundary import Boundary
 from ._energy import Rod
 from ._postprocess import clamp_curvature, hourglass_indicator
-from ._static import default_scales, residual, solve_equilibrium, to_state, to_unknowns
+from ._static import default_scales, residual, solve_equilibrium, tangent, to_state, to_unknowns
 from ._validate import check_int_at_least, check_positive, require_x64
 
 
@@ -52,7 +52,7 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
     B = load.shape[0]
     nodes = rod.reference.nodes
     shape = nodes.shape[-3:]
-    X0 = jnp.broadcast_to(nodes if not batched_rod else nodes, (B,) + shape) if X0 is None else X0
+    X0 = jnp.broadcast_to(nodes, (B,) + shape) if X0 is None else X0
     X0 = jnp.asarray(X0, jnp.float64)
     if X0.shape != (B,) + shape:
         raise ValueError(f"X0 must have shape {(B,) + shape}, got {X0.shape}")
@@ -229,7 +229,7 @@ def pseudo_arclength(
         crossed_stop = (float(y_new[m]) - stop) * sense > 0
         if crossed_stop:
             # land exactly on lam_stop: solve for the arclength where lam = stop
-            y_new, t_new, w_new, ok_end = _land(steps, correct, tangent, eigs, y, t, ds, stop, m, lam_scale)
+            y_new, t_new, w_new, ok_end = _land(correct, tangent, eigs, y, t, ds, stop, m, lam_scale)
             if not ok_end:
                 reason = "could not land on lam_stop"
                 break
@@ -267,7 +267,7 @@ def _jitted(steps):
     return _JITTED[steps]
 
 
-def _land(steps, correct, tangent, eigs, y, t, ds, stop, m, lam_scale):
+def _land(correct, tangent_fn, eigs, y, t, ds, stop, m, lam_scale):
     """Correct onto ``lam = stop`` (Newton in u at fixed lam) from the secant point."""
     frac = (stop - float(y[m])) / max(float(t[m]) * ds, 1e-300)
     y_guess = y + frac * ds * t
@@ -277,7 +277,7 @@ def _land(steps, correct, tangent, eigs, y, t, ds, stop, m, lam_scale):
     y_end, ok, _ = correct(y_guess, anchor, e, 0.0)
     if not bool(ok):
         return y, t, None, False
-    t_end = tangent(y_end[:m], float(y_end[m]) * lam_scale, t)
+    t_end = tangent_fn(y_end[:m], float(y_end[m]) * lam_scale, t)
     return y_end, t_end, np.asarray(eigs(y_end[:m], float(y_end[m]) * lam_scale)), True
 
 
@@ -397,8 +397,7 @@ def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, 
 @eqx.filter_jit
 def _scaled_tangent(rod, boundary, X, lam):
     scales = default_scales(rod)
-    u = to_unknowns(boundary, scales, X, lam)
-    return jax.jacfwd(residual)(u, (rod, boundary, lam, scales))
+    return tangent(to_unknowns(boundary, scales, X, lam), (rod, boundary, lam, scales))
 
 
 def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 0.0), n_eigs=3):

@@ -516,7 +516,7 @@ def simulate(
     problem = _Problem(
         rod=rod, boundary=boundary, damping=damping,
         load=_as_history(load, "load"), motion=_as_history(motion, "motion"),
-        moving=callable(motion) and not isinstance(motion, _Constant), damped=not damping.is_zero,
+        moving=callable(motion), damped=not damping.is_zero,
         scalar_mass=_mass_structure_is_scalar(rod, boundary),
     )
     if symplectic:
