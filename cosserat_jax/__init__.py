@@ -36,6 +36,8 @@ from ._energy import (
 )
 from ._geometry import ElementReference, ReferenceRod, arc_rod, curved_rod, helix_rod, straight_rod
 from ._kinematics import Kinematics, element_directors, element_kinematics, rod_kinematics
+from ._continuation import LoadPath, Path, SpecialPoint, continue_load, planar_stability, pseudo_arclength, solve_batch
+from ._banded import BlockTridiagonal, TangentBlocks, tangent_blocks
 from ._mass import MassOperator, block_tridiagonal_solve, mass_operator
 from ._material import AbstractMaterial, MooneyRivlin, NeoHookean, StVenantKirchhoff
 from ._boundary import Boundary, rotation_matrix
@@ -127,6 +129,16 @@ __all__ = [
     "StVenantKirchhoff",
     "arc_rod",
     "block_tridiagonal_solve",
+    "BlockTridiagonal",
+    "LoadPath",
+    "Path",
+    "SpecialPoint",
+    "continue_load",
+    "planar_stability",
+    "pseudo_arclength",
+    "solve_batch",
+    "TangentBlocks",
+    "tangent_blocks",
     "curved_rod",
     "director_inertia",
     "element_couples",

@@ -13,6 +13,7 @@ regula falsi on the arclength to the requested tolerance in ``lam``.
 vmaps `solve_equilibrium` over a batch of parameters in one jitted call.
 """
 
+import concurrent.futures
 import dataclasses
 from collections.abc import Callable
 
@@ -30,8 +31,14 @@ from ._validate import check_int_at_least, check_positive, require_x64
 
 
 def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
-                batched_rod: bool = False, **solve_kwargs):
+                batched_rod: bool = False, devices=None, **solve_kwargs):
     """Solve one equilibrium per load case in a single jitted, vmapped call.
+
+    With several devices the batch is sharded over them: each device solves its slice, and
+    the results are global arrays with a `NamedSharding` on the 1-D mesh ``("batch",)``.
+    The batch is padded to a multiple of the device count and trimmed after.
+    The same call runs on one CPU, several GPUs, or -- after `jax.distributed.initialize()`
+    on every host, each process calling with the same full batch -- several hosts.
 
     Arguments:
         rod: one `Rod`, or with ``batched_rod=True`` a batch of rods (every leaf with a
@@ -41,6 +48,8 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
         load: (B,) load factors.
         X0: optional (B, N+1, 3, 3) starting states (equilibria at `load_start`).
         load_start: scalar or (B,) load factors of `X0`.
+        devices: the devices to shard the batch over (default: all of `jax.devices()`; one
+            device, or ``[jax.devices()[0]]``, gives the plain vmapped call).
         **solve_kwargs: static settings of `solve_equilibrium` (``throw`` is forced off).
 
     Returns:
@@ -58,17 +67,57 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
         raise ValueError(f"X0 must have shape {(B,) + shape}, got {X0.shape}")
     load_start = jnp.broadcast_to(jnp.asarray(load_start, jnp.float64), (B,))
     settings = tuple(sorted(dict(solve_kwargs, throw=False).items()))
-    return _batched_solve(rod, boundary, load, X0, load_start, bool(batched_rod), settings)
+    devices = list(jax.devices() if devices is None else devices)
+    if len(devices) <= 1:
+        return _batched_solve(rod, boundary, load, X0, load_start, bool(batched_rod), settings)
+    pad = (-B) % len(devices)
+    padded = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]) if pad else a  # noqa: E731
+    if batched_rod:
+        rod = jax.tree_util.tree_map(lambda a: padded(a) if eqx.is_array(a) else a, rod)
+    out = _sharded_solve(rod, boundary, padded(load), padded(X0), padded(load_start),
+                         bool(batched_rod), settings, devices)
+    return jax.tree_util.tree_map(lambda a: a[:B], out) if pad else out
 
 
-@eqx.filter_jit
-def _batched_solve(rod, boundary, load, X0, load_start, batched_rod, settings):
+def _vmapped_solve(rod, boundary, load, X0, load_start, batched_rod, settings):
     kw = dict(settings)
 
     def one(r, lo, x, s):
         return solve_equilibrium(r, boundary, load=lo, X0=x, load_start=s, **kw)
 
     return jax.vmap(one, in_axes=(0 if batched_rod else None, 0, 0, 0))(rod, load, X0, load_start)
+
+
+_batched_solve = eqx.filter_jit(_vmapped_solve)
+
+
+def _sharded_solve(rod, boundary, load, X0, load_start, batched_rod, settings, devices):
+    # One vmapped solve per device on its slice of the batch, dispatched asynchronously so
+    # the devices run concurrently and share no collectives (a slow case stalls only its
+    # own slice); the slices are then joined into global arrays with a NamedSharding.
+    # (A GSPMD-partitioned vmapped while_loop synchronises every iteration across devices;
+    # lineax/optimistix solves do not run under `shard_map`.)
+    P = jax.sharding.PartitionSpec
+    sharding = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devices), ("batch",)), P("batch"))
+    chunk = load.shape[0] // len(devices)
+    index_map = sharding.addressable_devices_indices_map((load.shape[0],))
+
+    def on(dev):
+        sl = index_map[dev][0]
+        r = jax.tree_util.tree_map(lambda a: a[sl] if eqx.is_array(a) else a, rod) if batched_rod else rod
+        args = jax.device_put((r, boundary, load[sl], X0[sl], load_start[sl]), dev)
+        return _batched_solve(*args, batched_rod, settings)
+
+    local = [d for d in devices if d.process_index == jax.process_index()]
+    # each device gets its own executable; XLA compiles them in parallel threads
+    with concurrent.futures.ThreadPoolExecutor(len(local)) as pool:
+        outs = list(pool.map(on, local))
+
+    def join(*leaves):
+        shape = (chunk * len(devices),) + leaves[0].shape[1:]
+        return jax.make_array_from_single_device_arrays(shape, sharding, list(leaves))
+
+    return jax.tree_util.tree_map(join, *outs)
 
 
 # ------------------------------------------------------------------ pseudo-arclength

@@ -116,9 +116,11 @@ class BlockTridiagonalFactor(eqx.Module):
         return x
 
 
-def block_tridiagonal_factor(diag, upper) -> BlockTridiagonalFactor:
-    """Factor a symmetric block-tridiagonal matrix: diag (n, b, b), upper (n-1, b, b)."""
-    lower = jnp.swapaxes(upper, 1, 2)
+def block_tridiagonal_factor(diag, upper, lower=None) -> BlockTridiagonalFactor:
+    """Factor a block-tridiagonal matrix: diag (n, b, b), upper (n-1, b, b) and lower
+    (n-1, b, b) (``lower[I]`` couples row I+1 with column I; default ``upper^T``, symmetric).
+    """
+    lower = jnp.swapaxes(upper, 1, 2) if lower is None else lower
     upper_ext = jnp.concatenate([upper, jnp.zeros_like(diag[:1])], axis=0)
     lower_ext = jnp.concatenate([jnp.zeros_like(diag[:1]), lower], axis=0)
 

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
+from ._banded import BlockTridiagonal
 from ._boundary import Boundary
 from ._custom_types import Directors
 from ._energy import Rod, element_energies
@@ -26,6 +27,14 @@ from ._solution import RESULTS, StaticSolution
 from ._validate import require_x64
 
 N_EIGEN = 6
+# Free unknowns above which `solve_equilibrium` assembles the tangent by coloured probes and
+# solves it block-tridiagonally (O(N)) instead of a dense jacfwd + LU (O(N^2) + O(N^3)).
+# benchmarks/bench_newton.py measured the two equal at N = 8 (74 unknowns, 0.75 ms per
+# iteration) and the structured one 10x faster at N = 32, 90x at N = 128.
+STRUCTURED_THRESHOLD = 80
+# Free unknowns up to which the dense eigen-check of the tangent is on by default (its
+# O(n^3) cost stays below that of the solve it checks: ~50 ms at N = 64).
+EIGEN_THRESHOLD = 600
 
 
 def gravity_work(rod: Rod, X: Directors, g) -> jax.Array:
@@ -103,9 +112,29 @@ def min_jacobian(rod: Rod, X: Directors) -> jax.Array:
     return jnp.minimum(jnp.min(kin.J), jnp.min(kin.Jbar))
 
 
-def default_solver(rtol=1e-10, atol=1e-10):
-    """`optimistix.Newton` with dimensionless tolerances suited to the scaled residual."""
-    return optx.Newton(rtol=rtol, atol=atol)
+def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tangent: str = "dense"):
+    """`optimistix.Newton` with dimensionless tolerances suited to the scaled residual.
+
+    ``tangent="dense"``: the exact tangent materialised by forward mode and LU-factored
+    (optimistix's default linear solver).  ``tangent="structured"``: the same exact tangent
+    recovered block by block from 27 coloured Jacobian-vector products and solved by block
+    Thomas elimination (`BlockTridiagonal`), O(N); needs the `boundary`.
+    """
+    if tangent == "dense":
+        return optx.Newton(rtol=rtol, atol=atol)
+    if tangent == "structured":
+        if boundary is None:
+            raise ValueError("tangent='structured' needs the boundary (its free components)")
+        return optx.Newton(rtol=rtol, atol=atol, linear_solver=BlockTridiagonal.for_boundary(boundary))
+    raise ValueError(f"tangent must be 'dense' or 'structured', got {tangent!r}")
+
+
+def _implicit_adjoint(solver):
+    """Implicit adjoint solving the transposed tangent with the solver's own linear solver."""
+    linear = getattr(solver, "linear_solver", None)
+    if isinstance(linear, BlockTridiagonal):
+        return optx.ImplicitAdjoint(linear_solver=linear)
+    return optx.ImplicitAdjoint()
 
 
 def _lowest_modes(K, boundary, scales, lam, k=N_EIGEN):
@@ -197,7 +226,7 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
     args = (rod, boundary, lam_f, scales)
     polish = optx.root_find(
         residual, solver, jax.lax.stop_gradient(u), args,
-        max_steps=max_newton, throw=False, adjoint=optx.ImplicitAdjoint(),
+        max_steps=max_newton, throw=False, adjoint=_implicit_adjoint(solver),
     )
     pol_ok = polish.result == optx.RESULTS.successful
     u_f = jnp.where(loop_ok & pol_ok, polish.value, u)
@@ -251,9 +280,10 @@ def solve_equilibrium(
     max_newton: int = 25,
     max_increments: int = 400,
     min_increment: float = 1e-7,
-    check_tangent: bool = True,
+    check_tangent: bool | None = None,
     singular_tol: float = 1e-11,
     scales: Scales | None = None,
+    tangent: str = "auto",
     throw: bool = True,
 ) -> StaticSolution:
     """Solve for static equilibrium at load factor `load`.
@@ -268,7 +298,8 @@ def solve_equilibrium(
         X0: initial state (N+1, 3, 3); defaults to the reference.  With
             ``continuation=False`` it is the Newton starting guess at the full load (the
             paper's procedure with an elastica guess).
-        solver: an optimistix root finder; default `optimistix.Newton(rtol=atol=1e-10)`.
+        solver: an optimistix root finder; default `optimistix.Newton(rtol=atol=1e-10)` with
+            the linear solver chosen by `tangent`.
         load_steps: nominal number of equal load increments (also the largest increment).
         adaptive: cut a failed increment in half and retry (otherwise fail at once).
         continuation: step the load from 0 (True) or solve directly at `load` (False).
@@ -277,9 +308,13 @@ def solve_equilibrium(
         min_increment: smallest increment, relative to `load`.
         check_tangent: compute the lowest tangent eigenvalues (dense, O(n^3)) and flag a
             singular tangent (`RESULTS.singular_tangent`) instead of returning an
-            arbitrary state.
+            arbitrary state.  Default: on up to `EIGEN_THRESHOLD` free unknowns.
         singular_tol: relative size below which a tangent eigenvalue counts as zero.
         scales: scales of unknowns and residual (default: rod length, ``E* V_rod``).
+        tangent: how the default solver forms and solves the exact tangent: ``"dense"``
+            (jacfwd + LU), ``"structured"`` (coloured probes + block-tridiagonal, O(N)), or
+            ``"auto"``: structured above `STRUCTURED_THRESHOLD` free unknowns.  Both give
+            the same Newton iterates to round-off.  Ignored when `solver` is given.
         throw: raise if the solve did not converge; use ``throw=False`` under `vmap`.
 
     Returns:
@@ -297,7 +332,14 @@ def solve_equilibrium(
     X0 = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
     if X0.shape != rod.reference.nodes.shape:
         raise ValueError(f"X0 must have shape {tuple(rod.reference.nodes.shape)}, got {tuple(X0.shape)}")
-    solver = default_solver() if solver is None else solver
+    if tangent not in ("auto", "dense", "structured"):
+        raise ValueError(f"tangent must be 'auto', 'dense' or 'structured', got {tangent!r}")
+    large = boundary.n_free > STRUCTURED_THRESHOLD
+    if solver is None:
+        kind = ("structured" if large else "dense") if tangent == "auto" else tangent
+        solver = default_solver(boundary=boundary, tangent=kind)
+    if check_tangent is None:
+        check_tangent = boundary.n_free <= EIGEN_THRESHOLD
     scales = default_scales(rod) if scales is None else scales
     # static configuration (changes the compiled program) and dynamic (traced) settings
     cfg = (bool(adaptive), bool(continuation), max_newton, bool(check_tangent))

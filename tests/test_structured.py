@@ -1,0 +1,140 @@
+"""Issue 9: the structured O(N) exact tangent, and batches sharded over devices."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import pytest
+
+import cosserat_jax as cj
+from cosserat_jax import problems
+from cosserat_jax._static import STRUCTURED_THRESHOLD, default_scales, residual, tangent, to_unknowns
+
+N_BIG = 12  # 9 * 13 - 5 = 112 free unknowns: above STRUCTURED_THRESHOLD, so "auto" is structured
+P_BIG = 1.0e6  # P / (mu* A) = 0.01 on the paper's rod: a large deflection
+
+
+@jax.jit
+def _both_tangents(rod, b, X, lam):
+    sc = default_scales(rod)
+    args = (rod, b, lam, sc)
+    u = to_unknowns(b, sc, X, lam)
+    _, lin = jax.linearize(lambda v: residual(v, args), u)
+    return tangent(u, args), cj.tangent_blocks(lin, b.n_nodes, b.free_index, b.fixed).as_dense()
+
+
+def _blocks_vs_dense(rod, b, X, lam):
+    K, full = map(np.asarray, _both_tangents(rod, b, X, jnp.asarray(lam)))
+    free, fixed = np.asarray(b.free_index), np.flatnonzero(b.fixed.reshape(-1))
+    return K, full[np.ix_(free, free)], full[np.ix_(fixed, fixed)], full[np.ix_(fixed, free)]
+
+
+def test_coloured_probes_recover_the_dense_tangent():
+    # a bent 3-D cantilever (partial clamp: mixed free/prescribed components at node 0)
+    rod = problems.paper_rod(5)
+    b = problems.cantilever_boundary(rod.reference, 1.0e5, 60.0)
+    X = cj.solve_equilibrium(rod, b, load=1.0).X
+    K, Ks, fixed_block, coupling = _blocks_vs_dense(rod, b, X, 1.0)
+    # the same second derivatives by two association orders: round-off of the O(1) entries
+    np.testing.assert_allclose(Ks, K, rtol=0, atol=1e-13 * np.abs(K).max())
+    np.testing.assert_array_equal(fixed_block, np.eye(fixed_block.shape[0]))
+    np.testing.assert_array_equal(coupling, 0.0)
+
+
+def test_coloured_probes_with_rotated_end_frames():
+    # the torsion chain: an end frame rotated by lam * omega, so the local components of the
+    # free d0* there are not the global ones; checked half-way through the rotation
+    rod = problems.paper_rod(4)
+    omega = jnp.array([0.0, 0.0, 0.3])
+    b = (cj.Boundary.free(rod.reference).clamp(0).fix(-1, "d0", [0, 1])
+         .rotate(-1, omega, directors=("d0", "d1", "d2")).fix(-1, "d1", [1, 2]).fix(-1, "d2", [0, 2]))
+    X = cj.solve_equilibrium(rod, b, load=0.5).X
+    K, Ks, _, _ = _blocks_vs_dense(rod, b, X, 0.5)
+    np.testing.assert_allclose(Ks, K, rtol=0, atol=1e-13 * np.abs(K).max())
+
+
+@pytest.fixture(scope="module")
+def big_cantilever():
+    rod = problems.paper_rod(N_BIG)
+    b = problems.cantilever_boundary(rod.reference, P_BIG, 90.0)
+    assert b.n_free > STRUCTURED_THRESHOLD
+    return rod, b
+
+
+def test_structured_newton_gives_the_dense_iterates(big_cantilever):
+    rod, b = big_cantilever
+    kw = dict(load=1.0, load_steps=4, check_tangent=False)
+    dense = cj.solve_equilibrium(rod, b, tangent="dense", **kw)
+    structured = cj.solve_equilibrium(rod, b, tangent="structured", **kw)
+    auto = cj.solve_equilibrium(rod, b, **kw)
+    assert bool(dense.converged) and bool(structured.converged)
+    assert int(structured.iterations) == int(dense.iterations)
+    assert int(structured.load_steps) == int(dense.load_steps)
+    # Newton tolerance 1e-10 on the scaled unknowns; the two linear solves differ by
+    # round-off, which the last quadratic step squares away: agreement to ~1e-13 m
+    np.testing.assert_allclose(structured.X, dense.X, rtol=0, atol=1e-11)
+    np.testing.assert_array_equal(auto.X, structured.X)  # "auto" picked the structured path
+
+
+def test_structured_implicit_gradient_equals_dense(big_cantilever):
+    # the implicit adjoint solves the transposed tangent with BlockTridiagonal.transpose
+    rod, b = big_cantilever
+
+    def tip(load, kind):
+        s = cj.solve_equilibrium(rod, b, load=load, load_steps=4, check_tangent=False, tangent=kind)
+        return s.X[-1, 0, 2]
+
+    g_dense = jax.grad(tip)(jnp.asarray(1.0), "dense")
+    g_struct = jax.grad(tip)(jnp.asarray(1.0), "structured")
+    # one linear solve each on the same converged state: round-off of a well-conditioned solve
+    np.testing.assert_allclose(float(g_struct), float(g_dense), rtol=1e-10)
+
+
+def test_bad_tangent_choice_and_operator_size_are_reported(big_cantilever):
+    rod, b = big_cantilever
+    with pytest.raises(ValueError, match="tangent must be"):
+        cj.solve_equilibrium(rod, b, tangent="banded")
+    op = lx.MatrixLinearOperator(jnp.eye(3))
+    with pytest.raises(ValueError, match="free unknowns"):
+        cj.BlockTridiagonal.for_boundary(b).init(op, {})
+    with pytest.raises(ValueError, match="probe_batch"):
+        cj.tangent_blocks(lambda v: v, b.n_nodes, b.free_index, b.fixed, probe_batch=4)
+
+
+SHARDED_SCRIPT = textwrap.dedent("""
+    import json, jax, jax.numpy as jnp, numpy as np
+    from cosserat_jax import problems, solve_batch
+    rod = problems.paper_rod(4)
+    b = problems.cantilever_boundary(rod.reference, 1.0e5, 90.0)
+    # 6 cases on 4 devices: padded to 8; case 3 (P / mu*A = 1) cannot converge
+    loads = jnp.array([0.2, 0.4, 0.6, 1.0e3, 0.8, 1.0])
+    kw = dict(load_steps=4, max_increments=40)
+    one = solve_batch(rod, b, loads, devices=jax.devices()[:1], **kw)
+    many = solve_batch(rod, b, loads, **kw)
+    ok = np.asarray(one.converged)
+    print(json.dumps({
+        "devices": jax.device_count(), "shards": len(many.X.sharding.device_set),
+        "shape": list(many.X.shape), "one": ok.tolist(), "many": np.asarray(many.converged).tolist(),
+        "max_diff": float(np.max(np.abs(np.asarray(one.X)[ok] - np.asarray(many.X)[ok]))),
+    }))
+""")
+
+
+def test_sharded_sweep_equals_single_device():
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
+    out = subprocess.run([sys.executable, "-c", SHARDED_SCRIPT], env=env, capture_output=True,
+                         text=True, timeout=600, check=True)
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["devices"] == 4 and r["shards"] == 4
+    assert r["shape"] == [6, 5, 3, 3]  # padded to 8 over 4 devices, trimmed back to 6
+    assert r["one"] == [True, True, True, False, True, True]
+    assert r["many"] == r["one"]
+    # the same program per case, partitioned: identical up to round-off
+    assert r["max_diff"] < 1e-12
