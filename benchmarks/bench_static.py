@@ -35,10 +35,11 @@ def run(N):
         guesses.append(cj.elastica_directors(el))
         bounds.append(problems.cantilever_boundary(rod.reference, P, 90.0))
 
-    def ours(check):
+    def ours(check, kind="auto"):
         out = []
         for X0, b in zip(guesses, bounds):
-            s = cj.solve_equilibrium(rod, b, X0=X0, continuation=False, check_tangent=check, throw=False)
+            s = cj.solve_equilibrium(rod, b, X0=X0, continuation=False, check_tangent=check, throw=False,
+                                     tangent=kind)
             out.append(s)
         jax.block_until_ready(out[-1].X)
         return out
@@ -47,6 +48,10 @@ def run(N):
     t = time.perf_counter(); sols = ours(True); t_ours = time.perf_counter() - t
     ours(False)
     t = time.perf_counter(); ours(False); t_ours_nocheck = time.perf_counter() - t
+    per_kind = {}
+    for kind in ("dense", "structured"):
+        ours(False, kind)
+        t = time.perf_counter(); ours(False, kind); per_kind[kind] = time.perf_counter() - t
 
     sc = default_scales(rod)
     res = jax.jit(residual)
@@ -64,6 +69,8 @@ def run(N):
         agree.append(float(np.max(np.abs(X[-1, 0] - np.asarray(s.X[-1, 0])))))
     return {
         "N": N, "ours_s": t_ours, "ours_no_eigen_s": t_ours_nocheck, "compile_s": compile_s,
+        "dense_no_eigen_s": per_kind["dense"], "structured_no_eigen_s": per_kind["structured"],
+        "ratio_dense_over_structured": per_kind["dense"] / per_kind["structured"],
         "fsolve_s": t_fs, "ratio_fsolve_over_ours": t_fs / t_ours_nocheck,
         "ours_converged": [bool(s.converged) for s in sols], "fsolve_converged": fs_ok,
         "tip_difference_m": agree,
@@ -73,10 +80,12 @@ def run(N):
 def main():
     Ns = [int(a) for a in sys.argv[1:]] or [8, 32, 64]
     rows = [run(N) for N in Ns]
-    print(f"{'N':>4} {'ours [s]':>9} {'ours w/o eig':>12} {'fsolve [s]':>11} {'ratio':>7} {'compile':>8}  converged (ours / fsolve)")
+    print(f"{'N':>4} {'ours [s]':>9} {'ours w/o eig':>12} {'dense':>7} {'struct.':>8} {'fsolve [s]':>11} "
+          f"{'fsolve/ours':>11} {'compile':>8}  converged (ours / fsolve)")
     for r in rows:
-        print(f"{r['N']:>4} {r['ours_s']:>9.3f} {r['ours_no_eigen_s']:>12.3f} {r['fsolve_s']:>11.3f} "
-              f"{r['ratio_fsolve_over_ours']:>7.1f} {r['compile_s']:>8.1f}  {r['ours_converged']} / {r['fsolve_converged']}")
+        print(f"{r['N']:>4} {r['ours_s']:>9.3f} {r['ours_no_eigen_s']:>12.3f} {r['dense_no_eigen_s']:>7.3f} "
+              f"{r['structured_no_eigen_s']:>8.3f} {r['fsolve_s']:>11.3f} "
+              f"{r['ratio_fsolve_over_ours']:>11.1f} {r['compile_s']:>8.1f}  {r['ours_converged']} / {r['fsolve_converged']}")
     out = {"machine": platform.platform(), "cpus": os.cpu_count(), "jax": jax.__version__, "loads": LOADS, "rows": rows}
     os.makedirs(os.path.join(os.path.dirname(__file__), "results"), exist_ok=True)
     with open(os.path.join(os.path.dirname(__file__), "results", "static.json"), "w") as fh:

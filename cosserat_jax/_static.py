@@ -129,6 +129,18 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
     raise ValueError(f"tangent must be 'dense' or 'structured', got {tangent!r}")
 
 
+def choose_solver(boundary: Boundary, solver, tangent: str = "auto"):
+    """The given `solver`, or the default Newton with the tangent path `tangent` selects
+    (``"auto"``: structured above `STRUCTURED_THRESHOLD` free unknowns)."""
+    if tangent not in ("auto", "dense", "structured"):
+        raise ValueError(f"tangent must be 'auto', 'dense' or 'structured', got {tangent!r}")
+    if solver is not None:
+        return solver
+    if tangent == "auto":
+        tangent = "structured" if boundary.n_free > STRUCTURED_THRESHOLD else "dense"
+    return default_solver(boundary=boundary, tangent=tangent)
+
+
 def _implicit_adjoint(solver):
     """Implicit adjoint solving the transposed tangent with the solver's own linear solver."""
     linear = getattr(solver, "linear_solver", None)
@@ -332,12 +344,7 @@ def solve_equilibrium(
     X0 = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
     if X0.shape != rod.reference.nodes.shape:
         raise ValueError(f"X0 must have shape {tuple(rod.reference.nodes.shape)}, got {tuple(X0.shape)}")
-    if tangent not in ("auto", "dense", "structured"):
-        raise ValueError(f"tangent must be 'auto', 'dense' or 'structured', got {tangent!r}")
-    large = boundary.n_free > STRUCTURED_THRESHOLD
-    if solver is None:
-        kind = ("structured" if large else "dense") if tangent == "auto" else tangent
-        solver = default_solver(boundary=boundary, tangent=kind)
+    solver = choose_solver(boundary, solver, tangent)
     if check_tangent is None:
         check_tangent = boundary.n_free <= EIGEN_THRESHOLD
     scales = default_scales(rod) if scales is None else scales
