@@ -39,6 +39,7 @@ _ap.add_argument("COUNT", nargs="?", type=int, default=256)
 _ap.add_argument("TOP", nargs="?", type=float, default=0.015)  # below the branch-I limit of N
 _ap.add_argument("--devices", type=int, default=1)
 _ap.add_argument("--skip-fsolve", action="store_true")
+_ap.add_argument("--out", default="sweep", help="results file name (without .json)")
 ARGS = _ap.parse_args()
 N, COUNT, TOP = ARGS.N, ARGS.COUNT, ARGS.TOP
 KW = {"load_steps": 4, "check_tangent": False}
@@ -138,7 +139,7 @@ def main():
     if t_fsolve is not None:
         print(f"  fsolve loop       : {t_fsolve:8.2f} s, ratio {out['fsolve_over_vmapped']:.2f}, {fs_ok} converged")
     print(f"  max |X_loop - X_vmapped| = {diff:.2e}, max |X_fsolve - X_vmapped| = {fs_diff:.2e}")
-    path = os.path.join(os.path.dirname(__file__), "results", "sweep.json")
+    path = os.path.join(os.path.dirname(__file__), "results", ARGS.out + ".json")
     with open(path, "w") as fh:
         json.dump(out, fh, indent=2)
     print(f"wrote {path}")

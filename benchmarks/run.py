@@ -25,8 +25,10 @@ SUITE = {
     "energy": (["bench_energy.py"], ["bench_energy.py"]),
     "static": (["bench_static.py", "8", "32", "64"], ["bench_static.py", "8", "32"]),
     "newton": (["bench_newton.py"], ["bench_newton.py", "--quick", "--max-dense", "64"]),
-    "sweep": (["bench_sweep.py", "32", "1024", "0.015"], ["bench_sweep.py", "32", "64", "0.015"]),
-    "sweep_sharded": (["bench_sweep.py", "32", "1024", "0.015", "--devices", "4"],
+    "sweep": (["bench_sweep.py", "32", "256", "0.015"], ["bench_sweep.py", "32", "64", "0.015"]),
+    "sweep_1024": (["bench_sweep.py", "32", "1024", "0.015", "--skip-fsolve", "--out", "sweep_1024"],
+                   ["bench_sweep.py", "32", "128", "0.015", "--skip-fsolve", "--out", "sweep_1024"]),
+    "sweep_sharded": (["bench_sweep.py", "32", "256", "0.015", "--devices", "4"],
                       ["bench_sweep.py", "32", "64", "0.015", "--devices", "4"]),
     "dynamics": (["bench_dynamics.py"], ["bench_dynamics.py", "--quick"]),
     "gradient": (["bench_gradient.py", "32", "256"], ["bench_gradient.py", "32"]),
@@ -53,8 +55,12 @@ def headline() -> list[tuple[str, str]]:
                 rows.append(("newton", f"N = {x['N']} {x['kind']}: {1e3 * x['iteration_s']:.2f} ms / iteration"))
         if r.get("structured_exponent_N_ge_512") is not None:
             rows.append(("newton", f"structured exponent (N >= 512): {r['structured_exponent_N_ge_512']:.2f}"))
-    if (r := _load("sweep")) is not None:
-        rows.append(("sweep", f"{r['cases']} cases N = {r['N']}: loop / vmapped = {r['loop_over_vmapped']:.2f}"))
+    for name in ("sweep", "sweep_1024"):
+        if (r := _load(name)) is not None:
+            line = f"{r['cases']} cases N = {r['N']}: loop / vmapped = {r['loop_over_vmapped']:.2f}"
+            if r.get("fsolve_over_vmapped") is not None:
+                line += f", fsolve / vmapped = {r['fsolve_over_vmapped']:.2f}"
+            rows.append((name, line))
     if (r := _load("sweep_devices4")) is not None:
         rows.append(("sweep_sharded", f"{r['cases']} cases on {r['devices']} devices: "
                                       f"one device / sharded = {r['one_device_over_sharded']:.2f}"))

@@ -35,6 +35,35 @@ class FitResult(eqx.Module):
     iterations: int = eqx.field(static=True)
 
 
+def _loss_and_ok(observable, loss, params, target):
+    pred, ok = observable(params)
+    return loss(pred, target), ok
+
+
+# Module-level jitted steps with the observable, loss and optimiser as static arguments:
+# repeated fits of the same observable (other data, other starts) reuse one compilation.
+_value_ok = eqx.filter_jit(_loss_and_ok)
+
+
+@eqx.filter_jit
+def _value_and_grad(observable, loss, params, target):
+    return jax.value_and_grad(lambda p: _loss_and_ok(observable, loss, p, target), has_aux=True)(params)
+
+
+@eqx.filter_jit
+def _update(optimizer, observable, loss, grad, state, params, val, target):
+    try:  # optimisers with a line search (optax.lbfgs) need value and value_fn
+        value_fn = lambda p: _loss_and_ok(observable, loss, p, target)[0]  # noqa: E731
+        updates, state = optimizer.update(grad, state, params, value=val, grad=grad, value_fn=value_fn)
+    except TypeError:
+        updates, state = optimizer.update(grad, state, params)
+    return optax.apply_updates(params, updates), state
+
+
+# one instance, so that fits with the default optimiser share the compiled update
+_DEFAULT_OPTIMIZER = optax.lbfgs()
+
+
 class FitError(RuntimeError):
     """A fit that had to stop (unconverged equilibrium or divergence)."""
 
@@ -71,24 +100,13 @@ def fit(
         divergence: stop when the loss exceeds ``divergence * best``.
         raise_on_failure: raise `FitError` instead of returning the message.
     """
-    optimizer = optax.lbfgs() if optimizer is None else optimizer
+    optimizer = _DEFAULT_OPTIMIZER if optimizer is None else optimizer
     target = jnp.asarray(target, jnp.float64)
+    value_ok = lambda p: _value_ok(observable, loss, p, target)  # noqa: E731
+    value_and_grad = lambda p: _value_and_grad(observable, loss, p, target)  # noqa: E731
 
-    def value(p):
-        pred, ok = observable(p)
-        return loss(pred, target), ok
-
-    value_only = eqx.filter_jit(lambda p: value(p)[0])
-    value_ok = eqx.filter_jit(value)
-    value_and_grad = eqx.filter_jit(jax.value_and_grad(value, has_aux=True))
-
-    @eqx.filter_jit
     def update(grad, state, params, val):
-        try:  # optimisers with a line search (optax.lbfgs) need value and value_fn
-            updates, state = optimizer.update(grad, state, params, value=val, grad=grad, value_fn=value_only)
-        except TypeError:
-            updates, state = optimizer.update(grad, state, params)
-        return optax.apply_updates(params, updates), state
+        return _update(optimizer, observable, loss, grad, state, params, val, target)
 
     def canonical(tree):
         # strong dtypes and arrays everywhere, so the jitted steps compile once

@@ -10,7 +10,7 @@ import optax
 import pytest
 
 import cosserat_jax as cj
-from cosserat_jax import problems
+from cosserat_jax import calibration, problems
 from cosserat_jax._fit import fit
 from cosserat_jax._vibration import natural_frequencies
 from cosserat_jax.cli import main
@@ -72,60 +72,53 @@ def test_vmap_grad_over_loads_equals_per_load():
                                [out["d_tip"]["load"][0], out["d_tip"]["k1"][0]], rtol=1e-9)
 
 
-def test_fit_recovers_known_constants_noise_free():
-    """Case (a): k1, k3, k4 recovered to 1e-6 from synthetic data of the model itself.
-
-    Data (N = 2, one combined load below the branch-I limit): tip and clamp-section
-    stretch under a vertical force (k1, k4) and the end twist under a torque (k3)."""
-    ref = cj.straight_rod(2, 1.0, 0.1, 0.1)
-    base = cj.make_rod(ref)
-    e1, e2 = jnp.eye(3)[0], jnp.eye(3)[1]
-    # P/(mu* A) = 3e-4 (mu* A = 1e8 N) and an end torque of 2 kN m as director couples
-    b = (problems.cantilever_boundary(ref, 3e4, 90.0)
-         .load(-1, "d1", -2e3 * e2).load(-1, "d2", 2e3 * e1))
-
-    def observable(p):
-        k = base.psi.k.at[:, 0].mul(p["k1"]).at[:, 2].mul(p["k3"]).at[:, 3].mul(p["k4"])
-        rod = eqx.tree_at(lambda r: r.psi, base, cj.PaperPsi(k))
-        sol = cj.solve_equilibrium(rod, b, load=1.0, load_steps=4, throw=False, check_tangent=False)
-        pred = jnp.stack([sol.X[-1, 0, 0], sol.X[-1, 0, 2], jnp.linalg.norm(sol.X[0, 1]), sol.X[-1, 1, 1]])
-        return pred, sol.converged[None]
-
-    true = {"k1": jnp.asarray(1.3), "k3": jnp.asarray(0.8), "k4": jnp.asarray(0.7)}
-    target, ok = eqx.filter_jit(observable)(true)
-    assert bool(np.all(ok))
-    p0 = {"k1": jnp.asarray(1.0), "k3": jnp.asarray(1.0), "k4": jnp.asarray(1.0)}
-    res = fit(observable, p0, target, steps=60, tol=1e-26)
-    assert res.converged, res.message
-    for key in true:
-        assert abs(float(res.params[key]) / float(true[key]) - 1) < 1e-6, (key, res.params)
-    assert res.loss_history[-1] < res.loss_history[0]
+def test_fit_recovers_known_constants_without_and_with_noise():
+    """Case (a): k1, k3, k4 from synthetic data of the model itself (N = 2, tip, clamp
+    stretch and end twist under a combined force and torque)."""
+    clean = calibration.recover_constants(0.0)
+    assert clean.converged, clean.message
+    # noise-free: the loss reaches 1e-26, i.e. data matched to ~1e-13, parameters to ~1e-12
+    for key, err in clean.relative_error.items():
+        assert err < 1e-6, (key, clean.fitted)
+    assert clean.loss_history[-1] < clean.loss_history[0]
+    noisy = calibration.recover_constants(1e-3, seed=1)
+    # with noise the fit must land on the least-squares minimiser, which Gauss-Newton (an
+    # independent optimiser, quadratically convergent at this small residual) finds to
+    # round-off; LBFGS stops when its step vanishes, ~1e-10 from it
+    for key, value in noisy.fitted.items():
+        assert abs(value / noisy.extra["gauss_newton"][key] - 1) < 1e-8, (key, noisy.fitted, noisy.extra)
+    # and that minimiser differs from the truth by O(noise): 1e-3 noise on 4 data -> a few
+    # 1e-4 on the well-determined k1, k3 (k4, the hour-glass constant, is weakly determined)
+    assert 1e-6 < noisy.relative_error["k1"] < 1e-2 and 1e-6 < noisy.relative_error["k3"] < 1e-2
 
 
 def test_fit_y44_recovers_eq_134():
-    """Case (c): fit y^44 so that one element's bending frequency is Bernoulli-Euler's (132)."""
-    H, W, L = 0.1, 0.1, 1.0
-    ref = cj.straight_rod(1, L, H, W)
-    base = cj.make_rod(ref, inertia="integrated")
-    b = cj.Boundary.free(ref)
-    E = float(base.material.young)
-    target = E * H**2 / (12 * float(base.density)) * (cj.BEAM_FREE_FREE_K / L) ** 4  # (132)
-    p = np.zeros((2, 3, 3))
-    p[0, 1, 2], p[1, 1, 2] = 1.0, -1.0  # symmetric bending pattern (125)
-
-    def observable(params):
-        y = base.inertia.at[:, 4, 4].set(params["y44"] * 1e-4)
-        rod = eqx.tree_at(lambda r: r.inertia, base, y)
-        vib = natural_frequencies(rod, b, ref.nodes, 0.0)
-        overlap = jnp.abs(jnp.einsum("mijk,ijk->m", vib.modes, jnp.asarray(p)))
-        w2 = vib.omega2[jnp.argmax(overlap)]
-        return jnp.atleast_1d(w2 / target), jnp.asarray(True)
-
-    res = fit(observable, {"y44": jnp.asarray(H**2 * L**2 / 144 * 1e4)}, jnp.ones(1),
-              steps=100, tol=1e-24)
+    """Case (c): y^44 so that one element's bending frequency is Bernoulli-Euler's (132)."""
+    res = calibration.fit_y44()
     assert res.converged, res.message
-    y44 = float(res.params["y44"]) * 1e-4
-    assert abs(y44 / (L / cj.BEAM_FREE_FREE_K) ** 4 - 1) < 1e-6  # Eq. (134)
+    assert res.relative_error["y44"] < 1e-6  # Eq. (134)
+
+
+def test_fit_k3_to_saint_venant_stiffness_recovers_eq_116():
+    """Case (d): k3 from the linear torsional stiffness mu* J / L0 of a clamped N = 2 rod."""
+    # J of the square from the classical series: 0.140577 a^4 (Timoshenko & Goodier, Table)
+    assert abs(calibration.saint_venant_torsion_constant(1.0, 1.0) / 0.140577 - 1) < 1e-5
+    res = calibration.fit_torsion_k3(2)
+    assert res.converged, res.message
+    # (116) gives the Saint-Venant stiffness exactly (113); the fit matches it to the loss
+    # tolerance 1e-26 -> ~1e-13 in the stiffness
+    assert res.relative_error["k3"] < 1e-8
+
+
+def test_coarse_calibration_reduces_the_tip_error():
+    """Case (b), small: the N = 4 cantilever calibrated against N = 8 (the N = 4 vs N = 64
+    study is in the notebook and the issue note; 1.5 % -> 0.02 %)."""
+    # measured: the loss flattens after 3 LBFGS iterations (1.4e-4 -> 1.6e-7)
+    res = calibration.calibrate_coarse(4, 8, loads=(2e-4, 6e-4), held_out=4e-4, steps=8)
+    e = res.extra
+    assert e["error_before"] > 1e-3  # the coarse model is visibly off before
+    assert e["error_after"] < 0.1 * e["error_before"]
+    assert e["held_out_error_after"] < 0.1 * e["held_out_error_before"]
 
 
 def test_fit_stops_on_unconverged_equilibrium():
