@@ -40,7 +40,12 @@ _ap.add_argument("TOP", nargs="?", type=float, default=0.015)  # below the branc
 _ap.add_argument("--devices", type=int, default=1)
 _ap.add_argument("--skip-fsolve", action="store_true")
 _ap.add_argument("--out", default="sweep", help="results file name (without .json)")
+_ap.add_argument("--batch-size", default="auto",
+                 help="solve_batch(batch_size=...): auto (default), none (one vmap) or an integer")
+_ap.add_argument("--skip-loop", action="store_true")
 ARGS = _ap.parse_args()
+ARGS.batch_size = {"auto": "auto", "none": None}.get(ARGS.batch_size.lower(), None) \
+    if ARGS.batch_size.lower() in ("auto", "none") else int(ARGS.batch_size)
 N, COUNT, TOP = ARGS.N, ARGS.COUNT, ARGS.TOP
 KW = {"load_steps": 4, "check_tangent": False}
 FLAG = "--xla_force_host_platform_device_count"
@@ -91,11 +96,11 @@ def main():
     loads = jnp.linspace(1e-4, TOP, COUNT)
 
     t = time.perf_counter()
-    batch = solve_batch(rod, b, loads, **KW)
+    batch = solve_batch(rod, b, loads, batch_size=ARGS.batch_size, **KW)
     jax.block_until_ready(batch.X)
     t_batch_first = time.perf_counter() - t
     t = time.perf_counter()
-    batch = solve_batch(rod, b, loads, **KW)
+    batch = solve_batch(rod, b, loads, batch_size=ARGS.batch_size, **KW)
     jax.block_until_ready(batch.X)
     t_batch = time.perf_counter() - t
 
@@ -104,7 +109,7 @@ def main():
     jax.block_until_ready(single(loads[0]).X)
     t_single_compile = time.perf_counter() - t
     t = time.perf_counter()
-    loop = [single(p) for p in loads]
+    loop = [single(p) for p in (loads[:1] if ARGS.skip_loop else loads)]
     jax.block_until_ready(loop[-1].X)
     t_loop = time.perf_counter() - t
     diff = max(float(jnp.max(jnp.abs(s.X - batch.X[i]))) for i, s in enumerate(loop))
@@ -124,7 +129,7 @@ def main():
     t_fsolve = None if ARGS.skip_fsolve else time.perf_counter() - t
 
     out = {
-        "N": N, "cases": COUNT, "machine": "2-core CPU, no GPU", "jax": jax.__version__,
+        "N": N, "cases": COUNT, "batch_size": ARGS.batch_size, "machine": "2-core CPU, no GPU", "jax": jax.__version__,
         "vmapped_s": t_batch, "vmapped_compile_s": t_batch_first - t_batch,
         "loop_s": t_loop, "loop_compile_s": t_single_compile,
         "fsolve_s": t_fsolve, "loop_over_vmapped": t_loop / t_batch, "fsolve_over_vmapped": None if t_fsolve is None else t_fsolve / t_batch,

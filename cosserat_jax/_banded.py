@@ -41,7 +41,7 @@ class TangentBlocks(eqx.Module):
 
     @property
     def T(self) -> "TangentBlocks":
-        t = lambda a: jnp.swapaxes(a, -1, -2)  # noqa: E731
+        t = lambda a: jnp.swapaxes(a, -1, -2)
         return TangentBlocks(diag=t(self.diag), upper=t(self.lower), lower=t(self.upper))
 
     def as_dense(self) -> Float[Array, "dofs dofs"]:

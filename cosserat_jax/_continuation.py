@@ -26,12 +26,20 @@ import optimistix as optx
 from ._boundary import Boundary
 from ._energy import Rod
 from ._postprocess import clamp_curvature, hourglass_indicator
-from ._static import default_scales, residual, solve_equilibrium, tangent, to_state, to_unknowns
+from ._static import (
+    default_scales,
+    residual,
+    solve_equilibrium,
+    tangent,
+    to_state,
+    to_unknowns,
+)
 from ._validate import check_int_at_least, check_positive, require_x64
 
 
 def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
-                batched_rod: bool = False, devices=None, **solve_kwargs):
+                batched_rod: bool = False, devices=None, batch_size: int | str | None = "auto",
+                **solve_kwargs):
     """Solve one equilibrium per load case in a single jitted, vmapped call.
 
     With several devices the batch is sharded over them: each device solves its slice, and
@@ -50,6 +58,12 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
         load_start: scalar or (B,) load factors of `X0`.
         devices: the devices to shard the batch over (default: all of `jax.devices()`; one
             device, or ``[jax.devices()[0]]``, gives the plain vmapped call).
+        batch_size: solve the cases in vmapped chunks of this size, one chunk after the
+            other inside the same jitted call (`jax.lax.map`); None: the whole batch (per
+            device) in one vmap.  ``"auto"`` (default): 1 on CPU, None on accelerators.
+            On CPU one case at a time is fastest (measured, 256 cases at N = 32: 13.4 s
+            against 58.5 s for one vmap -- the vmapped working set leaves the cache and a
+            vmapped while_loop runs until its slowest case -- and 20.2 s for a Python loop).
         **solve_kwargs: static settings of `solve_equilibrium` (``throw`` is forced off).
 
     Returns:
@@ -66,12 +80,16 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
     if X0.shape != (B,) + shape:
         raise ValueError(f"X0 must have shape {(B,) + shape}, got {X0.shape}")
     load_start = jnp.broadcast_to(jnp.asarray(load_start, jnp.float64), (B,))
-    settings = tuple(sorted(dict(solve_kwargs, throw=False).items()))
+    if batch_size == "auto":
+        batch_size = 1 if jax.default_backend() == "cpu" else None
+    if batch_size is not None:
+        check_int_at_least("batch_size", batch_size, 1)
+    settings = tuple(sorted(dict(solve_kwargs, throw=False, batch_size=batch_size).items()))
     devices = list(jax.devices() if devices is None else devices)
     if len(devices) <= 1:
         return _batched_solve(rod, boundary, load, X0, load_start, bool(batched_rod), settings)
     pad = (-B) % len(devices)
-    padded = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]) if pad else a  # noqa: E731
+    padded = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]) if pad else a
     if batched_rod:
         rod = jax.tree_util.tree_map(lambda a: padded(a) if eqx.is_array(a) else a, rod)
     out = _sharded_solve(rod, boundary, padded(load), padded(X0), padded(load_start),
@@ -81,11 +99,16 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
 
 def _vmapped_solve(rod, boundary, load, X0, load_start, batched_rod, settings):
     kw = dict(settings)
+    batch_size = kw.pop("batch_size")
 
     def one(r, lo, x, s):
         return solve_equilibrium(r, boundary, load=lo, X0=x, load_start=s, **kw)
 
-    return jax.vmap(one, in_axes=(0 if batched_rod else None, 0, 0, 0))(rod, load, X0, load_start)
+    if batch_size is None:
+        return jax.vmap(one, in_axes=(0 if batched_rod else None, 0, 0, 0))(rod, load, X0, load_start)
+    if batched_rod:
+        return jax.lax.map(lambda a: one(*a), (rod, load, X0, load_start), batch_size=batch_size)
+    return jax.lax.map(lambda a: one(rod, *a), (load, X0, load_start), batch_size=batch_size)
 
 
 _batched_solve = eqx.filter_jit(_vmapped_solve)

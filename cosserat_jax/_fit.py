@@ -53,15 +53,47 @@ def _value_and_grad(observable, loss, params, target):
 @eqx.filter_jit
 def _update(optimizer, observable, loss, grad, state, params, val, target):
     try:  # optimisers with a line search (optax.lbfgs) need value and value_fn
-        value_fn = lambda p: _loss_and_ok(observable, loss, p, target)[0]  # noqa: E731
+        value_fn = lambda p: _loss_and_ok(observable, loss, p, target)[0]
         updates, state = optimizer.update(grad, state, params, value=val, grad=grad, value_fn=value_fn)
     except TypeError:
         updates, state = optimizer.update(grad, state, params)
     return optax.apply_updates(params, updates), state
 
 
-# one instance, so that fits with the default optimiser share the compiled update
-_DEFAULT_OPTIMIZER = optax.lbfgs()
+# The default: L-BFGS directions (optax.scale_by_lbfgs) with an Armijo backtracking line
+# search run on the host with the already compiled value-and-gradient.  optax.lbfgs()'s own
+# zoom line search would trace the observable (an equilibrium solve) again inside the
+# update: twice the compile time for every new observable.
+_LBFGS = optax.scale_by_lbfgs()
+_ARMIJO = 1e-4
+_MAX_HALVINGS = 50
+
+
+@eqx.filter_jit
+def _lbfgs_direction(grad, state, params):
+    pg, state = _LBFGS.update(grad, state, params)
+    d = jax.tree.map(jnp.negative, pg)
+    slope = optax.tree.vdot(grad, d)
+    # not a descent direction (round-off in the curvature pairs): fall back to -grad
+    d = jax.tree.map(lambda a, g: jnp.where(slope < 0, a, -g), d, grad)
+    return d, optax.tree.vdot(grad, d), state
+
+
+def _backtrack(value_and_grad, params, val, d, slope, t0):
+    """Armijo backtracking along ``d``; trial points whose equilibria fail count as no
+    decrease.  Returns ``(new_params, ((val, ok), grad))`` or None when no step decreases."""
+    t = t0
+    for _ in range(_MAX_HALVINGS):
+        trial = jax.tree.map(lambda p, a: p + t * a, params, d)
+        try:
+            (v, ok), g = value_and_grad(trial)
+        except Exception:
+            v, ok = np.inf, np.array(False)
+        v = float(v)
+        if np.all(np.asarray(ok)) and np.isfinite(v) and v <= val + _ARMIJO * t * slope:
+            return trial, ((v, ok), g)
+        t *= 0.5
+    return None
 
 
 class FitError(RuntimeError):
@@ -93,17 +125,21 @@ def fit(
             (a boolean array of any shape, or a scalar).
         params0: initial parameter pytree (float arrays).
         target: target data, same shape as the prediction.
-        optimizer: an optax optimiser; default `optax.lbfgs()` (uses the loss value).
+        optimizer: an optax optimiser (``update(grad, state, params)``; with a
+            ``value_fn`` keyword too, as `optax.lbfgs`).  Default: L-BFGS directions
+            (`optax.scale_by_lbfgs`) with an Armijo backtracking line search run outside
+            the jitted step, so the observable is compiled once (with its gradient).
         steps: maximum iterations.
         tol: stop when the loss is below `tol`.
         loss: ``(prediction, target) -> scalar``.
         divergence: stop when the loss exceeds ``divergence * best``.
         raise_on_failure: raise `FitError` instead of returning the message.
     """
-    optimizer = _DEFAULT_OPTIMIZER if optimizer is None else optimizer
+    host_lbfgs = optimizer is None
+    optimizer = _LBFGS if host_lbfgs else optimizer
     target = jnp.asarray(target, jnp.float64)
-    value_ok = lambda p: _value_ok(observable, loss, p, target)  # noqa: E731
-    value_and_grad = lambda p: _value_and_grad(observable, loss, p, target)  # noqa: E731
+    value_ok = lambda p: _value_ok(observable, loss, p, target)
+    value_and_grad = lambda p: _value_and_grad(observable, loss, p, target)
 
     def update(grad, state, params, val):
         return _update(optimizer, observable, loss, grad, state, params, val, target)
@@ -122,12 +158,17 @@ def fit(
     state = canonical(optimizer.init(params))
     history, best = [], np.inf
     message, converged = f"reached the maximum of {steps} iterations", False
+    evaluated = None  # the line search's accepted point, already evaluated
     for it in range(steps):
-        try:
-            (val, ok), grad = value_and_grad(params)
-        except Exception:  # noqa: BLE001  the adjoint of an unconverged equilibrium may fail
-            val, ok = value_ok(params)
-            grad = None
+        if evaluated is not None:
+            (val, ok), grad = evaluated
+            evaluated = None
+        else:
+            try:
+                (val, ok), grad = value_and_grad(params)
+            except Exception:  # the adjoint of an unconverged equilibrium may fail
+                val, ok = value_ok(params)
+                grad = None
         ok = np.atleast_1d(np.asarray(ok))
         if not ok.all():
             bad = [int(i) for i in np.flatnonzero(~ok)]
@@ -142,7 +183,17 @@ def fit(
         if val < tol:
             message, converged = f"loss {val:.3e} below tol {tol:.1e}", True
             break
-        new, state = update(grad, state, params, jnp.asarray(val, jnp.float64))
+        if host_lbfgs:
+            d, slope, state = _lbfgs_direction(grad, state, params)
+            gmax = max(float(jnp.max(jnp.abs(g))) for g in jax.tree.leaves(grad))
+            t0 = 1.0 if it > 0 else min(1.0, 1.0 / max(gmax, 1e-300))  # first step: |dp| <= 1
+            found = _backtrack(value_and_grad, params, val, d, float(slope), t0)
+            if found is None:
+                message, converged = f"iteration {it}: the step vanished (no decrease along the line)", True
+                break
+            new, evaluated = found
+        else:
+            new, state = update(grad, state, params, jnp.asarray(val, jnp.float64))
         new, state = canonical(new), canonical(state)
         step = max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(params)))
         params = new

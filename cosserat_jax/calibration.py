@@ -30,8 +30,8 @@ from ._energy import make_rod, strain_energy
 from ._fit import fit
 from ._geometry import straight_rod
 from ._static import solve_equilibrium
-from ._vibration import natural_frequencies
 from ._validate import check_int_at_least, check_nonnegative
+from ._vibration import natural_frequencies
 from .problems import cantilever_boundary, paper_rod
 
 TRUE_CONSTANTS = {"k1": 1.3, "k3": 0.8, "k4": 0.7}  # multipliers of the paper's k1, k3, k4
@@ -96,7 +96,7 @@ def constants_observable(p):
 
 @eqx.filter_jit
 def _value_and_jacobian(observable, keys, v):
-    f = lambda w: observable(dict(zip(keys, w)))[0]  # noqa: E731
+    f = lambda w: observable(dict(zip(keys, w)))[0]
     return f(v), jax.jacfwd(f)(v)
 
 

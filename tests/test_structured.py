@@ -14,7 +14,14 @@ import pytest
 
 import cosserat_jax as cj
 from cosserat_jax import problems
-from cosserat_jax._static import STRUCTURED_THRESHOLD, choose_solver, default_scales, residual, tangent, to_unknowns
+from cosserat_jax._static import (
+    STRUCTURED_THRESHOLD,
+    choose_solver,
+    default_scales,
+    residual,
+    tangent,
+    to_unknowns,
+)
 
 N_BIG = 12  # 9 * 13 - 5 = 112 free unknowns: above STRUCTURED_THRESHOLD, so "auto" is structured
 P_BIG = 1.0e6  # P / (mu* A) = 0.01 on the paper's rod: a large deflection

@@ -1,0 +1,75 @@
+"""Issue 6: fitting the constants with optax -- the worked cases of `cosserat_jax.calibration`.
+
+Case (b), the coarse calibration, is asserted by `notebooks/fitting.ipynb` (executed by the
+suite), which runs it anyway: the N = 4 error against N = 8 must fall tenfold.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optax
+import pytest
+
+import cosserat_jax as cj
+from cosserat_jax import calibration, problems
+from cosserat_jax._fit import fit
+
+N = 2
+
+
+def test_fit_recovers_known_constants_without_and_with_noise():
+    """Case (a): k1, k3, k4 from synthetic data of the model itself (N = 2, tip, clamp
+    stretch and end twist under a combined force and torque)."""
+    clean = calibration.recover_constants(0.0)
+    assert clean.converged, clean.message
+    # noise-free: the loss reaches 1e-26, i.e. data matched to ~1e-13, parameters to ~1e-12
+    for key, err in clean.relative_error.items():
+        assert err < 1e-6, (key, clean.fitted)
+    assert clean.loss_history[-1] < clean.loss_history[0]
+    noisy = calibration.recover_constants(1e-3, seed=1)
+    # with noise the fit must land on the least-squares minimiser, which Gauss-Newton (an
+    # independent optimiser, quadratically convergent at this small residual) finds to
+    # round-off; LBFGS stops when its step vanishes, ~1e-10 from it
+    for key, value in noisy.fitted.items():
+        assert abs(value / noisy.extra["gauss_newton"][key] - 1) < 1e-8, (key, noisy.fitted, noisy.extra)
+    # and that minimiser differs from the truth by O(noise): 1e-3 noise on 4 data -> a few
+    # 1e-4 on the well-determined k1, k3 (k4, the hour-glass constant, is weakly determined)
+    assert 1e-6 < noisy.relative_error["k1"] < 1e-2 and 1e-6 < noisy.relative_error["k3"] < 1e-2
+
+
+def test_fit_y44_recovers_eq_134():
+    """Case (c): y^44 so that one element's bending frequency is Bernoulli-Euler's (132)."""
+    res = calibration.fit_y44()
+    assert res.converged, res.message
+    assert res.relative_error["y44"] < 1e-6  # Eq. (134)
+
+
+def test_fit_k3_to_saint_venant_stiffness_recovers_eq_116():
+    """Case (d): k3 from the linear torsional stiffness mu* J / L0 of a clamped N = 2 rod."""
+    # J of the square from the classical series: 0.140577 a^4 (Timoshenko & Goodier, Table)
+    assert abs(calibration.saint_venant_torsion_constant(1.0, 1.0) / 0.140577 - 1) < 1e-5
+    res = calibration.fit_torsion_k3(2)
+    assert res.converged, res.message
+    # (116) gives the Saint-Venant stiffness exactly (113); the fit matches it to the loss
+    # tolerance 1e-26 -> ~1e-13 in the stiffness
+    assert res.relative_error["k3"] < 1e-8
+
+
+def test_fit_stops_on_unconverged_equilibrium():
+    ref = cj.straight_rod(N)
+    base = cj.make_rod(ref)
+    b = problems.cantilever_boundary(ref, 1e8, 90.0)  # P/(mu* A) = 1, far beyond reach
+
+    def observable(p):
+        rod = eqx.tree_at(lambda r: r.psi, base, cj.PaperPsi(base.psi.k.at[:, 0].mul(p["k1"])))
+        sols = jax.vmap(lambda lam: cj.solve_equilibrium(
+            rod, b, load=lam, load_steps=1, adaptive=False, max_newton=3, throw=False,
+            check_tangent=False))(jnp.array([1e-7, 1.0]))
+        return sols.X[:, -1, 0, 0], sols.converged
+
+    res = fit(observable, {"k1": jnp.asarray(1.0)}, jnp.array([1e-3, 0.5]), optax.adam(1e-3), steps=3)
+    assert not res.converged
+    assert res.message == "iteration 0: the equilibrium of load case(s) [1] did not converge"
+    with pytest.raises(cj.FitError, match="load case"):
+        fit(observable, {"k1": jnp.asarray(1.0)}, jnp.array([1e-3, 0.5]), optax.adam(1e-3),
+            steps=3, raise_on_failure=True)
