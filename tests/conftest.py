@@ -1,7 +1,15 @@
 import os
+import tempfile
 
 # Keep test runs reproducible on the 2-core CI machines.
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+# The suite is compile-bound, and the same programs (the N = 2..32 solves, their adjoints) are
+# compiled by both xdist workers, again after each module's `jax.clear_caches()`, and by the
+# notebook kernels and subprocesses (which inherit these variables): JAX's persistent
+# compilation cache lets all of them share one XLA compilation per program.  Results do not
+# depend on it (the key is the program and the JAX/XLA version).
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(tempfile.gettempdir(), "cosserat-jax-test-xla-cache"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.3")
 
 import cosserat_jax  # noqa: E402,F401  (enables float64)
 import jax  # noqa: E402

@@ -1,7 +1,9 @@
 """Issue 6: fitting the constants with optax -- the worked cases of `cosserat_jax.calibration`.
 
-Case (b), the coarse calibration, is asserted by `notebooks/fitting.ipynb` (executed by the
-suite), which runs it anyway: the N = 4 error against N = 8 must fall tenfold.
+The noisy part of case (a) and case (b), the coarse calibration, are asserted by
+`notebooks/fitting.ipynb` (executed by the suite), which runs them anyway: with noise the fit
+must equal the independent Gauss-Newton minimiser to 1e-8 and stay O(noise) from the truth;
+the N = 4 error against N = 8 must fall tenfold.
 """
 
 import equinox as eqx
@@ -17,7 +19,7 @@ from cosserat_jax._fit import fit
 N = 2
 
 
-def test_fit_recovers_known_constants_without_and_with_noise():
+def test_fit_recovers_known_constants_without_noise():
     """Case (a): k1, k3, k4 from synthetic data of the model itself (N = 2, tip, clamp
     stretch and end twist under a combined force and torque)."""
     clean = calibration.recover_constants(0.0)
@@ -26,15 +28,8 @@ def test_fit_recovers_known_constants_without_and_with_noise():
     for key, err in clean.relative_error.items():
         assert err < 1e-6, (key, clean.fitted)
     assert clean.loss_history[-1] < clean.loss_history[0]
-    noisy = calibration.recover_constants(1e-3, seed=1)
-    # with noise the fit must land on the least-squares minimiser, which Gauss-Newton (an
-    # independent optimiser, quadratically convergent at this small residual) finds to
-    # round-off; LBFGS stops when its step vanishes, ~1e-10 from it
-    for key, value in noisy.fitted.items():
-        assert abs(value / noisy.extra["gauss_newton"][key] - 1) < 1e-8, (key, noisy.fitted, noisy.extra)
-    # and that minimiser differs from the truth by O(noise): 1e-3 noise on 4 data -> a few
-    # 1e-4 on the well-determined k1, k3 (k4, the hour-glass constant, is weakly determined)
-    assert 1e-6 < noisy.relative_error["k1"] < 1e-2 and 1e-6 < noisy.relative_error["k3"] < 1e-2
+    # the noisy case (the fit lands on the Gauss-Newton least-squares minimiser) is asserted
+    # in notebooks/fitting.ipynb, which runs it anyway
 
 
 def test_fit_y44_recovers_eq_134():
