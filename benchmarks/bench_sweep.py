@@ -44,8 +44,8 @@ _ap.add_argument("--batch-size", default="auto",
                  help="solve_batch(batch_size=...): auto (default), none (one vmap) or an integer")
 _ap.add_argument("--skip-loop", action="store_true")
 ARGS = _ap.parse_args()
-ARGS.batch_size = {"auto": "auto", "none": None}.get(ARGS.batch_size.lower(), None) \
-    if ARGS.batch_size.lower() in ("auto", "none") else int(ARGS.batch_size)
+_choice = ARGS.batch_size.lower()
+ARGS.batch_size = "auto" if _choice == "auto" else None if _choice == "none" else int(_choice)
 N, COUNT, TOP = ARGS.N, ARGS.COUNT, ARGS.TOP
 KW = {"load_steps": 4, "check_tangent": False}
 FLAG = "--xla_force_host_platform_device_count"
