@@ -142,11 +142,10 @@ def choose_solver(boundary: Boundary, solver, tangent: str = "auto"):
 
 
 def _implicit_adjoint(solver):
-    """Implicit adjoint solving the transposed tangent with the solver's own linear solver."""
+    """Implicit adjoint solving the transposed tangent with the solver's own linear solver
+    (optimistix's default for root finders that carry none)."""
     linear = getattr(solver, "linear_solver", None)
-    if isinstance(linear, BlockTridiagonal):
-        return optx.ImplicitAdjoint(linear_solver=linear)
-    return optx.ImplicitAdjoint()
+    return optx.ImplicitAdjoint() if linear is None else optx.ImplicitAdjoint(linear_solver=linear)
 
 
 def _lowest_modes(K, boundary, scales, lam, k=N_EIGEN):

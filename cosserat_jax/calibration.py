@@ -94,6 +94,10 @@ def constants_observable(p):
     return pred, sol.converged[None]
 
 
+# one jitted wrapper, so that repeated calls of `recover_constants` compile the data once
+_constants_data = eqx.filter_jit(constants_observable)
+
+
 @eqx.filter_jit
 def _value_and_jacobian(observable, keys, v):
     f = lambda w: observable(dict(zip(keys, w)))[0]
@@ -121,7 +125,7 @@ def recover_constants(noise: float = 0.0, *, seed: int = 0, start=1.0, steps: in
     """
     check_nonnegative("noise", noise)
     true = {k: jnp.asarray(v) for k, v in TRUE_CONSTANTS.items()}
-    clean, ok = eqx.filter_jit(constants_observable)(true)
+    clean, ok = _constants_data(true)
     if not bool(np.all(ok)):
         raise RuntimeError("the synthetic data of case (a) did not converge")
     rng = np.random.default_rng(seed)
