@@ -32,6 +32,7 @@ SUITE = {
                       ["bench_sweep.py", "32", "64", "0.015", "--devices", "4"]),
     "dynamics": (["bench_dynamics.py"], ["bench_dynamics.py", "--quick"]),
     "gradient": (["bench_gradient.py", "32", "256"], ["bench_gradient.py", "32"]),
+    "hourglass": (["hourglass_study.py"], ["hourglass_study.py", "--quick"]),
 }
 
 

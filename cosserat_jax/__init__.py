@@ -15,6 +15,7 @@ if _os.environ.get("COSSERAT_JAX_NO_X64", "") not in ("1", "true", "True"):
     _jax.config.update("jax_enable_x64", True)
 
 from ._constants import (
+    HOURGLASS_CONTROL_K,
     BEAM_FREE_FREE_K,
     INERTIA_PRESETS,
     PaperPsi,
@@ -36,11 +37,24 @@ from ._energy import (
 )
 from ._geometry import ElementReference, ReferenceRod, arc_rod, curved_rod, helix_rod, straight_rod
 from ._kinematics import Kinematics, element_directors, element_kinematics, rod_kinematics
-from ._continuation import LoadPath, Path, SpecialPoint, continue_load, planar_stability, pseudo_arclength, solve_batch
+from ._continuation import (
+    LoadPath,
+    Path,
+    SpecialPoint,
+    continue_between,
+    continue_homotopy,
+    continue_load,
+    continue_parameter,
+    path_frequencies,
+    path_planar_stability,
+    planar_stability,
+    pseudo_arclength,
+    solve_batch,
+)
 from ._banded import BlockTridiagonal, TangentBlocks, tangent_blocks
 from ._mass import MassOperator, block_tridiagonal_solve, mass_operator
 from ._material import AbstractMaterial, MooneyRivlin, NeoHookean, StVenantKirchhoff
-from ._boundary import Boundary, rotation_matrix
+from ._boundary import Boundary, moment_work, rotation_matrix
 from ._elastica import ElasticaSolution, elastica, elastica_directors
 from ._postprocess import (
     axial_stretches,
@@ -75,6 +89,7 @@ from ._static import gravity_work, min_jacobian, solve_equilibrium, total_potent
 __version__ = "0.1.0"
 
 __all__ = [
+    "HOURGLASS_CONTROL_K",
     "DYNAMICS_RESULTS",
     "Damping",
     "Trajectory",
@@ -95,6 +110,7 @@ __all__ = [
     "natural_frequencies",
     "relative_mse",
     "Boundary",
+    "moment_work",
     "ElasticaSolution",
     "RESULTS",
     "StaticSolution",
@@ -133,7 +149,12 @@ __all__ = [
     "LoadPath",
     "Path",
     "SpecialPoint",
+    "continue_between",
+    "continue_homotopy",
     "continue_load",
+    "continue_parameter",
+    "path_frequencies",
+    "path_planar_stability",
     "planar_stability",
     "pseudo_arclength",
     "solve_batch",

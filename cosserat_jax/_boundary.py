@@ -53,6 +53,32 @@ def _components(components) -> list[int]:
     return out
 
 
+def moment_work(reference_nodes: Float[Array, "nodes 3 3"], moments: Float[Array, "nodes 3"],
+                X: Float[Array, "nodes 3 3"]) -> Float[Array, ""]:
+    """Work of conservative nodal moments [J]: ``sum_I |M_I| theta_I``.
+
+    ``theta_I`` is the angle by which node I's section turned about the axis
+    ``a = M_I / |M_I|``, measured as the angle of ``sum_alpha (D_alpha' x d_alpha') . a`` over
+    ``sum_alpha D_alpha' . d_alpha'`` (``'``: the part normal to ``a``, ``D``: reference
+    directors); a rigid turn by ``phi`` about ``a`` gives ``theta = phi`` exactly.  ``theta``
+    is taken in ``(-pi, pi]``: past a half turn the work jumps by ``2 pi |M|`` while its
+    derivatives (the director couples) stay continuous, so equilibria and tangents are
+    unaffected; only the reported potential carries the jump.
+    """
+    size = jnp.linalg.norm(moments, axis=-1)
+    has = size > 0
+    a = moments / jnp.where(has, size, 1.0)[:, None]
+    def normal_part(v):
+        return v - jnp.sum(v * a[:, None, :], -1, keepdims=True) * a[:, None, :]
+
+    D, d = normal_part(reference_nodes[:, 1:]), normal_part(X[:, 1:])
+    y = jnp.einsum("nak,nk->n", jnp.cross(D, d), a)
+    x = jnp.sum(D * d, axis=(-1, -2))
+    # nodes without a moment get arctan2(0, 1): the where would not stop a NaN derivative
+    theta = jnp.arctan2(jnp.where(has, y, 0.0), jnp.where(has, x, 1.0))
+    return jnp.sum(size * theta)
+
+
 def rotation_matrix(omega: Float[Array, "... 3"]) -> Float[Array, "... 3 3"]:
     """Rodrigues' formula ``exp([omega]_x)`` for rotation vectors (any leading shape)."""
     theta2 = jnp.sum(omega * omega, axis=-1)[..., None, None]
@@ -84,6 +110,8 @@ class Boundary(eqx.Module):
         frame: (N+1, 3, 3, 3) ``frame[I, j, a]`` is the local axis ``a`` (global xyz).
         rotation: (N+1, 3, 3) rotation vectors applied to the frames at load factor 1.
         loads: (N+1, 3, 3) dead loads at load factor 1, global components.
+        moments: (N+1, 3) end moments at load factor 1 [N m], global components; each is a
+            conservative moment about its own fixed axis (see `moment_work`).
         body_force: (3,) body force per unit mass at load factor 1 [m/s^2].
         free_index: (n_free,) flat indices of the free local components.
     """
@@ -94,6 +122,7 @@ class Boundary(eqx.Module):
     frame: Float[Array, "nodes 3 3 3"]
     rotation: Float[Array, "nodes 3 3"]
     loads: Float[Array, "nodes 3 3"]
+    moments: Float[Array, "nodes 3"]
     body_force: Float[Array, "3"]
     free_index: Int[Array, " free"]
 
@@ -111,6 +140,7 @@ class Boundary(eqx.Module):
             frame=frame,
             rotation=jnp.zeros((n, 3, 3)),
             loads=jnp.zeros((n, 3, 3)),
+            moments=jnp.zeros((n, 3)),
             body_force=jnp.zeros(3),
             free_index=jnp.asarray(np.flatnonzero(~fixed)),
         )
@@ -197,6 +227,24 @@ class Boundary(eqx.Module):
         if v.shape != (3,):
             raise ValueError(f"load vector must have shape (3,), got {tuple(v.shape)}")
         return eqx.tree_at(lambda b: b.loads, self, self.loads.at[i, j].add(v))
+
+    def moment(self, node: int, vector) -> "Boundary":
+        """Add a moment ``M`` (3,) [N m] on a node's cross-section at load factor 1.
+
+        The moment is conservative: its work is ``|M|`` times the angle by which the
+        section turns about the fixed axis ``a = M / |M|`` (`moment_work`), and its director
+        couples ``m^{alpha*}`` are the derivatives of that work.  For a section turned
+        rigidly about ``a`` with directors normal to ``a`` (the planar case) they are
+        ``m^{alpha*} = |M| a x d_alpha* / (|D_1|^2 + |D_2|^2)`` and their moment
+        ``d_alpha* x m^{alpha*}`` (75) is exactly ``M``: the classical end moment.  In 3-D
+        this is the moment about a fixed axis, not a follower; moments at one node add as
+        vectors only when they share an axis.
+        """
+        i = self._node(node)
+        v = jnp.asarray(vector, jnp.float64)
+        if v.shape != (3,):
+            raise ValueError(f"moment vector must have shape (3,), got {tuple(v.shape)}")
+        return eqx.tree_at(lambda b: b.moments, self, self.moments.at[i].add(v))
 
     def rotate(self, node: int, omega, directors=("d1", "d2")) -> "Boundary":
         """Rotate the local frames of a node's directors by the rotation vector ``omega``

@@ -22,6 +22,13 @@ from ._geometry import ReferenceRod
 from ._material import AbstractMaterial
 from ._validate import check_nonnegative, concrete
 
+# The hour-glass control option (docs/hourglass.md): k of (121) raised from the paper's 1e-3
+# to 0.1.  benchmarks/hourglass_study.py measured: no loss of stability on branch I of the
+# Section 10 cantilever up to P/(mu* A) = 0.05 for N = 4..64 (the paper's k loses it at
+# 0.0013..0.018 for N = 4..32), while the responses of Figs. 3-5, the Timoshenko small-load
+# limit and the thin-rod (elastica) limit change by less than 2e-7 relative.
+HOURGLASS_CONTROL_K = 0.1
+
 # Smallest positive root of cos K cosh K = 1 (133), to double precision.
 BEAM_FREE_FREE_K = 4.730040744862704
 

@@ -454,8 +454,13 @@ def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, 
     path = pseudo_arclength(_rod_residual, u0, lam0, (rod, boundary, scales), lam_stop=lam_stop,
                             ds=ds, ds_max=ds_max,
                             lam_scale=lam_scale or 1.0, **kwargs)
-    X = np.asarray(jax.vmap(lambda u, lam: to_state(boundary, scales, u, lam))(
-        jnp.asarray(path.u), jnp.asarray(path.lam)))
+    return _load_path(rod, boundary, scales, path, None)
+
+
+def _load_path(rod, boundary, scales, path, state_lam):
+    """`LoadPath` of a `Path`; states at load factor ``state_lam`` (None: the path's own)."""
+    lam = jnp.asarray(path.lam) if state_lam is None else jnp.full(path.lam.shape, state_lam)
+    X = np.asarray(jax.vmap(lambda u, l: to_state(boundary, scales, u, l))(jnp.asarray(path.u), lam))
     k0 = np.asarray(jax.vmap(lambda x: clamp_curvature(rod, x))(jnp.asarray(X)))
     hg = np.asarray(jax.vmap(hourglass_indicator)(jnp.asarray(X)))
     return LoadPath(path=path, X=X, lam=path.lam, tip=X[:, -1, 0], kappa0=k0, hourglass=hg,
@@ -463,7 +468,133 @@ def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, 
                     boundary=boundary, scales=scales)
 
 
+def _blend(b0: Boundary, b1: Boundary, s) -> Boundary:
+    """``b0`` with its loads, moments and body force moved a fraction ``s`` towards ``b1``'s."""
+    return eqx.tree_at(
+        lambda b: (b.loads, b.moments, b.body_force), b0,
+        (b0.loads + s * (b1.loads - b0.loads), b0.moments + s * (b1.moments - b0.moments),
+         b0.body_force + s * (b1.body_force - b0.body_force)))
+
+
+def _blend_residual(u, s, args):
+    rod, b0, b1, scales = args
+    return residual(u, (rod, _blend(b0, b1, s), 1.0, scales))
+
+
+def continue_between(rod: Rod, start: Boundary, end: Boundary, *, X0, s_stop=1.0, ds=0.02,
+                     ds_max=0.1, **kwargs) -> LoadPath:
+    """Pseudo-arclength continuation from the loads of `start` to those of `end`.
+
+    The loads, end moments and body force move along the straight segment
+    ``(1 - s) start + s end``, ``s`` from 0 to `s_stop`; the prescribed components are
+    those of `start` at load factor 1 (the two boundaries must prescribe the same
+    components).  This is how a state on another branch is reached: load with a temporary
+    moment, then take the moment away (`problems.curled_by_moment`).
+
+    Arguments:
+        X0: an equilibrium under `start`'s loads at load factor 1.
+        **kwargs: passed to `pseudo_arclength`.
+
+    Returns:
+        a `LoadPath` whose ``lam`` is ``s`` and whose states carry `start`'s prescribed values.
+    """
+    if start.mask != end.mask or start.n_nodes != end.n_nodes:
+        raise ValueError("continue_between: start and end must prescribe the same components")
+    scales = default_scales(rod)
+    X0 = jnp.asarray(X0, jnp.float64)
+    u0 = to_unknowns(start, scales, X0, 1.0)
+    path = pseudo_arclength(_blend_residual, u0, 0.0, (rod, start, end, scales), lam_stop=s_stop,
+                            ds=ds, ds_max=ds_max, lam_scale=1.0, **kwargs)
+    return _load_path(rod, start, scales, path, 1.0)
+
+
+def _parameter_residual(u, p, args):
+    make_rod, boundary, lam, scales = args
+    return residual(u, (make_rod(p), boundary, lam, scales))
+
+
+def continue_parameter(make_rod: Callable, boundary: Boundary, *, p0, p_stop, X0, lam=1.0, ds=0.02,
+                       ds_max=0.1, p_scale=None, **kwargs) -> LoadPath:
+    """Pseudo-arclength continuation in a parameter of the rod (``k``, a material constant,
+    the section...) at a fixed load factor ``lam``.
+
+    Arguments:
+        make_rod: ``p -> Rod``, traceable in ``p`` (e.g. ``lambda k: paper_rod(32, k=k)``);
+            pass one function object for repeated calls -- it keys the compilation.
+        p0, p_stop: the parameter's start and stop values; `X0` an equilibrium at ``p0``.
+        p_scale: scale of ``p`` in the arclength (default ``|p_stop - p0|``).
+        **kwargs: passed to `pseudo_arclength`.
+
+    Returns:
+        a `LoadPath` whose ``lam`` is the parameter; ``kappa0`` uses the rod at `p0`.
+    """
+    scales = default_scales(make_rod(p0))
+    u0 = to_unknowns(boundary, scales, jnp.asarray(X0, jnp.float64), lam)
+    scale = abs(float(p_stop) - float(p0)) if p_scale is None else float(p_scale)
+    kwargs.setdefault("direction", float(np.sign(float(p_stop) - float(p0)) or 1.0))
+    path = pseudo_arclength(_parameter_residual, u0, float(p0), (make_rod, boundary, jnp.asarray(lam, jnp.float64), scales),
+                            lam_stop=p_stop, ds=ds, ds_max=ds_max, lam_scale=scale or 1.0, **kwargs)
+    return _load_path(make_rod(p0), boundary, scales, path, lam)
+
+
+def _homotopy_residual(u, t, args):
+    rod, boundary, lam, scales, r0 = args
+    return residual(u, (rod, boundary, lam, scales)) - (1.0 - t) * r0
+
+
+def continue_homotopy(rod: Rod, boundary: Boundary, X0, *, lam=1.0, ds=0.05, ds_max=0.5,
+                      **kwargs) -> LoadPath:
+    """Newton homotopy from a guess that is not an equilibrium: follow
+    ``R(u) - (1 - t) R(u0) = 0`` from ``t = 0`` (where the guess ``u0`` solves it) to
+    ``t = 1`` (an equilibrium) by pseudo-arclength, through folds in ``t`` where plain Newton
+    from the guess would diverge.  Used to move a state from one N to another
+    (`problems.fig11c_table`).
+
+    Arguments:
+        X0: the guess (N+1, 3, 3) at load factor `lam`.
+        **kwargs: passed to `pseudo_arclength`.
+
+    Returns:
+        a `LoadPath` whose ``lam`` is ``t``; its last state is the equilibrium when
+        ``path.completed``.
+    """
+    scales = default_scales(rod)
+    lam = jnp.asarray(lam, jnp.float64)
+    u0 = to_unknowns(boundary, scales, jnp.asarray(X0, jnp.float64), lam)
+    r0 = residual(u0, (rod, boundary, lam, scales))
+    if not bool(jnp.all(jnp.isfinite(r0))):
+        raise ValueError("continue_homotopy: the guess X0 has an element with J <= 0")
+    path = pseudo_arclength(_homotopy_residual, u0, 0.0, (rod, boundary, lam, scales, r0), lam_stop=1.0,
+                            ds=ds, ds_max=ds_max, lam_scale=1.0, **kwargs)
+    return _load_path(rod, boundary, scales, path, lam)
+
+
 # ------------------------------------------------------------------ stability
+
+
+@eqx.filter_jit
+def _path_omega2(rod, boundary, X, lam, n_modes):
+    from ._vibration import natural_frequencies
+
+    return jax.vmap(lambda x, l: natural_frequencies(rod, boundary, x, l).omega2[:n_modes])(X, lam)
+
+
+def path_frequencies(rod: Rod, path: LoadPath, n_modes: int = 6) -> np.ndarray:
+    """Lowest generalized eigenvalues ``w^2`` of ``K v = w^2 M v`` at every state of a
+    `continue_load` path [1/s^2]: the tangent ``K`` (Hessian of the total potential) and the
+    mass operator ``M`` (147) on the free components (`natural_frequencies`).
+
+    ``M`` is positive definite, so by Sylvester's law of inertia a state has as many
+    negative ``w^2`` as its tangent has negative eigenvalues: the stability verdict is the
+    same, and ``sqrt(w^2)`` of a stable state is its lowest natural frequency [rad/s].
+
+    Returns:
+        (n_points, n_modes) ascending.
+    """
+    check_int_at_least("n_modes", n_modes, 1)
+    n = min(int(n_modes), path.boundary.n_free)
+    return np.asarray(_path_omega2(rod, path.boundary, jnp.asarray(path.X), jnp.asarray(path.lam), n))
+
 
 
 @eqx.filter_jit
@@ -507,3 +638,16 @@ def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 
         res[f"unstable_{name}"] = int(np.sum(w < 0))
         res[f"coupling_{name}"] = float(coupling)
     return res
+
+
+def path_planar_stability(rod: Rod, path: LoadPath, *, normal=(0.0, 1.0, 0.0)) -> dict:
+    """`planar_stability` at every state of a `continue_load` path.
+
+    Returns:
+        ``{"unstable_in_plane": (n,) int, "unstable_out_of_plane": (n,) int}``: the number
+        of negative eigenvalues of each block (a planar state is stable in the plane when
+        the first is 0, and in 3-D when both are).
+    """
+    counts = [planar_stability(rod, path.boundary, X, lam, normal=normal)
+              for X, lam in zip(path.X, path.lam)]
+    return {key: np.array([c[key] for c in counts]) for key in ("unstable_in_plane", "unstable_out_of_plane")}

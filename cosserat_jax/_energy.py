@@ -62,7 +62,9 @@ def make_rod(
     Arguments:
         reference: reference geometry.
         material: defaults to `MooneyRivlin(mu=10 GPa, nu=0.25)` (Eq. 89).
-        k: hour-glass constant of (121) (used by ``constants="paper"``).
+        k: hour-glass constant of (121) (used by ``constants="paper"``); the paper's
+            0.001 is the default, `HOURGLASS_CONTROL_K` (0.1) removes the spurious
+            hour-glass instability (docs/hourglass.md).
         constants: ``"paper"`` (100, 116, 121, 66), ``"galerkin"`` (D.10), or a
             `PaperPsi`/`QuadraticPsi` instance.
         inertia: ``"paper"``, ``"integrated"`` or ``"diagonal"`` (see `director_inertia`).

@@ -125,7 +125,7 @@ def self_contact(rod: Rod, X: Directors, *, thickness=None, exclude=None):
     ref = rod.reference
     h = ref.height if thickness is None else thickness
     ex = 2.0 * ref.height if exclude is None else exclude
-    c = X[:, 0]
+    c = jnp.asarray(X)[:, 0]
     s = jnp.concatenate([jnp.zeros(1), jnp.cumsum(ref.elements.length)])
     mid = 0.5 * (s[:-1] + s[1:])
     n = c.shape[0] - 1

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from ._banded import BlockTridiagonal
-from ._boundary import Boundary
+from ._boundary import Boundary, moment_work
 from ._custom_types import Directors
 from ._energy import Rod, element_energies
 from ._kinematics import element_directors, rod_kinematics
@@ -47,8 +47,9 @@ def gravity_work(rod: Rod, X: Directors, g) -> jax.Array:
 
 
 def external_work(rod: Rod, boundary: Boundary, X: Directors, lam) -> jax.Array:
-    """Work of the dead loads and body force at load factor ``lam`` [J]."""
-    return lam * (jnp.sum(boundary.loads * X) + gravity_work(rod, X, boundary.body_force))
+    """Work of the dead loads, end moments and body force at load factor ``lam`` [J]."""
+    return lam * (jnp.sum(boundary.loads * X) + gravity_work(rod, X, boundary.body_force)
+                  + moment_work(rod.reference.nodes, boundary.moments, X))
 
 
 def total_potential(rod: Rod, boundary: Boundary, X: Directors, lam) -> jax.Array:

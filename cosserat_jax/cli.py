@@ -34,9 +34,11 @@ def _cantilever(args) -> int:
         }
         code = 0 if out["converged"] else 1
     else:
+        if args.branch != "I" and args.angle != 90.0:
+            return _fail("--branch II/III needs the vertical force (--angle 90)", 2)
         res = problems.cantilever(
             args.elements, args.load, args.angle, slenderness=args.slenderness, k=args.k,
-            start=args.start,
+            start=args.start, branch=args.branch,
         )
         out = res.to_json()
         if out["limit_load"] is not None:
@@ -47,8 +49,8 @@ def _cantilever(args) -> int:
     if code == 1:
         print(f"cosserat-jax: error: not converged: {out.get('reason', '')}", file=sys.stderr)
     elif code == 3:
-        print(f"cosserat-jax: error: limit point at P/(mu* A) = {out['limit_load']:.8g} below the "
-              f"requested load", file=sys.stderr)
+        print(f"cosserat-jax: error: limit point at P/(mu* A) = {out['limit_load']:.8g}: the requested "
+              f"load is not reached on this branch ({out['procedure']})", file=sys.stderr)
     return code
 
 
@@ -176,31 +178,43 @@ def _bisect(f, lo, hi, tol=1e-15):
     return 0.5 * (lo + hi)
 
 
-def _figure10(args, summary, progress):
-    """Fig. 10: load against kappa(0); branch I through its limit point, the curled branch
-    (II + III) through its fold, and the elastica's branches."""
+def _figure9_10_11c(args, summary, progress):
+    """Figs. 9, 10 and 11(c): the three branches at five loads, the (kappa(0), load) plane
+    with stability, and the convergence of branch II at the highest load."""
     from . import plotting, problems
-    from ._continuation import continue_load
+    from ._constants import HOURGLASS_CONTROL_K
+    from ._continuation import continue_load, path_planar_stability
     from ._postprocess import bending_stiffness
 
-    progress("Fig. 10: branches in the (kappa(0), load) plane")
+    n = 8 if args.fast else 32
+    progress(f"Fig. 9: branches I, II, III at five loads (N = {n}, k = {HOURGLASS_CONTROL_K:g}, "
+             "end-moment protocol)")
+    f9 = problems.fig9_states(n)
+    plotting.figure9(f9, path=os.path.join(args.out, "fig9_branches.png"))
+    summary["fig9"] = {
+        "elements": n, "k": f9["k"], "loads": f9["loads"], "fold": f9["fold"],
+        **{br: {"tip": [None if X is None else [float(v) for v in X[-1, 0]] for X in f9[br]["X"]],
+                "stable": f9[br]["stable"], "stable_in_plane": f9[br]["stable_in_plane"],
+                "touching": f9[br]["touching"], "gap": f9[br]["gap"]} for br in ("I", "II", "III")}}
 
-    n10 = 8 if args.fast else 32
-    rod = problems.paper_rod(n10)
+    progress("Fig. 10: branches in the (kappa(0), load) plane")
+    rod = problems.paper_rod(n)
     unit = float(rod.material.mu) * float(rod.reference.area)
     EI = float(bending_stiffness(rod))
     b10 = problems.cantilever_boundary(rod.reference, unit, 90.0)
-    one = continue_load(rod, b10, lam_stop=0.05, lam_scale=0.05, ds=0.02,
-                        max_points=60 if args.fast else 150)
-    curves = [(f"branch I, N = {n10}", one.kappa0, one.lam, one.stable)]
-    marks = [(float(one.kappa0[f.index]), f.lam) for f in one.path.folds[:1]]
-    curled_n = 8  # Newton from the curled elastica converges at N = 8, not yet at N = 32
-    lp, _ = problems.cosserat_curled_branch(curled_n, 0.05)
-    if lp is not None:
-        curves.append((f"branches II/III, N = {curled_n}", lp.kappa0, lp.lam, lp.stable))
-        i = lp.path.folds[0].index if lp.path.folds else None
-        if i is not None:
-            marks.append((float(lp.kappa0[i]), float(lp.limit_points[0])))
+    one = continue_load(rod, b10, lam_stop=0.05, lam_scale=0.05, ds=0.02, max_points=60 if args.fast else 150)
+    rod_c = problems.paper_rod(n, k=HOURGLASS_CONTROL_K)
+    curves, marks = [], [(float(one.kappa0[f.index]), f.lam) for f in one.path.folds[:1]]
+    for label, r, lp in ((f"branch I, N = {n}, k = 0.001 (paper)", rod, one),
+                         (f"branch I, N = {n}, k = {HOURGLASS_CONTROL_K:g}", rod_c, f9["paths"]["I"]),
+                         (f"branches II/III, N = {n}, k = {HOURGLASS_CONTROL_K:g}", rod_c, f9["paths"]["curled"])):
+        if lp is None:
+            continue
+        counts = path_planar_stability(r, lp)
+        curves.append((label, lp.kappa0, lp.lam, lp.stable, counts["unstable_in_plane"] == 0))
+    if f9["paths"]["curled"] is not None and f9["fold"] is not None:
+        lp = f9["paths"]["curled"]
+        marks.append((float(lp.kappa0[lp.path.folds[0].index]), f9["fold"]))
     q_top = 0.05 * unit / EI
     el = problems.elastica_branches(q_top, 90.0)
     scale = EI / unit  # q -> P/(mu* A)
@@ -210,10 +224,17 @@ def _figure10(args, summary, progress):
         marks += [(float(f.u[0]), f.lam * scale) for f in c.folds]
     plotting.figure10(curves, elas, marks, path=os.path.join(args.out, "fig10_branches.png"))
     summary["fig10"] = {
-        "branch_one_limit": one.limit_points[:1],
-        "curled_fold_cosserat_n8": lp.limit_points[:1] if lp is not None else None,
+        "elements": n,
+        "branch_one_limit_paper_k": one.limit_points[:1],
+        "curled_fold_cosserat": f9["fold"],
         "curled_fold_elastica": [f.lam * scale for c in el["curled"] for f in c.folds],
     }
+
+    progress("Fig. 11(c): branch II at the highest load against N")
+    n11c = (4, 8) if args.fast else (8, 16, 32, 64)
+    rows = problems.fig11c_table(n11c, 0.05, reference_n=n)
+    plotting.figure11c(rows, path=os.path.join(args.out, "fig11c_branch2.png"))
+    summary["fig11c"] = rows
 
 
 def _figures(args) -> int:
@@ -341,7 +362,7 @@ def _figures(args) -> int:
                            f"N={row['elements']}, P/muA={p} ({st['procedure']})"))
     plotting.figure_centerlines(curves, title="Fig. 11: tip positions (lines: clamp to tip)",
                                 path=os.path.join(args.out, "fig11_convergence.png"))
-    _figure10(args, summary, progress)
+    _figure9_10_11c(args, summary, progress)
 
     with open(os.path.join(args.out, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=2)
@@ -360,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--slenderness", type=float, default=10.0, help="L0 / H")
     c.add_argument("--k", type=float, default=0.001, help="hour-glass constant (121)")
     c.add_argument("--start", choices=["zero", "elastica"], default="zero")
+    c.add_argument("--branch", choices=["I", "II", "III"], default="I",
+                   help="equilibrium branch (Figs. 9-10); II/III by the paper's end-moment protocol")
     c.add_argument("--elastica", action="store_true", help="report the elastica instead")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=_cantilever)

@@ -116,30 +116,97 @@ def _split_runs(flags):
     return runs
 
 
+_STYLES = {"stable": "-", "in-plane": "-.", "unstable": "--"}
+
+
+def _stability_kind(stable, stable_in_plane=None):
+    """Per point: "stable" (3-D), "in-plane" (stable only in the plane), "unstable"."""
+    stable = np.asarray(stable, bool)
+    inp = stable if stable_in_plane is None else np.asarray(stable_in_plane, bool)
+    return ["stable" if s else ("in-plane" if i else "unstable") for s, i in zip(stable, inp)]
+
+
 def figure10(curves, elastica_curves, limit_points, path=None):
     """Fig. 10: load ``P/(mu* A)`` against the clamp curvature ``kappa(0)`` [1/m].
 
     Arguments:
-        curves: ``[(label, kappa0 (n,), load (n,), stable (n,) bool), ...]`` of the Cosserat
-            paths: stable stretches solid, unstable dashed.
+        curves: ``[(label, kappa0 (n,), load (n,), stable (n,) bool[, stable_in_plane (n,)]),
+            ...]`` of the Cosserat paths: solid where stable, dash-dotted where stable only
+            against in-plane perturbations, dashed where unstable.
         elastica_curves: ``[(label, kappa0, load), ...]`` (thin grey lines).
         limit_points: ``[(kappa0, load), ...]`` marked with crosses.
     """
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
     for label, k0, lo in elastica_curves:
-        ax.plot(k0, lo, "-", color="0.6", lw=1, label=label)
-    for label, k0, lo, stable in curves:
-        k0, lo, stable = np.asarray(k0), np.asarray(lo), np.asarray(stable)
+        ax.plot(k0, lo, "-", color="0.65", lw=1, label=label)
+    for label, k0, lo, *flags in curves:
+        k0, lo = np.asarray(k0), np.asarray(lo)
         color = None
-        for a, b, st in _split_runs(list(stable)):
-            (line,) = ax.plot(k0[a:b], lo[a:b], "-" if st else "--", color=color, lw=1.6,
+        for a, b, kind in _split_runs(_stability_kind(*flags)):
+            (line,) = ax.plot(k0[a:b], lo[a:b], _STYLES[kind], color=color, lw=1.6,
                               label=label if color is None else None)
             color = line.get_color()
     for k0, lo in limit_points:
         ax.plot([k0], [lo], "kx", ms=8)
     ax.set_xlabel(r"$\kappa(0)$ [1/m]")
     ax.set_ylabel(r"$P/\mu^* A$")
-    ax.set_title("Fig. 10: solid stable, dashed unstable, x limit points")
+    ax.set_title("Fig. 10: solid stable, dash-dot stable in-plane only,\ndashed unstable, x limit points",
+                 fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def figure9(f9, path=None):
+    """Fig. 9: branches I, II, III (Cosserat, markers) and the elastica (lines) at each load.
+
+    Arguments:
+        f9: the dict of `problems.fig9_states`.
+    """
+    loads = f9["loads"]
+    fig, axes = plt.subplots(1, len(loads), figsize=(3.0 * len(loads), 3.4), sharey=True)
+    colors = {"I": "C0", "II": "C1", "III": "C2"}
+    for ax, i, p in zip(np.atleast_1d(axes), range(len(loads)), loads):
+        for br in ("I", "II", "III"):
+            el = f9["elastica"][br][i]
+            if el is not None:
+                ax.plot(el[0], el[1], "-", color=colors[br], lw=0.9, alpha=0.6)
+            X = f9[br]["X"][i]
+            if X is None:
+                continue
+            kind = _stability_kind([f9[br]["stable"][i]], [f9[br]["stable_in_plane"][i]])[0]
+            mark = {"stable": "o", "in-plane": "s", "unstable": "x"}[kind]
+            touch = " touches" if f9[br]["touching"][i] else ""
+            ax.plot(np.asarray(X)[:, 0, 2], np.asarray(X)[:, 0, 0], mark, ms=3, color=colors[br],
+                    label=f"{br} ({kind}{touch})")
+        ax.set_title(f"({chr(97 + i)}) $P/\\mu^*A$ = {p:g}", fontsize=9)
+        ax.set_xlabel(r"$x_3/L_0$")
+        ax.set_aspect("equal")
+        ax.legend(fontsize=6, loc="lower left")
+    np.atleast_1d(axes)[0].set_ylabel(r"$x_1/L_0$")
+    fig.suptitle(f"Fig. 9: three branches, N = {f9['elements']}, k = {f9['k']:g} "
+                 "(markers Cosserat: o stable, s in-plane only, x unstable; lines elastica)", fontsize=9)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def figure11c(rows, path=None):
+    """Fig. 11(c): the branch-II tip at the highest load against N (`problems.fig11c_table`)."""
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    n = [r["elements"] for r in rows]
+    for j, (name, c) in enumerate((("x1", 0), ("x3", 2))):
+        ax.plot(n, [r["tip"][c] for r in rows], "o-", color=f"C{j}", label=f"tip {name}/L0")
+    for r in rows:
+        if not r["converged"]:
+            ax.plot([r["elements"]] * 2, [r["tip"][0], r["tip"][2]], "rx", ms=9)
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("N")
+    ax.set_ylabel("tip coordinate / L0")
+    ax.set_title("Fig. 11(c): branch II at the highest load (x: not converged)", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     if path:

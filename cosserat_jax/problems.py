@@ -6,7 +6,9 @@ Defaults follow Eqs. (89), (161), (162): ``L0 = 1 m``, ``H = W = 0.1 m``,
 """
 
 import dataclasses
+import functools
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -24,7 +26,7 @@ from ._postprocess import (
 )
 from ._solution import RESULTS, StaticSolution
 from ._static import solve_equilibrium
-from ._constants import torsion_function
+from ._constants import HOURGLASS_CONTROL_K, torsion_function
 from ._validate import check_int_at_least, check_positive
 
 
@@ -110,6 +112,7 @@ def cantilever(
     length=1.0,
     mu=1.0e10,
     nu=0.25,
+    branch: str | None = None,
 ) -> CantileverResult:
     """The cantilever of Section 10 under an end force at angle ``alpha`` (Fig. 6).
 
@@ -123,7 +126,15 @@ def cantilever(
             ``"elastica"`` -- the paper's procedure, Newton at the full load from the
             elastica centreline.
         load_steps: nominal increments for ``start="zero"``.
+        branch: ``"II"`` or ``"III"`` (vertical force, Figs. 9-10): the state on that
+            branch (`branch_segment`, the paper's end-moment protocol), solved from the
+            nearest traced state; `start` is then ignored.  Below the branch's fold the
+            result is not converged, with the reason.
     """
+    if branch not in (None, "I", "II", "III"):
+        raise ValueError(f"branch must be 'I', 'II' or 'III', got {branch!r}")
+    if branch in ("II", "III"):
+        return _cantilever_on_branch(n_elements, load, angle_deg, branch, slenderness, k, length, mu, nu)
     if start not in ("zero", "elastica"):
         raise ValueError(f"start must be 'zero' or 'elastica', got {start!r}")
     rod = paper_rod(n_elements, slenderness, k=k, length=length, mu=mu, nu=nu)
@@ -142,6 +153,33 @@ def cantilever(
     return CantileverResult(rod, boundary, sol, float(load), start, limit)
 
 
+def _cantilever_on_branch(n_elements, load, angle_deg, branch, slenderness, k, length, mu, nu):
+    if angle_deg != 90.0:
+        raise ValueError("branches II and III are defined for the vertical force (angle 90)")
+    if (length, mu, nu) != (1.0, 1.0e10, 0.25):
+        raise ValueError("branches II and III are traced for the paper's rod (length 1, mu 1e10, nu 0.25)")
+    rod = paper_rod(n_elements, slenderness, k=k)
+    unit = float(rod.material.mu) * float(rod.reference.area)
+    b = cantilever_boundary(rod.reference, unit, angle_deg)
+    lam_seg, X_seg, _ = branch_segment(n_elements, branch, float(load), slenderness=slenderness, k=k)
+    if lam_seg.size == 0:
+        raise RuntimeError(f"branch {branch} could not be traced at N = {n_elements} (the end-moment "
+                           "protocol did not complete)")
+    if not lam_seg[0] * (1 - 1e-12) <= load <= lam_seg[-1] * (1 + 1e-12):
+        # below the fold the branch does not exist: report the fold state, not converged
+        sol = solve_equilibrium(rod, b, load=float(lam_seg[0]), X0=X_seg[0], continuation=False,
+                                throw=False)
+        sol = eqx.tree_at(lambda q: (q.converged, q.result, q.target), sol,
+                          (jnp.array(False), RESULTS.limit_point, jnp.asarray(float(load), jnp.float64)))
+        return CantileverResult(rod, b, sol, float(load),
+                                f"branch {branch} exists only for P/(mu* A) >= {lam_seg[0]:.8g} (its fold)",
+                                float(lam_seg[0]))
+    i = int(np.clip(np.searchsorted(lam_seg, load, side="right") - 1, 0, lam_seg.size - 1))
+    sol = solve_equilibrium(rod, b, load=float(load), X0=X_seg[i], load_start=float(lam_seg[i]),
+                            load_steps=2, throw=False)
+    return CantileverResult(rod, b, sol, float(load), f"branch {branch} (fold at P/(mu* A) = {lam_seg[0]:.8g})")
+
+
 def continue_with_stability(rod, boundary, target=1.0, steps=20, *, rtol=1e-6):
     """Natural continuation from zero load that stops where the path loses stability.
 
@@ -156,8 +194,6 @@ def continue_with_stability(rod, boundary, target=1.0, steps=20, *, rtol=1e-6):
     Returns:
         ``(solution, limit_factor)`` with ``limit_factor = None`` when the target was reached.
     """
-    import equinox as eqx
-
     def solve(lam, X, lam0):
         return solve_equilibrium(rod, boundary, load=lam, X0=X, load_start=lam0, load_steps=1,
                                  throw=False)
@@ -639,10 +675,8 @@ def cantilever_sweep(n_elements=32, loads=(0.001, 0.01, 0.05), angle_deg=90.0, *
 
     Branch I is traced by pseudo-arclength continuation from zero load up to the largest load
     or its first limit point (fold).  Branches II and III (vertical force) are the two sides
-    of the curled curve through the fold near ``P/(mu* A) = 0.022`` (Figs. 9-10), traced by
-    `cosserat_curled_branch` from a curled elastica solution at the largest load; II is the
-    side whose clamp curvature has the sense of branch I (``kappa0 > 0``), III the other
-    (the rod curls back on itself).  Every requested load on the traced stretch is then solved
+    of the curled curve through the fold near ``P/(mu* A) = 0.022`` (Figs. 9-10), reached by
+    the paper's end-moment protocol (`branch_segment`).  Every requested load on the traced stretch is then solved
     in one vmapped call, each from the nearest path state on its side; loads where the branch
     does not exist have ``converged`` False and ``None`` entries.
 
@@ -650,8 +684,6 @@ def cantilever_sweep(n_elements=32, loads=(0.001, 0.01, 0.05), angle_deg=90.0, *
         JSON-ready arrays ``{"load", "tip", "kappa0", "converged", "stable", "hourglass",
         "limit_points", "branch", "gap", "touching"}`` (``gap``/``touching``: `self_contact`).
     """
-    from ._continuation import continue_load
-
     if branch not in ("I", "II", "III"):
         raise ValueError(f"branch must be 'I', 'II' or 'III', got {branch!r}")
     if branch != "I" and angle_deg != 90.0:
@@ -662,44 +694,70 @@ def cantilever_sweep(n_elements=32, loads=(0.001, 0.01, 0.05), angle_deg=90.0, *
     rod = paper_rod(n_elements, slenderness, k=k)
     unit = float(rod.material.mu) * float(rod.reference.area)
     b = cantilever_boundary(rod.reference, unit, angle_deg)
-    top = float(loads[-1])
+    lam_seg, X_seg, limits = branch_segment(n_elements, branch, float(loads[-1]), angle_deg=angle_deg,
+                                            slenderness=slenderness, k=k)
+    return _sweep_rows(rod, b, loads, branch, limits, lam_seg, X_seg, load_steps)
+
+
+def branch_segment(n_elements=32, branch="I", top=0.05, *, angle_deg=90.0, slenderness=10.0, k=0.001):
+    """States along one branch of the cantilever, in increasing load up to `top`.
+
+    Branch I: pseudo-arclength continuation from zero load to `top` or its first fold.
+    Branches II, III (vertical force): the curled curve of `cosserat_curled_branch`
+    (the paper's end-moment protocol at ``max(top, 0.05)``) split at its fold; II is the side
+    whose clamp curvature has the sense of branch I (``kappa0 > 0``), III the other.
+
+    Returns:
+        ``(lam (n,), X (n, N+1, 3, 3), limit_points)``, ``lam`` in ``P/(mu* A)`` and
+        increasing; empty arrays when the branch could not be traced.
+    """
+    from ._continuation import continue_load
+
+    if branch not in ("I", "II", "III"):
+        raise ValueError(f"branch must be 'I', 'II' or 'III', got {branch!r}")
+    rod = paper_rod(n_elements, slenderness, k=k)
+    unit = float(rod.material.mu) * float(rod.reference.area)
+    b = cantilever_boundary(rod.reference, unit, angle_deg)
     if branch == "I":
         lp = continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.02, stop_at_first_fold=True)
         end = lp.path.folds[0].index + 1 if lp.limit_points else len(lp.lam)
-        lam_seg, X_seg = lp.lam[:end], lp.X[:end]
-        limits = lp.limit_points
-    else:
-        lp, _ = cosserat_curled_branch(n_elements, top, slenderness=slenderness, k=k)
-        if lp is None or not lp.path.folds:
-            return _sweep_rows(rod, b, loads, branch, [], np.zeros(0), np.zeros((0,) + rod.reference.nodes.shape),
-                               load_steps)
-        i = lp.path.folds[0].index + 1
-        sides = [(lp.lam[:i][::-1], lp.X[:i][::-1], lp.kappa0[0]), (lp.lam[i:], lp.X[i:], lp.kappa0[-1])]
-        want_positive = branch == "II"
-        lam_seg, X_seg, _ = next(sd for sd in sides if (sd[2] > 0) == want_positive)
-        limits = lp.limit_points[:1]
-    return _sweep_rows(rod, b, loads, branch, limits, lam_seg, X_seg, load_steps)
+        return lp.lam[:end], lp.X[:end], lp.limit_points
+    lp, _ = cosserat_curled_branch(n_elements, max(top, 0.05), slenderness=slenderness, k=k)
+    sides = curled_sides(lp)
+    if sides is None:
+        return np.zeros(0), np.zeros((0,) + rod.reference.nodes.shape), []
+    return sides[branch] + (lp.limit_points[:1],)
+
+
+def curled_sides(lp):
+    """Split a `cosserat_curled_branch` path at its fold: ``{"II": (lam, X), "III": (lam,
+    X)}``, each in increasing load from the fold; II is the side whose clamp curvature has
+    the sense of branch I (``kappa0 > 0``), III the other.  None without a fold."""
+    if lp is None or not lp.path.folds:
+        return None
+    i = lp.path.folds[0].index + 1
+    sides = [(lp.lam[:i][::-1], lp.X[:i][::-1], lp.kappa0[0]), (lp.lam[i:], lp.X[i:], lp.kappa0[-1])]
+    out = {}
+    for lam, X, k0 in sides:
+        out["II" if k0 > 0 else "III"] = (lam, X)
+    return out if len(out) == 2 else None
 
 
 def _sweep_rows(rod, b, loads, branch, limits, lam_seg, X_seg, load_steps):
     """Solve `loads` from the states of a path stretch with increasing ``lam_seg``."""
     import jax
 
-    from ._continuation import solve_batch
+    from ._continuation import planar_stability
     from ._postprocess import self_contact
 
     n = loads.size
     out = {"load": loads.tolist(), "branch": branch, "limit_points": [float(v) for v in limits],
            "tip": [None] * n, "kappa0": [None] * n, "converged": [False] * n, "stable": [False] * n,
-           "hourglass": [None] * n, "gap": [None] * n, "touching": [None] * n}
-    if lam_seg.size == 0:
+           "hourglass": [None] * n, "gap": [None] * n, "touching": [None] * n,
+           "stable_in_plane": [False] * n}
+    on, sols = solve_on_segment(rod, b, loads, lam_seg, X_seg, load_steps)
+    if sols is None:
         return out
-    on = (loads >= lam_seg[0] * (1 - 1e-12)) & (loads <= lam_seg[-1] * (1 + 1e-12))
-    if not on.any():
-        return out
-    start = np.clip(np.searchsorted(lam_seg, loads[on], side="right") - 1, 0, lam_seg.size - 1)
-    sols = solve_batch(rod, b, loads[on], X0=X_seg[start], load_start=lam_seg[start],
-                       load_steps=load_steps)
     k0 = np.asarray(jax.vmap(lambda x: clamp_curvature(rod, x))(sols.X))
     hg = np.asarray(jax.vmap(hourglass_indicator)(sols.X))
     touch, gap = (np.asarray(a) for a in jax.vmap(lambda x: self_contact(rod, x))(sols.X))
@@ -713,7 +771,31 @@ def _sweep_rows(rod, b, loads, branch, limits, lam_seg, X_seg, load_steps):
             out["hourglass"][i] = float(hg[j])
             out["gap"][i] = float(gap[j])
             out["touching"][i] = bool(touch[j])
+            st = planar_stability(rod, b, sols.X[j], loads[i])
+            out["stable_in_plane"][i] = st["unstable_in_plane"] == 0
     return out
+
+
+def solve_on_segment(rod, b, loads, lam_seg, X_seg, load_steps=2):
+    """Solve the loads that lie on a traced path stretch (``lam_seg`` increasing, states
+    ``X_seg``), each from the nearest path state below it, in one batched call.
+
+    Returns:
+        ``(on, solutions)``: the mask of `loads` on the stretch and the batched
+        `StaticSolution` of those (None when no load is on it).
+    """
+    from ._continuation import solve_batch
+
+    loads = np.asarray(loads, float)
+    if lam_seg.size == 0:
+        return np.zeros(loads.shape, bool), None
+    on = (loads >= lam_seg[0] * (1 - 1e-12)) & (loads <= lam_seg[-1] * (1 + 1e-12))
+    if not on.any():
+        return on, None
+    start = np.clip(np.searchsorted(lam_seg, loads[on], side="right") - 1, 0, lam_seg.size - 1)
+    sols = solve_batch(rod, b, loads[on], X0=X_seg[start], load_start=lam_seg[start],
+                       load_steps=load_steps)
+    return on, sols
 
 
 def elastica_branches(q_top, alpha_deg=90.0, *, k_max=40.0, max_points=400):
@@ -742,40 +824,235 @@ def elastica_branches(q_top, alpha_deg=90.0, *, k_max=40.0, max_points=400):
     return {"I": one, "curled": curled}
 
 
-def cosserat_curled_branch(n_elements=32, top=0.05, kappa0_l=None, *, angle_deg=90.0,
-                           slenderness=10.0, k=0.001, max_points=300):
-    """Branches II and III of Figs. 9-10: start from a curled elastica solution at
-    ``P/(mu* A) = top`` (clamp curvature `kappa0_l` ``= kappa0 L0``, default the curled root
-    of smallest magnitude), Newton to the Cosserat equilibrium, then pseudo-arclength
-    continuation downwards through the fold and back up to `top`.
+def curled_by_moment(n_elements=32, top=0.05, moment=-6.5, *, angle_deg=90.0, slenderness=10.0,
+                     k=0.001):
+    """The paper's protocol for branches II and III (Section 10): "the temporary application
+    of a bending moment until the equilibrium position is assumed with only a vertical force".
+
+    Three stages: (1) at zero force, an end moment ``M = moment * E* I* / L0`` about ``e2``
+    (pure bending, ``kappa = M / E* I*``; fold-free, so `solve_equilibrium` with load
+    stepping); (2) the force ``P/(mu* A) = top`` added with the moment held and (3) the moment
+    removed at the full force, both by pseudo-arclength continuation (`continue_between`), so
+    folds on the way are passed.  The default ``moment = -6.5`` (the rod curled back by about
+    one turn) ends on branch III.  With the paper's ``k = 0.001`` the thick rod's curled
+    states are polluted by hour-glass modes (N = 32: hour-glass indicator 0.96); with
+    `HOURGLASS_CONTROL_K` they are clean (1.5e-4) -- docs/hourglass.md.
 
     Returns:
-        ``(LoadPath, start_solution)``; the path's fold separates the two branches.
+        ``(X, paths)``: the equilibrium under the force alone (None when a stage did not
+        complete) and the `LoadPath`s of stages 2 and 3.
+    """
+    from ._continuation import continue_between
+
+    rod = paper_rod(n_elements, slenderness, k=k)
+    unit = float(rod.material.mu) * float(rod.reference.area)
+    L = float(rod.reference.total_length)
+    M = jnp.array([0.0, float(moment) * float(bending_stiffness(rod)) / L, 0.0])
+    force_only = cantilever_boundary(rod.reference, top * unit, angle_deg)
+    moment_only = cantilever_boundary(rod.reference, 0.0, angle_deg).moment(-1, M)
+    both = force_only.moment(-1, M)
+    bend = solve_equilibrium(rod, moment_only, load=1.0, load_steps=8, throw=False, check_tangent=False)
+    if not bool(bend.converged):
+        return None, []
+    paths = [continue_between(rod, moment_only, both, X0=bend.X)]
+    if paths[0].path.completed:
+        paths.append(continue_between(rod, both, force_only, X0=paths[0].X[-1]))
+    done = len(paths) == 2 and paths[-1].path.completed
+    return (paths[-1].X[-1] if done else None), paths
+
+
+@functools.lru_cache(maxsize=8)
+def cosserat_curled_branch(n_elements=32, top=0.05, kappa0_l=None, *, start="moment", moment=-6.5,
+                           angle_deg=90.0, slenderness=10.0, k=0.001, max_points=300):
+    """Branches II and III of Figs. 9-10: a curled equilibrium at ``P/(mu* A) = top``, then
+    pseudo-arclength continuation downwards through the fold and back up to `top`.
+
+    The curled start is reached by ``start="moment"`` -- the paper's protocol,
+    `curled_by_moment` with `moment` -- or ``start="elastica"``: Newton from a curled
+    elastica solution (clamp curvature `kappa0_l` ``= kappa0 L0``, default the curled root of
+    smallest magnitude), which converges at N = 8 but not at N = 32 (the thick Cosserat rod
+    is too far from the elastica there).
+
+    Returns:
+        ``(LoadPath, start_X)``; the path's fold separates the two branches.  ``(None,
+        start)`` when the start could not be reached (`start` is then the failed solution
+        or None).  Results are cached per argument set (the protocol takes minutes at
+        N = 32); treat them as read-only.
     """
     from ._continuation import continue_load
     from ._elastica import elastica_roots
 
+    if start not in ("moment", "elastica"):
+        raise ValueError(f"start must be 'moment' or 'elastica', got {start!r}")
     rod = paper_rod(n_elements, slenderness, k=k)
     unit = float(rod.material.mu) * float(rod.reference.area)
     b = cantilever_boundary(rod.reference, unit, angle_deg)
+    if start == "moment":
+        X0, _ = curled_by_moment(n_elements, top, moment, angle_deg=angle_deg, slenderness=slenderness,
+                                 k=k)
+        if X0 is None:
+            return None, None
+    else:
+        EI = float(bending_stiffness(rod))
+        L = float(rod.reference.total_length)
+        q = top * unit * L**2 / EI
+        if kappa0_l is None:
+            el_one = elastica(top * unit, EI, L, angle_deg)
+            roots = [r for r in elastica_roots(q, angle_deg)
+                     if abs(r - float(el_one.kappa0) * L) > 1e-6 * max(1.0, abs(r))]
+            if not roots:
+                raise ValueError(f"no curled elastica solution at P/(mu* A) = {top}")
+            kappa0_l = min(roots, key=abs)
+        el = elastica(top * unit, EI, L, angle_deg, n_points=n_elements + 1, kappa0_guess=kappa0_l / L)
+        sol = solve_equilibrium(rod, b, load=top, X0=elastica_directors(el), continuation=False,
+                                throw=False)
+        if not bool(sol.converged):
+            return None, sol
+        X0 = sol.X
+    path = continue_load(rod, b, X0=X0, lam0=top, lam_stop=top * (1 + 1e-9), direction=-1.0,
+                         lam_scale=top, ds=0.02, ds_max=0.2, max_points=max_points)
+    return path, X0
+
+
+FIG9_LOADS = (0.02, 0.025, 0.03, 0.04, 0.05)
+
+
+def fig9_states(n_elements=32, loads=FIG9_LOADS, *, k=HOURGLASS_CONTROL_K, slenderness=10.0):
+    """Fig. 9: the equilibria of branches I, II and III at each vertical load, with the
+    elastica's.
+
+    Branch I by continuation from zero load, II and III by the end-moment protocol and the
+    fold (`cosserat_curled_branch`), each load then solved from the nearest path state.  The
+    default `k` is `HOURGLASS_CONTROL_K`: with the paper's k the thick rod's curled states at
+    N = 32 are hour-glass modes (docs/hourglass.md).
+
+    Returns:
+        ``{"loads", "k", "elements", "I"/"II"/"III": {"X": [X or None per load], "stable",
+        "stable_in_plane", "touching", "gap", "limit_points"}, "elastica": {"I"/"II"/"III":
+        [(x3 (n,), x1 (n,)) or None per load]}, "fold": load, "paths": {"I": LoadPath,
+        "curled": LoadPath}}`` (the paths: branch I up to its first fold or the top load, and
+        the curled curve through its fold).
+    """
+    from ._continuation import continue_load, planar_stability
+    from ._postprocess import self_contact
+
+    rod = paper_rod(n_elements, slenderness, k=k)
+    unit = float(rod.material.mu) * float(rod.reference.area)
+    b = cantilever_boundary(rod.reference, unit, 90.0)
+    loads = np.asarray(sorted(loads), float)
+    top = float(loads[-1])
+    one = continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.05, ds_max=0.2, stop_at_first_fold=True)
+    end = one.path.folds[0].index + 1 if one.limit_points else len(one.lam)
+    segs = {"I": (one.lam[:end], one.X[:end], one.limit_points)}
+    lp, _ = cosserat_curled_branch(n_elements, top, slenderness=slenderness, k=k)
+    sides = curled_sides(lp)
+    fold = float(lp.limit_points[0]) if sides is not None else None
+    for br in ("II", "III"):
+        segs[br] = sides[br] + (lp.limit_points[:1],) if sides is not None else (np.zeros(0), None, [])
+    out = {"loads": loads.tolist(), "k": float(k), "elements": int(n_elements), "fold": fold,
+           "paths": {"I": one, "curled": lp}}
+    for br, (lam_seg, X_seg, limits) in segs.items():
+        on, sols = solve_on_segment(rod, b, loads, lam_seg, X_seg)
+        row = {"X": [None] * loads.size, "stable": [None] * loads.size,
+               "stable_in_plane": [None] * loads.size, "touching": [None] * loads.size,
+               "gap": [None] * loads.size, "limit_points": [float(v) for v in limits]}
+        for j, i in enumerate(np.flatnonzero(on)):
+            if not bool(sols.converged[j]):
+                continue
+            X = np.asarray(sols.X[j])
+            st = planar_stability(rod, b, X, loads[i])
+            touch, gap = self_contact(rod, X)
+            row["X"][i] = X
+            row["stable"][i] = bool(sols.min_eigenvalues[j, 0] > 0)
+            row["stable_in_plane"][i] = st["unstable_in_plane"] == 0
+            row["touching"][i], row["gap"][i] = bool(touch), float(gap)
+        out[br] = row
     EI = float(bending_stiffness(rod))
     L = float(rod.reference.total_length)
-    q = top * unit * L**2 / EI
-    if kappa0_l is None:
-        el_one = elastica(top * unit, EI, L, angle_deg)
-        roots = [r for r in elastica_roots(q, angle_deg)
-                 if abs(r - float(el_one.kappa0) * L) > 1e-6 * max(1.0, abs(r))]
-        if not roots:
-            raise ValueError(f"no curled elastica solution at P/(mu* A) = {top}")
-        kappa0_l = min(roots, key=abs)
-    el = elastica(top * unit, EI, L, angle_deg, n_points=n_elements + 1, kappa0_guess=kappa0_l / L)
-    start = solve_equilibrium(rod, b, load=top, X0=elastica_directors(el), continuation=False,
-                              throw=False)
-    if not bool(start.converged):
-        return None, start
-    path = continue_load(rod, b, X0=start.X, lam0=top, lam_stop=top * (1 + 1e-9), direction=-1.0,
-                         lam_scale=top, ds=0.02, ds_max=0.05, max_points=max_points)
-    return path, start
+    out["elastica"] = _elastica_branch_shapes(loads, unit, EI, L)
+    return out
+
+
+def _elastica_branch_shapes(loads, unit, EI, L):
+    """Elastica centrelines ``(x3, x1)`` on branches I, II, III at each ``P/(mu* A)`` (None
+    where the branch does not exist): the curled curve of `elastica_branches` split at its
+    fold like `curled_sides`, its ``kappa0`` interpolated at each load as the shooting guess."""
+    q = np.asarray(loads) * unit * L**2 / EI
+    br = elastica_branches(float(q[-1]), 90.0)
+    sides = {}
+    for c in br["curled"]:
+        if not c.folds:
+            continue
+        i = c.folds[0].index + 1
+        for qs, ks in ((c.lam[:i][::-1], c.u[:i, 0][::-1]), (c.lam[i:], c.u[i:, 0])):
+            sides.setdefault("II" if ks[-1] > 0 else "III", (qs, ks))
+        break
+    out = {b: [] for b in ("I", "II", "III")}
+    for p, qi in zip(loads, q):
+        P = p * unit
+        out["I"].append(elastica(P, EI, L, 90.0, n_points=101))
+        for b in ("II", "III"):
+            if b not in sides or not sides[b][0][0] <= qi <= sides[b][0][-1] * (1 + 1e-9):
+                out[b].append(None)
+                continue
+            guess = float(np.interp(qi, *sides[b])) / L
+            out[b].append(elastica(P, EI, L, 90.0, n_points=101, kappa0_guess=guess))
+    return {b: [None if el is None or not bool(el.converged) else (np.asarray(el.x3), np.asarray(el.x1))
+                for el in v] for b, v in out.items()}
+
+
+def _resample(X, n_elements):
+    """Nodal directors interpolated (linearly in the reference arclength) to another N."""
+    X = np.asarray(X)
+    s_old = np.linspace(0.0, 1.0, X.shape[0])
+    s_new = np.linspace(0.0, 1.0, n_elements + 1)
+    flat = X.reshape(X.shape[0], -1)
+    return np.stack([np.interp(s_new, s_old, flat[:, c]) for c in range(flat.shape[1])], -1).reshape(
+        n_elements + 1, 3, 3)
+
+
+def fig11c_table(n_values=(8, 16, 32, 64), load=0.05, *, branch="II", k=HOURGLASS_CONTROL_K,
+                 reference_n=32, slenderness=10.0):
+    """Fig. 11(c): the branch-II state at the highest load against N, each with its
+    stability (3-D and in-plane) and hour-glass indicator.
+
+    The state at ``reference_n`` comes from `cosserat_curled_branch`; the other N start
+    from it resampled to their nodes and are solved by Newton at the load, or, where Newton
+    from there diverges, by the Newton homotopy `continue_homotopy`.
+
+    Returns:
+        rows ``{"elements", "tip", "kappa0", "converged", "stable", "unstable_in_plane",
+        "unstable_out_of_plane", "hourglass", "procedure"}``.
+    """
+    from ._continuation import continue_homotopy, planar_stability
+
+    lp, _ = cosserat_curled_branch(reference_n, load, slenderness=slenderness, k=k)
+    sides = curled_sides(lp)
+    if sides is None:
+        raise RuntimeError(f"branch {branch} could not be traced at N = {reference_n}")
+    X_ref = sides[branch][1][-1]
+    rows = []
+    for n in n_values:
+        rod = paper_rod(n, slenderness, k=k)
+        unit = float(rod.material.mu) * float(rod.reference.area)
+        b = cantilever_boundary(rod.reference, unit, 90.0)
+        X0 = _resample(X_ref, n)
+        sol = solve_equilibrium(rod, b, load=load, X0=X0, continuation=False, throw=False)
+        procedure = f"Newton from the N = {reference_n} state"
+        if not bool(sol.converged):
+            # the coarser rod's equilibrium is too far for Newton: Newton homotopy from it
+            hp = continue_homotopy(rod, b, X0, lam=load)
+            if hp.path.completed:
+                sol = solve_equilibrium(rod, b, load=load, X0=hp.X[-1], continuation=False, throw=False)
+                procedure = f"Newton homotopy from the N = {reference_n} state"
+        st = planar_stability(rod, b, sol.X, load)
+        rows.append({"elements": n, "tip": [float(v) for v in sol.X[-1, 0]],
+                     "kappa0": float(clamp_curvature(rod, sol.X)), "converged": bool(sol.converged),
+                     "stable": bool(sol.min_eigenvalues[0] > 0),
+                     "unstable_in_plane": st["unstable_in_plane"],
+                     "unstable_out_of_plane": st["unstable_out_of_plane"],
+                     "hourglass": float(hourglass_indicator(sol.X)), "procedure": procedure})
+    return rows
 
 
 # ----------------------------------------------------------------------------- sensitivities
@@ -799,8 +1076,6 @@ def cantilever_observables(params, *, n_elements=8, angle_deg=90.0, length=1.0, 
     ref = straight_rod(n_elements, length, H, H)
     rod = make_rod(ref, MooneyRivlin(params["mu"], params["nu"]), k=params["k"])
     k = rod.psi.k.at[:, 0].add(params["k1"]).at[:, 2].add(params["k3"])
-    import equinox as eqx
-
     from ._constants import PaperPsi
 
     rod = eqx.tree_at(lambda r: r.psi, rod, PaperPsi(k))

@@ -73,6 +73,12 @@ def test_branch_one_fold_by_arclength_equals_bisection():
     assert st["unstable_in_plane"] == 1 and st["unstable_out_of_plane"] == 0
     assert st["coupling_in_plane"] < 1e-12  # the planar state decouples the two blocks
     assert lp.hourglass[i + 1] > lp.hourglass[1]
+    # generalized eigenvalues with the mass operator: M > 0, so (Sylvester) each state has
+    # as many negative w^2 as negative tangent eigenvalues (6 of each kept per point)
+    w2 = cj.path_frequencies(rod, lp, n_modes=6)
+    assert w2.shape == (len(lp.lam), 6)
+    np.testing.assert_array_equal(np.sum(w2 < 0, axis=1), np.sum(lp.eigenvalues < 0, axis=1))
+    assert np.all(w2[: i + 1, 0] > 0) and w2[i + 1, 0] < 0
 
 
 def test_batched_solves_equal_single_solves_and_isolate_failures():
@@ -145,3 +151,77 @@ def test_elastica_curled_branch_has_a_fold():
     slope = float(jax.jacfwd(end_moment_residual)(jnp.asarray(curled.u[0]), q_top, alpha)[0, 0])
     assert abs(dR) < 1e-4 * abs(slope)
     assert 0.021 < fold.lam * EI / 1e8 < 0.022
+
+
+# ----------------------------------------------------------------------------- branches II, III
+
+KC = cj.HOURGLASS_CONTROL_K
+
+
+@pytest.fixture(scope="module")
+def curled8():
+    """The curled curve at N = 8 with hour-glass control, from the paper's end-moment
+    protocol (cached by `cosserat_curled_branch`, shared with the CLI tests below)."""
+    lp, _ = problems.cosserat_curled_branch(8, 0.05, k=KC)
+    assert lp is not None and lp.path.completed
+    return lp
+
+
+def test_end_moment_protocol_and_elastica_start_trace_one_curve(curled8):
+    # Two independent routes to branches II/III: the temporary end moment (curled8) and
+    # Newton from a curled elastica root.  They must find the same curve: the same fold
+    # (each located to 1e-6 by the arclength monitor) and the same state at the top load.
+    lp_el, _ = problems.cosserat_curled_branch(8, 0.05, k=KC, start="elastica")
+    assert lp_el is not None
+    (f1,), (f2,) = curled8.path.folds, lp_el.path.folds
+    assert f1.lam == pytest.approx(f2.lam, rel=2e-6)
+    s1, s2 = problems.curled_sides(curled8), problems.curled_sides(lp_el)
+    for br in ("II", "III"):
+        np.testing.assert_allclose(s1[br][1][-1], s2[br][1][-1], atol=1e-7)  # Newton tolerance 1e-10
+    # the paper: "at the nominal load of about 0.022 ... branches II and III nearly coincide"
+    assert 0.02 < f1.lam < 0.025
+
+
+def test_branch_three_is_stable_in_plane_only(curled8):
+    sides = problems.curled_sides(curled8)
+    rod = problems.paper_rod(8, k=KC)
+    b = _cantilever(8)[1]
+    lam3, X3 = sides["III"]
+    lam2, X2 = sides["II"]
+    st3 = planar_stability(rod, b, X3[-1], lam3[-1])
+    st2 = planar_stability(rod, b, X2[-1], lam2[-1])
+    # branch III: no in-plane negative eigenvalue, one out-of-plane (the loop tilts out of
+    # the plane); branch II: unstable in the plane as well
+    assert (st3["unstable_in_plane"], st3["unstable_out_of_plane"]) == (0, 1)
+    assert st2["unstable_in_plane"] >= 1
+    # both sides rise from the fold
+    for lam, _ in sides.values():
+        assert lam[0] >= curled8.limit_points[0] * (1 - 1e-9) and np.all(np.diff(lam) > 0)
+
+
+def test_cli_cantilever_branch_three(curled8, capsys):
+    code = main(["cantilever", "--elements", "8", "--load", "0.05", "--k", str(KC), "--branch", "III",
+                 "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["converged"] and out["kappa0"] < 0
+    X3 = problems.curled_sides(curled8)["III"][1][-1]
+    np.testing.assert_allclose(out["tip"], X3[-1, 0], atol=1e-7)
+    # below the fold the branch does not exist: not converged, exit 3 (limit point)
+    code = main(["cantilever", "--elements", "8", "--load", "0.01", "--k", str(KC), "--branch", "II",
+                 "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 3 and not out["converged"]
+
+
+def test_newton_homotopy_moves_a_state_to_another_n():
+    # branch I at a small load has one stable equilibrium: the N = 8 state resampled to
+    # N = 4 and moved by the homotopy must equal N = 4's continuation-from-zero state
+    # (the solves use the settings of tests above: no new compilations for them)
+    rod8, b8 = _cantilever(8)
+    fine = cj.solve_equilibrium(rod8, b8, load=0.001, load_steps=8, throw=False, check_tangent=False)
+    rod, b = _cantilever(4)
+    coarse = cj.solve_equilibrium(rod, b, load=0.001, load_steps=2)
+    assert bool(fine.converged) and bool(coarse.converged) and bool(coarse.stable)
+    hp = cj.continue_homotopy(rod, b, problems._resample(fine.X, 4), lam=0.001)
+    assert hp.path.completed and hp.lam[-1] == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_allclose(hp.X[-1], coarse.X, atol=1e-8)  # Newton tolerance 1e-10

@@ -267,3 +267,55 @@ def test_gravity_self_weight_cantilever():
     w = q / (8 * E * I) + q / (2 * MU * 0.01)
     # N = 16: discretisation error ~1 % as for the tip load (test_timoshenko_limit_at_small_load)
     assert abs(-float(sol.X[-1, 0, 0]) / w - 1) < 2e-2
+
+
+# ----------------------------------------------------------------------------- end moments
+
+
+@pytest.mark.parametrize("phi", [2.0, 3.5, -2.9])
+def test_moment_work_of_a_rigid_turn(phi):
+    """A rigid turn by phi about the moment's axis: work = |M| phi (wrapped into (-pi, pi]),
+    and the director couples dW/dd_alpha have the moment d_alpha x m^alpha (75) = M."""
+    ref = cj.straight_rod(2, 1.0, 0.1, 0.07).nodes
+    a = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    R = np.asarray(cj.rotation_matrix(jnp.asarray(phi * a)))
+    X = jnp.asarray(np.einsum("ab,njb->nja", R, np.asarray(ref)))
+    M = jnp.zeros((3, 3)).at[-1].set(2.5 * a)
+    W = cj.moment_work(ref, M, X)
+    wrapped = (phi + np.pi) % (2 * np.pi) - np.pi
+    # the directors need not be normal to a: the angle of the normal parts is still phi
+    np.testing.assert_allclose(float(W), 2.5 * wrapped, rtol=1e-13)
+    g = jax.grad(lambda Y: cj.moment_work(ref, M, Y))(X)
+    if np.allclose(np.asarray(ref[-1, 1:]) @ a, 0.0):
+        np.testing.assert_allclose(np.cross(X[-1, 1], g[-1, 1]) + np.cross(X[-1, 2], g[-1, 2]), 2.5 * a,
+                                   atol=1e-12)
+    assert np.all(np.asarray(g[:-1]) == 0.0)
+
+
+def test_moment_couples_equal_the_classical_moment_for_a_planar_turn():
+    ref = cj.straight_rod(1, 1.0, 0.1, 0.1).nodes  # d1 = e1, d2 = e2, axis e3
+    R = np.asarray(cj.rotation_matrix(jnp.array([0.0, 1.3, 0.0])))
+    X = jnp.asarray(np.einsum("ab,njb->nja", R, np.asarray(ref)))
+    M = jnp.zeros((2, 3)).at[1, 1].set(-4.0)
+    g = jax.grad(lambda Y: cj.moment_work(ref, M, Y))(X)
+    np.testing.assert_allclose(np.cross(X[1, 1], g[1, 1]) + np.cross(X[1, 2], g[1, 2]), [0, -4.0, 0],
+                               atol=1e-12)
+
+
+def test_end_moment_reproduces_the_rotation_controlled_chain():
+    """Moment control = rotation control: turn the end section of a 4-element cantilever by
+    pi/2 about e2 (d1*, d2* directions prescribed, stretches free), read its reaction moment
+    (144), apply that moment as a load on the free end: the same state, to solver tolerance."""
+    rod = problems.paper_rod(4)
+    base = problems.cantilever_boundary(rod.reference, 0.0, 90.0)
+    turned = (base.rotate(-1, [0.0, 0.5 * np.pi, 0.0]).fix(-1, "d1", [1, 2]).fix(-1, "d2", [0, 2]))
+    a = solve_equilibrium(rod, turned, load=1.0, load_steps=4)
+    m = cj.section_moments(a.X, cj.section_couples(rod, a.X))[-1]
+    assert abs(float(m[0])) < 1e-6 * abs(float(m[1])) and abs(float(m[2])) < 1e-6 * abs(float(m[1]))
+    b = solve_equilibrium(rod, base.moment(-1, [0.0, float(m[1]), 0.0]), load=1.0, load_steps=4)
+    assert bool(b.converged)
+    # Newton tolerance 1e-10 on the scaled residual; states agree far below that scale
+    np.testing.assert_allclose(np.asarray(b.X), np.asarray(a.X), atol=1e-8)
+    # pure bending: kappa(0) (163) is the applied moment over E* I*
+    np.testing.assert_allclose(float(cj.clamp_curvature(rod, b.X)), float(m[1]) / float(cj.bending_stiffness(rod)),
+                               rtol=1e-8)
