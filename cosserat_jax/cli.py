@@ -148,6 +148,20 @@ def _sweep(args) -> int:
     return 0
 
 
+def _solve(args) -> int:
+    from .problem_file import ProblemFileError, load_problem, solve_problem
+
+    try:
+        problem = load_problem(args.file)
+    except ProblemFileError as e:
+        return _fail(str(e), 2)
+    _, out = solve_problem(problem)
+    _print(out, args.json)
+    if not out["converged"]:
+        return _fail(f"not converged: {out['reason']}", 1)
+    return 0
+
+
 def _print(out: dict, as_json: bool) -> None:
     if as_json:
         print(json.dumps(out))
@@ -451,6 +465,11 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--progress", action="store_true", help="diffrax's progress meter")
     rl.add_argument("--json", action="store_true")
     rl.set_defaults(func=_release)
+
+    so = sub.add_parser("solve", help="solve a JSON problem file (README: problem files)")
+    so.add_argument("file", help="path of the JSON problem file")
+    so.add_argument("--json", action="store_true")
+    so.set_defaults(func=_solve)
 
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG")
     f.add_argument("--out", default="figures_out")

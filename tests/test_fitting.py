@@ -1,9 +1,9 @@
 """Issue 6: fitting the constants with optax -- the worked cases of `cosserat_jax.calibration`.
 
-The noisy part of case (a) and case (b), the coarse calibration, are asserted by
-`notebooks/fitting.ipynb` (executed by the suite), which runs them anyway: with noise the fit
-must equal the independent Gauss-Newton minimiser to 1e-8 and stay O(noise) from the truth;
-the N = 4 error against N = 8 must fall tenfold.
+Cases (a) (noise-free: constants to 1e-6; noisy: the fit equals the independent
+Gauss-Newton minimiser to 1e-8), (b) (the N = 4 error against N = 8 falls tenfold) and (c)
+(``y^44`` = Eq. (134) to 1e-6) are asserted by `notebooks/fitting.ipynb`, which the suite
+executes and which runs them anyway; this file has (d) and the failure paths.
 """
 
 import equinox as eqx
@@ -17,26 +17,6 @@ from cosserat_jax import calibration, problems
 from cosserat_jax._fit import fit
 
 N = 2
-
-
-def test_fit_recovers_known_constants_without_noise():
-    """Case (a): k1, k3, k4 from synthetic data of the model itself (N = 2, tip, clamp
-    stretch and end twist under a combined force and torque)."""
-    clean = calibration.recover_constants(0.0)
-    assert clean.converged, clean.message
-    # noise-free: the loss reaches 1e-26, i.e. data matched to ~1e-13, parameters to ~1e-12
-    for key, err in clean.relative_error.items():
-        assert err < 1e-6, (key, clean.fitted)
-    assert clean.loss_history[-1] < clean.loss_history[0]
-    # the noisy case (the fit lands on the Gauss-Newton least-squares minimiser) is asserted
-    # in notebooks/fitting.ipynb, which runs it anyway
-
-
-def test_fit_y44_recovers_eq_134():
-    """Case (c): y^44 so that one element's bending frequency is Bernoulli-Euler's (132)."""
-    res = calibration.fit_y44()
-    assert res.converged, res.message
-    assert res.relative_error["y44"] < 1e-6  # Eq. (134)
 
 
 def test_fit_k3_to_saint_venant_stiffness_recovers_eq_116():
