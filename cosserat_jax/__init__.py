@@ -35,7 +35,7 @@ from ._energy import (
     make_rod,
     strain_energy,
 )
-from ._geometry import ElementReference, ReferenceRod, arc_rod, curved_rod, helix_rod, straight_rod
+from ._geometry import ElementReference, ReferenceRod, arc_rod, curved_rod, helix_rod, sampled_rod, straight_rod
 from ._kinematics import Kinematics, element_directors, element_kinematics, rod_kinematics
 from ._continuation import (
     LoadPath,
@@ -175,6 +175,7 @@ __all__ = [
     "mass_operator",
     "paper_constants",
     "rod_kinematics",
+    "sampled_rod",
     "straight_rod",
     "strain_energy",
     "torsion_function",

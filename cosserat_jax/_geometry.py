@@ -240,6 +240,39 @@ def curved_rod(
     return ReferenceRod(jnp.stack([d0, d1, d2], axis=1), height, width)
 
 
+def sampled_rod(points, d1, height=0.1, width=0.1) -> ReferenceRod:
+    """Rod whose nodes are sampled centreline points with given section directions.
+
+    Arguments:
+        points: (N+1, 3) centroids of the node sections [m], in order along the rod.
+        d1: (N+1, 3) the section direction ``d1*`` at each node (need not be unit nor normal
+            to the rod: its part normal to the centreline tangent is used, normalised);
+            ``d2* = t x d1*`` with ``t`` the tangent (central differences of `points`).
+        height, width: section sizes ``H`` (along ``d1*``) and ``W`` (along ``d2*``) [m].
+
+    Raises:
+        ValueError: fewer than 2 points, repeated points, or a ``d1`` along the tangent.
+    """
+    P = np.asarray(points, float)
+    D = np.asarray(d1, float)
+    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2:
+        raise ValueError(f"points must have shape (N+1, 3) with N >= 1, got {P.shape}")
+    if D.shape != P.shape:
+        raise ValueError(f"d1 must have the shape of points {P.shape}, got {D.shape}")
+    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    if np.any(seg <= 1e-12 * max(seg.max(), 1e-300)):
+        raise ValueError("points: consecutive points must be distinct")
+    t = np.gradient(P, axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    n = D - np.sum(D * t, axis=1, keepdims=True) * t
+    size = np.linalg.norm(n, axis=1)
+    if np.any(size <= 1e-9 * np.linalg.norm(D, axis=1)):
+        raise ValueError("d1: every section direction must have a part normal to the centreline")
+    n /= size[:, None]
+    d2 = np.cross(t, n)
+    return ReferenceRod(jnp.asarray(np.stack([P, n, d2], axis=1)), height, width)
+
+
 def _plane_basis(plane: str):
     planes = {"xy": (0, 1, 2), "yz": (1, 2, 0), "zx": (2, 0, 1), "xz": (0, 2, 1)}
     if plane not in planes:

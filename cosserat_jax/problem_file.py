@@ -4,7 +4,9 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
 
     {"geometry": {"kind": "straight", "length": L}
                | {"kind": "arc", "radius": R, "angle_deg": A, ["plane": "xy"]}
-               | {"kind": "helix", "radius": R, "pitch": p, "turns": n},
+               | {"kind": "helix", "radius": R, "pitch": p, "turns": n}
+               | {"kind": "points", "points": [[x, y, z], ...], "d1": [[..], ...]}
+               | {"kind": "points", "file": "samples.csv" | "samples.npy"},
      "section": {"height": H, "width": W},
      "material": {"mu": mu, "nu": nu, ["density": 7800.0]},
      ["constants": {"k": 0.001}],
@@ -16,7 +18,11 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
 
 * ``straight``: along ``e3`` from the origin (`straight_rod`); ``arc``: starts at the
   origin with tangent along the plane's second axis and curves towards its first (for
-  ``"xy"``: tangent ``+y``, centre ``(R, 0, 0)``; `arc_rod`); ``helix``: `helix_rod`.
+  ``"xy"``: tangent ``+y``, centre ``(R, 0, 0)``; `arc_rod`); ``helix``: `helix_rod`;
+  ``points``: sampled centroids and section directions ``d1*`` (`sampled_rod`; one node per
+  sample, so ``elements`` must be the number of samples minus one), inline or from a file
+  with six columns ``x y z d1x d1y d1z`` (CSV, ``#`` comments allowed, or ``.npy``; a
+  relative path is taken from the problem file's folder).
 * ``clamped``: ``d0*, d1*, d2*`` all held (a full clamp, unlike the partial clamp (156) of
   Section 10); ``pinned``: ``d0*`` held, the section free to turn and deform; ``free``.
 * ``end_force``: a dead force [N] on ``d0*`` of the last node; ``end_moment``: a moment [N m]
@@ -36,7 +42,7 @@ import numpy as np
 
 from ._boundary import Boundary
 from ._energy import Rod, element_energies, make_rod
-from ._geometry import arc_rod, helix_rod, straight_rod
+from ._geometry import arc_rod, helix_rod, sampled_rod, straight_rod
 from ._material import MooneyRivlin
 from ._solution import StaticSolution
 from ._static import solve_equilibrium
@@ -45,7 +51,7 @@ ENDS = ("clamped", "pinned", "free")
 _TOP = {"geometry", "section", "material", "constants", "elements", "ends", "loads", "load_steps"}
 _REQUIRED_TOP = {"geometry", "section", "material", "elements", "ends"}
 _GEOMETRY = {"straight": ({"length"}, set()), "arc": ({"radius", "angle_deg"}, {"plane"}),
-             "helix": ({"radius", "pitch", "turns"}, set())}
+             "helix": ({"radius", "pitch", "turns"}, set()), "points": (set(), {"points", "d1", "file"})}
 
 
 class ProblemFileError(ValueError):
@@ -104,13 +110,48 @@ class Problem:
     spec: dict
 
 
-def _reference(geo, section, n):
+def _samples(geo, base):
+    if "file" in geo:
+        if set(geo) & {"points", "d1"}:
+            _fail("geometry", "give either 'file' or 'points' and 'd1', not both")
+        path = geo["file"]
+        if not isinstance(path, str):
+            _fail("geometry.file", f"expected a path string, got {path!r}")
+        import os
+
+        full = path if os.path.isabs(path) or base is None else os.path.join(base, path)
+        try:
+            data = np.load(full) if full.endswith(".npy") else np.loadtxt(full, delimiter=",", ndmin=2)
+        except (OSError, ValueError) as e:
+            _fail("geometry.file", f"could not read {full!r}: {e}")
+        if data.ndim != 2 or data.shape[1] != 6:
+            _fail("geometry.file", f"expected 6 columns x, y, z, d1x, d1y, d1z, got shape {data.shape}")
+        return data[:, :3], data[:, 3:]
+    if not {"points", "d1"} <= set(geo):
+        _fail("geometry", "kind 'points' needs 'points' and 'd1' (lists of [x, y, z]) or 'file'")
+    pts = [_vector(v, f"geometry.points[{i}]") for i, v in enumerate(geo["points"])] \
+        if isinstance(geo["points"], list) else _fail("geometry.points", "expected a list of [x, y, z]")
+    d1 = [_vector(v, f"geometry.d1[{i}]") for i, v in enumerate(geo["d1"])] \
+        if isinstance(geo["d1"], list) else _fail("geometry.d1", "expected a list of [x, y, z]")
+    return np.asarray(pts), np.asarray(d1)
+
+
+def _reference(geo, section, n, base=None):
     kind = geo.get("kind") if isinstance(geo, dict) else None
     if kind not in _GEOMETRY:
         _fail("geometry.kind", f"expected one of {sorted(_GEOMETRY)}, got {kind!r}")
     req, opt = _GEOMETRY[kind]
     _object(geo, "geometry", req | {"kind"}, opt)
     H, W = section
+    if kind == "points":
+        pts, d1 = _samples(geo, base)
+        if pts.shape[0] != n + 1:
+            _fail("elements", f"kind 'points' has {pts.shape[0]} samples, so elements must be "
+                              f"{pts.shape[0] - 1}, got {n}")
+        try:
+            return sampled_rod(pts, d1, H, W)
+        except ValueError as e:
+            _fail("geometry", str(e))
     if kind == "straight":
         return straight_rod(n, _number(geo["length"], "geometry.length", positive=True), H, W)
     if kind == "arc":
@@ -137,14 +178,15 @@ def _end(boundary, node, kind, path):
     return boundary
 
 
-def parse_problem(spec: dict) -> Problem:
-    """Build a `Problem` from a parsed problem file (a dict); raises `ProblemFileError`."""
+def parse_problem(spec: dict, base=None) -> Problem:
+    """Build a `Problem` from a parsed problem file (a dict); raises `ProblemFileError`.
+    ``base``: folder for relative sample-file paths."""
     _object(spec, "(top level)", _REQUIRED_TOP, _TOP - _REQUIRED_TOP)
     sec = _object(spec["section"], "section", {"height", "width"})
     section = (_number(sec["height"], "section.height", positive=True),
                _number(sec["width"], "section.width", positive=True))
     n = _integer(spec["elements"], "elements", 1)
-    reference = _reference(spec["geometry"], section, n)
+    reference = _reference(spec["geometry"], section, n, base)
     mat = _object(spec["material"], "material", {"mu", "nu"}, {"density"})
     material = MooneyRivlin(_number(mat["mu"], "material.mu", positive=True),
                             _number(mat["nu"], "material.nu", low=-1.0, high=0.5))
@@ -179,7 +221,9 @@ def load_problem(path) -> Problem:
         raise ProblemFileError(f"problem file: {path}: not valid JSON: {e}") from None
     except OSError as e:
         raise ProblemFileError(f"problem file: {path}: {e.strerror}") from None
-    return parse_problem(spec)
+    import os
+
+    return parse_problem(spec, os.path.dirname(os.path.abspath(path)))
 
 
 def solve_problem(problem: Problem) -> tuple[StaticSolution, dict]:

@@ -121,3 +121,26 @@ def test_rotating_the_whole_problem_rotates_the_solution():
     np.testing.assert_allclose(np.asarray(b["tip"]), np.asarray(a["tip"])[perm], atol=1e-9)
     np.testing.assert_allclose(np.asarray(b["tip_directors"]), np.asarray(a["tip_directors"])[:, perm],
                                atol=1e-9)
+
+
+def test_sampled_points_rebuild_the_arc_and_are_stress_free(tmp_path):
+    ref = cj.arc_rod(8, 2.0, np.pi / 2, 0.1, 0.1)
+    X = np.asarray(ref.nodes)
+    # d1 given with a tangential part and a wrong length: only its normal direction counts
+    t = np.gradient(X[:, 0], axis=0)
+    samples = np.concatenate([X[:, 0], 3.0 * X[:, 1] + 0.2 * t], axis=1)
+    np.savetxt(tmp_path / "arc.csv", samples, delimiter=",", header="x,y,z,d1x,d1y,d1z")
+    spec = copy.deepcopy(SPEC)
+    spec.update(geometry={"kind": "points", "file": "arc.csv"}, elements=8)
+    (tmp_path / "p.json").write_text(json.dumps(spec))
+    from cosserat_jax.problem_file import load_problem
+
+    p = load_problem(tmp_path / "p.json")
+    # central differences of a uniformly sampled circle are along the exact tangent
+    # (interior nodes); at the two ends one-sided differences tilt d1 by O(h^2)
+    np.testing.assert_allclose(p.rod.reference.nodes[1:-1], X[1:-1], atol=1e-12)
+    E = float(jnp.sum(cj.element_energies(p.rod, p.rod.reference.nodes)))
+    assert abs(E) < 1e-13 * float(p.rod.material.young) * float(jnp.sum(p.rod.reference.elements.volume))
+    spec["elements"] = 5
+    with pytest.raises(ProblemFileError, match="elements"):
+        parse_problem(spec, str(tmp_path))
