@@ -33,6 +33,7 @@ SUITE = {
     "dynamics": (["bench_dynamics.py"], ["bench_dynamics.py", "--quick"]),
     "gradient": (["bench_gradient.py", "32", "256"], ["bench_gradient.py", "32"]),
     "hourglass": (["hourglass_study.py"], ["hourglass_study.py", "--quick"]),
+    "curved": (["bench_curved.py"], ["bench_curved.py", "8", "16"]),
 }
 
 

@@ -219,9 +219,11 @@ def _figure9_10_11c(args, summary, progress):
     one = continue_load(rod, b10, lam_stop=0.05, lam_scale=0.05, ds=0.02, max_points=60 if args.fast else 150)
     rod_c = problems.paper_rod(n, k=HOURGLASS_CONTROL_K)
     curves, marks = [], [(float(one.kappa0[f.index]), f.lam) for f in one.path.folds[:1]]
-    for label, r, lp in ((f"branch I, N = {n}, k = 0.001 (paper)", rod, one),
-                         (f"branch I, N = {n}, k = {HOURGLASS_CONTROL_K:g}", rod_c, f9["paths"]["I"]),
-                         (f"branches II/III, N = {n}, k = {HOURGLASS_CONTROL_K:g}", rod_c, f9["paths"]["curled"])):
+    # the paper's k last, on top: its stable stretch coincides with the k = 0.1 curve up to
+    # the hour-glass limit point, after which its path turns back down (unstable)
+    for label, r, lp in ((f"branch I, N = {n}, k = {HOURGLASS_CONTROL_K:g}", rod_c, f9["paths"]["I"]),
+                         (f"branches II/III, N = {n}, k = {HOURGLASS_CONTROL_K:g}", rod_c, f9["paths"]["curled"]),
+                         (f"branch I, N = {n}, k = 0.001 (paper)", rod, one)):
         if lp is None:
             continue
         counts = path_planar_stability(r, lp)
@@ -252,6 +254,7 @@ def _figure9_10_11c(args, summary, progress):
 
 
 def _figures(args) -> int:
+    import jax
     import numpy as np
 
     from . import plotting, problems
@@ -265,6 +268,10 @@ def _figures(args) -> int:
     summary = {"density_kg_m3": 7800.0, "note": "density not given by the paper; 7800 used"}
 
     def progress(msg):
+        # at each new figure, release the compiled programs of the previous one: thousands of
+        # executables in one process exhausted LLVM's code memory (an abort at Fig. 11(c))
+        if msg.startswith("Fig."):
+            jax.clear_caches()
         print(f"[{time.time() - t0:6.1f} s] {msg}", flush=True)
 
     # Fig. 3: closed-form uniaxial stress (87)-(88), and the one-element model by Newton.
