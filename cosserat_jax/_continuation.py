@@ -596,7 +596,6 @@ def path_frequencies(rod: Rod, path: LoadPath, n_modes: int = 6) -> np.ndarray:
     return np.asarray(_path_omega2(rod, path.boundary, jnp.asarray(path.X), jnp.asarray(path.lam), n))
 
 
-
 @eqx.filter_jit
 def _scaled_tangent(rod, boundary, X, lam):
     scales = default_scales(rod)

@@ -1,26 +1,11 @@
-"""Issue 3, Figs. 8 and 11 on small N: both procedures, stability, branch-I limit point."""
+"""Issue 3, Fig. 11 on small N: both procedures, stability, branch-I limit point.
 
-import numpy as np
+(`problems.fig8_table` is run by `cosserat-jax figures`; its parts -- both procedures agree
+at small load, the limit point reported instead of a state -- are tested here and in
+test_static.py without a table of their own, to keep the suite's compile time down.)"""
 
 from cosserat_jax import problems
 from cosserat_jax._static import solve_equilibrium
-
-
-def test_fig8_table_small_n():
-    # the limit is located to 1e-6 in test_branch_one_limit_is_located_to_1e6; 1e-3 here
-    rows, limit = problems.fig8_table(4, loads=(0.001, 0.05), rtol=1e-3)
-    small, big = rows
-    # at small load both procedures give the same stable state, close to the elastica
-    assert small["zero"]["converged"] and small["zero"]["stable"]
-    np.testing.assert_allclose(small["zero"]["tip"], small["elastica_start"]["tip"], atol=1e-9)
-    assert abs(small["zero"]["tip"][0] - small["elastica"]["tip"][0]) < 0.02 * small["elastica"]["tip"][0]
-    # branch I stops at a limit point below 0.05: reported instead of a state
-    assert limit is not None and 0.001 < limit < 0.05
-    assert big["zero"] == {"limit_load": limit}
-    # the paper's procedure at N = 4 and the highest load: Newton from the elastica may fail,
-    # and then says so (flag + reason), never a state labelled converged
-    e = big["elastica_start"]
-    assert e["converged"] or e["reason"]
 
 
 def test_branch_one_limit_is_located_to_1e6():
