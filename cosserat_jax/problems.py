@@ -1016,15 +1016,17 @@ def fig11c_table(n_values=(8, 16, 32, 64), load=0.05, *, branch="II", k=HOURGLAS
     """Fig. 11(c): the branch-II state at the highest load against N, each with its
     stability (3-D and in-plane) and hour-glass indicator.
 
-    The state at ``reference_n`` comes from `cosserat_curled_branch`; the other N start
-    from it resampled to their nodes and are solved by Newton at the load, or, where Newton
-    from there diverges, by the Newton homotopy `continue_homotopy`.
+    The state at ``reference_n`` comes from `cosserat_curled_branch`; finer N start from it
+    resampled to their nodes (Newton at the load); coarser N run the protocol themselves --
+    from the restricted finer state Newton diverges and the Newton homotopy
+    (`continue_homotopy`) lands on other equilibria (zero clamp curvature, measured at
+    N = 8, 16).
 
     Returns:
         rows ``{"elements", "tip", "kappa0", "converged", "stable", "unstable_in_plane",
         "unstable_out_of_plane", "hourglass", "procedure"}``.
     """
-    from ._continuation import continue_homotopy, planar_stability
+    from ._continuation import planar_stability
 
     lp, _ = cosserat_curled_branch(reference_n, load, slenderness=slenderness, k=k)
     sides = curled_sides(lp)
@@ -1036,15 +1038,24 @@ def fig11c_table(n_values=(8, 16, 32, 64), load=0.05, *, branch="II", k=HOURGLAS
         rod = paper_rod(n, slenderness, k=k)
         unit = float(rod.material.mu) * float(rod.reference.area)
         b = cantilever_boundary(rod.reference, unit, 90.0)
-        X0 = _resample(X_ref, n)
-        sol = solve_equilibrium(rod, b, load=load, X0=X0, continuation=False, throw=False)
-        procedure = f"Newton from the N = {reference_n} state"
-        if not bool(sol.converged):
-            # the coarser rod's equilibrium is too far for Newton: Newton homotopy from it
-            hp = continue_homotopy(rod, b, X0, lam=load)
-            if hp.path.completed:
-                sol = solve_equilibrium(rod, b, load=load, X0=hp.X[-1], continuation=False, throw=False)
-                procedure = f"Newton homotopy from the N = {reference_n} state"
+        sol, procedure = None, ""
+        if n >= reference_n:
+            # prolongation: the finer rod's state is close to the resampled one
+            sol = solve_equilibrium(rod, b, load=load, X0=_resample(X_ref, n), continuation=False,
+                                    throw=False)
+            procedure = f"Newton from the N = {reference_n} state"
+        if sol is None or not bool(sol.converged):
+            # coarser rods: their own protocol (Newton, or a homotopy, from the restricted
+            # finer state lands on other equilibria -- measured at N = 8, 16)
+            sides_n = curled_sides(cosserat_curled_branch(n, load, slenderness=slenderness, k=k)[0])
+            if sides_n is not None:
+                sol = solve_equilibrium(rod, b, load=load, X0=sides_n[branch][1][-1], continuation=False,
+                                        throw=False)
+                procedure = "end-moment protocol at this N"
+        if sol is None:
+            sol = solve_equilibrium(rod, b, load=load, X0=_resample(X_ref, n), continuation=False,
+                                    throw=False)
+            procedure = "not reached"
         st = planar_stability(rod, b, sol.X, load)
         rows.append({"elements": n, "tip": [float(v) for v in sol.X[-1, 0]],
                      "kappa0": float(clamp_curvature(rod, sol.X)), "converged": bool(sol.converged),
