@@ -547,8 +547,9 @@ def continue_homotopy(rod: Rod, boundary: Boundary, X0, *, lam=1.0, ds=0.05, ds_
     """Newton homotopy from a guess that is not an equilibrium: follow
     ``R(u) - (1 - t) R(u0) = 0`` from ``t = 0`` (where the guess ``u0`` solves it) to
     ``t = 1`` (an equilibrium) by pseudo-arclength, through folds in ``t`` where plain Newton
-    from the guess would diverge.  Used to move a state from one N to another
-    (`problems.fig11c_table`).
+    from the guess would diverge.  The equilibrium reached is the one the homotopy path
+    leads to, not necessarily the nearest: from a guess far from any equilibrium (an N = 32
+    curled state restricted to N = 8) it found a different one, so check what it returns.
 
     Arguments:
         X0: the guess (N+1, 3, 3) at load factor `lam`.
