@@ -719,14 +719,20 @@ def branch_segment(n_elements=32, branch="I", top=0.05, *, angle_deg=90.0, slend
     unit = float(rod.material.mu) * float(rod.reference.area)
     b = cantilever_boundary(rod.reference, unit, angle_deg)
     if branch == "I":
-        lp = continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.02, stop_at_first_fold=True)
-        end = lp.path.folds[0].index + 1 if lp.limit_points else len(lp.lam)
-        return lp.lam[:end], lp.X[:end], lp.limit_points
+        return _up_to_first_fold(continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.02,
+                                               stop_at_first_fold=True))
     lp, _ = cosserat_curled_branch(n_elements, max(top, 0.05), slenderness=slenderness, k=k)
     sides = curled_sides(lp)
     if sides is None:
         return np.zeros(0), np.zeros((0,) + rod.reference.nodes.shape), []
     return sides[branch] + (lp.limit_points[:1],)
+
+
+def _up_to_first_fold(lp):
+    """``(lam, X, limit_points)`` of a branch-I `LoadPath` up to its first fold (all of it
+    without one)."""
+    end = lp.path.folds[0].index + 1 if lp.limit_points else len(lp.lam)
+    return lp.lam[:end], lp.X[:end], lp.limit_points
 
 
 def curled_sides(lp):
@@ -942,8 +948,7 @@ def fig9_states(n_elements=32, loads=FIG9_LOADS, *, k=HOURGLASS_CONTROL_K, slend
     loads = np.asarray(sorted(loads), float)
     top = float(loads[-1])
     one = continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.05, ds_max=0.2, stop_at_first_fold=True)
-    end = one.path.folds[0].index + 1 if one.limit_points else len(one.lam)
-    segs = {"I": (one.lam[:end], one.X[:end], one.limit_points)}
+    segs = {"I": _up_to_first_fold(one)}
     lp, _ = cosserat_curled_branch(n_elements, top, slenderness=slenderness, k=k)
     sides = curled_sides(lp)
     fold = float(lp.limit_points[0]) if sides is not None else None
