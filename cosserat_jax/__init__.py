@@ -50,6 +50,7 @@ from ._continuation import (
     planar_stability,
     pseudo_arclength,
     solve_batch,
+    switch_branch,
 )
 from ._banded import BlockTridiagonal, TangentBlocks, tangent_blocks
 from ._mass import MassOperator, block_tridiagonal_solve, mass_operator
@@ -158,6 +159,7 @@ __all__ = [
     "planar_stability",
     "pseudo_arclength",
     "solve_batch",
+    "switch_branch",
     "TangentBlocks",
     "tangent_blocks",
     "curved_rod",

@@ -235,6 +235,7 @@ def pseudo_arclength(
     tol=1e-10,
     locate_tol=1e-6,
     stop_at_first_fold=False,
+    tangent0=None,
 ) -> Path:
     """Follow ``R(u, lam) = 0`` from the solution ``(u0, lam0)`` until ``lam`` reaches
     `lam_stop` (the last point is then exactly at `lam_stop`), `max_points` points, or the
@@ -254,6 +255,9 @@ def pseudo_arclength(
         n_eigs: number of lowest eigenvalues kept per point.
         tol: Newton tolerance of the corrector (the residual's own units).
         locate_tol: special points are located to ``locate_tol * max(|lam|, lam_scale)``.
+        tangent0: the first step's direction in ``(u, lam / lam_scale)`` (m + 1,), e.g. a
+            null vector at a bifurcation to switch branches; default the curve's tangent
+            with sign `direction`.
 
     Returns:
         A `Path` with the folds and bifurcations it crossed.
@@ -273,7 +277,13 @@ def pseudo_arclength(
     m = u0.shape[0]
     lam0 = float(lam0)
     y = jnp.concatenate([u0, jnp.array([lam0 / lam_scale])])
-    t = tangent(u0, lam0, jnp.zeros(m + 1).at[m].set(float(np.sign(direction) or 1.0)))
+    if tangent0 is None:
+        t = tangent(u0, lam0, jnp.zeros(m + 1).at[m].set(float(np.sign(direction) or 1.0)))
+    else:
+        t = jnp.asarray(tangent0, jnp.float64)
+        if t.shape != (m + 1,):
+            raise ValueError(f"tangent0 must have shape ({m + 1},), got {tuple(t.shape)}")
+        t = t / jnp.linalg.norm(t)
     ys, ts, ws = [np.asarray(y)], [np.asarray(t)], [np.asarray(eigs(u0, lam0))]
     special, reason, completed = [], "", False
     stop = float(lam_stop) / lam_scale
@@ -341,12 +351,29 @@ def _jitted(steps):
 
 def _land(correct, tangent_fn, eigs, y, t, ds, stop, m, lam_scale):
     """Correct onto ``lam = stop`` (Newton in u at fixed lam) from the secant point."""
-    frac = (stop - float(y[m])) / max(float(t[m]) * ds, 1e-300)
+    # (a signed guard: on a path along which lam decreases, t[m] < 0)
+    step = float(t[m]) * ds
+    frac = (stop - float(y[m])) / (step if abs(step) > 1e-300 else 1e-300)
     y_guess = y + frac * ds * t
     # fixed-parameter corrector: constraint lam = stop, i.e. tangent e_lam
     e = jnp.zeros(m + 1).at[m].set(1.0)
     anchor = jnp.zeros(m + 1).at[m].set(stop)
     y_end, ok, _ = correct(y_guess, anchor, e, 0.0)
+    if not bool(ok):
+        # Where lam changes slowly along the path (dlam/ds small) the fixed-lam Newton can
+        # start too far away: walk the arclength onto lam = stop by secant steps with the
+        # ordinary corrector, then fix lam from there.
+        d, y_near = frac * ds, None
+        for _ in range(4):
+            y_try, ok_try, _ = correct(y + d * t, y, t, d)
+            if not bool(ok_try) or float(y_try[m]) == float(y[m]):
+                break
+            y_near = y_try
+            if abs(float(y_try[m]) - stop) <= 1e-10 * max(abs(stop), 1.0):
+                break
+            d *= (stop - float(y[m])) / (float(y_try[m]) - float(y[m]))
+        if y_near is not None:
+            y_end, ok, _ = correct(y_near.at[m].set(stop), anchor, e, 0.0)
     if not bool(ok):
         return y, t, None, False
     t_end = tangent_fn(y_end[:m], float(y_end[m]) * lam_scale, t)
@@ -454,6 +481,40 @@ def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, 
     path = pseudo_arclength(_rod_residual, u0, lam0, (rod, boundary, scales), lam_stop=lam_stop,
                             ds=ds, ds_max=ds_max,
                             lam_scale=lam_scale or 1.0, **kwargs)
+    return _load_path(rod, boundary, scales, path, None)
+
+
+def switch_branch(rod: Rod, boundary: Boundary, point: SpecialPoint, *, lam_stop, side=1.0,
+                  ds=0.02, ds_max=0.1, lam_scale=None, **kwargs) -> LoadPath:
+    """Leave a bifurcation of a load path along its null mode and follow the new branch.
+
+    At a symmetric (pitchfork) bifurcation the branches cross there and the new branch's
+    tangent is the null vector of the tangent stiffness with no load component; the first
+    arclength step is taken along it.  A multiple zero eigenvalue (a symmetry of the
+    problem, e.g. a rod that may buckle in any direction) leaves a family of branches:
+    remove it with a constraint that picks one member (see `problems.twisted_rod`).
+
+    Arguments:
+        rod, boundary: the problem of the path the point was found on.
+        point: a ``"bifurcation"`` `SpecialPoint` of that path (``LoadPath.path.bifurcations``).
+        lam_stop: load factor to stop at.
+        side: sign of the null mode for the first step (the two halves of a pitchfork).
+        ds, ds_max, lam_scale, **kwargs: as in `continue_load`.
+
+    Returns:
+        the `LoadPath` of the new branch, starting at the bifurcation point.
+    """
+    if point.kind != "bifurcation":
+        raise ValueError(f"point must be a bifurcation, got a {point.kind!r}")
+    scales = default_scales(rod)
+    u0 = jnp.asarray(point.u, jnp.float64)
+    J = jax.jacfwd(_rod_residual)(u0, jnp.asarray(point.lam, jnp.float64), (rod, boundary, scales))
+    w, V = jnp.linalg.eigh(0.5 * (J + J.T))
+    mode = V[:, int(jnp.argmin(jnp.abs(w)))]
+    lam_scale = abs(float(lam_stop) - point.lam) if lam_scale is None else float(lam_scale)
+    t0 = jnp.concatenate([float(np.sign(side) or 1.0) * mode, jnp.zeros(1)])
+    path = pseudo_arclength(_rod_residual, u0, point.lam, (rod, boundary, scales), lam_stop=lam_stop,
+                            ds=ds, ds_max=ds_max, lam_scale=lam_scale or 1.0, tangent0=t0, **kwargs)
     return _load_path(rod, boundary, scales, path, None)
 
 
