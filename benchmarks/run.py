@@ -34,6 +34,7 @@ SUITE = {
     "gradient": (["bench_gradient.py", "32", "256"], ["bench_gradient.py", "32"]),
     "hourglass": (["hourglass_study.py"], ["hourglass_study.py", "--quick"]),
     "curved": (["bench_curved.py"], ["bench_curved.py", "8", "16"]),
+    "spatial": (["spatial_study.py"], ["spatial_study.py", "--quick"]),
 }
 
 

@@ -54,7 +54,8 @@ from ._continuation import (
 )
 from ._banded import BlockTridiagonal, TangentBlocks, tangent_blocks
 from ._mass import MassOperator, block_tridiagonal_solve, mass_operator
-from ._material import AbstractMaterial, MooneyRivlin, NeoHookean, StVenantKirchhoff
+from ._material import INCOMPRESSIBLE_BULK_RATIO, AbstractMaterial, MooneyRivlin, NeoHookean, StVenantKirchhoff
+from ._section import SECTION_SHAPES, Section
 from ._boundary import Boundary, moment_work, rotation_matrix
 from ._elastica import ElasticaSolution, elastica, elastica_directors
 from ._postprocess import (
@@ -132,6 +133,9 @@ __all__ = [
     "strains",
     "total_potential",
     "AbstractMaterial",
+    "INCOMPRESSIBLE_BULK_RATIO",
+    "SECTION_SHAPES",
+    "Section",
     "BEAM_FREE_FREE_K",
     "ElementReference",
     "INERTIA_PRESETS",

@@ -135,31 +135,39 @@ class QuadraticPsi(eqx.Module):
 def paper_constants(
     reference: ReferenceRod, material: AbstractMaterial, k=0.001
 ) -> PaperPsi:
-    """The Cosserat constants of Section 8 for a rectangular ``H x W`` section.
+    """The Cosserat constants of Section 8.
 
-    ``k1 = E H^2/(12 L^2)``, ``k2 = E W^2/(12 L^2)`` (100); ``k3 = mu H W g(H/W)/(3 L^2)``
-    (116); ``k4 = k mu H^2/L^2``, ``k5 = k mu W^2/L^2``, ``k6 = k mu H W/L^2`` (121);
-    ``k7 = k8 = 0`` (66).  ``L`` is each element's reference length.
+    For the paper's ``H x W`` rectangle: ``k1 = E H^2/(12 L^2)``, ``k2 = E W^2/(12 L^2)``
+    (100); ``k3 = mu H W g(H/W)/(3 L^2)`` (116); ``k4 = k mu H^2/L^2``, ``k5 = k mu W^2/L^2``,
+    ``k6 = k mu H W/L^2`` (121); ``k7 = k8 = 0`` (66).  ``L`` is each element's reference
+    length.  For any `Section` the same derivations give, with the radii of gyration
+    ``I_alpha / A`` in place of ``H^2/12``, ``W^2/12`` and the Saint-Venant ``J``:
+
+        k1 = E I1/(A L^2),  k2 = E I2/(A L^2),  k3 = mu J/(A L^2),
+        k4 = 12 k mu I1/(A L^2),  k5 = 12 k mu I2/(A L^2),  k6 = 12 k mu sqrt(I1 I2)/(A L^2)
+
+    (identical for the rectangle, where ``J = H^2 W^2 g/3`` (114)).
 
     Arguments:
-        reference: the reference rod (gives ``H``, ``W`` and the element lengths).
+        reference: the reference rod (gives the section and the element lengths).
         material: gives ``E*`` and ``mu*``.
         k: hour-glass constant of (121), >= 0 (paper: 0.001).
     """
     check_nonnegative("k", k)
-    H, W = reference.height, reference.width
+    sec = reference.section
+    r1, r2 = sec.I1 / sec.area, sec.I2 / sec.area  # squared radii of gyration
     L2 = reference.elements.length**2
     E, mu = material.young, material.shear
     k = jnp.asarray(k, jnp.float64)
     zero = jnp.zeros_like(L2)
     ks = jnp.stack(
         [
-            E * H**2 / (12 * L2),
-            E * W**2 / (12 * L2),
-            mu * H * W * torsion_function(H / W) / (3 * L2),
-            k * mu * H**2 / L2,
-            k * mu * W**2 / L2,
-            k * mu * H * W / L2,
+            E * r1 / L2,
+            E * r2 / L2,
+            mu * sec.J / sec.area / L2,
+            12 * k * mu * r1 / L2,
+            12 * k * mu * r2 / L2,
+            12 * k * mu * jnp.sqrt(r1 * r2) / L2,
             zero,
             zero,
         ],
@@ -169,12 +177,13 @@ def paper_constants(
 
 
 def galerkin_constants(reference: ReferenceRod, material) -> PaperPsi:
-    """Constants of the linear Galerkin element, Eq. (D.10) (requires ``material.bulk``)."""
-    H, W = reference.height, reference.width
+    """Constants of the linear Galerkin element, Eq. (D.10) (requires ``material.bulk``);
+    ``H^2``, ``W^2`` there are ``12 I1/A``, ``12 I2/A`` for a general section."""
+    sec = reference.section
     L2 = reference.elements.length**2
     K, mu = material.bulk, material.shear
     c = K + 4.0 * mu / 3.0
-    h2, w2 = H**2 / L2, W**2 / L2
+    h2, w2 = 12 * sec.I1 / sec.area / L2, 12 * sec.I2 / sec.area / L2
     ks = jnp.stack(
         [
             (mu + c * h2) / 12,
@@ -201,7 +210,10 @@ def director_inertia(reference: ReferenceRod, preset: str = "paper"):
       straight beam).
     * ``"paper"`` (default): the integrated values with ``y^11 = H^2/pi^2``,
       ``y^22 = W^2/pi^2``, ``y^33 = L^2/pi^2`` (124) and ``y^44 = y^55 = (L/K)^4`` (134),
-      ``K = 4.7300407...`` (133).
+      ``K = 4.7300407...`` (133).  For a general section ``y^11 = (12/pi^2) I1/A`` and
+      ``y^22 = (12/pi^2) I2/A``: (124) scales the rectangle's integrated ``H^2/12`` by
+      ``12/pi^2``, and we keep that ratio (an assumption: (124) is derived for the
+      rectangle); ``y^33``, ``y^44``, ``y^55`` do not depend on the section.
     * ``"diagonal"``: ``"paper"`` with ``y^33 = L^2/4``, ``y^44 = L^2 y^11/4``,
       ``y^55 = L^2 y^22/4`` (150), which makes the mass operator diagonal.
     """
@@ -211,9 +223,9 @@ def director_inertia(reference: ReferenceRod, preset: str = "paper"):
     if preset == "integrated":
         return y
     L = reference.elements.length
-    H, W = reference.height, reference.width
-    y11 = jnp.broadcast_to(H**2 / jnp.pi**2, L.shape)
-    y22 = jnp.broadcast_to(W**2 / jnp.pi**2, L.shape)
+    sec = reference.section
+    y11 = jnp.broadcast_to(12 * sec.I1 / sec.area / jnp.pi**2, L.shape)
+    y22 = jnp.broadcast_to(12 * sec.I2 / sec.area / jnp.pi**2, L.shape)
     if preset == "paper":
         y33 = L**2 / jnp.pi**2
         y44 = y55 = (L / BEAM_FREE_FREE_K) ** 4

@@ -5,12 +5,11 @@ N+1 cross-sections; their reference values ``D0*, D1*, D2*`` are stored in
 `ReferenceRod.nodes`.  Each element I joins nodes I and I+1; its reference directors
 ``D_0..D_5`` follow from Eq. (68), and the element constants ``D^{1/2} V`` (C.9),
 ``V^alpha`` (C.12) and the integrated director inertias ``y^{ij}`` (B.1) are computed by
-Gauss-Legendre quadrature over the element region
-
-    |theta^1| <= H/2,  |theta^2| <= W/2,  |theta3bar| <= L/2,
-
-with the position field of Eq. (A.1).  Under (A.1) every integrand is a polynomial of
-degree <= 7 in each coordinate, so 4-point Gauss-Legendre is exact (up to round-off).
+quadrature over the element region (section) x ``|theta3bar| <= L/2`` with the position
+field of Eq. (A.1).  Under (A.1) every integrand is a polynomial of degree <= 7 in
+``theta3bar`` (4-point Gauss-Legendre is exact) and of total degree <= 3 in the section
+coordinates, which the section's four-point moment rule integrates exactly
+(`Section.quadrature`; for the paper's rectangle it is the 2 x 2 Gauss rule).
 
 Everything here is plain `jax.numpy`, so a reference rod built inside a function is
 differentiable with respect to its section sizes, length and node positions.
@@ -24,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._section import Section
 from ._validate import check_int_at_least, check_positive, concrete, require_x64
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
@@ -51,7 +51,7 @@ class ElementReference(eqx.Module):
     inertia: Float[Array, "elements 6 6"]
 
 
-def _element_reference(n1, n2, height, width):
+def _element_reference(n1, n2, section: Section):
     """Reference constants of one element from its two nodal director triples."""
     length = jnp.linalg.norm(n2[0] - n1[0])
     d0 = 0.5 * (n1[0] + n2[0])
@@ -65,14 +65,9 @@ def _element_reference(n1, n2, height, width):
     reciprocal = jnp.linalg.inv(dmat)  # rows D^1, D^2, D^3 (15)
     dhalf = jnp.dot(jnp.cross(d1, d2), d3)
 
-    gx = jnp.asarray(_GAUSS_X)
-    gw = jnp.asarray(_GAUSS_W)
-    t1 = 0.5 * height * gx
-    t2 = 0.5 * width * gx
-    t3 = 0.5 * length * gx
-    w1 = 0.5 * height * gw
-    w2 = 0.5 * width * gw
-    w3 = 0.5 * length * gw
+    section_pts, section_w = section.quadrature()
+    t3 = 0.5 * length * jnp.asarray(_GAUSS_X)
+    w3 = 0.5 * length * jnp.asarray(_GAUSS_W)
 
     def at_point(a, b, c):
         # Covariant base vectors of (A.1) and their reciprocals (A.5).
@@ -90,48 +85,50 @@ def _element_reference(n1, n2, height, width):
         return ghalf, jnp.stack([va1, va2]), ghalf * jnp.outer(phi, phi)
 
     pts = jax.vmap(
-        lambda a, wa: jax.vmap(
-            lambda b, wb: jax.vmap(lambda c, wc: (wa * wb * wc, at_point(a, b, c)))(t3, w3)
-        )(t2, w2)
-    )(t1, w1)
+        lambda ab, wab: jax.vmap(lambda c, wc: (wab * wc, at_point(ab[0], ab[1], c)))(t3, w3)
+    )(section_pts, section_w)
     weights, (ghalf, va, yy) = pts
     vol = jnp.sum(weights * ghalf)  # D^{1/2} V
-    v_alpha = jnp.einsum("abc,abcij->ij", weights, va) / vol
-    inertia = jnp.einsum("abc,abcij->ij", weights, yy) / vol
+    v_alpha = jnp.einsum("pc,pcij->ij", weights, va) / vol
+    inertia = jnp.einsum("pc,pcij->ij", weights, yy) / vol
     return directors, reciprocal, dhalf, vol / dhalf, v_alpha, inertia, length
 
 
 class ReferenceRod(eqx.Module):
     """Stress-free reference configuration of a rod of N elements.
 
+    Build it as ``ReferenceRod(nodes, height, width)`` (the paper's ``H x W`` rectangle) or
+    ``ReferenceRod(nodes, section=Section.circle(r))`` (any `Section`).
+
     Attributes:
         nodes: reference nodal directors ``(D0*, D1*, D2*)``, shape (N+1, 3, 3);
             ``D0*`` in m, the section vectors dimensionless.
-        height: section size ``H`` along ``D1*`` [m] (Eq. 77).
-        width: section size ``W`` along ``D2*`` [m] (Eq. 77).
+        section: the cross-section (`Section`).
         elements: per-element reference constants (`ElementReference`).
     """
 
     nodes: Float[Array, "nodes 3 3"]
-    height: Float[Array, ""]
-    width: Float[Array, ""]
+    section: Section
     elements: ElementReference
 
-    def __init__(self, nodes, height, width):
+    def __init__(self, nodes, height=None, width=None, *, section: Section | None = None):
         require_x64()
-        check_positive("height", height)
-        check_positive("width", width)
+        if section is None:
+            if height is None or width is None:
+                raise ValueError("give the section as height and width (a rectangle) or as section=")
+            section = Section.rectangle(height, width)
+        elif height is not None or width is not None:
+            raise ValueError("give either height and width or section=, not both")
+        if not isinstance(section, Section):
+            raise TypeError(f"section must be a Section, got {type(section).__name__}")
         nodes = jnp.asarray(nodes, dtype=jnp.float64)
         if nodes.ndim != 3 or nodes.shape[1:] != (3, 3) or nodes.shape[0] < 2:
             raise ValueError(
                 f"nodes must have shape (N+1, 3, 3) with N >= 1, got {tuple(nodes.shape)}"
             )
         self.nodes = nodes
-        self.height = jnp.asarray(height, dtype=jnp.float64)
-        self.width = jnp.asarray(width, dtype=jnp.float64)
-        out = jax.vmap(_element_reference, in_axes=(0, 0, None, None))(
-            nodes[:-1], nodes[1:], self.height, self.width
-        )
+        self.section = section
+        out = jax.vmap(_element_reference, in_axes=(0, 0, None))(nodes[:-1], nodes[1:], section)
         directors, reciprocal, dhalf, volume, v_alpha, inertia, length = out
         self.elements = ElementReference(
             length=length,
@@ -159,14 +156,31 @@ class ReferenceRod(eqx.Module):
         return self.nodes.shape[0] - 1
 
     @property
+    def height(self) -> Float[Array, ""]:
+        """Section extent ``H`` along ``D1*`` [m] (Eq. 77 for the rectangle)."""
+        return self.section.height
+
+    @property
+    def width(self) -> Float[Array, ""]:
+        """Section extent ``W`` along ``D2*`` [m]."""
+        return self.section.width
+
+    @property
     def area(self) -> Float[Array, ""]:
-        """Reference cross-sectional area ``A = H W`` [m^2]."""
-        return self.height * self.width
+        """Reference cross-sectional area ``A`` [m^2] (``H W`` for the rectangle)."""
+        return self.section.area
 
     @property
     def total_length(self) -> Float[Array, ""]:
         """Sum of the element lengths ``L`` [m]."""
         return jnp.sum(self.elements.length)
+
+
+def _rod(nodes, height, width, section) -> ReferenceRod:
+    """`ReferenceRod` with `section` when given, else the ``height x width`` rectangle."""
+    if section is not None:
+        return ReferenceRod(nodes, section=section)
+    return ReferenceRod(nodes, height, width)
 
 
 def straight_rod(
@@ -176,6 +190,7 @@ def straight_rod(
     width=0.1,
     *,
     node_positions=None,
+    section: Section | None = None,
 ) -> ReferenceRod:
     """Straight rod along ``e3`` with a rectangular ``H x W`` section (Eqs. 76-78).
 
@@ -186,6 +201,7 @@ def straight_rod(
         width: ``W`` [m], along ``D2* = e2``.
         node_positions: optional increasing coordinates (N+1,) of the nodes along
             ``e3`` from 0 to ``length``; uniform (Eq. 151) by default.
+        section: any `Section` (circle, ellipse, general); then `height`, `width` are unused.
 
     Returns:
         The `ReferenceRod`; ``D^{1/2} = 1``, ``V = L H W`` and ``V^alpha = 0`` (79).
@@ -207,7 +223,7 @@ def straight_rod(
     e = jnp.eye(3)
     d0 = jnp.zeros((n, 3)).at[:, 2].set(z)
     nodes = jnp.stack([d0, jnp.broadcast_to(e[0], (n, 3)), jnp.broadcast_to(e[1], (n, 3))], 1)
-    return ReferenceRod(nodes, height, width)
+    return _rod(nodes, height, width, section)
 
 
 def curved_rod(
@@ -216,6 +232,8 @@ def curved_rod(
     node_parameters,
     height=0.1,
     width=0.1,
+    *,
+    section: Section | None = None,
 ) -> ReferenceRod:
     """General curved rod from user functions of a curve parameter ``s``.
 
@@ -225,6 +243,7 @@ def curved_rod(
             make ``d1 x d2 . t > 0`` with ``t`` the direction of increasing ``s``.
         node_parameters: increasing values of ``s`` at the N+1 nodes.
         height, width: section sizes ``H`` (along ``d1``) and ``W`` (along ``d2``) [m].
+        section: any `Section` instead of the ``H x W`` rectangle.
 
     Returns:
         The `ReferenceRod` whose elements interpolate the nodal directors as in (A.1).
@@ -237,10 +256,10 @@ def curved_rod(
         raise ValueError("node_parameters must be strictly increasing")
     d0 = jax.vmap(lambda t: jnp.asarray(centerline(t), jnp.float64))(s)
     d1, d2 = jax.vmap(lambda t: tuple(jnp.asarray(v, jnp.float64) for v in frame(t)))(s)
-    return ReferenceRod(jnp.stack([d0, d1, d2], axis=1), height, width)
+    return _rod(jnp.stack([d0, d1, d2], axis=1), height, width, section)
 
 
-def sampled_rod(points, d1, height=0.1, width=0.1) -> ReferenceRod:
+def sampled_rod(points, d1, height=0.1, width=0.1, *, section: Section | None = None) -> ReferenceRod:
     """Rod whose nodes are sampled centreline points with given section directions.
 
     Arguments:
@@ -249,6 +268,7 @@ def sampled_rod(points, d1, height=0.1, width=0.1) -> ReferenceRod:
             to the rod: its part normal to the centreline tangent is used, normalised);
             ``d2* = t x d1*`` with ``t`` the tangent (central differences of `points`).
         height, width: section sizes ``H`` (along ``d1*``) and ``W`` (along ``d2*``) [m].
+        section: any `Section` instead of the ``H x W`` rectangle.
 
     Raises:
         ValueError: fewer than 2 points, repeated points, or a ``d1`` along the tangent.
@@ -270,7 +290,7 @@ def sampled_rod(points, d1, height=0.1, width=0.1) -> ReferenceRod:
         raise ValueError("d1: every section direction must have a part normal to the centreline")
     n /= size[:, None]
     d2 = np.cross(t, n)
-    return ReferenceRod(jnp.asarray(np.stack([P, n, d2], axis=1)), height, width)
+    return _rod(jnp.asarray(np.stack([P, n, d2], axis=1)), height, width, section)
 
 
 def _plane_basis(plane: str):
@@ -292,6 +312,7 @@ def arc_rod(
     width=0.1,
     *,
     plane: str = "xy",
+    section: Section | None = None,
 ) -> ReferenceRod:
     """Circular arc starting at the origin, tangent along the plane's second axis.
 
@@ -305,6 +326,7 @@ def arc_rod(
         angle: subtended angle [rad] in (0, 2 pi].
         height, width: ``H`` (in-plane, along ``d1*``) and ``W`` (out of plane) [m].
         plane: ``"xy"``, ``"yz"``, ``"zx"`` or ``"xz"``.
+        section: any `Section` instead of the ``H x W`` rectangle.
     """
     check_int_at_least("n_elements", n_elements, 1)
     check_positive("radius", radius)
@@ -324,7 +346,7 @@ def arc_rod(
         return jnp.cross(w, t), w
 
     s = jnp.linspace(0.0, 1.0, n_elements + 1) * radius * angle
-    return curved_rod(centerline, frame, s, height, width)
+    return curved_rod(centerline, frame, s, height, width, section=section)
 
 
 def helix_rod(
@@ -334,6 +356,8 @@ def helix_rod(
     turns=3.0,
     height=0.01,
     width=0.01,
+    *,
+    section: Section | None = None,
 ) -> ReferenceRod:
     """Right-handed helix about ``e3``: ``(R cos phi, R sin phi, pitch phi / 2 pi)``.
 
@@ -346,6 +370,7 @@ def helix_rod(
         pitch: rise per turn [m] (> 0).
         turns: number of turns (> 0).
         height, width: wire section sizes [m] along the normal and binormal.
+        section: any `Section` instead of the ``H x W`` rectangle (e.g. a round wire).
     """
     check_int_at_least("n_elements", n_elements, 1)
     check_positive("radius", radius)
@@ -364,4 +389,4 @@ def helix_rod(
         return n, jnp.cross(t, n)
 
     phi = jnp.linspace(0.0, 1.0, n_elements + 1) * 2 * jnp.pi * turns
-    return curved_rod(centerline, frame, phi, height, width)
+    return curved_rod(centerline, frame, phi, height, width, section=section)

@@ -11,13 +11,47 @@ import abc
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._validate import check_open_interval, check_positive
 
 
+# Penalty bulk modulus of the incompressible limit, as a multiple of mu* (`from_moduli`).
+INCOMPRESSIBLE_BULK_RATIO = 1.0e3
+
+
 class AbstractMaterial(eqx.Module):
-    """Isotropic hyperelastic material: ``W(C)`` per unit reference volume [Pa]."""
+    """Isotropic hyperelastic material: ``W(C)`` per unit reference volume [Pa].
+
+    The concrete materials take ``(mu, nu)``; `from_moduli` builds one from ``(E, G)``.
+    """
+
+    @classmethod
+    def from_moduli(cls, young, shear, *, bulk_ratio=INCOMPRESSIBLE_BULK_RATIO):
+        """The material with small-strain moduli ``E* = young`` and ``mu* = shear`` [Pa].
+
+        ``nu* = E/(2 G) - 1`` must lie in (-1, 0.5], i.e. ``0 < E/G <= 3``.  The
+        incompressible limit ``G = E/3`` (to 1e-12 relative) has no finite bulk modulus; it
+        is replaced by the penalty ``K* = bulk_ratio G`` (default 1000), i.e.
+        ``nu* = (3 K - 2 G) / (2 (3 K + G))``.  That makes the small-strain Young's
+        modulus ``9 K G / (3 K + G) = E (1 - 1/(3 bulk_ratio + 1))``: 3.3e-4 low for the
+        default, and volume changes of order ``stress / K``.
+        """
+        E = np.asarray(young, float)
+        G = np.asarray(shear, float)
+        if not (np.all(np.isfinite(E)) and np.all(E > 0)):
+            raise ValueError(f"young must be > 0, got {young!r}")
+        if not (np.all(np.isfinite(G)) and np.all(G > 0)):
+            raise ValueError(f"shear must be > 0, got {shear!r}")
+        ratio = E / G
+        if np.any(ratio > 3.0 * (1 + 1e-12)):
+            raise ValueError(f"young/shear must be in (0, 3] (Poisson's ratio in (-1, 0.5]), got {float(np.max(ratio))!r}")
+        if not bulk_ratio > 0:
+            raise ValueError(f"bulk_ratio must be > 0, got {bulk_ratio!r}")
+        nu_penalty = (3 * bulk_ratio - 2) / (2 * (3 * bulk_ratio + 1))
+        nu = np.where(ratio >= 3.0 * (1 - 1e-12), nu_penalty, ratio / 2 - 1)
+        return cls(mu=G, nu=nu)
 
     @abc.abstractmethod
     def __call__(self, C: Float[Array, "3 3"]) -> Float[Array, ""]:

@@ -42,9 +42,8 @@ def section_moments(X: Directors, couples: Directors) -> jax.Array:
 
 
 def bending_stiffness(rod: Rod):
-    """``E* I*`` with ``I* = H^3 W / 12`` (E.3) [N m^2]."""
-    ref = rod.reference
-    return rod.material.young * ref.height**3 * ref.width / 12
+    """``E* I*`` [N m^2] with ``I* = I1`` of the section (``H^3 W / 12`` for the rectangle, (E.3))."""
+    return rod.material.young * rod.reference.section.I1
 
 
 def clamp_curvature(rod: Rod, X: Directors, body_force=None) -> jax.Array:

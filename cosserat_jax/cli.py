@@ -149,13 +149,20 @@ def _sweep(args) -> int:
 
 
 def _solve(args) -> int:
+    import numpy as np
+
+    from . import export
     from .problem_file import ProblemFileError, load_problem, solve_problem
 
     try:
         problem = load_problem(args.file)
     except ProblemFileError as e:
         return _fail(str(e), 2)
-    _, out = solve_problem(problem)
+    sol, out = solve_problem(problem)
+    ref = problem.rod.reference
+    for path, save in ((args.npz, export.save_npz), (args.vtp, export.save_vtp)):
+        if path and out["converged"]:  # never write an unconverged state as a result
+            save(path, np.asarray(sol.X), float(ref.height), float(ref.width))
     _print(out, args.json)
     if not out["converged"]:
         return _fail(f"not converged: {out['reason']}", 1)
@@ -476,6 +483,8 @@ def build_parser() -> argparse.ArgumentParser:
     so = sub.add_parser("solve", help="solve a JSON problem file (README: problem files)")
     so.add_argument("file", help="path of the JSON problem file")
     so.add_argument("--json", action="store_true")
+    so.add_argument("--npz", metavar="PATH", help="also write the deformed shape (.npz, see cosserat_jax.export)")
+    so.add_argument("--vtp", metavar="PATH", help="also write it as VTK PolyData for ParaView (.vtp)")
     so.set_defaults(func=_solve)
 
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG")

@@ -212,3 +212,49 @@ def figure11c(rows, path=None):
     if path:
         fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_rod_3d(X, height, width, *, ax=None, frames=True, sections=True, color="C0", label=None,
+                path=None):
+    """Draw a deformed rod in 3-D: its centroid line, the section quadrilaterals and (with
+    `frames`) the section vectors ``d1*`` (red) and ``d2*`` (blue) at every node.
+
+    Arguments:
+        X: nodal directors (N+1, 3, 3).
+        height, width: ``H``, ``W`` [m]; the arrows are ``H/2 d1*`` and ``W/2 d2*`` long.
+        ax: a matplotlib 3-D axes to draw into (default: a new figure).
+        path: save the figure there (and close it) when given.
+
+    Returns:
+        the axes.
+    """
+    from .export import section_corners
+
+    X = np.asarray(X, float)
+    own = ax is None
+    if own:
+        fig = plt.figure(figsize=(6, 6))
+        ax = fig.add_subplot(projection="3d")
+    c = X[:, 0]
+    ax.plot(c[:, 0], c[:, 1], c[:, 2], "-", color=color, label=label)
+    if sections:
+        corners = section_corners(X, height, width)
+        loops = np.concatenate([corners, corners[:, :1]], axis=1)
+        for q in loops:
+            ax.plot(q[:, 0], q[:, 1], q[:, 2], "-", color=color, lw=0.6, alpha=0.7)
+    if frames:
+        for j, (col, size) in enumerate((("r", height), ("b", width)), start=1):
+            d = X[:, j] * float(size) / 2
+            ax.quiver(c[:, 0], c[:, 1], c[:, 2], d[:, 0], d[:, 1], d[:, 2], color=col, lw=0.8)
+    lo, hi = c.min(axis=0), c.max(axis=0)
+    mid, span = 0.5 * (lo + hi), max(float(np.max(hi - lo)), float(height), float(width))
+    ax.set_xlim(mid[0] - span / 2, mid[0] + span / 2)
+    ax.set_ylim(mid[1] - span / 2, mid[1] + span / 2)
+    ax.set_zlim(mid[2] - span / 2, mid[2] + span / 2)
+    ax.set_xlabel("$x_1$ [m]")
+    ax.set_ylabel("$x_2$ [m]")
+    ax.set_zlabel("$x_3$ [m]")
+    if own and path:
+        ax.figure.savefig(path, dpi=120)
+        plt.close(ax.figure)
+    return ax

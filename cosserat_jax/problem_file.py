@@ -7,8 +7,11 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
                | {"kind": "helix", "radius": R, "pitch": p, "turns": n}
                | {"kind": "points", "points": [[x, y, z], ...], "d1": [[..], ...]}
                | {"kind": "points", "file": "samples.csv" | "samples.npy"},
-     "section": {"height": H, "width": W},
-     "material": {"mu": mu, "nu": nu, ["density": 7800.0]},
+     "section": {"height": H, "width": W}                       (rectangle)
+              | {"shape": "circle", "radius": r}
+              | {"shape": "ellipse", "semi_axes": [a1, a2]}
+              | {"shape": "general", "area": A, "I1": I1, "I2": I2, "J": J, ["height"], ["width"]},
+     "material": {"mu": mu, "nu": nu, ["density": 7800.0]} | {"E": E, "G": G, ["density"]},
      ["constants": {"k": 0.001}],
      "elements": N,
      "ends": {"start": END, "end": END},        END: "clamped" | "pinned" | "free"
@@ -23,6 +26,9 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
   sample, so ``elements`` must be the number of samples minus one), inline or from a file
   with six columns ``x y z d1x d1y d1z`` (CSV, ``#`` comments allowed, or ``.npy``; a
   relative path is taken from the problem file's folder).
+* ``section``: the axes ``1``, ``2`` are ``d1*``, ``d2*``; ``I1 = int (theta^1)^2 dA``
+  (`cosserat_jax.Section`); ``material``: ``E, G`` gives ``nu = E/(2G) - 1`` (``G = E/3``:
+  the incompressible limit with a penalty bulk modulus, `AbstractMaterial.from_moduli`).
 * ``clamped``: ``d0*, d1*, d2*`` all held (a full clamp, unlike the partial clamp (156) of
   Section 10); ``pinned``: ``d0*`` held, the section free to turn and deform; ``free``.
 * ``end_force``: a dead force [N] on ``d0*`` of the last node; ``end_moment``: a moment [N m]
@@ -44,6 +50,7 @@ from ._boundary import Boundary
 from ._energy import Rod, element_energies, make_rod
 from ._geometry import arc_rod, helix_rod, sampled_rod, straight_rod
 from ._material import MooneyRivlin
+from ._section import Section
 from ._solution import StaticSolution
 from ._static import solve_equilibrium
 
@@ -142,18 +149,17 @@ def _reference(geo, section, n, base=None):
         _fail("geometry.kind", f"expected one of {sorted(_GEOMETRY)}, got {kind!r}")
     req, opt = _GEOMETRY[kind]
     _object(geo, "geometry", req | {"kind"}, opt)
-    H, W = section
     if kind == "points":
         pts, d1 = _samples(geo, base)
         if pts.shape[0] != n + 1:
             _fail("elements", f"kind 'points' has {pts.shape[0]} samples, so elements must be "
                               f"{pts.shape[0] - 1}, got {n}")
         try:
-            return sampled_rod(pts, d1, H, W)
+            return sampled_rod(pts, d1, section=section)
         except ValueError as e:
             _fail("geometry", str(e))
     if kind == "straight":
-        return straight_rod(n, _number(geo["length"], "geometry.length", positive=True), H, W)
+        return straight_rod(n, _number(geo["length"], "geometry.length", positive=True), section=section)
     if kind == "arc":
         R = _number(geo["radius"], "geometry.radius", positive=True)
         angle = _number(geo["angle_deg"], "geometry.angle_deg", positive=True)
@@ -162,10 +168,10 @@ def _reference(geo, section, n, base=None):
         plane = geo.get("plane", "xy")
         if plane not in ("xy", "yz", "zx", "xz"):
             _fail("geometry.plane", f"expected one of ['xy', 'xz', 'yz', 'zx'], got {plane!r}")
-        return arc_rod(n, R, np.deg2rad(angle), H, W, plane=plane)
+        return arc_rod(n, R, np.deg2rad(angle), plane=plane, section=section)
     return helix_rod(n, _number(geo["radius"], "geometry.radius", positive=True),
                      _number(geo["pitch"], "geometry.pitch", positive=True),
-                     _number(geo["turns"], "geometry.turns", positive=True), H, W)
+                     _number(geo["turns"], "geometry.turns", positive=True), section=section)
 
 
 def _end(boundary, node, kind, path):
@@ -178,18 +184,57 @@ def _end(boundary, node, kind, path):
     return boundary
 
 
+_SECTIONS = {"rectangle": ({"height", "width"}, set()), "circle": ({"radius"}, set()),
+             "ellipse": ({"semi_axes"}, set()), "general": ({"area", "I1", "I2", "J"}, {"height", "width"})}
+
+
+def _section(sec) -> Section:
+    if not isinstance(sec, dict):
+        _fail("section", f"expected an object, got {type(sec).__name__}")
+    shape = sec.get("shape", "rectangle")
+    if shape not in _SECTIONS:
+        _fail("section.shape", f"expected one of {sorted(_SECTIONS)}, got {shape!r}")
+    req, opt = _SECTIONS[shape]
+    _object(sec, "section", req, opt | {"shape"})
+    num = lambda key: _number(sec[key], f"section.{key}", positive=True)
+    try:
+        if shape == "rectangle":
+            return Section.rectangle(num("height"), num("width"))
+        if shape == "circle":
+            return Section.circle(num("radius"))
+        if shape == "ellipse":
+            a = sec["semi_axes"]
+            if not (isinstance(a, list) and len(a) == 2):
+                _fail("section.semi_axes", f"expected [a1, a2], got {a!r}")
+            return Section.ellipse(*(_number(v, f"section.semi_axes[{i}]", positive=True) for i, v in enumerate(a)))
+        return Section.general(num("area"), num("I1"), num("I2"), num("J"),
+                               *(num(k) if k in sec else None for k in ("height", "width")))
+    except ValueError as e:
+        _fail("section", str(e))
+
+
+def _material(mat):
+    if isinstance(mat, dict) and ("E" in mat or "G" in mat):
+        _object(mat, "material", {"E", "G"}, {"density"})
+        try:
+            return MooneyRivlin.from_moduli(_number(mat["E"], "material.E", positive=True),
+                                            _number(mat["G"], "material.G", positive=True))
+        except ValueError as e:
+            _fail("material", str(e))
+    _object(mat, "material", {"mu", "nu"}, {"density"})
+    return MooneyRivlin(_number(mat["mu"], "material.mu", positive=True),
+                        _number(mat["nu"], "material.nu", low=-1.0, high=0.5))
+
+
 def parse_problem(spec: dict, base=None) -> Problem:
     """Build a `Problem` from a parsed problem file (a dict); raises `ProblemFileError`.
     ``base``: folder for relative sample-file paths."""
     _object(spec, "(top level)", _REQUIRED_TOP, _TOP - _REQUIRED_TOP)
-    sec = _object(spec["section"], "section", {"height", "width"})
-    section = (_number(sec["height"], "section.height", positive=True),
-               _number(sec["width"], "section.width", positive=True))
+    section = _section(spec["section"])
     n = _integer(spec["elements"], "elements", 1)
     reference = _reference(spec["geometry"], section, n, base)
-    mat = _object(spec["material"], "material", {"mu", "nu"}, {"density"})
-    material = MooneyRivlin(_number(mat["mu"], "material.mu", positive=True),
-                            _number(mat["nu"], "material.nu", low=-1.0, high=0.5))
+    material = _material(spec["material"])
+    mat = spec["material"]
     density = _number(mat.get("density", 7800.0), "material.density", positive=True)
     const = _object(spec.get("constants", {}), "constants", set(), {"k"})
     k = const.get("k", 0.001)

@@ -10,7 +10,7 @@ import dataclasses
 import numpy as np
 
 from ._boundary import Boundary
-from ._constants import HOURGLASS_CONTROL_K, torsion_function
+from ._constants import HOURGLASS_CONTROL_K
 from ._continuation import continue_load, switch_branch
 from ._energy import Rod, make_rod, strain_energy
 from ._geometry import helix_rod, straight_rod
@@ -23,12 +23,11 @@ from ._validate import check_int_at_least, check_positive
 GREENHILL_CLAMPED = 2 * 4.493409457909064
 
 
-def _square_stiffnesses(rod: Rod):
-    """``(E I, G J)`` of the square section [N m^2]: ``I = H^4/12``; ``J`` the Saint-Venant
-    constant that (116) builds into ``k3``."""
-    H = float(rod.reference.height)
-    E, G = float(rod.material.young), float(rod.material.shear)
-    return E * H**4 / 12, G * H**4 * float(torsion_function(1.0)) / 3
+def _stiffnesses(rod: Rod):
+    """``(E I1, G J)`` of the rod's section [N m^2] (``J`` the Saint-Venant constant that
+    (116) builds into ``k3``)."""
+    sec = rod.reference.section
+    return float(rod.material.young * sec.I1), float(rod.material.shear * sec.J)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,7 +69,7 @@ def twisted_rod(n_elements=16, length=1.0, side=0.01, *, k=HOURGLASS_CONTROL_K, 
          .rotate(-1, [0.0, 0.0, 1.0]))
     if gauge:
         b = b.fix(n_elements // 2, "d0", [1])
-    EI, GJ = _square_stiffnesses(rod)
+    EI, GJ = _stiffnesses(rod)
     return TwistedRod(rod, b, GREENHILL_CLAMPED * EI / GJ)
 
 
@@ -195,7 +194,7 @@ def helical_spring(n_elements=64, radius=0.1, pitch=0.05, turns=2.0, wire=0.01, 
     check_positive("wire", wire)
     ref = helix_rod(n_elements, radius=radius, pitch=pitch, turns=turns, height=wire, width=wire)
     rod = make_rod(ref, MooneyRivlin(mu, nu), k=k)
-    EI, GJ = _square_stiffnesses(rod)
+    EI, GJ = _stiffnesses(rod)
     comp = helical_spring_compliance(EI, GJ, radius, pitch, turns)
     P = 1e-3 * radius / comp if force is None else float(force)
     tip = np.asarray(ref.nodes[-1, 0])

@@ -19,10 +19,14 @@ EXAMPLE = pathlib.Path(__file__).parents[1] / "docs" / "examples" / "quarter_arc
 SPEC = json.loads(EXAMPLE.read_text())
 
 
-def test_solve_command_runs_the_issue_example(capsys):
-    code = main(["solve", str(EXAMPLE), "--json"])
+def test_solve_command_runs_the_issue_example(capsys, tmp_path):
+    code = main(["solve", str(EXAMPLE), "--json", "--npz", str(tmp_path / "s.npz"),
+                 "--vtp", str(tmp_path / "s.vtp")])
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["converged"] is True
+    # the exported shape is the reported one
+    np.testing.assert_allclose(np.load(tmp_path / "s.npz")["centroids"], out["centerline"], rtol=1e-15)
+    assert (tmp_path / "s.vtp").read_text().startswith("<?xml")
     assert set(out) >= {"tip", "tip_directors", "converged", "iterations", "energy", "centerline"}
     assert len(out["centerline"]) == 17 and out["centerline"][-1] == out["tip"]
     assert np.asarray(out["tip_directors"]).shape == (2, 3)

@@ -83,7 +83,7 @@ def test_helical_spring_small_load_stiffness_matches_the_classical_formula():
     out = S.spring_stiffness_ratio(spring)
     assert out["ratio"] == pytest.approx(1.0, abs=0.01)
     # the close-coiled limit 2 pi R^3 n / (G J) differs from the pitch formula by 0.1 %
-    EI, GJ = S._square_stiffnesses(spring.rod)
+    EI, GJ = S._stiffnesses(spring.rod)
     close = 2 * np.pi * 0.1**3 * 2.0 / GJ
     assert out["compliance"] == pytest.approx(close, rel=0.01)
     # the load point's deflection is 1e-3 R by construction
