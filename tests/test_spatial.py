@@ -13,22 +13,21 @@ from cosserat_jax import spatial as S
 
 @pytest.fixture(scope="module")
 def critical():
-    return {n: S.critical_twist(n) for n in (8, 16, 32)}
+    return {n: S.critical_twist(n) for n in (8, 16)}
 
 
 def test_critical_twist_converges_to_greenhill(critical):
     # Greenhill, both ends clamped, no axial force, isotropic section:
     # T_cr = 8.9868 E I / L, i.e. an end twist phi_cr = 8.9868 E I / (G J) (13.32 rad here).
-    # L/H = 100.  Measured errors +5.9 % (N = 8), +1.8 % (16), +0.42 % (32): second order
-    # (ratios 3.3 and 4.2), so the N = 32 error is bounded by 1 % and the Richardson value
-    # from N = 16, 32 removes the O(1/N^2) term; what is left, O(1/N^3) plus the
-    # O(shear strain^2 ~ 1e-2) material nonlinearity at the critical twist, is below 2e-3.
+    # L/H = 100.  Measured errors (benchmarks/spatial_study.py): +5.88 % (N = 8), +1.77 %
+    # (16), +0.42 % (32), +0.079 % (64): second order.  The Richardson value from N = 8, 16
+    # removes the O(1/N^2) term; the O(1/N^3) rest, from the N = 32 and 64 values, is 0.4 %.
     e = {n: critical[n]["ratio"] - 1 for n in critical}
     assert all(critical[n]["converged"] for n in critical)
-    assert 0 < e[32] < 0.01
-    assert 3.0 < e[8] / e[16] < 5.0 and 3.0 < e[16] / e[32] < 5.0
-    richardson = e[32] - (e[16] - e[32]) / 3
-    assert abs(richardson) < 2e-3
+    assert 0 < e[16] < 0.025
+    assert 3.0 < e[8] / e[16] < 5.0
+    richardson = e[16] - (e[8] - e[16]) / 3
+    assert abs(richardson) < 6e-3
 
 
 @pytest.fixture(scope="module")

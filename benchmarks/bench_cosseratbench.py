@@ -1,0 +1,62 @@
+"""Issue 10: cosserat-jax in the cosseratbench suite (cosseratbench 0.3, pip install -e ".[bench]").
+
+Runs the suite's contact-free experiments (cantilever, catenary, pendulum, twist) at each
+experiment's default resolution and twice it, for cosserat-jax and for the peers whose
+backends import here (PyElastica, MuJoCo), through the suite's own `experiment.run`
+(which warms up each solver first, so the wall time leaves one-off compilation out only
+where the warm-up compiles the same program).
+
+Usage: python benchmarks/bench_cosseratbench.py [experiment ...] [--solvers a,b] [--single]
+  --single: the default resolution only.  Writes results/cosseratbench.json.
+"""
+
+import json
+import pathlib
+import sys
+import time
+
+from cosseratbench import registry
+from cosseratbench.experiment import run
+
+HERE = pathlib.Path(__file__).parent
+EXPERIMENTS = ("cantilever", "catenary", "pendulum", "twist")
+
+
+def main():
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    names = args or list(EXPERIMENTS)
+    solvers = ["cosserat-jax", "pyelastica", "mujoco"]
+    for a in sys.argv[1:]:
+        if a.startswith("--solvers="):
+            solvers = a.split("=", 1)[1].split(",")
+    single = "--single" in sys.argv
+    out_path = HERE / "results" / "cosseratbench.json"
+    rows = json.loads(out_path.read_text()) if out_path.exists() else []
+    for solver_name in solvers:
+        try:
+            solver = registry.load_solver(solver_name)
+        except Exception as e:  # a peer whose backend is not installed
+            print(f"{solver_name}: not available ({type(e).__name__}: {e})", flush=True)
+            continue
+        for name in names:
+            exp = registry.load_experiment(name)
+            for n in ((exp.n_elements,) if single else (exp.n_elements, 2 * exp.n_elements)):
+                t = time.perf_counter()
+                r = run(exp, solver, n_elements=n)
+                row = {"experiment": name, "solver": solver_name, "n_elements": n,
+                       "outcome": r.outcome, "metrics": r.metrics, "wall_time_s": r.wall_time,
+                       "total_s": time.perf_counter() - t, "failure": r.failure,
+                       "missing": list(r.missing or ())}
+                rows = [q for q in rows if (q["experiment"], q["solver"], q["n_elements"]) != (name, solver_name, n)]
+                rows.append(row)
+                metrics = ", ".join(f"{k} {v:.3g}" if v is not None else f"{k} -" for k, v in (r.metrics or {}).items())
+                print(f"{name:10s} {solver_name:12s} N = {n:3d}: {r.outcome:10s} {metrics} "
+                      f"(run {r.wall_time or float('nan'):.1f} s, total {row['total_s']:.1f} s) "
+                      f"{r.failure or ''}{'; '.join(r.missing or ())}", flush=True)
+                out_path.parent.mkdir(exist_ok=True)
+                out_path.write_text(json.dumps(rows, indent=1, default=str))
+    print(f"wrote {out_path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,96 @@
+"""Issue 10: cosserat-jax as a cosseratbench solver (the adapter and the suite's own checks)."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+cb = pytest.importorskip("cosseratbench")  # the dev extra installs it; the package does not need it
+from cosseratbench import registry  # noqa: E402
+from cosseratbench.experiment import UNSUPPORTED, run  # noqa: E402
+from cosseratbench.solver import Solver  # noqa: E402
+from cosseratbench.trajectory import Trajectory  # noqa: E402
+
+from cosserat_jax import cosseratbench as adapter  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def solver():
+    return registry.load_solver("cosserat-jax")
+
+
+def test_adapter_is_a_solver_found_through_the_entry_point(solver):
+    assert isinstance(solver, adapter.CosseratJaxSolver) and isinstance(solver, Solver)
+    assert solver.name == "cosserat-jax"
+    assert {c.value for c in solver.capabilities} == {"stretch", "shear"}
+    assert "cosserat-jax" in solver.backend_version and "jax" in solver.backend_version
+    scenario = registry.load_experiment("cantilever").scenario
+    json.dumps(solver.settings(scenario, n_elements=20, n_frames=11))
+    with pytest.raises(ValueError, match="time_step_scale"):
+        adapter.CosseratJaxSolver(time_step_scale=0.0)
+
+
+def test_initial_directors_are_the_suites():
+    # at t = 0 the output directors are the scenario's (Rod.directors), for a bent rod too
+    spec = registry.load_experiment("catenary").scenario.rods[0]
+    X0 = adapter.nodal_frames(spec.nodes(12), spec.directors(12))
+    np.testing.assert_allclose(adapter.element_d1(X0), spec.directors(12), atol=1e-12)
+    # nodal frames are orthonormal and right-handed about the nodal tangent
+    np.testing.assert_allclose(np.einsum("nai,nbi->nab", X0[:, 1:], X0[:, 1:]),
+                               np.broadcast_to(np.eye(2), (13, 2, 2)), atol=1e-14)
+
+
+@pytest.fixture(scope="module")
+def cantilever(solver):
+    exp = registry.load_experiment("cantilever")
+    return exp, run(exp, solver, n_elements=exp.n_elements)
+
+
+def test_cantilever_at_the_suites_resolution(cantilever):
+    # The suite's reference is Euler-Bernoulli F L^3/(3 E I).  Our full clamp holds the
+    # section, not a rigid element: the discretisation error is -1/(4 N^2) of the bending
+    # (-6.3e-4 at N = 20), shear adds 3 E I/(G A L^2) = +9e-4 and the penalty bulk modulus
+    # of G = E/3 +3.3e-4: measured 2.0e-4, far inside the issue's 0.5 %.
+    exp, r = cantilever
+    assert r.outcome == "completed"
+    assert r.metrics["tip_deflection_error"] < 5e-3
+    assert r.metrics["settling_residual"] < 1e-12  # the last frames are the equilibrium
+
+
+def test_trajectories_pass_the_suites_shape_checks(cantilever):
+    exp, r = cantilever
+    tr = r.trajectory
+    Trajectory(tr.times, tr.positions, tr.directors)  # __post_init__ validates the shapes
+    assert tr.positions[0].shape == (exp.n_frames, exp.n_elements + 1, 3)
+    d, x = tr.directors[0], tr.positions[0]
+    np.testing.assert_allclose(np.linalg.norm(d, axis=-1), 1.0, atol=1e-12)
+    t = np.diff(x, axis=1)
+    assert np.max(np.abs(np.einsum("fni,fni->fn", d, t))) < 1e-12  # perpendicular to the elements
+    assert tr.times[0] == 0.0 and tr.times[-1] == pytest.approx(exp.scenario.duration)
+
+
+def test_obstacles_are_reported_unsupported_not_run(solver):
+    exp = registry.load_experiment("capstan")  # a rope on a cylinder, with friction
+    r = run(exp, solver, n_elements=10, n_frames=3)
+    assert r.outcome == UNSUPPORTED and r.trajectory is None
+    with pytest.raises(NotImplementedError, match="obstacles"):
+        solver.run(exp.scenario, n_elements=10, n_frames=3)
+
+
+def test_catenary_and_a_short_swing(solver):
+    # Catenary (pins, gravity, a bent start that is not stress-free): the elastic-catenary
+    # reference ignores bending stiffness; at N = 20 the shape is within 2e-3 rod lengths
+    # (measured 4.6e-4 at the suite's N = 50; the chord of an element sits up to
+    # L^2/(8 R N^2) ~ 1e-3 inside the curve the metric measures to).
+    exp = registry.load_experiment("catenary")
+    r = run(exp, solver, n_elements=20, n_frames=5)
+    assert r.outcome == "completed", r.failure
+    assert r.metrics["shape_error"] < 2e-3 and r.metrics["sag_error"] < 5e-3
+    # dynamics: the pendulum for 5 ms at N = 8 runs, keeps the pin and starts at rest
+    pend = registry.load_experiment("pendulum").scenario
+    short = dataclasses.replace(pend, duration=5e-3)
+    tr = solver.run(short, n_elements=8, n_frames=3)
+    np.testing.assert_allclose(tr.positions[0][:, 0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(tr.positions[0][0], pend.rods[0].nodes(8), atol=1e-12)
+    assert np.max(np.abs(tr.positions[0][-1] - tr.positions[0][0])) < 1e-3
