@@ -6,8 +6,9 @@ backends import here (PyElastica, MuJoCo), through the suite's own `experiment.r
 (which warms up each solver first, so the wall time leaves one-off compilation out only
 where the warm-up compiles the same program).
 
-Usage: python benchmarks/bench_cosseratbench.py [experiment ...] [--solvers a,b] [--single]
-  --single: the default resolution only.  Writes results/cosseratbench.json.
+Usage: python benchmarks/bench_cosseratbench.py [experiment ...] [--solvers=a,b] [--single] [--out=NAME]
+  --single: the default resolution only.  Writes (merges into) results/NAME.json
+  (default cosseratbench).  The peers need their backends: pip install "cosseratbench[pyelastica,mujoco]".
 """
 
 import json
@@ -30,12 +31,13 @@ def main():
         if a.startswith("--solvers="):
             solvers = a.split("=", 1)[1].split(",")
     single = "--single" in sys.argv
-    out_path = HERE / "results" / "cosseratbench.json"
+    out = next((a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith("--out=")), "cosseratbench")
+    out_path = HERE / "results" / f"{out}.json"
     rows = json.loads(out_path.read_text()) if out_path.exists() else []
     for solver_name in solvers:
         try:
             solver = registry.load_solver(solver_name)
-        except Exception as e:  # a peer whose backend is not installed
+        except (ImportError, KeyError, ValueError) as e:  # a peer whose backend is not installed
             print(f"{solver_name}: not available ({type(e).__name__}: {e})", flush=True)
             continue
         for name in names:

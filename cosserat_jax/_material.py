@@ -16,7 +16,6 @@ from jaxtyping import Array, Float
 
 from ._validate import check_open_interval, check_positive
 
-
 # Penalty bulk modulus of the incompressible limit, as a multiple of mu* (`from_moduli`).
 INCOMPRESSIBLE_BULK_RATIO = 1.0e3
 

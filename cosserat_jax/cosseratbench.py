@@ -35,6 +35,7 @@ A numerical breakdown raises the suite's `Diverged` with the time.
 """
 
 import importlib.metadata
+import itertools
 
 import jax
 import jax.numpy as jnp
@@ -142,10 +143,11 @@ class _RodProblem:
         if ramp and EndCondition.CLAMPED not in (self.spec.start, self.spec.end):
             # Without a clamp, an isotropic rod's sections may all spin about the centre
             # line at no cost: a zero eigenvalue that leaves the static state undetermined.
-            # Holding the first section's d1* component along its reference d2* removes that spin and
-            # nothing else (the reaction vanishes by the symmetry).
-            D1, D2 = np.asarray(self.rod.reference.nodes[0, 1]), np.asarray(self.rod.reference.nodes[0, 2])
-            b = b.with_frame(0, "d1", np.stack([np.cross(D1, D2), D1, D2])).fix(0, "d1", [2], value=0.0, ramp=False)
+            # Holding the first section's d1* component along its reference d2* removes
+            # that spin and nothing else (the reaction vanishes by the symmetry).
+            D1, D2 = (np.asarray(self.rod.reference.nodes[0, j]) for j in (1, 2))
+            b = b.with_frame(0, "d1", np.stack([np.cross(D1, D2), D1, D2]))
+            b = b.fix(0, "d1", [2], value=0.0, ramp=False)
         for load in self.spec.loads:
             b = b.load(0 if load.at is End.START else self.n, "d0", np.asarray(load.force, float))
         return b.gravity(self.gravity)
@@ -267,7 +269,7 @@ class CosseratJaxSolver:
             b = p.boundary(ramp=True)
             lams = np.linspace(0.0, 1.0, min(PATH_POINTS, n - 1) + 1)
             states = [np.asarray(X)]
-            for lam0, lam in zip(lams[:-1], lams[1:]):
+            for lam0, lam in itertools.pairwise(lams):
                 states.append(self._solve(p, b, float(lam), states[-1], float(lam0), times[-1] * lam))
             states = np.stack(states)
             ramp = np.minimum(1.0, np.arange(1, n) / max(n - 2, 1))

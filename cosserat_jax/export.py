@@ -87,8 +87,8 @@ def save_vtp(path, X, height, width) -> pathlib.Path:
         '<?xml version="1.0"?>',
         '<VTKFile type="PolyData" version="0.1" byte_order="LittleEndian">',
         "<PolyData>",
-        f'<Piece NumberOfPoints="{len(points)}" NumberOfVerts="0" NumberOfLines="0" '
-        f'NumberOfStrips="0" NumberOfPolys="{len(faces)}">',
+        (f'<Piece NumberOfPoints="{len(points)}" NumberOfVerts="0" NumberOfLines="0" '
+         f'NumberOfStrips="0" NumberOfPolys="{len(faces)}">'),
         "<Points>", _data_array("Points", points, 3), "</Points>",
         "<Polys>", _data_array("connectivity", faces, 1),
         _data_array("offsets", 4 * np.arange(1, len(faces) + 1), 1), "</Polys>",

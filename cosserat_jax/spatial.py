@@ -235,7 +235,15 @@ def spring_response(spring: HelicalSpring, factors, load_steps=10) -> dict:
 
 
 __all__ = [
-    "GREENHILL_CLAMPED", "TwistedRod", "twisted_rod", "critical_twist", "twisted_postbuckling",
-    "lateral_deflection", "HelicalSpring", "helical_spring_compliance", "helical_spring",
-    "spring_stiffness_ratio", "spring_response",
+    "GREENHILL_CLAMPED",
+    "HelicalSpring",
+    "TwistedRod",
+    "critical_twist",
+    "helical_spring",
+    "helical_spring_compliance",
+    "lateral_deflection",
+    "spring_response",
+    "spring_stiffness_ratio",
+    "twisted_postbuckling",
+    "twisted_rod",
 ]

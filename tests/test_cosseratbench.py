@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 cb = pytest.importorskip("cosseratbench")  # the dev extra installs it; the package does not need it
-from cosseratbench import registry  # noqa: E402
-from cosseratbench.experiment import UNSUPPORTED, run  # noqa: E402
-from cosseratbench.solver import Solver  # noqa: E402
-from cosseratbench.trajectory import Trajectory  # noqa: E402
+from cosseratbench import registry
+from cosseratbench.experiment import UNSUPPORTED, run
+from cosseratbench.solver import Solver
+from cosseratbench.trajectory import Trajectory
 
-from cosserat_jax import cosseratbench as adapter  # noqa: E402
+from cosserat_jax import cosseratbench as adapter
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,7 @@ def test_cantilever_at_the_suites_resolution(cantilever):
     # section, not a rigid element: the discretisation error is -1/(4 N^2) of the bending
     # (-6.3e-4 at N = 20), shear adds 3 E I/(G A L^2) = +9e-4 and the penalty bulk modulus
     # of G = E/3 +3.3e-4: measured 2.0e-4, far inside the 0.5 %.
-    exp, r = cantilever
+    _, r = cantilever
     assert r.outcome == "completed"
     assert r.metrics["tip_deflection_error"] < 5e-3
     assert r.metrics["settling_residual"] < 1e-12  # the last frames are the equilibrium

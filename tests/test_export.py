@@ -17,7 +17,7 @@ def helix():
 
 
 def test_section_corners_are_the_section_rectangle(helix):
-    ref, X = helix
+    _, X = helix
     c = export.section_corners(X, 0.02, 0.01)
     assert c.shape == (7, 4, 3)
     np.testing.assert_allclose(c.mean(axis=1), X[:, 0], atol=1e-15)  # centred on d0*

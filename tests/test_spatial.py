@@ -82,7 +82,7 @@ def test_helical_spring_small_load_stiffness_matches_the_classical_formula():
     out = S.spring_stiffness_ratio(spring)
     assert out["ratio"] == pytest.approx(1.0, abs=0.01)
     # the close-coiled limit 2 pi R^3 n / (G J) differs from the pitch formula by 0.1 %
-    EI, GJ = S._stiffnesses(spring.rod)
+    _, GJ = S._stiffnesses(spring.rod)
     close = 2 * np.pi * 0.1**3 * 2.0 / GJ
     assert out["compliance"] == pytest.approx(close, rel=0.01)
     # the load point's deflection is 1e-3 R by construction
@@ -118,3 +118,10 @@ def test_curved_references_in_dynamics():
     # released cantilever in test_dynamics
     drift = np.max(np.abs(total - total[0])) / np.max(np.asarray(traj.kinetic))
     assert drift < 1e-6
+
+
+def test_switch_branch_needs_a_bifurcation():
+    tr = S.twisted_rod(2)
+    fold = cj.SpecialPoint("fold", 1.0, 1e-6, 0, 0, np.zeros(tr.boundary.n_free))
+    with pytest.raises(ValueError, match="must be a bifurcation"):
+        cj.switch_branch(tr.rod, tr.boundary, fold, lam_stop=2.0)
