@@ -27,6 +27,11 @@ from ._section import Section
 from ._validate import check_int_at_least, check_positive, concrete, require_x64
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
+# exactly antisymmetric points (leggauss's agree only to round-off): odd integrands such as
+# V^alpha of a straight element then vanish exactly, not as ~1e-18 that seeds drift along
+# the zero-energy modes of k = 0
+_GAUSS_X = np.concatenate([-_GAUSS_X[2:][::-1], _GAUSS_X[2:]])
+_GAUSS_W = np.concatenate([_GAUSS_W[2:][::-1], _GAUSS_W[2:]])
 
 
 class ElementReference(eqx.Module):
@@ -88,9 +93,17 @@ def _element_reference(n1, n2, section: Section):
         lambda ab, wab: jax.vmap(lambda c, wc: (wab * wc, at_point(ab[0], ab[1], c)))(t3, w3)
     )(section_pts, section_w)
     weights, (ghalf, va, yy) = pts
-    vol = jnp.sum(weights * ghalf)  # D^{1/2} V
-    v_alpha = jnp.einsum("pc,pcij->ij", weights, va) / vol
-    inertia = jnp.einsum("pc,pcij->ij", weights, yy) / vol
+
+    def integral(f):
+        # add the values at opposite points (p, p+2 of the section rule; c, -c) first, so
+        # that odd integrands (V^alpha of a straight element) vanish exactly
+        g = weights.reshape(weights.shape + (1,) * (f.ndim - 2)) * f
+        g = g[:2] + g[2:]
+        return jnp.sum(g[:, :2] + g[:, ::-1][:, :2], axis=(0, 1))
+
+    vol = integral(ghalf)  # D^{1/2} V
+    v_alpha = integral(va) / vol
+    inertia = integral(yy) / vol
     return directors, reciprocal, dhalf, vol / dhalf, v_alpha, inertia, length
 
 

@@ -216,10 +216,15 @@ def calibrate_coarse(n_coarse: int = 4, n_fine: int = 64, loads=COARSE_LOADS, *,
 # ----------------------------------------------------------------------------- (c)
 
 
-def fit_y44(*, height=0.1, width=0.1, length=1.0, steps: int = 100) -> FitReport:
+def fit_y44(*, height=0.1, width=0.07, length=1.0, steps: int = 100) -> FitReport:
     """Case (c): ``y^{44}`` of one free-free element fitted so that its symmetric bending
     frequency equals the Bernoulli-Euler value (132); expected: Eq. (134),
-    ``y^{44} = (L / K)^4`` with ``cos K cosh K = 1``."""
+    ``y^{44} = (L / K)^4`` with ``cos K cosh K = 1``.
+
+    The default section is not square: a square one bends in its two planes at the same
+    frequency, and within that double eigenvalue the mode picked by its overlap, and so
+    the gradient of its frequency, is fixed only by round-off.
+    """
     H, W, L = height, width, length
     ref = straight_rod(1, L, H, W)
     base = make_rod(ref, inertia="integrated")

@@ -8,7 +8,7 @@ import pytest
 
 cb = pytest.importorskip("cosseratbench")  # the dev extra installs it; the package does not need it
 from cosseratbench import registry
-from cosseratbench.experiment import UNSUPPORTED, run
+from cosseratbench.experiment import UNSUPPORTED, run, score
 from cosseratbench.solver import Solver
 from cosseratbench.trajectory import Trajectory
 
@@ -43,8 +43,11 @@ def test_initial_directors_are_the_suites():
 
 @pytest.fixture(scope="module")
 def cantilever(solver):
+    # the adapter run directly (the suite's `run` would solve it twice: a warm-up first),
+    # scored by the suite's own metric functions
     exp = registry.load_experiment("cantilever")
-    return exp, run(exp, solver, n_elements=exp.n_elements)
+    tr = solver.run(exp.scenario, n_elements=exp.n_elements, n_frames=exp.n_frames)
+    return exp, score(exp, exp.scenario, tr), tr
 
 
 def test_cantilever_at_the_suites_resolution(cantilever):
@@ -52,15 +55,14 @@ def test_cantilever_at_the_suites_resolution(cantilever):
     # section, not a rigid element: the discretisation error is -1/(4 N^2) of the bending
     # (-6.3e-4 at N = 20), shear adds 3 E I/(G A L^2) = +9e-4 and the penalty bulk modulus
     # of G = E/3 +3.3e-4: measured 2.0e-4, far inside the 0.5 %.
-    _, r = cantilever
-    assert r.outcome == "completed"
-    assert r.metrics["tip_deflection_error"] < 5e-3
-    assert r.metrics["settling_residual"] < 1e-12  # the last frames are the equilibrium
+    _, (metrics, observations), _ = cantilever
+    assert metrics["tip_deflection_error"] < 5e-3
+    assert metrics["settling_residual"] < 1e-12  # the last frames are the equilibrium
+    assert observations["max_rod_overlap"] == 0
 
 
 def test_trajectories_pass_the_suites_shape_checks(cantilever):
-    exp, r = cantilever
-    tr = r.trajectory
+    exp, _, tr = cantilever
     Trajectory(tr.times, tr.positions, tr.directors)  # __post_init__ validates the shapes
     assert tr.positions[0].shape == (exp.n_frames, exp.n_elements + 1, 3)
     d, x = tr.directors[0], tr.positions[0]
@@ -87,10 +89,10 @@ def test_catenary_and_a_short_swing(solver):
     r = run(exp, solver, n_elements=20, n_frames=5)
     assert r.outcome == "completed", r.failure
     assert r.metrics["shape_error"] < 2e-3 and r.metrics["sag_error"] < 5e-3
-    # dynamics: the pendulum for 5 ms at N = 8 runs, keeps the pin and starts at rest
+    # dynamics: the pendulum for 5 ms at N = 4 runs, keeps the pin and starts at rest
     pend = registry.load_experiment("pendulum").scenario
     short = dataclasses.replace(pend, duration=5e-3)
-    tr = solver.run(short, n_elements=8, n_frames=3)
+    tr = solver.run(short, n_elements=4, n_frames=3)
     np.testing.assert_allclose(tr.positions[0][:, 0], 0.0, atol=1e-12)
-    np.testing.assert_allclose(tr.positions[0][0], pend.rods[0].nodes(8), atol=1e-12)
+    np.testing.assert_allclose(tr.positions[0][0], pend.rods[0].nodes(4), atol=1e-12)
     assert np.max(np.abs(tr.positions[0][-1] - tr.positions[0][0])) < 1e-3

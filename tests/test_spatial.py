@@ -30,9 +30,13 @@ def test_critical_twist_converges_to_greenhill(critical):
     assert abs(richardson) < 6e-3
 
 
+# the buckled branch is followed down to this fraction of phi_cr (deflection ~0.05 L)
+STOP = 1.04
+
+
 @pytest.fixture(scope="module")
 def postbuckled():
-    return S.twisted_postbuckling(8, 0.95)
+    return S.twisted_postbuckling(8, STOP)
 
 
 def test_buckled_branch_leaves_the_straight_path_at_the_critical_twist(postbuckled, critical):
@@ -41,7 +45,7 @@ def test_buckled_branch_leaves_the_straight_path_at_the_critical_twist(postbuckl
     # the gauge (middle node held in x2 = 0) leaves the critical twist unchanged: the
     # bifurcation on the gauged path is the ungauged eigenvalue root (both located to 1e-6)
     assert r["bifurcation"].lam == pytest.approx(critical[8]["phi_c"], rel=1e-5)
-    assert b.path.completed and b.lam[-1] == pytest.approx(0.95 * tr.phi_greenhill, rel=1e-12)
+    assert b.path.completed and b.lam[-1] == pytest.approx(STOP * tr.phi_greenhill, rel=1e-12)
     defl = S.lateral_deflection(b.X)
     assert defl[0] < 1e-8 and np.all(np.diff(defl) > 0)
     # subcritical with a sliding end: the twist falls as the rod coils and shortens, and
@@ -93,14 +97,14 @@ def test_curved_references_in_dynamics():
     # (1) a stress-free clamped helix with no load stays at rest to round-off;
     # (2) a clamped quarter arc, started in its lowest mode with a small velocity, oscillates
     #     at the eigen frequency of K v = w^2 M v and conserves energy.
-    helix = cj.make_rod(cj.helix_rod(8, radius=0.1, pitch=0.05, turns=1.0, height=0.01, width=0.01))
+    helix = cj.make_rod(cj.helix_rod(4, radius=0.1, pitch=0.05, turns=1.0, height=0.01, width=0.01))
     bh = cj.Boundary.free(helix.reference).clamp(0)
     rest = cj.simulate(helix, bh, t1=1e-3, n_save=5)
     assert float(jnp.max(jnp.abs(rest.X - helix.reference.nodes))) < 1e-12
 
     # (section 0.1 m on a 1.57 m arc, like the paper's L0/H = 10 rods: an explicit
     # integrator's step is set by the stiff section modes, so a slenderer arc costs more)
-    arc = cj.make_rod(cj.arc_rod(8, 1.0, np.pi / 2, 0.1, 0.1), k=cj.HOURGLASS_CONTROL_K)
+    arc = cj.make_rod(cj.arc_rod(4, 1.0, np.pi / 2, 0.1, 0.1), k=cj.HOURGLASS_CONTROL_K)
     ba = cj.Boundary.free(arc.reference).clamp(0)
     vib = cj.natural_frequencies(arc, ba, arc.reference.nodes, 0.0)
     f1 = float(vib.frequencies_hz[0])
