@@ -94,11 +94,15 @@ def _element_reference(n1, n2, section: Section):
     )(section_pts, section_w)
     weights, (ghalf, va, yy) = pts
 
+    n_half = section_pts.shape[0] // 2
+
     def integral(f):
-        # add the values at opposite points (p, p+2 of the section rule; c, -c) first, so
-        # that odd integrands (V^alpha of a straight element) vanish exactly
+        # add the values at opposite points first (section points p and p + n/2, see
+        # `Section.quadrature`; theta3bar and -theta3bar), so that odd integrands (V^alpha
+        # of a straight element) vanish exactly instead of to round-off
         g = weights.reshape(weights.shape + (1,) * (f.ndim - 2)) * f
-        g = g[:2] + g[2:]
+        if section_pts.shape[0] % 2 == 0:
+            g = g[:n_half] + g[n_half:]
         return jnp.sum(g[:, :2] + g[:, ::-1][:, :2], axis=(0, 1))
 
     vol = integral(ghalf)  # D^{1/2} V

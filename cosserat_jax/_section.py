@@ -122,7 +122,8 @@ class Section(eqx.Module):
 
     def quadrature(self):
         """Points ``(theta^1, theta^2)`` (4, 2) [m] and weights (4,) [m^2] of the rule that
-        integrates every polynomial of degree <= 3 the element integrals need (module doc)."""
+        integrates every polynomial of degree <= 3 the element integrals need (module doc).
+        Points ``p`` and ``p + 2`` are opposite (the element integrals add them first)."""
         r1, r2 = self.gyration
         s = jnp.asarray(np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float))
         pts = s * jnp.stack([r1, r2])
