@@ -96,3 +96,26 @@ def test_catenary_and_a_short_swing(solver):
     np.testing.assert_allclose(tr.positions[0][:, 0], 0.0, atol=1e-12)
     np.testing.assert_allclose(tr.positions[0][0], pend.rods[0].nodes(4), atol=1e-12)
     assert np.max(np.abs(tr.positions[0][-1] - tr.positions[0][0])) < 1e-3
+
+
+def test_quasi_static_driven_end_turns_the_section(solver):
+    # A straight rod, clamped, its far clamp turned about the axis by 0.5 rad (below the
+    # critical twist) while free to slide: every frame is the equilibrium at that turn, so
+    # the rod stays straight and the end section's d1 has turned by the prescribed angle.
+    from cosseratbench.scenario import EndCondition, Material, Motion, Rod, Scenario
+
+    turn = Motion(times=(0.0, 1.0), displacement=((0.0, 0.0, 0.0),) * 2, rotation=((0.0, 0.0, 0.0), (0.5, 0.0, 0.0)),
+                  slides_along=(1.0, 0.0, 0.0))
+    rod = Rod(((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), 0.01, Material(1e6, 1e6 / 3, 1000.0), normal=(0.0, 0.0, 1.0),
+              start=EndCondition.CLAMPED, end=EndCondition.CLAMPED, end_motion=turn)
+    tr = solver.run(Scenario(rods=(rod,), duration=1.0, quasi_static=True, self_contact=False),
+                    n_elements=4, n_frames=3)
+    x, d = tr.positions[0], tr.directors[0]
+    np.testing.assert_allclose(x[:, :, 1:], 0.0, atol=1e-10)  # straight
+    # element directors: the mean of the nodal d1*, so the last element has turned by
+    # (0.5 + 0.375) / 2 at the end of a uniform twist (0.125 rad per element).  The twist
+    # is uniform to second order: near the clamps, which hold the sections' size, the
+    # twisted sections' own deformation (O(twist^2), measured 3.7e-4) shifts it slightly.
+    angle = np.arctan2(d[:, -1, 1], d[:, -1, 2])
+    assert angle[0] == 0.0
+    np.testing.assert_allclose(angle[1:], [-0.4375 / 2, -0.4375], rtol=1e-3)
