@@ -94,14 +94,9 @@ def test_helical_spring_small_load_stiffness_matches_the_classical_formula():
 
 
 def test_curved_references_in_dynamics():
-    # (1) a stress-free clamped helix with no load stays at rest to round-off;
-    # (2) a clamped quarter arc, started in its lowest mode with a small velocity, oscillates
-    #     at the eigen frequency of K v = w^2 M v and conserves energy.
-    helix = cj.make_rod(cj.helix_rod(4, radius=0.1, pitch=0.05, turns=1.0, height=0.01, width=0.01))
-    bh = cj.Boundary.free(helix.reference).clamp(0)
-    rest = cj.simulate(helix, bh, t1=1e-3, n_save=5)
-    assert float(jnp.max(jnp.abs(rest.X - helix.reference.nodes))) < 1e-12
-
+    # A clamped quarter arc, started in its lowest mode with a small velocity, oscillates
+    # at the eigen frequency of K v = w^2 M v and conserves energy.  (That a stress-free
+    # curved reference carries no forces, so stays at rest, is tested in test_problem_file.)
     # (section 0.1 m on a 1.57 m arc, like the paper's L0/H = 10 rods: an explicit
     # integrator's step is set by the stiff section modes, so a slenderer arc costs more)
     arc = cj.make_rod(cj.arc_rod(4, 1.0, np.pi / 2, 0.1, 0.1), k=cj.HOURGLASS_CONTROL_K)
