@@ -113,7 +113,7 @@ def test_curved_references_in_dynamics():
     # frequency shift at this amplitude O(1e-6); rtol 1e-7 phase error well below 1e-4
     assert motion.signal_frequency(np.asarray(traj.ts), tip[:, k]) == pytest.approx(f1, rel=1e-3)
     total = np.asarray(traj.total)
-    # Tsit5 at rtol 1e-7 over two periods (measured 3e-7), the bound of the straight
+    # Tsit5 at rtol 1e-7 over two periods (measured 3e-7 at N = 8), the bound of the straight
     # released cantilever in test_dynamics
     drift = np.max(np.abs(total - total[0])) / np.max(np.asarray(traj.kinetic))
     assert drift < 1e-6
