@@ -37,6 +37,7 @@ A numerical breakdown raises the suite's `Diverged` with the time.
 import importlib.metadata
 import itertools
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -184,8 +185,6 @@ class _RodProblem:
 
 def _start_at(b: Boundary, node: int, director: int, value) -> Boundary:
     """``b`` with the load-factor-0 value of a held director set to ``value``."""
-    import equinox as eqx
-
     return eqx.tree_at(lambda q: q.start, b, b.start.at[node, director].set(jnp.asarray(value)))
 
 

@@ -15,8 +15,10 @@ from ._continuation import continue_load, switch_branch
 from ._energy import Rod, make_rod, strain_energy
 from ._geometry import helix_rod, straight_rod
 from ._material import MooneyRivlin
+from ._postprocess import bending_stiffness
 from ._static import solve_equilibrium
 from ._validate import check_int_at_least, check_positive
+from .problems import _secant
 
 # 2 x the first positive root of tan x = x: the clamped-clamped Greenhill constant,
 # T_cr = GREENHILL_CLAMPED E I / L (zero axial force, isotropic section).
@@ -26,8 +28,7 @@ GREENHILL_CLAMPED = 2 * 4.493409457909064
 def _stiffnesses(rod: Rod):
     """``(E I1, G J)`` of the rod's section [N m^2] (``J`` the Saint-Venant constant that
     (116) builds into ``k3``)."""
-    sec = rod.reference.section
-    return float(rod.material.young * sec.I1), float(rod.material.shear * sec.J)
+    return float(bending_stiffness(rod)), float(rod.material.shear * rod.reference.section.J)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,8 +84,6 @@ def critical_twist(n_elements=16, length=1.0, side=0.01, *, k=HOURGLASS_CONTROL_
     Returns:
         ``{"phi_c", "phi_greenhill", "ratio", "converged"}`` (twists in rad).
     """
-    from .problems import _secant
-
     tr = twisted_rod(n_elements, length, side, k=k)
     known = [(0.0, tr.rod.reference.nodes)]
 
