@@ -7,7 +7,9 @@ backends import here (PyElastica, MuJoCo), through the suite's own `experiment.r
 where the warm-up compiles the same program).
 
 Usage: python benchmarks/bench_cosseratbench.py [experiment ...] [--solvers=a,b] [--single] [--out=NAME]
-  --single: the default resolution only.  Writes (merges into) results/NAME.json
+                                                [--option=NAME=VALUE ...]
+  --single: the default resolution only.  --option: a solver option (float), e.g.
+  --option=bulk_ratio=100 for cosserat-jax; recorded in each row.  Writes (merges into) results/NAME.json
   (default cosseratbench).  The peers need their backends: pip install "cosseratbench[pyelastica,mujoco]".
 """
 
@@ -32,11 +34,12 @@ def main():
             solvers = a.split("=", 1)[1].split(",")
     single = "--single" in sys.argv
     out = next((a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith("--out=")), "cosseratbench")
+    options = {a.split("=", 2)[1]: float(a.split("=", 2)[2]) for a in sys.argv[1:] if a.startswith("--option=")}
     out_path = HERE / "results" / f"{out}.json"
     rows = json.loads(out_path.read_text()) if out_path.exists() else []
     for solver_name in solvers:
         try:
-            solver = registry.load_solver(solver_name)
+            solver = registry.load_solver(solver_name, **options)
         except (ImportError, KeyError, ValueError) as e:  # a peer whose backend is not installed
             print(f"{solver_name}: not available ({type(e).__name__}: {e})", flush=True)
             continue
@@ -44,12 +47,13 @@ def main():
             exp = registry.load_experiment(name)
             for n in ((exp.n_elements,) if single else (exp.n_elements, 2 * exp.n_elements)):
                 t = time.perf_counter()
-                r = run(exp, solver, n_elements=n)
-                row = {"experiment": name, "solver": solver_name, "n_elements": n,
+                r = run(exp, solver, n_elements=n, options=options)
+                row = {"experiment": name, "solver": solver_name, "n_elements": n, "options": options,
                        "outcome": r.outcome, "metrics": r.metrics, "wall_time_s": r.wall_time,
                        "total_s": time.perf_counter() - t, "failure": r.failure,
                        "missing": list(r.missing or ())}
-                rows = [q for q in rows if (q["experiment"], q["solver"], q["n_elements"]) != (name, solver_name, n)]
+                key = (name, solver_name, n, options)
+                rows = [q for q in rows if (q["experiment"], q["solver"], q["n_elements"], q.get("options", {})) != key]
                 rows.append(row)
                 metrics = ", ".join(f"{k} {v:.3g}" if v is not None else f"{k} -" for k, v in (r.metrics or {}).items())
                 print(f"{name:10s} {solver_name:12s} N = {n:3d}: {r.outcome:10s} {metrics} "

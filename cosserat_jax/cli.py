@@ -330,8 +330,10 @@ def _figures(args) -> int:
     _, _, sol_0 = problems.uniaxial(10, 0.3, tension=False, k=0.0)
     # k = 0: the state is not determined (the solver flags the singular tangent; its X is
     # arbitrary along the null modes).  Draw state (b) plus the zero mode that moves d1*.
-    zero = np.abs(np.asarray(sol_0.min_eigenvalues)) < 1e-12
-    modes = np.asarray(sol_0.null_modes)[zero]
+    # The two zero-energy modes are the eigenvalues nearest 0: in compression, round-off of
+    # the large prestress leaves them at ~1e-8 of mu* A, so an absolute threshold fails.
+    pair = np.argsort(np.abs(np.asarray(sol_0.min_eigenvalues)))[:2]
+    modes = np.asarray(sol_0.null_modes)[pair]
     mode = modes[int(np.argmax(np.abs(modes[:, :, 1, 0]).max(axis=1)))]
     hg = np.asarray(sol_c.X) + 0.3 * mode / np.abs(mode[:, 1, 0]).max()
     plotting.figure7([sol_t.X, sol_c.X, hg],
@@ -339,7 +341,9 @@ def _figures(args) -> int:
                       "(c) k = 0: singular tangent (reported); (b) + 0.3 x its hour-glass null mode"],
                      float(rod_t.reference.height), path=os.path.join(args.out, "fig7_uniaxial_n10.png"))
     summary["fig7_k0_reason"] = sol_0.reason
-    summary["fig7_k0_zero_eigenvalues"] = int(np.sum(np.abs(np.asarray(sol_0.min_eigenvalues)) < 1e-12))
+    # counted in tension, where the zero modes are exact (round-off only), as the test does
+    _, _, sol_0t = problems.uniaxial(10, 0.3, tension=True, k=0.0)
+    summary["fig7_k0_zero_eigenvalues"] = int(np.sum(np.abs(np.asarray(sol_0t.min_eigenvalues)) < 1e-12))
 
     # Figs. 4 and 5: element-wise constructions and connected chains.
     Ns = [4, 8, 16, 32, 64]

@@ -6,7 +6,8 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
 * each rod: a straight stress-free reference of the rod's rest length with a circular
   section of its radius (`Section.circle`); material ``MooneyRivlin.from_moduli(E, G)``
   (the suite's ``G = E/3`` is the incompressible limit: penalty bulk modulus
-  ``1000 G``, Young's modulus 3.3e-4 low); hour-glass control ``k = 0.1``;
+  ``bulk_ratio G``, default 1000, Young's modulus ``1/(3 bulk_ratio + 1)`` low: 3.3e-4);
+  hour-glass control ``k = 0.1``;
 * the initial state: the scenario's nodes, nodal section vectors from its element
   directors (``d1*`` their mean projected normal to the nodal tangent, ``d2* = t x d1*``);
 * ends: ``pinned`` holds ``d0*``, ``clamped`` holds ``d0*, d1*, d2*`` (a full clamp: the
@@ -23,7 +24,13 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
   equilibrium at that time's end position (Newton from the previous frame).  Without a
   clamp, one component of the first section is held to remove the free spin of an
   isotropic rod about its centre line (a zero eigenvalue);
-* other scenarios: `simulate` (Tsit5, adaptive), no damping added;
+* other scenarios: `simulate`, no damping added.  With fixed ends: symplectic Euler
+  (`diffrax.SemiImplicitEuler`, one force evaluation a step) at ``time_step_scale`` times
+  0.8 of its stability limit ``2 / omega_max``, ``omega_max`` the highest natural frequency
+  at the initial state.  The section's own modes set it (with the penalty bulk modulus,
+  ~2e6 rad/s for the pendulum's 2 mm cable), far above any mode that swings; an adaptive
+  explicit solver would be held at the same limit by its stability, at six force
+  evaluations a step.  With a driven end: Tsit5, adaptive;
 * output directors: each element's ``(d1*_I + d1*_{I+1})/2`` projected normal to the
   element and normalized (the suite's ``d1``).
 
@@ -37,6 +44,7 @@ A numerical breakdown raises the suite's `Diverged` with the time.
 import importlib.metadata
 import itertools
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -45,11 +53,13 @@ import numpy as np
 from ._boundary import Boundary
 from ._constants import HOURGLASS_CONTROL_K
 from ._dynamics import simulate
+from ._material import INCOMPRESSIBLE_BULK_RATIO
 from ._energy import make_rod
 from ._geometry import ReferenceRod
 from ._material import MooneyRivlin
 from ._section import Section
 from ._static import solve_equilibrium
+from ._vibration import free_matrices, natural_frequencies
 
 try:
     from cosseratbench.scenario import End, EndCondition
@@ -110,7 +120,7 @@ def _profile(motion):
 class _RodProblem:
     """One scenario rod as a cosserat-jax rod, its initial state and its boundary."""
 
-    def __init__(self, spec, n_elements: int, gravity, k: float):
+    def __init__(self, spec, n_elements: int, gravity, k: float, bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO):
         self.spec, self.n = spec, n_elements
         nodes = spec.nodes(n_elements)
         self.X0 = nodal_frames(nodes, spec.directors(n_elements))
@@ -123,8 +133,8 @@ class _RodProblem:
                              np.broadcast_to(np.cross(chord, d1), (n_elements + 1, 3))], axis=1)
         ref = ReferenceRod(straight, section=Section.circle(spec.radius))
         m = spec.material
-        self.rod = make_rod(ref, MooneyRivlin.from_moduli(m.youngs_modulus, m.shear_modulus), k=k,
-                            density=m.density)
+        material = MooneyRivlin.from_moduli(m.youngs_modulus, m.shear_modulus, bulk_ratio=bulk_ratio)
+        self.rod = make_rod(ref, material, k=k, density=m.density)
         self.gravity = np.asarray(gravity, float)
         self.drive = None  # (node, times, profile, D, Omega) of a driven end
         for end, node in ((End.START, 0), (End.END, n_elements)):
@@ -133,6 +143,17 @@ class _RodProblem:
                 if self.drive is not None:
                     raise NotImplementedError("cosserat-jax drives one end of a rod at a time")
                 self.drive = (node, np.asarray(motion.times, float)) + _profile(motion)
+
+    def drive_predictor(self, X, df: float) -> np.ndarray:
+        """Newton's guess after the drive factor grows by ``df``: each node moved and its
+        section turned by its share ``s/L`` of the end's increment (``s`` from the other
+        end), the straight rod's uniform response.  From ``X`` alone, the sudden turn of the
+        driven end's element failed to converge for increments of 0.3 rad."""
+        node, _, _, D, Omega = self.drive
+        s = np.linspace(0.0, 1.0, self.n + 1)[:: 1 if node else -1][:, None]
+        X = _turned_sections(np.asarray(X), df * s * np.asarray(Omega))
+        X[:, 0] += df * s * np.asarray(D)
+        return X
 
     def boundary(self, *, ramp: bool, drive=None) -> Boundary:
         """The boundary: held values reached at load factor 1, from the stress-free shape
@@ -183,6 +204,14 @@ class _RodProblem:
         return b
 
 
+def highest_frequency(rod, boundary: Boundary, X) -> float:
+    """The highest natural frequency [rad/s] of small motions about ``X`` (dense
+    generalized eigenproblem of the free tangent and mass; ``|omega^2|``, so a prestressed
+    initial state's negative eigenvalues do not hide a fast mode)."""
+    w2 = np.asarray(natural_frequencies(rod, boundary, X).omega2)
+    return float(np.sqrt(np.abs(w2).max()))
+
+
 def _start_at(b: Boundary, node: int, director: int, value) -> Boundary:
     """``b`` with the load-factor-0 value of a held director set to ``value``."""
     return eqx.tree_at(lambda q: q.start, b, b.start.at[node, director].set(jnp.asarray(value)))
@@ -194,37 +223,53 @@ def _start_at(b: Boundary, node: int, director: int, value) -> Boundary:
 _SOFT = 1e-15
 # equilibria solved along a quasi-static load path (the frames between are interpolated)
 PATH_POINTS = 10
+# fraction of symplectic Euler's stability limit 2 / omega_max taken as the step
+STABILITY_FRACTION = 0.8
 
 
 class CosseratJaxSolver:
     """The cosseratbench `Solver` for cosserat-jax (see the module docstring).
 
     Arguments:
-        time_step_scale: the suite's solver option; scales the integrator's relative
-            tolerance (steps are adaptive: Tsit5 with a PID controller).
+        time_step_scale: the suite's solver option; scales the symplectic step (fixed
+            ends) or the adaptive integrator's relative tolerance (driven ends).
         k: hour-glass constant (default `HOURGLASS_CONTROL_K`).
-        rtol: relative tolerance of the dynamics at ``time_step_scale = 1``.
+        rtol: relative tolerance of the adaptive dynamics at ``time_step_scale = 1``.
+        bulk_ratio: penalty bulk modulus over G where the suite's material is
+            incompressible (``G = E/3``); Young's modulus comes out ``1/(3 bulk_ratio + 1)``
+            low.  Lower values lower the section's highest frequency as
+            ``sqrt(bulk_ratio)`` and with it the symplectic step count (100: 3x fewer steps
+            for 0.33 % in E).
     """
 
     name = "cosserat-jax"
     capabilities = frozenset({Capability.STRETCH, Capability.SHEAR})
 
-    def __init__(self, time_step_scale: float = 1.0, *, k: float = HOURGLASS_CONTROL_K, rtol: float = 1e-6):
-        if not time_step_scale > 0:
-            raise ValueError(f"time_step_scale must be > 0, got {time_step_scale!r}")
+    def __init__(self, time_step_scale: float = 1.0, *, k: float = HOURGLASS_CONTROL_K, rtol: float = 1e-6,
+                 bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO):
+        for name, value in (("time_step_scale", time_step_scale), ("rtol", rtol), ("bulk_ratio", bulk_ratio)):
+            if not value > 0:
+                raise ValueError(f"{name} must be > 0, got {value!r}")
         self.time_step_scale = float(time_step_scale)
         self.k = float(k)
         self.rtol = float(rtol) * self.time_step_scale
+        self.bulk_ratio = float(bulk_ratio)
 
     @property
     def backend_version(self) -> str:
         return f"cosserat-jax {importlib.metadata.version('cosserat-jax')}, jax {jax.__version__}"
 
     def settings(self, scenario, *, n_elements: int, n_frames: int) -> dict:
+        driven = any(r.start_motion is not None or r.end_motion is not None for r in scenario.rods)
+        method = ("static Newton, exact tangent" if scenario.quasi_static else
+                  "Tsit5, PID" if driven else
+                  f"symplectic Euler, step {STABILITY_FRACTION * self.time_step_scale:g} x 2/omega_max")
         return {"model": "Rubin Cosserat points, full clamp, circular section",
-                "hourglass_k": self.k, "material": "Mooney-Rivlin from (E, G), penalty bulk 1000 G at G = E/3",
-                "method": "static Newton, exact tangent" if scenario.quasi_static else "Tsit5, PID",
-                "rtol": None if scenario.quasi_static else self.rtol, "self_contact": "not modelled"}
+                "hourglass_k": self.k,
+                "material": f"Mooney-Rivlin from (E, G), penalty bulk {self.bulk_ratio:g} G at G = E/3",
+                "bulk_ratio": self.bulk_ratio, "method": method,
+                "rtol": self.rtol if driven and not scenario.quasi_static else None,
+                "self_contact": "not modelled"}
 
     def run(self, scenario, *, n_elements: int, n_frames: int) -> Trajectory:
         """Simulate ``scenario`` with ``n_elements`` elements per rod; ``n_frames`` frames
@@ -234,20 +279,26 @@ class CosseratJaxSolver:
         if any(r.friction > 0 for r in scenario.rods):
             raise NotImplementedError("cosserat-jax does not model friction")
         times = np.linspace(0.0, scenario.duration, n_frames)
-        states = [self._rod(_RodProblem(r, n_elements, scenario.gravity, self.k), scenario, times)
+        states = [self._rod(_RodProblem(r, n_elements, scenario.gravity, self.k, self.bulk_ratio), scenario, times)
                   for r in scenario.rods]
         return Trajectory(times, tuple(X[:, :, 0] for X in states), tuple(element_d1(X) for X in states))
 
     def _rod(self, p: _RodProblem, scenario, times) -> np.ndarray:
         if scenario.quasi_static:
             return self._static(p, times)
-        factor = None
-        if p.drive is not None:
+        b = p.boundary(ramp=False)
+        X0 = jnp.asarray(p.X0)
+        if p.drive is None:
+            dt = STABILITY_FRACTION * self.time_step_scale * 2.0 / highest_frequency(p.rod, b, X0)
+            steps = int(np.ceil(times[-1] / dt))
+            traj = simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(times), dt0=dt,
+                            solver=diffrax.SemiImplicitEuler(), max_steps=int(2 ** np.ceil(np.log2(steps + 16))),
+                            throw=False)
+        else:
             _, mt, prof = p.drive[:3]
             factor = lambda t: jnp.interp(t, jnp.asarray(mt), jnp.asarray(prof))
-        traj = simulate(p.rod, p.boundary(ramp=False), t1=float(times[-1]), X0=jnp.asarray(p.X0),
-                        ts=jnp.asarray(times), motion=factor, rtol=self.rtol, atol=1e-6 * self.rtol,
-                        throw=False)
+            traj = simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(times), motion=factor,
+                            rtol=self.rtol, atol=1e-6 * self.rtol, throw=False)
         if not bool(traj.completed):
             raise Diverged(f"cosserat-jax: {traj.reason or 'the step budget was exhausted'}", float(traj.t_reached))
         return np.asarray(traj.X)[: len(times)]  # (simulate appends the time reached)
@@ -278,12 +329,13 @@ class CosseratJaxSolver:
             frames[-2:] = states[-1]
             return frames
         _, mt, prof = p.drive[:3]
-        f0 = float(np.interp(0.0, mt, prof))
-        X = self._solve(p, p.boundary(ramp=True, drive=f0), 1.0, X, 0.0, 0.0)
+        f_prev = float(np.interp(0.0, mt, prof))
+        X = self._solve(p, p.boundary(ramp=True, drive=f_prev), 1.0, X, 0.0, 0.0)
         for i in range(1, n):
-            b = p.boundary(ramp=True, drive=float(np.interp(times[i], mt, prof)))
-            X = self._solve(p, b, 1.0, X, None, times[i])
+            f = float(np.interp(times[i], mt, prof))
+            X = self._solve(p, p.boundary(ramp=True, drive=f), 1.0, p.drive_predictor(X, f - f_prev), None, times[i])
             frames[i] = X
+            f_prev = f
         return frames
 
     def _solve(self, p, b, lam, X, lam0, t):
@@ -298,3 +350,110 @@ class CosseratJaxSolver:
             raise Diverged(f"cosserat-jax: the static solve did not converge: {sol.reason}", float(t))
         return np.asarray(sol.X)
 
+
+@eqx.filter_jit
+def _lowest_free(rod, boundary, X):
+    """Lowest eigenvalue of the tangent on ``boundary``'s free components at ``X``."""
+    return jnp.linalg.eigvalsh(free_matrices(rod, boundary, X)[0])[0]
+
+
+def _turned_sections(X, rotation_vectors):
+    """``X`` (n, 3, 3) with each node's d1*, d2* turned by its rotation vector (n, 3)."""
+    theta = np.linalg.norm(rotation_vectors, axis=1, keepdims=True)
+    a = rotation_vectors / np.where(theta > 0, theta, 1.0)
+    out = X.copy()
+    for j in (1, 2):  # Rodrigues
+        v = X[:, j]
+        out[:, j] = (v * np.cos(theta) + np.cross(a, v) * np.sin(theta)
+                     + a * np.sum(a * v, axis=1, keepdims=True) * (1 - np.cos(theta)))
+    return out
+
+
+def critical_drive(spec, n_elements: int, *, k: float = HOURGLASS_CONTROL_K,
+                   bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO, tol: float = 1e-9) -> dict:
+    """Where a driven rod of the suite loses stability, from the tangent's lowest eigenvalue.
+
+    The suite measures the twist experiment's critical twist from the damped growth of a
+    disturbance, which a static solver has none of.  This is the same quantity from the
+    static model: the rod's straight stress-free shape (no imperfection), its loads at full
+    value and the driven end at a fraction ``f`` of its motion's peak.  The straight
+    equilibrium at each ``f`` is found with the centroids held on the chord (their
+    reactions vanish by symmetry), and regula falsi on ``f`` brackets the sign change of
+    the lowest eigenvalue of the rod's tangent there, its centroids free.
+
+    Arguments:
+        spec: a cosseratbench `Rod` with one driven end.
+        n_elements: elements of the rod.
+        tol: width of the final bracket on ``f``.
+
+    Returns:
+        ``{"fraction": f_c, "converged": bool, "lowest_at_zero": lowest eigenvalue of the
+        untwisted rod}``; the critical motion is ``f_c`` times the motion's peak.
+    """
+    p = _RodProblem(spec, n_elements, np.zeros(3), k, bulk_ratio)
+    if p.drive is None:
+        raise ValueError("critical_drive needs a rod with a driven end")
+
+    def held_straight(b):
+        # the interior centroids held on the chord: the straight equilibrium (whose lateral
+        # reactions vanish by symmetry) without the near-null mode that, next to the
+        # bifurcation, lets Newton wander onto the nearby subcritical buckled branch
+        ref = np.asarray(p.rod.reference.nodes)
+        t = _unit(ref[-1, 0] - ref[0, 0])
+        axes = np.stack([ref[0, 1], ref[0, 2], t])
+        for node in range(1, n_elements):
+            b = b.with_frame(node, "d0", axes).fix(node, "d0", [0, 1], value=axes[:2] @ ref[node, 0], ramp=False)
+        return b
+
+    sol = solve_equilibrium(p.rod, held_straight(p.boundary(ramp=True, drive=0.0)), load=1.0, load_steps=8,
+                            singular_tol=_SOFT, throw=False)
+    if not bool(sol.converged):
+        raise RuntimeError(f"critical_drive: the loaded, untwisted rod did not converge: {sol.reason}")
+    known = [(0.0, sol.X, float(_lowest_free(p.rod, p.boundary(ramp=True, drive=0.0), sol.X)))]
+
+    def lowest(f):
+        # march from the nearest state found in steps of at most 0.05 of the motion
+        f0, X, w = min(known, key=lambda q: abs(q[0] - f))
+        steps = np.linspace(f0, f, int(np.ceil(abs(f - f0) / 0.05)) + 1)
+        for g0, g in itertools.pairwise(steps):
+            guess = p.drive_predictor(X, g - g0)
+            b = p.boundary(ramp=True, drive=float(g))
+            sol = solve_equilibrium(p.rod, held_straight(b), load=1.0, X0=guess, continuation=False,
+                                    max_newton=50, singular_tol=_SOFT, throw=False)
+            if not bool(sol.converged):
+                return float("nan")
+            X, w = sol.X, float(_lowest_free(p.rod, b, sol.X))
+            known.append((float(g), X, w))
+        return w
+
+    at_zero = known[0][2]
+    # regula falsi (Illinois) on the sign change, stopped on the bracket's width
+    lo, hi = 0.9, 1.1
+    flo, fhi = lowest(lo) / at_zero, lowest(hi) / at_zero
+    while not (flo > 0 > fhi):
+        if not np.isfinite(flo) or flo <= 0:
+            lo *= 0.9
+            flo = lowest(lo) / at_zero
+        if not np.isfinite(fhi) or fhi >= 0:
+            hi *= 1.1
+            fhi = lowest(hi) / at_zero
+        if hi > 4.0 or lo < 0.05:
+            return {"fraction": float("nan"), "converged": False, "lowest_at_zero": at_zero}
+    side = 0
+    for _ in range(200):
+        if hi - lo <= tol:
+            break
+        f = (lo * fhi - hi * flo) / (fhi - flo)
+        if not lo < f < hi:
+            f = 0.5 * (lo + hi)
+        fm = lowest(f) / at_zero
+        if fm > 0:
+            lo, flo = f, fm
+            fhi = fhi / 2 if side == 1 else fhi
+            side = 1
+        else:
+            hi, fhi = f, fm
+            flo = flo / 2 if side == -1 else flo
+            side = -1
+    f, ok = 0.5 * (lo + hi), hi - lo <= tol
+    return {"fraction": f, "converged": bool(ok), "lowest_at_zero": at_zero}
