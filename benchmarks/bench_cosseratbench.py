@@ -50,6 +50,7 @@ def main():
                 r = run(exp, solver, n_elements=n, options=options)
                 row = {"experiment": name, "solver": solver_name, "n_elements": n, "options": options,
                        "outcome": r.outcome, "metrics": r.metrics, "wall_time_s": r.wall_time,
+                       "diverged_at": r.diverged_at,
                        "total_s": time.perf_counter() - t, "failure": r.failure,
                        "missing": list(r.missing or ())}
                 key = (name, solver_name, n, options)
@@ -61,7 +62,35 @@ def main():
                       f"{r.failure or ''}{'; '.join(r.missing or ())}", flush=True)
                 out_path.parent.mkdir(exist_ok=True)
                 out_path.write_text(json.dumps(rows, indent=1, default=str))
+        if solver_name == "cosserat-jax" and "twist" in names:
+            rows = _twist_by_eigenvalue(rows, single, options)
+            out_path.write_text(json.dumps(rows, indent=1, default=str))
     print(f"wrote {out_path}")
+
+
+def _twist_by_eigenvalue(rows, single, options):
+    """The twist experiment's critical twist from the tangent's lowest eigenvalue (the
+    suite's metric needs damped growth, which the static path has none of): the rod held
+    at 1.00 of the reference's twist, `critical_drive` at the default resolution and twice it."""
+    from cosseratbench.experiments import twist
+
+    from cosserat_jax.cosseratbench import critical_drive
+
+    exp = registry.load_experiment("twist")
+    rod = twist.build(exp.values()["tension"]).rods[twist.LEVELS.index(1.0)]
+    for n in ((exp.n_elements,) if single else (exp.n_elements, 2 * exp.n_elements)):
+        t = time.perf_counter()
+        r = critical_drive(rod, n, **{k: v for k, v in options.items() if k in ("bulk_ratio", "k")})
+        row = {"experiment": "twist (tangent eigenvalue)", "solver": "cosserat-jax", "n_elements": n,
+               "options": options, "outcome": "completed" if r["converged"] else "not converged",
+               "metrics": {"critical_twist_error": abs(r["fraction"] - 1.0)}, "fraction": r["fraction"],
+               "wall_time_s": time.perf_counter() - t}
+        rows = [q for q in rows if (q["experiment"], q["n_elements"], q.get("options", {}))
+                != (row["experiment"], n, options)]
+        rows.append(row)
+        print(f"twist by the tangent's eigenvalue, N = {n}: critical fraction {r['fraction']:.6f} "
+              f"(error {abs(r['fraction'] - 1.0):.3g}, {row['wall_time_s']:.1f} s)", flush=True)
+    return rows
 
 
 if __name__ == "__main__":

@@ -260,6 +260,27 @@ def _figure9_10_11c(args, summary, progress):
     summary["fig11c"] = rows
 
 
+def _figure_vibration_fitting(args, summary, progress):
+    """Our additions: the convergence of the cantilever's bending frequencies in N, and
+    fitting a coarse rod's constants to a fine one's tips by gradient descent."""
+    from . import calibration, motion, plotting
+
+    progress("Vibration: cantilever bending frequencies against Bernoulli-Euler, L0/H = 100")
+    rows = []
+    for n in ((4, 8) if args.fast else (4, 8, 16, 32)):
+        rows.append({"elements": n, **motion.vibration(n, 100.0, support="cantilever", modes=4)})
+    plotting.figure_vibration(rows, path=os.path.join(args.out, "vibration_convergence.png"))
+    summary["vibration"] = rows
+
+    progress("Fitting: N = 4 constants k1, k2 fitted to N = 8 tips (gradient descent, LBFGS)")
+    coarse = calibration.calibrate_coarse(4, 8, loads=(2e-4, 6e-4), held_out=4e-4, steps=8)
+    plotting.figure_fitting(coarse, path=os.path.join(args.out, "fitting.png"))
+    e = coarse.extra
+    summary["fitting"] = {k: e[k] for k in ("n_coarse", "n_fine", "loads", "held_out", "error_before",
+                                            "error_after", "held_out_error_before", "held_out_error_after")}
+    summary["fitting"]["converged"] = coarse.converged
+
+
 def _figures(args) -> int:
     import jax
     import numpy as np
@@ -305,12 +326,14 @@ def _figures(args) -> int:
     summary["fig7_tension_stretch"] = float(problems.uniaxial(10, 0.3, tension=True)[2].X[-1, 0, 2])
     summary["fig7_compression_stretch"] = float(problems.uniaxial(10, 0.3, tension=False)[2].X[-1, 0, 2])
 
-    # Fig. 8: N = 32 cantilever, paper's procedure (Newton from the elastica), and the elastica.
-    progress("Fig. 8: cantilever vs elastica (N = 32, Newton from the elastica)")
+    # Fig. 8: N = 32 cantilever (--fast: 8, fewer programs to compile), paper's procedure
+    # (Newton from the elastica), and the elastica.
+    n8 = 8 if args.fast else 32
+    progress(f"Fig. 8: cantilever vs elastica (N = {n8}, Newton from the elastica)")
     loads8 = [0.001, 0.01, 0.05] if args.fast else [0.001, 0.005, 0.01, 0.02, 0.05]
     states, elas, rows = [], [], []
     for p in loads8:
-        res = problems.cantilever(32, p, 90.0, start="elastica")
+        res = problems.cantilever(n8, p, 90.0, start="elastica")
         rod = res.rod
         el = elastica(p * 1e10 * 0.01, float(bending_stiffness(rod)), 1.0, 90.0)
         states.append(res.solution.X)
@@ -346,7 +369,7 @@ def _figures(args) -> int:
     summary["fig7_k0_zero_eigenvalues"] = int(np.sum(np.abs(np.asarray(sol_0t.min_eigenvalues)) < 1e-12))
 
     # Figs. 4 and 5: element-wise constructions and connected chains.
-    Ns = [4, 8, 16, 32, 64]
+    Ns = [4, 8, 16] if args.fast else [4, 8, 16, 32, 64]
     Ss = [5.0, 10.0, 100.0]
     chain_Ns = [4, 8] if args.fast else [4, 8, 16, 32]
     for kind, elem_fn, chain_fn in (("ring", problems.ring_element, problems.ring_chain),
@@ -363,11 +386,11 @@ def _figures(args) -> int:
             f"{c}, L0/H={S:g}": rows for (c, S), rows in table.items()}
 
     # Fig. 12: buckling.
-    progress("Fig. 12: buckling, N = 32")
+    progress(f"Fig. 12: buckling, N = {n8}")
     ratios = [0.9, 1.05, 1.5, 3.0] if args.fast else [0.9, 1.05, 1.2, 1.5, 2.0, 3.0]
     curves, rows12 = [], []
     for r in ratios:
-        res = problems.buckling(32, r)
+        res = problems.buckling(n8, r)
         X = np.asarray(res.solution.X)
         curves.append((X[:, 0, 2], X[:, 0, 0], "o", f"P/Pcr={r:g} ({res.procedure}, "
                        f"{'stable' if bool(res.solution.stable) else 'unstable'})"))
@@ -377,7 +400,7 @@ def _figures(args) -> int:
             P = r * problems.euler_load(res.rod)
             el = elastica(P, EI, 1.0, 0.0, kappa0_guess=problems.compressed_elastica_kappa0(P / EI))
             curves.append((np.asarray(el.x3), np.asarray(el.x1), "-", f"elastica {r:g}"))
-    plotting.figure_centerlines(curves, title="Fig. 12: compressive end force, N = 32",
+    plotting.figure_centerlines(curves, title=f"Fig. 12: compressive end force, N = {n8}",
                                 path=os.path.join(args.out, "fig12_buckling.png"))
     summary["fig12"] = rows12
     summary["fig12_critical_ratio_n8"] = problems.critical_load_ratio(8, 10.0)
@@ -395,6 +418,7 @@ def _figures(args) -> int:
     plotting.figure_centerlines(curves, title="Fig. 11: tip positions (lines: clamp to tip)",
                                 path=os.path.join(args.out, "fig11_convergence.png"))
     _figure9_10_11c(args, summary, progress)
+    _figure_vibration_fitting(args, summary, progress)
 
     with open(os.path.join(args.out, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=2)
@@ -498,6 +522,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _persistent_compilation_cache() -> None:
+    """Keep XLA's compiled programs between CLI runs in ``$XDG_CACHE_HOME/cosserat-jax/xla``
+    (default ``~/.cache``): each command is a new process whose time is mostly compilation
+    (the figures: ~5 min cold, see the README).  The key is the program and the JAX/XLA
+    version, so results do not depend on it.  Left alone when the user configured JAX's
+    cache (``JAX_COMPILATION_CACHE_DIR``); ``COSSERAT_JAX_NO_CACHE=1`` turns it off."""
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR") or os.environ.get("COSSERAT_JAX_NO_CACHE") == "1":
+        return
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:
+        return
+    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    jax.config.update("jax_compilation_cache_dir", os.path.join(root, "cosserat-jax", "xla"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.3)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     try:
@@ -518,6 +559,7 @@ def main(argv=None) -> int:
             return _fail(f"--k must be >= 0, got {args.k}", 2)
     if hasattr(args, "density") and not (math.isfinite(args.density) and args.density > 0):
         return _fail(f"--density must be finite and > 0, got {args.density}", 2)
+    _persistent_compilation_cache()
     try:
         return args.func(args)
     except ValueError as exc:

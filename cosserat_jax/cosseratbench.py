@@ -53,10 +53,9 @@ import numpy as np
 from ._boundary import Boundary
 from ._constants import HOURGLASS_CONTROL_K
 from ._dynamics import simulate
-from ._material import INCOMPRESSIBLE_BULK_RATIO
 from ._energy import make_rod
 from ._geometry import ReferenceRod
-from ._material import MooneyRivlin
+from ._material import INCOMPRESSIBLE_BULK_RATIO, MooneyRivlin
 from ._section import Section
 from ._static import solve_equilibrium
 from ._vibration import free_matrices, natural_frequencies

@@ -7,6 +7,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def _save(fig, path):
+    """Lay out, write to ``path`` (if given) and release the figure."""
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def figure3(eps3, stress_engineering, stress_cauchy, eps1, model_eps3=None, model_P=None, path=None):
     """Fig. 3: uniaxial stress -- (a) normalized stresses, (b) lateral strain vs ``eps3``."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6))
@@ -20,27 +28,22 @@ def figure3(eps3, stress_engineering, stress_cauchy, eps1, model_eps3=None, mode
     b.plot(eps3, eps1)
     b.set_xlabel(r"$\varepsilon_3$")
     b.set_ylabel(r"$\varepsilon_1$")
-    fig.tight_layout()
-    if path:
-        fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure8(states, elasticas, loads, path=None):
-    """Fig. 8: cantilever centrelines (Cosserat N = 32, dots) and the elastica (lines)."""
+    """Fig. 8: cantilever centrelines (Cosserat points, dots) and the elastica (lines)."""
     fig, ax = plt.subplots(figsize=(5, 5))
     for X, el, p in zip(states, elasticas, loads):
         X = np.asarray(X)
         (line,) = ax.plot(el[1], el[0], "-", lw=1)
         ax.plot(X[:, 0, 2], X[:, 0, 0], "o", ms=3, color=line.get_color(), label=f"{p:g}")
+    ax.set_title(f"Fig. 8: N = {len(np.asarray(states[0])) - 1} (dots), elastica (lines)", fontsize=9)
     ax.set_xlabel(r"$x_3 / L_0$")
     ax.set_ylabel(r"$x_1 / L_0$")
     ax.set_aspect("equal")
     ax.legend(title=r"$P/\mu^* A$", fontsize=8)
-    fig.tight_layout()
-    if path:
-        fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure_ring_torsion(table, kind, path=None):
@@ -64,10 +67,7 @@ def figure_ring_torsion(table, kind, path=None):
         ax.set_xlabel("N")
         ax.set_title(label if key == "normalized" else key)
     axes[0].legend(fontsize=6)
-    fig.tight_layout()
-    if path:
-        fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure7(states, titles, H, path=None):
@@ -83,10 +83,7 @@ def figure7(states, titles, H, path=None):
         ax.set_aspect("equal")
         ax.set_title(title, fontsize=8)
         ax.set_xlim(-0.05, 1.5)
-    fig.tight_layout()
-    if path:
-        fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure_centerlines(curves, xlabel=r"$x_3/L_0$", ylabel=r"$x_1/L_0$", title=None, path=None):
@@ -100,10 +97,7 @@ def figure_centerlines(curves, xlabel=r"$x_3/L_0$", ylabel=r"$x_1/L_0$", title=N
     if title:
         ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    if path:
-        fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _split_runs(flags):
@@ -153,10 +147,7 @@ def figure10(curves, elastica_curves, limit_points, path=None):
     ax.set_title("Fig. 10: solid stable, dash-dot stable in-plane only,\ndashed unstable, x limit points",
                  fontsize=9)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    if path:
-        fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure9(f9, path=None):
@@ -188,10 +179,7 @@ def figure9(f9, path=None):
     np.atleast_1d(axes)[0].set_ylabel(r"$x_1/L_0$")
     fig.suptitle(f"Fig. 9: three branches, N = {f9['elements']}, k = {f9['k']:g} "
                  "(markers Cosserat: o stable, s in-plane only, x unstable; lines elastica)", fontsize=9)
-    fig.tight_layout()
-    if path:
-        fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure11c(rows, path=None):
@@ -208,10 +196,7 @@ def figure11c(rows, path=None):
     ax.set_ylabel("tip coordinate / L0")
     ax.set_title("Fig. 11(c): branch II at the highest load (x: not converged)", fontsize=9)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    if path:
-        fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_rod_3d(X, height, width, *, ax=None, frames=True, sections=True, color="C0", label=None,
@@ -258,3 +243,51 @@ def plot_rod_3d(X, height, width, *, ax=None, frames=True, sections=True, color=
         ax.figure.savefig(path, dpi=120)
         plt.close(ax.figure)
     return ax
+
+
+def figure_vibration(rows, path=None):
+    """Vibration convergence: the cantilever's lowest bending frequencies over the
+    Bernoulli-Euler values against N (``rows``: ``{"elements", "ratio_to_bernoulli_euler",
+    "mode_kinds"}`` per N, from `motion.vibration`)."""
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    n = [r["elements"] for r in rows]
+    first = None
+    for order in (1, 2):
+        errs = []
+        for r in rows:
+            ratios = [q for q, kind in zip(r["ratio_to_bernoulli_euler"], r["mode_kinds"]) if kind == "bending-1"]
+            errs.append(abs(ratios[order - 1] - 1) if len(ratios) >= order else np.nan)
+        ax.loglog(n, errs, "o-", label=f"bending mode {order}")
+        first = errs[0] if first is None else first
+    ref = np.asarray(n, float)
+    ax.loglog(ref, first * (ref[0] / ref) ** 2, "k:", lw=0.8, label="N^-2 (from mode 1)")
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("N")
+    ax.set_ylabel("|f / f_Bernoulli-Euler - 1|")
+    ax.set_title("Vibration: cantilever, L0/H = 100, paper inertia (134)", fontsize=9)
+    ax.legend(fontsize=8)
+    _save(fig, path)
+
+
+def figure_fitting(coarse, path=None):
+    """Fitting example: the N = 4 rod's tip before and after fitting its constants to an
+    N = 8 rod's tips by gradient descent (`calibration.calibrate_coarse`), with the
+    held-out load and the loss history."""
+    e = coarse.extra
+    loads = np.append(e["loads"], e["held_out"])
+    order = np.argsort(loads)
+    fine, before, after = (np.asarray(e[k]) for k in ("fine_tips", "coarse_tips_before", "coarse_tips_after"))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(9, 3.6))
+    ax.plot(loads[order], fine[0, order, 0], "k-", label=f"N = {e['n_fine']} (target)")
+    ax.plot(loads[order], before[0, order, 0], "o--", label=f"N = {e['n_coarse']}, paper's k")
+    ax.plot(loads[order], after[0, order, 0], "s:", label=f"N = {e['n_coarse']}, fitted k")
+    ax.axvline(e["held_out"], color="0.7", lw=0.8)
+    ax.set_xlabel("P / (mu* A)")
+    ax.set_ylabel("tip deflection x1 [m] (force along e1)")
+    ax.legend(fontsize=8)
+    ax.set_title("(a) tips; grey: held-out load", fontsize=9)
+    bx.semilogy(coarse.loss_history, "o-")
+    bx.set_xlabel("iteration")
+    bx.set_ylabel("loss")
+    bx.set_title(f"(b) loss; tip error {e['error_before']:.1e} -> {e['error_after']:.1e}", fontsize=9)
+    _save(fig, path)

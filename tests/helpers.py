@@ -83,3 +83,44 @@ def mooney_rivlin_kirchhoff(F, K, mu):
 def relerr(a, b):
     a, b = np.asarray(a), np.asarray(b)
     return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)
+
+
+NOTEBOOK_DIR = __import__("pathlib").Path(__file__).parent.parent / "notebooks"
+
+
+def run_notebook(name):
+    """Run the code cells of ``notebooks/<name>.ipynb`` top to bottom in this process, in one
+    namespace (what a kernel does).  Each notebook runs at the end of the test module that
+    checks the same computations at the same shapes, so it reuses that module's traced and
+    compiled programs: a fresh kernel per notebook spent 40-170 s each compiling them again.
+    ``pytest --nbmake notebooks/`` runs them in real kernels."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = NOTEBOOK_DIR / f"{name}.ipynb"
+    cells = [c for c in json.loads(path.read_text())["cells"] if c["cell_type"] == "code"]
+    assert cells, f"{path.name} has no code"
+    namespace = {"__name__": "__main__"}
+    try:
+        for i, c in enumerate(cells):
+            try:
+                exec(compile("".join(c["source"]), f"{path.name}[cell {i}]", "exec"), namespace)  # noqa: S102 (a kernel's job)
+            except Exception as e:
+                raise AssertionError(f"{path.name}, code cell {i} failed: {type(e).__name__}: {e}") from e
+    finally:
+        plt.close("all")
+    return namespace
+
+
+def figure_summary():
+    """``docs/figures/summary.json``, the key numbers of the committed figures
+    (`cosserat-jax figures --out docs/figures`).  The tests that check a quantity also
+    check that the summary holds the value they computed: one source of truth, and a
+    change of the model's numbers fails until the figures are regenerated."""
+    import json
+
+    return json.loads((NOTEBOOK_DIR.parent / "docs" / "figures" / "summary.json").read_text())

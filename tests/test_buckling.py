@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import figure_summary
 
 from cosserat_jax import problems
 from cosserat_jax.cli import main
@@ -13,6 +14,8 @@ def test_discrete_critical_load_is_close_to_euler():
     rc = problems.critical_load_ratio(8, 10.0)
     # close to, not exactly, Pcr (NOTES.md): discretisation (+) and shear (-) at N = 8
     assert 0.98 < rc < 1.03 and abs(rc - 1) > 1e-4
+    # the figures' summary holds this ratio (the bisection's tolerance, 1e-7 relative)
+    assert rc == pytest.approx(figure_summary()["fig12_critical_ratio_n8"], rel=1e-7)
 
 
 @pytest.mark.parametrize("ratio", [0.9, 1.05, 1.5])

@@ -4,6 +4,9 @@
 at small load, the limit point reported instead of a state -- are tested here and in
 test_static.py without a table of their own, to keep the suite's compile time down.)"""
 
+import numpy as np
+from helpers import figure_summary
+
 from cosserat_jax import problems
 from cosserat_jax._static import solve_equilibrium
 
@@ -33,6 +36,11 @@ def test_fig11_rows_small():
     # statement): the N = 4 and N = 8 tip deflections differ by 1.0 % (measured); the bound
     # 1.5 % keeps this within plotting accuracy and fails if the element degrades
     t4, t8 = (r["states"]["0.001"]["tip"][0] for r in (r4, r8))
+    # the figures' summary (Fig. 11, same N, same procedures) holds these tips
+    summary = {r["elements"]: r for r in figure_summary()["fig11"]}
+    for r in (r4, r8):
+        np.testing.assert_allclose(r["states"]["0.001"]["tip"], summary[r["elements"]]["states"]["0.001"]["tip"],
+                                   atol=1e-9)  # Newton's tolerance
     assert abs(t4 - t8) < 0.015 * t8
     # the branch-I limit load grows with N (NOTES.md)
     assert r2["limit_load"] < r4["limit_load"] < r8["limit_load"]

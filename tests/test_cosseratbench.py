@@ -119,3 +119,24 @@ def test_quasi_static_driven_end_turns_the_section(solver):
     angle = np.arctan2(d[:, -1, 1], d[:, -1, 2])
     assert angle[0] == 0.0
     np.testing.assert_allclose(angle[1:], [-0.4375 / 2, -0.4375], rtol=1e-3)
+
+
+def test_twist_critical_drive_against_greenhill_with_tension(solver):
+    # The twist experiment's rod held at 1.00 of the reference's critical twist (Greenhill's
+    # clamped rod under the tension T L^2/B = 10, a sliding end): the straight rod must
+    # lose stability at a drive fraction of 1.  Measured 0.99876 (N = 16) and 0.99788
+    # (N = 100, converged to 7e-5 from N = 50): the converged model sits 2.1e-3 below the
+    # linear reference (a finite twist, surface shear strain 0.16; and E 3.3e-4 low from
+    # the penalty bulk modulus), inside the 0.5 % the suite gives as its own uncertainty.
+    # Without the tension the critical moment is 14 % lower (8.99 vs 10.43 B/L), so a
+    # lost load fails this.
+    from cosseratbench.experiments import twist
+
+    rod = twist.build(10.0).rods[2]
+    assert twist.LEVELS[2] == 1.0
+    r = adapter.critical_drive(rod, 16, tol=1e-4)
+    assert r["converged"]
+    assert abs(r["fraction"] - 1.0) < 5e-3
+    # the dynamics path picks symplectic Euler for fixed ends, Tsit5 for driven ones
+    pend = registry.load_experiment("pendulum").scenario
+    assert solver.settings(pend, n_elements=4, n_frames=3)["method"].startswith("symplectic Euler")

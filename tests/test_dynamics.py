@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import figure_summary, run_notebook
 
 import cosserat_jax as cj
 from cosserat_jax import _dynamics as D
@@ -238,6 +239,10 @@ def test_vibrate_labels_modes():
     out = motion.vibration(8, 100.0, support="cantilever", modes=4)
     assert sorted(out["mode_kinds"][:2]) == ["bending-1", "bending-2"]
     assert all(abs(r - 1) < 0.05 for r in out["ratio_to_bernoulli_euler"][:4])
+    # the figures' summary (vibration convergence, N = 8) holds these frequencies
+    row = {r["elements"]: r for r in figure_summary()["vibration"]}[8]
+    np.testing.assert_allclose(out["frequencies_hz"], row["frequencies_hz"], rtol=1e-9)  # eigh round-off
+    assert out["mode_kinds"] == row["mode_kinds"]
     free = motion.vibration(4, 10.0, support="free", modes=6)
     assert "torsion" in free["mode_kinds"]
     assert all(f > 1.0 for f in free["frequencies_hz"])  # rigid modes left out
@@ -389,3 +394,8 @@ def test_cli_vibrate_and_release(capsys):
     assert rel["frequency_hz"] == pytest.approx(rel["eigen_frequency_hz"], rel=3e-4)
     assert rel["steps"] > 100
     assert main(["release", "--elements", "4", "--load", "-1", "--periods", "2"]) == 2
+
+
+def test_notebook_dynamics_runs():
+    # last in this module: it reuses the programs compiled by the tests above
+    run_notebook("dynamics")

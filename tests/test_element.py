@@ -6,10 +6,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from scipy.optimize import brentq, fsolve
-
-import cosserat_jax as cj
 from helpers import (
     element_directors_np,
     mooney_rivlin_kirchhoff,
@@ -17,7 +13,12 @@ from helpers import (
     random_rotation,
     random_stretch,
     relerr,
+    run_notebook,
 )
+from hypothesis import given, settings
+from scipy.optimize import brentq, fsolve
+
+import cosserat_jax as cj
 
 couples = eqx.filter_jit(cj.element_couples)
 energy = eqx.filter_jit(cj.strain_energy)
@@ -487,3 +488,8 @@ def test_property_invariants_over_sections_stretches_rotations(H, W, stretch, se
     d = np.asarray(cj.element_directors(X, ref.elements.length))
     torque = np.sum(np.cross(d[:, 1:], t[:, 1:]), axis=1)
     assert np.max(np.abs(torque)) < 1e-11 * np.max(np.abs(t[:, 1:]))
+
+
+def test_notebook_element_and_homogeneous_runs():
+    # last in this module: it reuses the programs compiled by the tests above
+    run_notebook("element_and_homogeneous")

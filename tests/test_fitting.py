@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import optax
 import pytest
+from helpers import run_notebook
 
 import cosserat_jax as cj
 from cosserat_jax import calibration, problems
@@ -48,3 +49,8 @@ def test_fit_stops_on_unconverged_equilibrium():
     with pytest.raises(cj.FitError, match="load case"):
         fit(observable, {"k1": jnp.asarray(1.0)}, jnp.array([1e-3, 0.5]), optax.adam(1e-3),
             steps=3, raise_on_failure=True)
+
+
+def test_notebook_fitting_runs():
+    # last in this module: it reuses the programs compiled by the tests above
+    run_notebook("fitting")

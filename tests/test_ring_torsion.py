@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import figure_summary, run_notebook
 from scipy.optimize import brentq
 
 import cosserat_jax as cj
@@ -58,6 +59,10 @@ def test_ring_element_wise_matches_eq_103_104(N, S):
     for got, want in ((r.normalized, Mbar), (r.eps1, e1), (r.eps2, e2), (r.eps3, e3), (r.epsv, ev)):
         assert abs(got - want) < 1e-8 * max(1.0, abs(want))
     assert r.closure_gap < 1e-12
+    if S == 10:  # the figures' summary holds this row (Fig. 4, L0/H = 10)
+        row = dict(figure_summary()["fig4"]["element-wise, L0/H=10"])[N]
+        assert r.normalized == pytest.approx(row["normalized"], rel=1e-9)
+        assert r.eps1 == pytest.approx(row["eps1"], rel=1e-9)
 
 
 @pytest.mark.parametrize("N, S", CASES)
@@ -98,3 +103,8 @@ def test_cli_ring_and_torsion_json(capsys):
     out = json.loads(capsys.readouterr().out)
     assert set(out) >= {"torque_normalized", "eps1", "eps3", "epsv"}
     assert abs(out["torque_normalized"] - 8 / np.pi * np.tan(np.pi / 8)) < 1e-8
+
+
+def test_notebook_ring_and_torsion_runs():
+    # last in this module: it reuses the programs compiled by the tests above
+    run_notebook("ring_and_torsion")

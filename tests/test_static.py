@@ -9,16 +9,23 @@ import numpy as np
 import optimistix as optx
 import pytest
 from scipy.optimize import brentq
-from scipy.special import ellipeinc, ellipe, ellipk, ellipkinc
+from scipy.special import ellipe, ellipeinc, ellipk, ellipkinc
+from helpers import figure_summary, run_notebook
+from test_element import uniaxial_closed_form
 
 import cosserat_jax as cj
 from cosserat_jax import problems
 from cosserat_jax._boundary import Boundary
 from cosserat_jax._elastica import elastica
 from cosserat_jax._solution import RESULTS
-from cosserat_jax._static import default_scales, residual, solve_equilibrium, tangent, to_unknowns
+from cosserat_jax._static import (
+    default_scales,
+    residual,
+    solve_equilibrium,
+    tangent,
+    to_unknowns,
+)
 from cosserat_jax.cli import main
-from test_element import uniaxial_closed_form
 
 MAT = cj.MooneyRivlin()
 K, MU, E = float(MAT.bulk), float(MAT.mu), float(MAT.young)
@@ -31,6 +38,9 @@ K, MU, E = float(MAT.bulk), float(MAT.mu), float(MAT.young)
 def test_fig7_uniform_state_equals_closed_form(tension):
     rod, b, sol = problems.uniaxial(10, 0.3, tension=tension)
     assert bool(sol.converged)
+    # the figures' summary holds this state's stretch (to Newton's tolerance, 1e-10)
+    key = "fig7_tension_stretch" if tension else "fig7_compression_stretch"
+    assert float(sol.X[-1, 0, 2]) == pytest.approx(figure_summary()[key], rel=1e-9)
     # 0.3 E*A is ~150 times the Euler load of this L0/H = 10 column (164): the straight
     # compressed state is an equilibrium, but an unstable one; in tension it is stable.
     assert bool(sol.stable) == tension
@@ -61,6 +71,7 @@ def test_fig7_k_zero_tangent_is_singular_and_reported(tension):
     w = np.asarray(sol.min_eigenvalues)
     zero = np.abs(w) < 1e-12  # exact zero-energy modes: round-off only
     assert zero.sum() >= 2
+    assert zero.sum() == figure_summary()["fig7_k0_zero_eigenvalues"]
     # the null modes are the hour-glass (alternating) section stretches kappa^1_1, kappa^2_2
     for mode in np.asarray(sol.null_modes)[zero]:
         a1 = mode[:, 1, 0]
@@ -324,3 +335,30 @@ def test_end_moment_reproduces_the_rotation_controlled_chain():
     # pure bending: kappa(0) (163) is the applied moment over E* I*
     np.testing.assert_allclose(float(cj.clamp_curvature(rod, b.X)), float(m[1]) / float(cj.bending_stiffness(rod)),
                                rtol=1e-8)
+
+
+def test_readme_quickstart_runs_verbatim(tmp_path, monkeypatch):
+    # The README's quickstart block, run as a new user would (in an empty directory).  Its
+    # tip must be the cantilever's equilibrium found by `problems.cantilever` (Newton from
+    # the elastica instead of continuation from zero: the same state to Newton's tolerance).
+    import pathlib
+
+    text = (pathlib.Path(__file__).parent.parent / "README.md").read_text()
+    block = text.split("## Quickstart", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(tmp_path)
+    ns = {"__name__": "__main__"}
+    exec(compile(block, "README.md[quickstart]", "exec"), ns)  # noqa: S102 (the README's own code)
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+    assert (tmp_path / "tip.png").stat().st_size > 0
+    sol = ns["sol"]
+    assert bool(sol.converged)
+    ref = problems.cantilever(8, 0.001, 90.0, start="elastica")
+    np.testing.assert_allclose(sol.X[-1, 0], ref.solution.X[-1, 0], atol=1e-9)
+
+
+def test_notebook_cantilever_convergence_buckling_runs():
+    # last in this module: it reuses the programs compiled by the tests above (the
+    # cantilever from the elastica, the N = 4, 8, 16 Timoshenko loop)
+    run_notebook("cantilever_convergence_buckling")
