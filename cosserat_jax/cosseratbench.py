@@ -332,19 +332,37 @@ class CosseratJaxSolver:
         X = self._solve(p, p.boundary(ramp=True, drive=f_prev), 1.0, X, 0.0, 0.0)
         for i in range(1, n):
             f = float(np.interp(times[i], mt, prof))
-            X = self._solve(p, p.boundary(ramp=True, drive=f), 1.0, p.drive_predictor(X, f - f_prev), None, times[i])
+            X = self._drive(p, X, f_prev, f, times[i])
             frames[i] = X
             f_prev = f
         return frames
 
+    def _drive(self, p, X, f0, f1, t):
+        """The equilibrium at drive factor ``f1`` from the one at ``f0``: Newton from the
+        predictor, and where that fails, the same in 4, then 16 sub-increments (measured: the
+        twist experiment's rod at 1.04 of the critical twist, N = 50, failed a single 0.19 rad
+        increment at 30 % of its ramp that sub-increments pass)."""
+        for parts in (1, 4, 16):
+            Y, f, ok = X, f0, True
+            for g in np.linspace(f0, f1, parts + 1)[1:]:
+                sol = self._newton(p, p.boundary(ramp=True, drive=float(g)), p.drive_predictor(Y, g - f))
+                if not bool(sol.converged):
+                    ok = False
+                    break
+                Y, f = np.asarray(sol.X), g
+            if ok:
+                return Y
+        raise Diverged(f"cosserat-jax: the static solve did not converge: {sol.reason}", float(t))
+
+    @staticmethod
+    def _newton(p, b, X):
+        return solve_equilibrium(p.rod, b, load=1.0, X0=X, continuation=False, max_newton=50,
+                                 singular_tol=_SOFT, throw=False)
+
     def _solve(self, p, b, lam, X, lam0, t):
-        """Equilibrium at ``lam`` continued from ``X`` at ``lam0`` (None: Newton from ``X``)."""
-        if lam0 is None:
-            sol = solve_equilibrium(p.rod, b, load=lam, X0=X, continuation=False, max_newton=50,
-                                    singular_tol=_SOFT, throw=False)
-        else:
-            sol = solve_equilibrium(p.rod, b, load=lam, X0=X, load_start=lam0, load_steps=8,
-                                    singular_tol=_SOFT, throw=False)
+        """Equilibrium at ``lam`` continued from ``X`` at ``lam0``."""
+        sol = solve_equilibrium(p.rod, b, load=lam, X0=X, load_start=lam0, load_steps=8,
+                                singular_tol=_SOFT, throw=False)
         if not bool(sol.converged):
             raise Diverged(f"cosserat-jax: the static solve did not converge: {sol.reason}", float(t))
         return np.asarray(sol.X)
