@@ -270,22 +270,24 @@ def figure_vibration(rows, path=None):
 
 
 def figure_fitting(coarse, path=None):
-    """Fitting example: the N = 4 rod's tip before and after fitting its constants to an
-    N = 8 rod's tips by gradient descent (`calibration.calibrate_coarse`), with the
-    held-out load and the loss history."""
+    """Fitting example: the N = 4 rod's tip error against the N = 8 rod's tips before and
+    after fitting its constants by gradient descent (`calibration.calibrate_coarse`), the
+    held-out load included, and the loss history."""
     e = coarse.extra
     loads = np.append(e["loads"], e["held_out"])
     order = np.argsort(loads)
     fine, before, after = (np.asarray(e[k]) for k in ("fine_tips", "coarse_tips_before", "coarse_tips_after"))
+    scale = np.linalg.norm(fine, axis=-1)
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(9, 3.6))
-    ax.plot(loads[order], fine[0, order, 0], "k-", label=f"N = {e['n_fine']} (target)")
-    ax.plot(loads[order], before[0, order, 0], "o--", label=f"N = {e['n_coarse']}, paper's k")
-    ax.plot(loads[order], after[0, order, 0], "s:", label=f"N = {e['n_coarse']}, fitted k")
+    for j, name in enumerate(("e1", "e2")):
+        for tips, style, when in ((before, "o--", "paper's k"), (after, "s-", "fitted k")):
+            err = np.linalg.norm(tips[j] - fine[j], axis=-1) / scale[j]
+            ax.semilogy(loads[order], err[order], style, color=f"C{j}", label=f"force along {name}, {when}")
     ax.axvline(e["held_out"], color="0.7", lw=0.8)
     ax.set_xlabel("P / (mu* A)")
-    ax.set_ylabel("tip deflection x1 [m] (force along e1)")
-    ax.legend(fontsize=8)
-    ax.set_title("(a) tips; grey: held-out load", fontsize=9)
+    ax.set_ylabel(f"|tip(N = {e['n_coarse']}) - tip(N = {e['n_fine']})| / |tip|")
+    ax.legend(fontsize=7)
+    ax.set_title("(a) tip error; grey: held-out load", fontsize=9)
     bx.semilogy(coarse.loss_history, "o-")
     bx.set_xlabel("iteration")
     bx.set_ylabel("loss")
