@@ -524,8 +524,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _persistent_compilation_cache() -> None:
     """Keep XLA's compiled programs between CLI runs in ``$XDG_CACHE_HOME/cosserat-jax/xla``
-    (default ``~/.cache``): each command is a new process whose time is mostly compilation
-    (the figures: ~5 min cold, see the README).  The key is the program and the JAX/XLA
+    (default ``~/.cache``): each command is a new process, and much of its time is
+    compilation (see the README's figure timings).  The key is the program and the JAX/XLA
     version, so results do not depend on it.  Left alone when the user configured JAX's
     cache (``JAX_COMPILATION_CACHE_DIR``); ``COSSERAT_JAX_NO_CACHE=1`` turns it off."""
     if os.environ.get("JAX_COMPILATION_CACHE_DIR") or os.environ.get("COSSERAT_JAX_NO_CACHE") == "1":

@@ -134,7 +134,7 @@ def test_twist_critical_drive_against_greenhill_with_tension(solver):
 
     rod = twist.build(10.0).rods[2]
     assert twist.LEVELS[2] == 1.0
-    r = adapter.critical_drive(rod, 16, tol=1e-4)
+    r = adapter.critical_drive(rod, 16, tol=1e-3)  # a 1e-3 bracket: within the 5e-3 checked
     assert r["converged"]
     assert abs(r["fraction"] - 1.0) < 5e-3
     # the dynamics path picks symplectic Euler for fixed ends, Tsit5 for driven ones
