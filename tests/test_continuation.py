@@ -172,6 +172,8 @@ def curled8():
     return lp
 
 
+# slow: outside the default run (15-minute CI budget); `pytest -m slow` runs it
+@pytest.mark.slow
 def test_end_moment_protocol_and_elastica_start_trace_one_curve(curled8):
     # Two independent routes to branches II/III: the temporary end moment (curled8) and
     # Newton from a curled elastica root.  They must find the same curve: the same fold
@@ -218,6 +220,8 @@ def test_cli_cantilever_branch_three(curled8, capsys):
     assert code == 3 and not out["converged"]
 
 
+# slow: outside the default run (15-minute CI budget); `pytest -m slow` runs it
+@pytest.mark.slow
 def test_newton_homotopy_moves_a_state_to_another_n():
     # branch I at a small load has one stable equilibrium: the N = 8 state resampled to
     # N = 4 and moved by the homotopy must equal N = 4's continuation-from-zero state

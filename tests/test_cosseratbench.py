@@ -121,6 +121,8 @@ def test_quasi_static_driven_end_turns_the_section(solver):
     np.testing.assert_allclose(angle[1:], [-0.4375 / 2, -0.4375], rtol=1e-3)
 
 
+# slow: outside the default run (15-minute CI budget); `pytest -m slow` runs it
+@pytest.mark.slow
 def test_twist_critical_drive_against_greenhill_with_tension(solver):
     # The twist experiment's rod held at 1.00 of the reference's critical twist (Greenhill's
     # clamped rod under the tension T L^2/B = 10, a sliding end): the straight rod must

@@ -325,6 +325,8 @@ def test_blow_up_stops_with_reason_and_time(thrown):
         motion.thrown_rod(4, 10.0, t1=0.02, solver=diffrax.SemiImplicitEuler(), dt0=1e-4)
 
 
+# slow: outside the default run (15-minute CI budget); `pytest -m slow` runs it
+@pytest.mark.slow
 def test_implicit_solver_conserves_and_takes_sensible_steps():
     # Kvaerno5 through `implicit_solver`: N = 2 thrown rod over 1 ms; momenta to 1e-10 and
     # energy to 1e-8 (rtol 1e-8), in well under 2000 steps (measured ~700; diffrax's

@@ -168,6 +168,8 @@ def test_newton_converges_quadratically():
     assert len(r) <= 12, r
 
 
+# slow: outside the default run (15-minute CI budget); `pytest -m slow` runs it
+@pytest.mark.slow
 def test_unconvergeable_request_reports_failure():
     rod, b, _ = problems.uniaxial(4, 0.3, tension=True)
     sol = solve_equilibrium(rod, b, load=1.0, load_steps=1, adaptive=False, max_newton=2, throw=False)
@@ -235,6 +237,8 @@ def test_timoshenko_limit_at_small_load():
     assert errs[2] < 2e-2
 
 
+# slow: outside the default run (15-minute CI budget); `pytest -m slow` runs it
+@pytest.mark.slow
 def test_fig8_paper_procedure_and_continuation_agree_at_small_load():
     a = problems.cantilever(8, 0.001, 90.0, start="zero")
     b = problems.cantilever(8, 0.001, 90.0, start="elastica")
