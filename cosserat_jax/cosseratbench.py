@@ -435,8 +435,7 @@ def critical_drive(spec, n_elements: int, *, k: float = HOURGLASS_CONTROL_K,
         for g0, g in itertools.pairwise(steps):
             guess = p.drive_predictor(X, g - g0)
             b = p.boundary(ramp=True, drive=float(g))
-            sol = solve_equilibrium(p.rod, held_straight(b), load=1.0, X0=guess, continuation=False,
-                                    max_newton=50, singular_tol=_SOFT, throw=False)
+            sol = CosseratJaxSolver._newton(p, held_straight(b), guess)
             if not bool(sol.converged):
                 return float("nan")
             X, w = sol.X, float(_lowest_free(p.rod, b, sol.X))
