@@ -31,6 +31,16 @@ def element_directors(
     return jnp.concatenate([mean[:, :1], mean[:, 1:], diff[:, :1], diff[:, 1:]], axis=1)
 
 
+def det3(m: Float[Array, "3 3"]) -> Float[Array, ""]:
+    """Determinant of a 3x3 matrix by the triple product.
+
+    Used instead of `jnp.linalg.det`, whose LU factorisation (and its custom JVP through a
+    linear solve) made the energy's second derivative -- the Newton tangent -- several times
+    larger to compile.
+    """
+    return jnp.dot(m[:, 0], jnp.cross(m[:, 1], m[:, 2]))
+
+
 def _inv3(m):
     """Inverse and determinant of a 3x3 matrix by cofactors (cheap, differentiable)."""
     c0 = jnp.cross(m[:, 1], m[:, 2])
@@ -84,7 +94,7 @@ def element_kinematics(d: Float[Array, "6 3"], eref) -> Kinematics:
     # F beta_a = d_{3+a} - F D_{3+a}, so Fbar needs no inverse (47).
     Fbar = F + jnp.einsum("ai,aj->ij", dd - DD @ F.T, eref.v_alpha)
     Cbar = Fbar.T @ Fbar
-    Jbar = jnp.linalg.det(Fbar)
+    Jbar = det3(Fbar)
     omega = 0.5 * jnp.array([kappa[0, 1] - kappa[1, 0], kappa[0, 1] + kappa[1, 0]])
     return Kinematics(F, J, beta, kappa, omega, Fbar, Cbar, Jbar, dinv)
 

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._kinematics import det3
 from ._validate import check_open_interval, check_positive
 
 # Penalty bulk modulus of the incompressible limit, as a multiple of mu* (`from_moduli`).
@@ -107,7 +108,7 @@ class MooneyRivlin(AbstractMaterial):
         return self.mu
 
     def __call__(self, C):
-        J = jnp.sqrt(jnp.linalg.det(C))
+        J = jnp.sqrt(det3(C))
         return self.bulk * (J - 1 - jnp.log(J)) + 0.5 * self.mu * (
             J ** (-2.0 / 3.0) * jnp.trace(C) - 3
         )
@@ -135,7 +136,7 @@ class NeoHookean(AbstractMaterial):
 
     def __call__(self, C):
         lam = 2 * self.mu * self.nu / (1 - 2 * self.nu)
-        lnJ = 0.5 * jnp.log(jnp.linalg.det(C))
+        lnJ = 0.5 * jnp.log(det3(C))
         return 0.5 * self.mu * (jnp.trace(C) - 3) - self.mu * lnJ + 0.5 * lam * lnJ**2
 
 

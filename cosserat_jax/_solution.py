@@ -1,6 +1,7 @@
 """Result codes and solution types (failure as data, as in optimistix/lineax)."""
 
 import equinox as eqx
+import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
@@ -40,6 +41,8 @@ class StaticSolution(eqx.Module):
         min_eigenvalues: the lowest (algebraic, ascending) eigenvalues of the scaled
             tangent on the free dofs (NaN when not computed); all > 0 means stable.
         null_modes: eigenvectors of `min_eigenvalues` as (k, N+1, 3, 3) displacements.
+        tangent_scale: largest ``|eigenvalue|`` of the scaled tangent (NaN when not
+            computed), the scale of `singular_tol` and of `zero_modes`.
     """
 
     X: Float[Array, "nodes 3 3"]
@@ -53,11 +56,22 @@ class StaticSolution(eqx.Module):
     min_jacobian: Float[Array, ""]
     min_eigenvalues: Float[Array, " k"]
     null_modes: Float[Array, "k nodes 3 3"]
+    tangent_scale: Float[Array, ""]
 
     @property
     def stable(self):
         """Positive-definite tangent on the free dofs (dead loads: minimum of the potential)."""
         return self.min_eigenvalues[0] > 0
+
+    def zero_modes(self, rtol=1e-14):
+        """Mask (k,) of the `min_eigenvalues` that vanish to round-off,
+        ``|w| <= rtol * tangent_scale``.
+
+        A symmetric eigensolver's eigenvalues carry errors of order ``eps max|w|`` (bounded
+        by ``n eps max|w|``); the default ``1e-14`` is ~50 eps.  The k = 0 hour-glass modes
+        of Fig. 7 come out at ~7e-18 relative, the next eigenvalue at 5e-13.
+        """
+        return jnp.abs(self.min_eigenvalues) <= rtol * self.tangent_scale
 
     @property
     def reason(self) -> str:

@@ -8,14 +8,15 @@ the gradient of ``Pi / (E* V_rod)``, so tolerances are dimensionless.
 `solve_equilibrium` runs adaptive load stepping in a single jitted `lax.while_loop`: each
 increment is an `optimistix.root_find` with `optimistix.Newton` from a secant predictor; an
 increment whose Newton solve fails -- including one whose iterates reach ``J <= 0``, where
-the residual is NaN by construction -- is cut in half and retried.  A final Newton solve at
-the load reached carries the implicit-function adjoint, so `jax.grad` of anything computed
-from the solution differentiates the equilibrium, not the iterations.
+the residual is NaN by construction -- is cut in half and retried.  The state reached
+carries the implicit-function derivative (`_at_equilibrium`), so `jax.grad` of anything
+computed from the solution differentiates the equilibrium, not the iterations.
 """
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import lineax as lx
 import optimistix as optx
 
 from ._banded import BlockTridiagonal
@@ -142,23 +143,49 @@ def choose_solver(boundary: Boundary, solver, tangent: str = "auto"):
     return default_solver(boundary=boundary, tangent=tangent)
 
 
-def _implicit_adjoint(solver):
-    """Implicit adjoint solving the transposed tangent with the solver's own linear solver
-    (optimistix's default for root finders that carry none)."""
+def _linear_solver(solver):
+    """The root finder's own linear solver (optimistix's default where it carries none)."""
     linear = getattr(solver, "linear_solver", None)
-    return optx.ImplicitAdjoint() if linear is None else optx.ImplicitAdjoint(linear_solver=linear)
+    return lx.AutoLinearSolver(well_posed=None) if linear is None else linear
 
 
-def _lowest_modes(K, boundary, scales, lam, k=N_EIGEN):
-    """The k algebraically lowest eigenpairs of the symmetric tangent, modes as X-shaped."""
-    K = 0.5 * (K + K.T)
-    w, v = jnp.linalg.eigh(K)  # ascending
+def _is_none(x):
+    return x is None
+
+
+@eqx.filter_custom_jvp
+def _at_equilibrium(u, args, *, linear_solver):
+    """The identity on an equilibrium ``u`` of `residual` at `args`, whose derivative is the
+    implicit function theorem's ``du = -K^{-1} (dR/dargs) dargs`` (``K`` the tangent).
+
+    The equilibrium does not depend on the Newton start, so ``u``'s own tangent is dropped.
+    Reverse mode transposes this rule: one solve with ``K^T`` (= ``K``, a Hessian).
+    """
+    del args, linear_solver
+    return u
+
+
+@_at_equilibrium.def_jvp
+def _at_equilibrium_jvp(primals, tangents, *, linear_solver):
+    u, args = primals
+    _, t_args = tangents
+    no_tangent = jax.tree_util.tree_map(_is_none, t_args, is_leaf=_is_none)
+    fixed, varied = eqx.partition(args, no_tangent, is_leaf=_is_none)
+    _, dr = jax.jvp(lambda a: residual(u, eqx.combine(a, fixed)), (varied,), (t_args,))
+    K = lx.JacobianLinearOperator(residual, u, args, tags=lx.symmetric_tag)
+    du = -lx.linear_solve(K, dr, linear_solver).value
+    return u, du
+
+
+def _lowest_modes(w, v, boundary, scales, lam, k=N_EIGEN):
+    """The k algebraically lowest of the eigenpairs ``w`` (ascending), ``v`` of the
+    tangent, the modes as X-shaped arrays."""
     k = min(k, w.shape[0])
     idx = jnp.arange(k)
     modes = jax.vmap(lambda vec: to_state(boundary, scales, vec, lam) - to_state(boundary, scales, 0 * vec, lam))(
         v[:, idx].T
     )
-    return w, idx, modes
+    return idx, modes
 
 
 @eqx.filter_jit
@@ -180,8 +207,9 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
             max_steps=max_newton, throw=False, adjoint=optx.RecursiveCheckpointAdjoint(),
         )
         X = to_state(boundary_c, scales_c, sol.value, lam)
-        r = residual(sol.value, (rod_c, boundary_c, lam, scales_c))
-        ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(r))
+        # The residual is NaN exactly where J <= 0 or det Fbar <= 0, which `min_jacobian`
+        # checks without a second residual evaluation in the compiled program.
+        ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
         ok = ok & (min_jacobian(rod_c, X) > 0)
         return sol.value, ok, sol.stats["num_steps"]
 
@@ -231,37 +259,40 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
         code = RESULTS.where(loop_ok, RESULTS.successful, RESULTS.not_adaptive)
         u = jnp.where(loop_ok, u, u0)
 
-    # Final Newton solve at the load reached, carrying the implicit adjoint: nothing of the
-    # load stepping is differentiated.
-    u = jax.lax.stop_gradient(u)
     lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(lam))
+    u = jax.lax.stop_gradient(u)
+    if check_tangent:
+        # Tangent and residual from one forward-mode pass; its eigen-decomposition gives the
+        # stability report and a last Newton step with the pseudo-inverse (zero modes left
+        # out), which brings the residual to round-off also where Newton converged only
+        # linearly (a singular tangent, e.g. k = 0).
+        args_c = (rod_c, boundary_c, jax.lax.stop_gradient(lam_f), scales_c)
+        K, r0 = jax.jacfwd(lambda v: (residual(v, args_c),) * 2, has_aux=True)(u)
+        w, v = jnp.linalg.eigh(0.5 * (K + K.T))  # ascending
+        scale = jnp.max(jnp.abs(w))
+        zero = jnp.abs(w) <= singular_tol * scale
+        singular = jnp.any(zero)
+        step = v @ (jnp.where(zero, 0.0, 1.0 / jnp.where(zero, 1.0, w)) * (v.T @ r0))
+        u = jnp.where(jnp.all(jnp.isfinite(step)), u - step, u)
+        idx, modes = _lowest_modes(w, v, boundary_c, scales_c, lam_f)
+        min_eigs = w[idx]
+    else:
+        singular = jnp.array(False)
+        scale = jnp.array(jnp.nan)
+        min_eigs = jnp.full((N_EIGEN,), jnp.nan)
+        modes = jnp.full((N_EIGEN,) + boundary.start.shape, jnp.nan)
+
+    # The state reached carries the implicit-function derivative: nothing of the load
+    # stepping is differentiated, and the primal program holds no second Newton solve.
     args = (rod, boundary, lam_f, scales)
-    polish = optx.root_find(
-        residual, solver, jax.lax.stop_gradient(u), args,
-        max_steps=max_newton, throw=False, adjoint=_implicit_adjoint(solver),
-    )
-    pol_ok = polish.result == optx.RESULTS.successful
-    u_f = jnp.where(loop_ok & pol_ok, polish.value, u)
-    iters = iters + polish.stats["num_steps"]
+    u_f = _at_equilibrium(u, args, linear_solver=_linear_solver(solver))
     X = to_state(boundary, scales, u_f, lam_f)
     r = residual(u_f, args)
     res_norm = jnp.max(jnp.abs(r)) if r.size else jnp.array(0.0)
     finite = jnp.all(jnp.isfinite(X)) & jnp.isfinite(res_norm)
 
-    if check_tangent:
-        K = jax.lax.stop_gradient(tangent(u_f, args))
-        w, idx, modes = _lowest_modes(K, boundary, scales, lam_f)
-        scale = jnp.max(jnp.abs(w))
-        singular = jnp.min(jnp.abs(w)) <= singular_tol * scale
-        min_eigs = w[idx]
-    else:
-        singular = jnp.array(False)
-        min_eigs = jnp.full((N_EIGEN,), jnp.nan)
-        modes = jnp.full((N_EIGEN,) + X.shape, jnp.nan)
-
-    converged = loop_ok & pol_ok & finite & ~singular
+    converged = loop_ok & finite & ~singular
     code = RESULTS.where(~finite, RESULTS.nonfinite_state, code)
-    code = RESULTS.where(loop_ok & ~pol_ok & finite, RESULTS.load_step_failed, code)
     code = RESULTS.where(singular, RESULTS.singular_tangent, code)
     return StaticSolution(
         X=X,
@@ -275,6 +306,7 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
         min_jacobian=jax.lax.stop_gradient(min_jacobian(rod, X)),
         min_eigenvalues=min_eigs,
         null_modes=modes,
+        tangent_scale=scale,
     )
 
 

@@ -366,7 +366,7 @@ def _figures(args) -> int:
     summary["fig7_k0_reason"] = sol_0.reason
     # counted in tension, where the zero modes are exact (round-off only), as the test does
     _, _, sol_0t = problems.uniaxial(10, 0.3, tension=True, k=0.0)
-    summary["fig7_k0_zero_eigenvalues"] = int(np.sum(np.abs(np.asarray(sol_0t.min_eigenvalues)) < 1e-12))
+    summary["fig7_k0_zero_eigenvalues"] = int(np.sum(np.asarray(sol_0t.zero_modes())))
 
     # Figs. 4 and 5: element-wise constructions and connected chains.
     Ns = [4, 8, 16] if args.fast else [4, 8, 16, 32, 64]

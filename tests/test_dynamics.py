@@ -126,7 +126,10 @@ def test_prescribed_motion_enters_through_the_mass_coupling():
     a_c = np.zeros(len(ci))
     a_c[0] = 2.0  # d0*.e1 of node 0 (first constrained index)
     expected = -np.linalg.solve(M[np.ix_(fi, fi)], M[np.ix_(fi, ci)] @ a_c)
-    np.testing.assert_allclose(np.asarray(a), expected, rtol=1e-10, atol=1e-12)
+    # round-off as in the gravity test above: internal forces ~1e-16 of mu* V_e at the
+    # stress-free state give up to ~3e-7 1/s^2 on the director inertias m H^2/12 ~ 0.03 kg m^2
+    # (measured 1.9e-7); the coupling accelerations themselves are ~0.2-0.5
+    np.testing.assert_allclose(np.asarray(a), expected, rtol=1e-10, atol=1e-6)
 
 
 def _rot(angle):
@@ -241,8 +244,13 @@ def test_vibrate_labels_modes():
     assert all(abs(r - 1) < 0.05 for r in out["ratio_to_bernoulli_euler"][:4])
     # the figures' summary (vibration convergence, N = 8) holds these frequencies
     row = {r["elements"]: r for r in figure_summary()["vibration"]}[8]
-    np.testing.assert_allclose(out["frequencies_hz"], row["frequencies_hz"], rtol=1e-9)  # eigh round-off
-    assert out["mode_kinds"] == row["mode_kinds"]
+    # eigh round-off: eps lambda_max / lambda_1 = 3.4e-7 in omega^2 for this rod (the
+    # section modes make lambda_max / lambda_1 = 1.5e9), half of it in the frequency
+    np.testing.assert_allclose(out["frequencies_hz"], row["frequencies_hz"], rtol=5e-7)
+    # the square section's two bending planes are degenerate: round-off orders each pair
+    pairs = sorted(zip(out["mode_kinds"], out["frequencies_hz"]))
+    for (kind, f), (kind_s, f_s) in zip(pairs, sorted(zip(row["mode_kinds"], row["frequencies_hz"]))):
+        assert kind == kind_s and f == pytest.approx(f_s, rel=5e-7)
     free = motion.vibration(4, 10.0, support="free", modes=6)
     assert "torsion" in free["mode_kinds"]
     assert all(f > 1.0 for f in free["frequencies_hz"])  # rigid modes left out

@@ -69,7 +69,10 @@ def test_fig7_k_zero_tangent_is_singular_and_reported(tension):
         # decides: only the report is checked; the null modes are checked in tension
         return
     w = np.asarray(sol.min_eigenvalues)
-    zero = np.abs(w) < 1e-12  # exact zero-energy modes: round-off only
+    # exact zero-energy modes: zero to the eigensolver's round-off, O(n eps max|w|)
+    # (an absolute bound would depend on the tangent's scale, ~4e8 here)
+    zero = np.abs(w) <= 1e-14 * float(sol.tangent_scale)
+    assert np.array_equal(zero, np.asarray(sol.zero_modes()))
     assert zero.sum() >= 2
     assert zero.sum() == figure_summary()["fig7_k0_zero_eigenvalues"]
     # the null modes are the hour-glass (alternating) section stretches kappa^1_1, kappa^2_2
