@@ -8,8 +8,8 @@ where the warm-up compiles the same program).
 
 Usage: python benchmarks/bench_cosseratbench.py [experiment ...] [--solvers=a,b] [--single] [--out=NAME]
                                                 [--option=NAME=VALUE ...]
-  --single: the default resolution only.  --option: a solver option (float), e.g.
-  --option=bulk_ratio=100 for cosserat-jax; recorded in each row.  Writes (merges into) results/NAME.json
+  --single: the default resolution only.  --option: a solver option (a float, or true/false),
+  e.g. --option=bulk_ratio=100 or --option=relax_sections=false for cosserat-jax; recorded in each row.  Writes (merges into) results/NAME.json
   (default cosseratbench).  The peers need their backends: pip install "cosseratbench[pyelastica,mujoco]".
 """
 
@@ -25,6 +25,12 @@ HERE = pathlib.Path(__file__).parent
 EXPERIMENTS = ("cantilever", "catenary", "pendulum", "twist")
 
 
+def _option_value(text):
+    """A solver option's value from the command line: true/false, else a float."""
+    low = text.lower()
+    return low == "true" if low in ("true", "false") else float(text)
+
+
 def main():
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     names = args or list(EXPERIMENTS)
@@ -34,7 +40,8 @@ def main():
             solvers = a.split("=", 1)[1].split(",")
     single = "--single" in sys.argv
     out = next((a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith("--out=")), "cosseratbench")
-    options = {a.split("=", 2)[1]: float(a.split("=", 2)[2]) for a in sys.argv[1:] if a.startswith("--option=")}
+    options = {a.split("=", 2)[1]: _option_value(a.split("=", 2)[2]) for a in sys.argv[1:]
+               if a.startswith("--option=")}
     out_path = HERE / "results" / f"{out}.json"
     rows = json.loads(out_path.read_text()) if out_path.exists() else []
     for solver_name in solvers:

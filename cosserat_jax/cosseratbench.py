@@ -10,6 +10,9 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
   hour-glass control ``k = 0.1``;
 * the initial state: the scenario's nodes, nodal section vectors from its element
   directors (``d1*`` their mean projected normal to the nodal tangent, ``d2* = t x d1*``);
+  for dynamics the section vectors are then relaxed to equilibrium at those centroids
+  (option ``relax_sections``), since the suite's initial shapes are equilibria of the centre
+  line (the hanging pendulum is stretched) that a section at rest size is not;
 * ends: ``pinned`` holds ``d0*``, ``clamped`` holds ``d0*, d1*, d2*`` (a full clamp: the
   section, not a rigid end element); point loads are dead forces on ``d0*``; gravity
   through (B.2);
@@ -161,17 +164,44 @@ class _RodProblem:
         b = Boundary.free(self.rod.reference)
         for end, node in ((End.START, 0), (End.END, self.n)):
             b = self._end(b, end, node, ramp, drive)
-        if ramp and EndCondition.CLAMPED not in (self.spec.start, self.spec.end):
-            # Without a clamp, an isotropic rod's sections may all spin about the centre
-            # line at no cost: a zero eigenvalue that leaves the static state undetermined.
-            # Holding the first section's d1* component along its reference d2* removes
-            # that spin and nothing else (the reaction vanishes by the symmetry).
-            D1, D2 = (np.asarray(self.rod.reference.nodes[0, j]) for j in (1, 2))
-            b = b.with_frame(0, "d1", np.stack([np.cross(D1, D2), D1, D2]))
-            b = b.fix(0, "d1", [2], value=0.0, ramp=False)
+        if ramp:
+            b = self._held_spin(b)
         for load in self.spec.loads:
             b = b.load(0 if load.at is End.START else self.n, "d0", np.asarray(load.force, float))
         return b.gravity(self.gravity)
+
+    def _held_spin(self, b):
+        """``b`` with the spin of the sections about the centre line held, if no clamp does.
+
+        Without a clamp, an isotropic rod's sections may all spin about the centre line at
+        no cost: a zero eigenvalue that leaves a static state undetermined.  Holding the
+        first section's d1* component along its reference d2* removes that spin and nothing
+        else (the reaction vanishes by the symmetry).
+        """
+        if EndCondition.CLAMPED in (self.spec.start, self.spec.end):
+            return b
+        D1, D2 = (np.asarray(self.rod.reference.nodes[0, j]) for j in (1, 2))
+        b = b.with_frame(0, "d1", np.stack([np.cross(D1, D2), D1, D2]))
+        return b.fix(0, "d1", [2], value=0.0, ramp=False)
+
+    def relaxed_sections(self) -> np.ndarray:
+        """The initial state with its section vectors in equilibrium.
+
+        The suite gives centre lines (for the pendulum: stretched, hanging in equilibrium)
+        and the direction of ``d1``; the model's sections also stretch and shear under the
+        axial force (the Poisson contraction ``nu eps``).  Left at their rest size, they
+        start out of equilibrium: the penalty bulk modulus then puts ~330 times the axial
+        stress on the section, and its ringing (and the axial force it carries) runs
+        through the whole undamped motion.  This solves for the section vectors (``d1*``,
+        ``d2*`` of every node) at the scenario's centroids, loads and gravity.
+        """
+        b = self.boundary(ramp=False)
+        for node in range(self.n + 1):
+            b = b.fix(node, "d0", value=self.X0[node, 0], ramp=False)
+        sol = CosseratJaxSolver._newton(self, self._held_spin(b), jnp.asarray(self.X0))
+        if not bool(sol.converged):
+            raise Diverged(f"cosserat-jax: relaxing the initial sections failed: {sol.reason}", 0.0)
+        return np.asarray(sol.X)
 
     def _end(self, b, end, node, ramp, drive):
         cond = self.spec.condition(end)
@@ -239,13 +269,16 @@ class CosseratJaxSolver:
             low.  Lower values lower the section's highest frequency as
             ``sqrt(bulk_ratio)`` and with it the symplectic step count (100: 3x fewer steps
             for 0.33 % in E).
+        relax_sections: start the dynamics with the section vectors in equilibrium at the
+            scenario's centroids (`_RodProblem.relaxed_sections`); False starts them at
+            their rest size along the suite's directors.
     """
 
     name = "cosserat-jax"
     capabilities = frozenset({Capability.STRETCH, Capability.SHEAR})
 
     def __init__(self, time_step_scale: float = 1.0, *, k: float = HOURGLASS_CONTROL_K, rtol: float = 1e-6,
-                 bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO):
+                 bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO, relax_sections: bool = True):
         for name, value in (("time_step_scale", time_step_scale), ("rtol", rtol), ("bulk_ratio", bulk_ratio)):
             if not value > 0:
                 raise ValueError(f"{name} must be > 0, got {value!r}")
@@ -253,6 +286,9 @@ class CosseratJaxSolver:
         self.k = float(k)
         self.rtol = float(rtol) * self.time_step_scale
         self.bulk_ratio = float(bulk_ratio)
+        if not isinstance(relax_sections, (bool, np.bool_)):
+            raise ValueError(f"relax_sections must be True or False, got {relax_sections!r}")
+        self.relax_sections = bool(relax_sections)
 
     @property
     def backend_version(self) -> str:
@@ -268,6 +304,7 @@ class CosseratJaxSolver:
                 "material": f"Mooney-Rivlin from (E, G), penalty bulk {self.bulk_ratio:g} G at G = E/3",
                 "bulk_ratio": self.bulk_ratio, "method": method,
                 "rtol": self.rtol if driven and not scenario.quasi_static else None,
+                "relax_sections": self.relax_sections and not scenario.quasi_static,
                 "self_contact": "not modelled"}
 
     def run(self, scenario, *, n_elements: int, n_frames: int) -> Trajectory:
@@ -286,7 +323,7 @@ class CosseratJaxSolver:
         if scenario.quasi_static:
             return self._static(p, times)
         b = p.boundary(ramp=False)
-        X0 = jnp.asarray(p.X0)
+        X0 = jnp.asarray(p.relaxed_sections() if self.relax_sections else p.X0)
         if p.drive is None:
             dt = STABILITY_FRACTION * self.time_step_scale * 2.0 / highest_frequency(p.rod, b, X0)
             steps = int(np.ceil(times[-1] / dt))

@@ -98,6 +98,37 @@ def test_catenary_and_a_short_swing(solver):
     assert np.max(np.abs(tr.positions[0][-1] - tr.positions[0][0])) < 1e-3
 
 
+def test_relaxed_sections_contract_as_uniaxial_stress():
+    # The pendulum hangs stretched by eps(s) = rho g (L - s) / E (the suite's equilibrium
+    # centre line).  Relaxed at those centroids, each section contracts laterally by the
+    # Poisson ratio of uniaxial stress, stretch 1 - nu eps, with nu = (3 K - 2 G)/(2 (3 K + G))
+    # of the penalty bulk modulus K = 1000 G (0.49950).  The centroids stay the suite's.
+    from cosseratbench.experiments.pendulum import static_strain
+
+    scenario = registry.load_experiment("pendulum").scenario
+    spec = scenario.rods[0]
+    p = adapter._RodProblem(spec, 4, scenario.gravity, 0.1)
+    X = p.relaxed_sections()
+    np.testing.assert_array_equal(X[:, 0], p.X0[:, 0])
+    s = np.linspace(0.0, spec.length, 5)
+    eps = static_strain(s, spec.length, spec.material, 9.81)
+    nu = (3 * 1000 - 2) / (2 * (3 * 1000 + 1))
+    # d1 is normal to the plane of the swing, where the state is uniaxial stress: the
+    # linearisation 1 - nu eps leaves a relative O(eps) <= 1e-3 (measured 3e-3 with the
+    # element's average of the linearly varying strain); 1e-2 bounds it.  d2 lies in the
+    # plane the first-mode shape bends in, whose curvature and shear add in-plane section
+    # strain of a few per cent of the largest contraction at N = 4 (measured 1.8e-2).
+    contraction = nu * eps
+    for j, rtol, atol in ((1, 1e-2, 2e-3 * contraction.max()), (2, 0.0, 4e-2 * contraction.max())):
+        stretch = np.linalg.norm(X[:, j], axis=1)
+        np.testing.assert_allclose(1 - stretch, contraction, rtol=rtol, atol=atol)
+    # unrelaxed, the sections keep their rest size: the option is what changes them
+    assert np.abs(np.linalg.norm(p.X0[:, 1], axis=1) - 1).max() < 1e-12
+    assert adapter.CosseratJaxSolver().relax_sections
+    with pytest.raises(ValueError, match="relax_sections"):
+        adapter.CosseratJaxSolver(relax_sections=1.0)
+
+
 def test_quasi_static_driven_end_turns_the_section(solver):
     # A straight rod, clamped, its far clamp turned about the axis by 0.5 rad (below the
     # critical twist) while free to slide: every frame is the equilibrium at that turn, so
