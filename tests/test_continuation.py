@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import run_notebook
 
 import cosserat_jax as cj
 from cosserat_jax import problems
@@ -234,3 +235,13 @@ def test_newton_homotopy_moves_a_state_to_another_n():
     hp = cj.continue_homotopy(rod, b, problems._resample(fine.X, 4), lam=0.001)
     assert hp.path.completed and hp.lam[-1] == pytest.approx(1.0, rel=1e-12)
     np.testing.assert_allclose(hp.X[-1], coarse.X, atol=1e-8)  # Newton tolerance 1e-10
+
+
+def test_notebook_branches_and_stability_runs():
+    # last in this module: it reuses the programs compiled by the tests above
+    run_notebook("branches_and_stability")
+
+
+def test_notebook_batched_sweeps_runs():
+    # last in this module: it reuses the programs compiled by the tests above
+    run_notebook("batched_sweeps")

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import figure_summary
+from helpers import figure_summary, run_notebook
 
 import cosserat_jax as cj
 from cosserat_jax import _dynamics as D
@@ -404,3 +404,8 @@ def test_cli_vibrate_and_release(capsys):
     assert rel["frequency_hz"] == pytest.approx(rel["eigen_frequency_hz"], rel=3e-4)
     assert rel["steps"] > 100
     assert main(["release", "--elements", "4", "--load", "-1", "--periods", "2"]) == 2
+
+
+def test_notebook_dynamics_runs():
+    # last in this module: it reuses the programs compiled by the tests above
+    run_notebook("dynamics")

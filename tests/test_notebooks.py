@@ -1,9 +1,8 @@
-"""The notebooks: one per theme, stored without outputs.
+"""The notebooks: one per theme, stored without outputs, each run top to bottom by a test.
 
-`SUITE_NOTEBOOKS` run top to bottom in the suite (`helpers.run_notebook`, at the end of the
-test module that checks the same computations, reusing its compiled programs).  The others
-run with ``pytest --nbmake notebooks/``: in the suite, the five of them added ~2 minutes to
-a suite that must finish within 15 minutes on 2 cores.
+Each notebook runs (`helpers.run_notebook`) at the end of the test module that checks the
+same computations, so that it reuses that module's compiled programs; this module checks
+that every notebook has such a test.
 """
 
 import json
@@ -14,7 +13,6 @@ from helpers import NOTEBOOK_DIR
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 THEMES = {"element_and_homogeneous", "ring_and_torsion", "cantilever_convergence_buckling",
           "branches_and_stability", "dynamics", "fitting", "batched_sweeps"}
-SUITE_NOTEBOOKS = {"element_and_homogeneous", "fitting"}
 
 
 def test_every_theme_has_a_notebook_stored_without_outputs():
@@ -25,7 +23,7 @@ def test_every_theme_has_a_notebook_stored_without_outputs():
                 assert not c.get("outputs") and c.get("execution_count") is None, f"{p.name} has outputs"
 
 
-def test_suite_notebooks_are_run_by_a_test():
+def test_every_notebook_is_run_by_a_test():
     tests = "".join(f.read_text() for f in pathlib.Path(__file__).parent.glob("test_*.py"))
-    for name in SUITE_NOTEBOOKS:
-        assert f'run_notebook("{name}")' in tests, f"no test runs {name}.ipynb"
+    for p in NOTEBOOKS:
+        assert f'run_notebook("{p.stem}")' in tests, f"no test runs {p.name}"

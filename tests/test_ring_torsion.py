@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import figure_summary
+from helpers import figure_summary, run_notebook
 from scipy.optimize import brentq
 
 import cosserat_jax as cj
@@ -103,3 +103,8 @@ def test_cli_ring_and_torsion_json(capsys):
     out = json.loads(capsys.readouterr().out)
     assert set(out) >= {"torque_normalized", "eps1", "eps3", "epsv"}
     assert abs(out["torque_normalized"] - 8 / np.pi * np.tan(np.pi / 8)) < 1e-8
+
+
+def test_notebook_ring_and_torsion_runs():
+    # last in this module: it reuses the programs compiled by the tests above
+    run_notebook("ring_and_torsion")

@@ -10,7 +10,7 @@ import optimistix as optx
 import pytest
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipeinc, ellipk, ellipkinc
-from helpers import figure_summary
+from helpers import figure_summary, run_notebook
 from test_element import uniaxial_closed_form
 
 import cosserat_jax as cj
@@ -363,3 +363,9 @@ def test_readme_quickstart_runs_verbatim(tmp_path, monkeypatch):
     assert bool(sol.converged)
     ref = problems.cantilever(8, 0.001, 90.0, start="elastica")
     np.testing.assert_allclose(sol.X[-1, 0], ref.solution.X[-1, 0], atol=1e-9)
+
+
+def test_notebook_cantilever_convergence_buckling_runs():
+    # last in this module: it reuses the programs compiled by the tests above (the
+    # cantilever from the elastica, the N = 4, 8, 16 Timoshenko loop)
+    run_notebook("cantilever_convergence_buckling")
