@@ -6,11 +6,12 @@ backends import here (PyElastica, MuJoCo), through the suite's own `experiment.r
 (which warms up each solver first, so the wall time leaves one-off compilation out only
 where the warm-up compiles the same program).
 
-Usage: python benchmarks/bench_cosseratbench.py [experiment ...] [--solvers=a,b] [--single] [--out=NAME]
-                                                [--option=NAME=VALUE ...]
-  --single: the default resolution only.  --option: a solver option (a float, or true/false),
-  e.g. --option=bulk_ratio=100 or --option=relax_sections=false for cosserat-jax; recorded in each row.  Writes (merges into) results/NAME.json
-  (default cosseratbench).  The peers need their backends: pip install "cosseratbench[pyelastica,mujoco]".
+Usage: python benchmarks/bench_cosseratbench.py [experiment ...] [--solvers=a,b] [--single | --doubled-only]
+                                                [--out=NAME] [--option=NAME=VALUE ...]
+  --single: the default resolution only; --doubled-only: twice it only.
+  --option: a solver option (a float, or true/false), e.g. --option=bulk_ratio=100 or
+  --option=relax_sections=false for cosserat-jax; recorded in each row.
+  Writes (merges into) results/NAME.json (default cosseratbench).  The peers need their backends: pip install "cosseratbench[pyelastica,mujoco]".
 """
 
 import json
@@ -39,6 +40,7 @@ def main():
         if a.startswith("--solvers="):
             solvers = a.split("=", 1)[1].split(",")
     single = "--single" in sys.argv
+    doubled_only = "--doubled-only" in sys.argv
     out = next((a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith("--out=")), "cosseratbench")
     options = {a.split("=", 2)[1]: _option_value(a.split("=", 2)[2]) for a in sys.argv[1:]
                if a.startswith("--option=")}
@@ -52,7 +54,7 @@ def main():
             continue
         for name in names:
             exp = registry.load_experiment(name)
-            for n in ((exp.n_elements,) if single else (exp.n_elements, 2 * exp.n_elements)):
+            for n in _resolutions(exp.n_elements, single, doubled_only):
                 t = time.perf_counter()
                 r = run(exp, solver, n_elements=n, options=options)
                 row = {"experiment": name, "solver": solver_name, "n_elements": n, "options": options,
@@ -70,12 +72,18 @@ def main():
                 out_path.parent.mkdir(exist_ok=True)
                 out_path.write_text(json.dumps(rows, indent=1, default=str))
         if solver_name == "cosserat-jax" and "twist" in names:
-            rows = _twist_by_eigenvalue(rows, single, options)
+            rows = _twist_by_eigenvalue(rows, single, doubled_only, options)
             out_path.write_text(json.dumps(rows, indent=1, default=str))
     print(f"wrote {out_path}")
 
 
-def _twist_by_eigenvalue(rows, single, options):
+def _resolutions(n, single, doubled_only):
+    """The suite's default resolution and twice it (``--single``: the default only,
+    ``--doubled-only``: twice it only)."""
+    return (n,) if single else (2 * n,) if doubled_only else (n, 2 * n)
+
+
+def _twist_by_eigenvalue(rows, single, doubled_only, options):
     """The twist experiment's critical twist from the tangent's lowest eigenvalue (the
     suite's metric needs damped growth, which the static path has none of): the rod held
     at 1.00 of the reference's twist, `critical_drive` at the default resolution and twice it."""
@@ -85,7 +93,7 @@ def _twist_by_eigenvalue(rows, single, options):
 
     exp = registry.load_experiment("twist")
     rod = twist.build(exp.values()["tension"]).rods[twist.LEVELS.index(1.0)]
-    for n in ((exp.n_elements,) if single else (exp.n_elements, 2 * exp.n_elements)):
+    for n in _resolutions(exp.n_elements, single, doubled_only):
         t = time.perf_counter()
         r = critical_drive(rod, n, **{k: v for k, v in options.items() if k in ("bulk_ratio", "k")})
         row = {"experiment": "twist (tangent eigenvalue)", "solver": "cosserat-jax", "n_elements": n,
