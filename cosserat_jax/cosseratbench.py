@@ -193,11 +193,13 @@ class _RodProblem:
         start out of equilibrium: the penalty bulk modulus then puts ~330 times the axial
         stress on the section, and its ringing (and the axial force it carries) runs
         through the whole undamped motion.  This solves for the section vectors (``d1*``,
-        ``d2*`` of every node) at the scenario's centroids, loads and gravity.
+        ``d2*`` of every node) at the scenario's centroids, loads and gravity, a driven end
+        held where its motion starts.
         """
-        b = self.boundary(ramp=False)
+        b = self.boundary(ramp=False, drive=0.0)
+        frames = np.asarray(b.frames_at(0.0))[:, 0]  # d0*'s local basis (a sliding end's)
         for node in range(self.n + 1):
-            b = b.fix(node, "d0", value=self.X0[node, 0], ramp=False)
+            b = b.fix(node, "d0", value=frames[node] @ self.X0[node, 0], ramp=False)
         sol = CosseratJaxSolver._newton(self, self._held_spin(b), jnp.asarray(self.X0))
         if not bool(sol.converged):
             raise Diverged(f"cosserat-jax: relaxing the initial sections failed: {sol.reason}", 0.0)

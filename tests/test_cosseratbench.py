@@ -122,6 +122,16 @@ def test_relaxed_sections_contract_as_uniaxial_stress():
     for j, rtol, atol in ((1, 1e-2, 2e-3 * contraction.max()), (2, 0.0, 4e-2 * contraction.max())):
         stretch = np.linalg.norm(X[:, j], axis=1)
         np.testing.assert_allclose(1 - stretch, contraction, rtol=rtol, atol=atol)
+    # a driven end is relaxed where its motion starts: the twist rod's turning clamp keeps
+    # its initial section (solved at the static load factor 1, which would otherwise be the
+    # full turn)
+    from cosseratbench.experiments import twist
+
+    exp = registry.load_experiment("twist")
+    turned = adapter._RodProblem(twist.build(exp.values()["tension"]).rods[0], 4, np.zeros(3), 0.1)
+    Xt = turned.relaxed_sections()
+    np.testing.assert_allclose(Xt[-1, 1:], turned.X0[-1, 1:], atol=1e-12)
+    np.testing.assert_allclose(Xt[:, 0], turned.X0[:, 0], atol=1e-12)  # the sliding end's too
     # unrelaxed, the sections keep their rest size: the option is what changes them
     assert np.abs(np.linalg.norm(p.X0[:, 1], axis=1) - 1).max() < 1e-12
     assert adapter.CosseratJaxSolver().relax_sections
