@@ -518,12 +518,17 @@ def switch_branch(rod: Rod, boundary: Boundary, point: SpecialPoint, *, lam_stop
     return _load_path(rod, boundary, scales, path, None)
 
 
+@eqx.filter_jit
+def _path_states(rod, boundary, scales, u, lam):
+    """States, ``kappa(0)`` and hour-glass indicator along a path (one compiled program)."""
+    X = jax.vmap(lambda v, l: to_state(boundary, scales, v, l))(u, lam)
+    return X, jax.vmap(lambda x: clamp_curvature(rod, x))(X), jax.vmap(hourglass_indicator)(X)
+
+
 def _load_path(rod, boundary, scales, path, state_lam):
     """`LoadPath` of a `Path`; states at load factor ``state_lam`` (None: the path's own)."""
     lam = jnp.asarray(path.lam) if state_lam is None else jnp.full(path.lam.shape, state_lam)
-    X = np.asarray(jax.vmap(lambda u, l: to_state(boundary, scales, u, l))(jnp.asarray(path.u), lam))
-    k0 = np.asarray(jax.vmap(lambda x: clamp_curvature(rod, x))(jnp.asarray(X)))
-    hg = np.asarray(jax.vmap(hourglass_indicator)(jnp.asarray(X)))
+    X, k0, hg = (np.asarray(a) for a in _path_states(rod, boundary, scales, jnp.asarray(path.u), lam))
     return LoadPath(path=path, X=X, lam=path.lam, tip=X[:, -1, 0], kappa0=k0, hourglass=hg,
                     eigenvalues=path.eigenvalues, stable=path.eigenvalues[:, 0] > 0,
                     boundary=boundary, scales=scales)

@@ -118,6 +118,7 @@ def strain_energy(rod: Rod, X: Directors) -> Float[Array, ""]:
     return jnp.sum(element_energies(rod, X))
 
 
+@eqx.filter_jit
 def internal_forces(rod: Rod, X: Directors) -> Directors:
     """Nodal internal forces ``dE/dX`` (N+1, 3, 3): [N] for ``d0*``, [N m] for ``d1*, d2*``.
 
@@ -126,6 +127,7 @@ def internal_forces(rod: Rod, X: Directors) -> Directors:
     return jax.grad(strain_energy, argnums=1)(rod, X)
 
 
+@eqx.filter_jit
 def element_couples(rod: Rod, X: Directors) -> Float[Array, "elements 6 3"]:
     """Intrinsic director couples ``t^0..t^5`` (N, 6, 3) of every element (Eq. 9).
 
@@ -137,6 +139,7 @@ def element_couples(rod: Rod, X: Directors) -> Float[Array, "elements 6 3"]:
     return jax.vmap(grad, in_axes=(0, 0, None, 0))(d, rod.reference.elements, rod.material, rod.psi)
 
 
+@eqx.filter_jit
 def element_stress(rod: Rod, X: Directors) -> Float[Array, "elements 3 3"]:
     """The tensor ``T = d^{-1/2} sum_i t^i x d_i`` (9) of every element [N m]."""
     d = element_directors(X, rod.reference.elements.length)

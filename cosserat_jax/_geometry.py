@@ -145,6 +145,9 @@ class ReferenceRod(eqx.Module):
             )
         self.nodes = nodes
         self.section = section
+        # Eager on purpose: compiled by XLA, the quadrature sums lose the exact cancellation
+        # of odd integrands (V^alpha, y^{0 alpha} of a straight element come out ~1e-18,
+        # not 0), which changes which state the singular k = 0 problems drift to.
         out = jax.vmap(_element_reference, in_axes=(0, 0, None))(nodes[:-1], nodes[1:], section)
         directors, reciprocal, dhalf, volume, v_alpha, inertia, length = out
         self.elements = ElementReference(

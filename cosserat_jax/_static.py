@@ -190,11 +190,15 @@ def _lowest_modes(w, v, boundary, scales, lam, k=N_EIGEN):
 
 @eqx.filter_jit
 def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
-    adaptive, continuation, max_newton, check_tangent = cfg
-    load_steps, max_increments, min_increment, singular_tol = dyn
+    max_newton, check_tangent = cfg
+    load_steps, max_increments, min_increment, singular_tol, adaptive, continuation = dyn
     load = jnp.asarray(load, jnp.float64)
-    u0 = jax.lax.stop_gradient(to_unknowns(boundary, scales, X0, load_start if continuation else load))
     load_sg, load_start = jax.lax.stop_gradient((load, load_start))
+    # `continuation` and `adaptive` are traced, so the direct solve (the paper's Newton from
+    # an elastica guess) and load stepping share one compiled program: without continuation
+    # the path starts at the target itself, and the loop below makes exactly one attempt.
+    lam0 = jnp.where(continuation, load_start, load_sg)
+    u0 = jax.lax.stop_gradient(to_unknowns(boundary, scales, X0, lam0))
 
     # The load path is not differentiated (only the final solve below is), so its inputs
     # are cut from autodiff: this keeps jvp/vjp away from the iterations altogether.
@@ -213,53 +217,46 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
         ok = ok & (min_jacobian(rod_c, X) > 0)
         return sol.value, ok, sol.stats["num_steps"]
 
-    if continuation:
-        dlam0 = (load_sg - load_start) / load_steps
-        # carry: lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code
-        def cond(c):
-            return c[8] == 0
+    dlam0 = (load_sg - lam0) / load_steps
+    # carry: lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code
+    def cond(c):
+        return c[8] == 0
 
-        def body(c):
-            lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code = c
-            lam_try = jnp.where(jnp.abs(load_sg - lam) <= jnp.abs(dlam), load_sg, lam + dlam)
-            slope = jnp.where(steps > 0, (u - u_prev) / jnp.where(steps > 0, lam - lam_prev, 1.0), 0.0)
-            u_pred = u + (lam_try - lam) * slope
-            u_new, ok, n_it = attempt(u_pred, lam_try)
-            iters = iters + n_it
-            attempts = attempts + 1
-            lam_n = jnp.where(ok, lam_try, lam)
-            u_prev_n = jnp.where(ok, u, u_prev)
-            lam_prev_n = jnp.where(ok, lam, lam_prev)
-            u_n = jnp.where(ok, u_new, u)
-            steps = steps + ok.astype(steps.dtype)
-            grow = jnp.where(n_it <= 4, 1.5, 1.0)
-            dlam_n = jnp.where(ok, jnp.sign(dlam0) * jnp.minimum(jnp.abs(dlam * grow), jnp.abs(dlam0)),
-                               0.5 * dlam)
-            done = ok & (lam_try == load_sg)
-            too_small = (~ok) & (jnp.abs(dlam_n) < min_increment * jnp.abs(load_sg - load_start))
-            fail_now = (~ok) & (not adaptive)
-            out_of_steps = attempts >= max_increments
-            status_n = jnp.where(done, 1, jnp.where(fail_now | too_small | out_of_steps, 2, 0))
-            code_n = RESULTS.where(
-                done, RESULTS.successful,
-                RESULTS.where(fail_now, RESULTS.not_adaptive,
-                              RESULTS.where(too_small, RESULTS.load_step_failed,
-                                            RESULTS.where(out_of_steps, RESULTS.max_load_steps, code))))
-            return (lam_n, dlam_n, u_n, u_prev_n, lam_prev_n, steps, iters, attempts, status_n, code_n)
+    def body(c):
+        lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code = c
+        lam_try = jnp.where(jnp.abs(load_sg - lam) <= jnp.abs(dlam), load_sg, lam + dlam)
+        slope = jnp.where(steps > 0, (u - u_prev) / jnp.where(steps > 0, lam - lam_prev, 1.0), 0.0)
+        u_pred = u + (lam_try - lam) * slope
+        u_new, ok, n_it = attempt(u_pred, lam_try)
+        iters = iters + n_it
+        attempts = attempts + 1
+        lam_n = jnp.where(ok, lam_try, lam)
+        u_prev_n = jnp.where(ok, u, u_prev)
+        lam_prev_n = jnp.where(ok, lam, lam_prev)
+        u_n = jnp.where(ok, u_new, u)
+        steps = steps + ok.astype(steps.dtype)
+        grow = jnp.where(n_it <= 4, 1.5, 1.0)
+        dlam_n = jnp.where(ok, jnp.sign(dlam0) * jnp.minimum(jnp.abs(dlam * grow), jnp.abs(dlam0)),
+                           0.5 * dlam)
+        done = ok & (lam_try == load_sg)
+        too_small = (~ok) & (jnp.abs(dlam_n) < min_increment * jnp.abs(load_sg - lam0))
+        fail_now = (~ok) & ~(adaptive & continuation)
+        out_of_steps = attempts >= max_increments
+        status_n = jnp.where(done, 1, jnp.where(fail_now | too_small | out_of_steps, 2, 0))
+        code_n = RESULTS.where(
+            done, RESULTS.successful,
+            RESULTS.where(fail_now, RESULTS.not_adaptive,
+                          RESULTS.where(too_small, RESULTS.load_step_failed,
+                                        RESULTS.where(out_of_steps, RESULTS.max_load_steps, code))))
+        return (lam_n, dlam_n, u_n, u_prev_n, lam_prev_n, steps, iters, attempts, status_n, code_n)
 
-        zero_i = jnp.array(0)
-        init = (load_start, dlam0, u0, u0, load_start, zero_i, zero_i, zero_i,
-                jnp.where(load_sg == load_start, 1, 0), RESULTS.successful)
-        lam, _, u, _, _, steps, iters, _, status, code = jax.lax.while_loop(cond, body, init)
-        loop_ok = status == 1
-    else:
-        u, loop_ok, iters = attempt(u0, load_sg)
-        lam = jnp.where(loop_ok, load_sg, 0.0)
-        steps = loop_ok.astype(jnp.int32)
-        code = RESULTS.where(loop_ok, RESULTS.successful, RESULTS.not_adaptive)
-        u = jnp.where(loop_ok, u, u0)
-
-    lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(lam))
+    zero_i = jnp.array(0)
+    init = (lam0, dlam0, u0, u0, lam0, zero_i, zero_i, zero_i,
+            jnp.where(continuation & (load_sg == lam0), 1, 0), RESULTS.successful)
+    lam, _, u, _, _, steps, iters, _, status, code = jax.lax.while_loop(cond, body, init)
+    loop_ok = status == 1
+    # a failed direct solve reached no load at all
+    lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(jnp.where(continuation, lam, 0.0)))
     u = jax.lax.stop_gradient(u)
     if check_tangent:
         # Tangent and residual from one forward-mode pass; its eigen-decomposition gives the
@@ -292,8 +289,11 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
     finite = jnp.all(jnp.isfinite(X)) & jnp.isfinite(res_norm)
 
     converged = loop_ok & finite & ~singular
-    code = RESULTS.where(~finite, RESULTS.nonfinite_state, code)
-    code = RESULTS.where(singular, RESULTS.singular_tangent, code)
+    # The state's own defects explain the outcome only where the load path was completed;
+    # a failed path keeps its reason (its last state is the start of the failed increment,
+    # whose tangent may be meaningless: from a residual that is NaN, jacfwd gives zeros).
+    code = RESULTS.where(loop_ok & ~finite, RESULTS.nonfinite_state, code)
+    code = RESULTS.where(loop_ok & singular, RESULTS.singular_tangent, code)
     return StaticSolution(
         X=X,
         load_factor=lam_f,
@@ -381,9 +381,10 @@ def solve_equilibrium(
         check_tangent = boundary.n_free <= EIGEN_THRESHOLD
     scales = default_scales(rod) if scales is None else scales
     # static configuration (changes the compiled program) and dynamic (traced) settings
-    cfg = (bool(adaptive), bool(continuation), max_newton, bool(check_tangent))
+    cfg = (max_newton, bool(check_tangent))
     dyn = (jnp.asarray(load_steps, jnp.float64), jnp.asarray(max_increments),
-           jnp.asarray(min_increment, jnp.float64), jnp.asarray(singular_tol, jnp.float64))
+           jnp.asarray(min_increment, jnp.float64), jnp.asarray(singular_tol, jnp.float64),
+           jnp.asarray(bool(adaptive)), jnp.asarray(bool(continuation)))
     load = jnp.asarray(load, jnp.float64)  # an array, so new loads reuse the compilation
     load_start = jnp.asarray(load_start, jnp.float64)
     sol = _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn)

@@ -298,7 +298,7 @@ def _figures(args) -> int:
     def progress(msg):
         # at each new figure, release the compiled programs of the previous one: thousands of
         # executables in one process exhausted LLVM's code memory (an abort at Fig. 11(c))
-        if msg.startswith("Fig."):
+        if msg.startswith("Fig.") and not args.fast:
             jax.clear_caches()
         print(f"[{time.time() - t0:6.1f} s] {msg}", flush=True)
 

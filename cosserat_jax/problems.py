@@ -80,8 +80,8 @@ class CantileverResult:
 
     def to_json(self) -> dict:
         sol = self.solution
-        X = sol.X
-        eig = float(sol.min_eigenvalues[0])
+        X = np.asarray(sol.X)  # indexed here in NumPy: no per-shape dispatch compiles
+        eig = float(np.asarray(sol.min_eigenvalues)[0])
         return {
             "tip": [float(v) for v in X[-1, 0]],
             "tip_angle": float(section_angle(X)[-1]),

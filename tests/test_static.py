@@ -183,6 +183,53 @@ def test_unconvergeable_request_reports_failure():
         solve_equilibrium(rod, b, load=1.0, load_steps=1, adaptive=False, max_newton=2, throw=True)
 
 
+def _solve_compilations(fn):
+    """Run `fn` and return how many times `_solve` was compiled meanwhile (JAX's compile log)."""
+    import logging
+
+    seen = []
+
+    class Grab(logging.Handler):
+        def emit(self, record):
+            msg = record.getMessage()
+            if msg.startswith("Finished XLA compilation") and "_solve" in msg:
+                seen.append(msg)
+
+    log = logging.getLogger("jax")
+    grab = Grab()
+    log.addHandler(grab)
+    try:
+        with jax.log_compiles(True):
+            out = fn()
+    finally:
+        log.removeHandler(grab)
+    return out, len(seen)
+
+
+def test_direct_solve_shares_the_continuation_program():
+    # `continuation` and `adaptive` are data, not compile-time settings: the paper's direct
+    # Newton solve (from a guess at the full load) reuses the load-stepping program.
+    rod, b, sol = problems.uniaxial(4, 0.3, tension=True)  # compiles it (if not yet)
+    direct, n = _solve_compilations(
+        lambda: solve_equilibrium(rod, b, load=1.0, X0=sol.X, continuation=False, throw=False))
+    assert n == 0
+    assert bool(direct.converged) and int(direct.load_steps) == 1
+    # started at the equilibrium: at most one Newton step (tolerance 1e-10 on the residual)
+    assert int(direct.iterations) <= 1
+    # same equilibrium to the Newton tolerance (1e-10 scaled residual, tangent O(1))
+    np.testing.assert_allclose(direct.X, sol.X, rtol=0, atol=1e-10)
+    # a direct solve that fails reaches no load: it returns its start, flagged, at load 0
+    X0 = np.asarray(rod.reference.nodes).copy()
+    X0[2, 1] *= -1.0  # d1* of a free node reversed: J < 0 in both its elements
+    failed, n = _solve_compilations(
+        lambda: solve_equilibrium(rod, b, load=1.0, X0=X0, continuation=False, throw=False))
+    assert n == 0
+    assert not bool(failed.converged)
+    assert failed.reason == RESULTS[RESULTS.not_adaptive]
+    assert float(failed.load_factor) == 0.0 and int(failed.load_steps) == 0
+    np.testing.assert_array_equal(failed.X, X0)
+
+
 def test_adaptive_stepping_recovers_where_one_step_fails():
     rod, b, _ = problems.uniaxial(4, 0.3, tension=True)
     sol = solve_equilibrium(rod, b, load=1.0, load_steps=1, max_newton=4, throw=False)

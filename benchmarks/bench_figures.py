@@ -1,0 +1,92 @@
+"""Wall time of `cosserat-jax figures --fast` from an empty compilation cache, per figure.
+
+Runs the CLI in a subprocess with the persistent cache off (``COSSERAT_JAX_NO_CACHE=1``) and
+JAX's compile log on, and splits the run at the CLI's progress lines: per figure the wall
+time, the number of XLA compilations and the seconds they took.  This is the cost a user
+pays on a fresh machine; the issue's target for ``--fast`` is one minute on 2 cores.
+
+Usage: python benchmarks/bench_figures.py [--full] [--out results/figures_fast.json]
+"""
+
+import argparse
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+_PROGRESS = re.compile(r"^\[\s*([\d.]+) s\] (.*)$")
+_COMPILE = re.compile(r"Finished XLA compilation of (\S+) in ([\d.eE+-]+) sec")
+
+
+def run(full: bool):
+    env = dict(os.environ, COSSERAT_JAX_NO_CACHE="1", JAX_LOG_COMPILES="1")
+    with tempfile.TemporaryDirectory() as out:
+        cmd = [sys.executable, "-m", "cosserat_jax.cli", "figures", "--out", out] + ([] if full else ["--fast"])
+        t = time.perf_counter()
+        # one pipe for progress (stdout) and the compile log (stderr): the lines keep the
+        # order they were written in, so each compilation falls in the stage that ran it
+        proc = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        wall = time.perf_counter() - t
+    if proc.returncode != 0:
+        raise SystemExit(f"figures failed ({proc.returncode}):\n{proc.stdout[-2000:]}")
+    stages, compiles = [], []
+    for line in proc.stdout.splitlines():
+        m = _PROGRESS.match(line)
+        if m and not m.group(2).startswith(" "):
+            stages.append({"stage": m.group(2).split(":")[0], "start_s": float(m.group(1)),
+                           "xla_compilations": 0, "xla_compile_s": 0.0})
+            continue
+        m = _COMPILE.search(line)
+        if m:
+            compiles.append((m.group(1), float(m.group(2))))
+            if stages:
+                stages[-1]["xla_compilations"] += 1
+                stages[-1]["xla_compile_s"] += float(m.group(2))
+    for s, nxt in zip(stages, stages[1:]):
+        s["wall_s"] = nxt["start_s"] - s["start_s"]
+    stages = stages[:-1]  # the last mark is "wrote the figures"
+    big = {}
+    for name, sec in compiles:
+        if sec > 0.5:
+            b = big.setdefault(name, [0, 0.0])
+            b[0] += 1
+            b[1] += sec
+    return {
+        "command": "COSSERAT_JAX_NO_CACHE=1 cosserat-jax figures --out DIR" + ("" if full else " --fast"),
+        "wall_s": wall,
+        "stages": stages,
+        "xla_compilations": len(compiles),
+        "xla_compile_s": sum(s for _, s in compiles),
+        "programs_over_half_a_second": {k: {"count": v[0], "seconds": v[1]}
+                                        for k, v in sorted(big.items(), key=lambda kv: -kv[1][1])},
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--full", action="store_true", help="the full run instead of --fast")
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    name = "figures_full.json" if a.full else "figures_fast.json"
+    out = a.out or os.path.join(os.path.dirname(__file__), "results", name)
+    r = run(a.full)
+    print(f"{'stage':<50} {'wall s':>8} {'compiles':>9} {'compile s':>10}")
+    for s in r["stages"]:
+        print(f"{s['stage'][:50]:<50} {s['wall_s']:>8.1f} {s['xla_compilations']:>9} {s['xla_compile_s']:>10.1f}")
+    print(f"{'total (process, imports included)':<50} {r['wall_s']:>8.1f}")
+    print(f"XLA compilations: {r['xla_compilations']}, {r['xla_compile_s']:.1f} s in all")
+    print(f"{'program (> 0.5 s to compile)':<40} {'count':>6} {'seconds':>8}")
+    for k, v in r["programs_over_half_a_second"].items():
+        print(f"{k[:40]:<40} {v['count']:>6} {v['seconds']:>8.1f}")
+    r.update(machine=platform.processor() or platform.machine(), cpus=os.cpu_count())
+    with open(out, "w") as fh:
+        json.dump(r, fh, indent=1)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
