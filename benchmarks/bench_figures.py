@@ -5,7 +5,7 @@ JAX's compile log on, and splits the run at the CLI's progress lines: per figure
 time, the number of XLA compilations and the seconds they took.  This is the cost a user
 pays on a fresh machine; the issue's target for ``--fast`` is one minute on 2 cores.
 
-Usage: python benchmarks/bench_figures.py [--full] [--out results/figures_fast.json]
+Usage: python benchmarks/bench_figures.py [--full] [--keep DIR] [--out results/figures_fast.json]
 """
 
 import argparse
@@ -22,9 +22,10 @@ _PROGRESS = re.compile(r"^\[\s*([\d.]+) s\] (.*)$")
 _COMPILE = re.compile(r"Finished XLA compilation of (\S+) in ([\d.eE+-]+) sec")
 
 
-def run(full: bool):
+def run(full: bool, keep: str | None = None):
     env = dict(os.environ, COSSERAT_JAX_NO_CACHE="1", JAX_LOG_COMPILES="1")
-    with tempfile.TemporaryDirectory() as out:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = keep or tmp
         cmd = [sys.executable, "-m", "cosserat_jax.cli", "figures", "--out", out] + ([] if full else ["--fast"])
         t = time.perf_counter()
         # one pipe for progress (stdout) and the compile log (stderr): the lines keep the
@@ -70,10 +71,11 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--full", action="store_true", help="the full run instead of --fast")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--keep", default=None, metavar="DIR", help="write the figures to DIR (kept)")
     a = ap.parse_args()
     name = "figures_full.json" if a.full else "figures_fast.json"
     out = a.out or os.path.join(os.path.dirname(__file__), "results", name)
-    r = run(a.full)
+    r = run(a.full, a.keep)
     print(f"{'stage':<50} {'wall s':>8} {'compiles':>9} {'compile s':>10}")
     for s in r["stages"]:
         print(f"{s['stage'][:50]:<50} {s['wall_s']:>8.1f} {s['xla_compilations']:>9} {s['xla_compile_s']:>10.1f}")

@@ -35,6 +35,8 @@ SUITE = {
     "hourglass": (["hourglass_study.py"], ["hourglass_study.py", "--quick"]),
     "curved": (["bench_curved.py"], ["bench_curved.py", "8", "16"]),
     "spatial": (["spatial_study.py"], ["spatial_study.py", "--quick"]),
+    "compile": (["bench_compile.py"], ["bench_compile.py", "--sizes", "4,8"]),
+    "figures_fast": (["bench_figures.py"], ["bench_figures.py"]),
 }
 
 
@@ -67,6 +69,13 @@ def headline() -> list[tuple[str, str]]:
     if (r := _load("sweep_devices4")) is not None:
         rows.append(("sweep_sharded", f"{r['cases']} cases on {r['devices']} devices: "
                                       f"one device / sharded = {r['one_device_over_sharded']:.2f}"))
+    if (r := _load("compile")) is not None:
+        for x in r["rows"]:
+            rows.append(("compile", f"N = {x['elements']}: _solve compiles in {x['xla_compile_s']:.1f} s "
+                                    f"(+ {x['trace_lower_s']:.1f} s tracing)"))
+    if (r := _load("figures_fast")) is not None:
+        rows.append(("figures_fast", f"figures --fast, empty cache: {r['wall_s']:.0f} s, "
+                                     f"{r['xla_compile_s']:.0f} s of it compiling"))
     if (r := _load("gradient")) is not None:
         for x in r["rows"]:
             rows.append(("gradient", f"N = {x['N']}: gradient / forward = {x['ratio']:.2f}"))

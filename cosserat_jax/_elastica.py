@@ -71,17 +71,20 @@ def _shoot(q, alpha, k_guess, ts):
 
 
 @eqx.filter_jit
-def _elastica_core(q, alpha, guess, n_points, steps, use_guess):
+def _elastica_core(q, alpha, guess, use_guess, n_points, steps):
     ts = jnp.linspace(0.0, 1.0, n_points)
-    if use_guess:
-        k_guess = guess
-    else:
+
+    def ramp():
         def step(k, frac):
             k_new, _, ok = _shoot(frac * q, alpha, k, ts[-1:])
             return jnp.where(ok, k_new, k), ok
 
         fracs = jnp.linspace(1.0 / steps, 1.0, steps)
-        k_guess, _ = jax.lax.scan(step, jnp.asarray(0.0), fracs[:-1])
+        return jax.lax.scan(step, jnp.asarray(0.0), fracs[:-1])[0]
+
+    # `use_guess` is traced (a branch, not a second program): a start from a given kappa(0)
+    # and the load ramp share one compilation per sample count
+    k_guess = jax.lax.cond(use_guess, lambda: guess, ramp)
     return _shoot(q, alpha, k_guess, ts)
 
 
@@ -111,7 +114,7 @@ def elastica(
     alpha = jnp.deg2rad(jnp.asarray(alpha_deg, jnp.float64))
     use_guess = kappa0_guess is not None
     guess = jnp.asarray(0.0 if kappa0_guess is None else kappa0_guess, jnp.float64) * length
-    k0, ys, ok = _elastica_core(q, alpha, guess, n_points, continuation_steps, use_guess)
+    k0, ys, ok = _elastica_core(q, alpha, guess, jnp.asarray(use_guess), n_points, continuation_steps)
     x1, x3, th = ys[:, 0] * length, ys[:, 1] * length, ys[:, 2]
     return ElasticaSolution(
         s=jnp.linspace(0.0, 1.0, n_points) * length,

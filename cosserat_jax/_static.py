@@ -270,7 +270,8 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
         zero = jnp.abs(w) <= singular_tol * scale
         singular = jnp.any(zero)
         step = v @ (jnp.where(zero, 0.0, 1.0 / jnp.where(zero, 1.0, w)) * (v.T @ r0))
-        u = jnp.where(jnp.all(jnp.isfinite(step)), u - step, u)
+        # (only on a completed path: a failed one returns the start of its failed increment)
+        u = jnp.where(loop_ok & jnp.all(jnp.isfinite(step)), u - step, u)
         idx, modes = _lowest_modes(w, v, boundary_c, scales_c, lam_f)
         min_eigs = w[idx]
     else:

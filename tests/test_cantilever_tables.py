@@ -8,6 +8,8 @@ import numpy as np
 from helpers import figure_summary
 
 from cosserat_jax import problems
+from cosserat_jax._elastica import elastica
+from cosserat_jax._postprocess import bending_stiffness
 from cosserat_jax._static import solve_equilibrium
 
 
@@ -29,6 +31,12 @@ def test_fig11_rows_small():
     # section contracts by ~20 %), and Newton from the elastica fails -- both reported
     assert r2["limit_load"] is not None and r2["limit_load"] < 0.001
     assert not r2["states"]["0.001"]["converged"]
+    # the failed solve returns its start, the elastica centreline at the nodes, unchanged
+    # (no step of the final check is taken from a state that is not an equilibrium)
+    rod2 = problems.paper_rod(2)
+    el = elastica(0.001 * float(rod2.material.mu * rod2.reference.area), float(bending_stiffness(rod2)),
+                  1.0, 90.0, n_points=3)
+    np.testing.assert_allclose(r2["states"]["0.001"]["tip"], el.tip, rtol=0, atol=1e-12)  # round-off
     for r in (r4, r8):
         s = r["states"]["0.001"]
         assert s["converged"] and s["stable"] and s["procedure"] == "zero"
