@@ -184,7 +184,10 @@ def test_unconvergeable_request_reports_failure():
 
 
 def _solve_compilations(fn):
-    """Run `fn` and return how many times `_solve` was compiled meanwhile (JAX's compile log)."""
+    """Run `fn` and return how many new `_solve` programs it needed (JAX's compile log).
+
+    Counted at tracing, which happens for every program the jit has not seen in this
+    process, whether XLA then compiles it or finds it in the persistent cache."""
     import logging
 
     seen = []
@@ -192,7 +195,7 @@ def _solve_compilations(fn):
     class Grab(logging.Handler):
         def emit(self, record):
             msg = record.getMessage()
-            if msg.startswith("Finished XLA compilation") and "_solve" in msg:
+            if msg.startswith("Finished tracing _solve "):
                 seen.append(msg)
 
     log = logging.getLogger("jax")
@@ -209,6 +212,10 @@ def _solve_compilations(fn):
 def test_direct_solve_shares_the_continuation_program():
     # `continuation` and `adaptive` are data, not compile-time settings: the paper's direct
     # Newton solve (from a guess at the full load) reuses the load-stepping program.
+    def _solve(x):  # the counter sees a new program of that name (so it can see none)
+        return x + 1.0
+
+    assert _solve_compilations(lambda: jax.jit(_solve)(1.0))[1] == 1
     rod, b, sol = problems.uniaxial(4, 0.3, tension=True)  # compiles it (if not yet)
     direct, n = _solve_compilations(
         lambda: solve_equilibrium(rod, b, load=1.0, X0=sol.X, continuation=False, throw=False))
