@@ -29,9 +29,7 @@ def measure(n):
     b = problems.cantilever_boundary(rod.reference, 1e10 * 0.01 * 0.001, 90.0)
     solver = st.choose_solver(b, None, "auto")
     check = b.n_free <= st.EIGEN_THRESHOLD
-    cfg = (25, check)
-    dyn = (jnp.asarray(10.0), jnp.asarray(400), jnp.asarray(1e-7), jnp.asarray(1e-11), jnp.asarray(True),
-           jnp.asarray(True))
+    cfg, dyn = st.solve_settings(check_tangent=check)  # solve_equilibrium's defaults
     args = (rod, b, jnp.asarray(1.0), jnp.asarray(0.0), rod.reference.nodes, st.default_scales(rod), solver, cfg, dyn)
     t = time.perf_counter()
     lowered = st._solve.lower(*args)

@@ -188,6 +188,17 @@ def _lowest_modes(w, v, boundary, scales, lam, k=N_EIGEN):
     return idx, modes
 
 
+def solve_settings(max_newton=25, check_tangent=True, load_steps=10, max_increments=400, min_increment=1e-7,
+                   singular_tol=1e-11, adaptive=True, continuation=True):
+    """`_solve`'s settings as ``(cfg, dyn)``: ``cfg`` changes the compiled program (Newton's
+    iteration cap, the eigen check), ``dyn`` is traced data shared by one compilation."""
+    cfg = (max_newton, bool(check_tangent))
+    dyn = (jnp.asarray(load_steps, jnp.float64), jnp.asarray(max_increments),
+           jnp.asarray(min_increment, jnp.float64), jnp.asarray(singular_tol, jnp.float64),
+           jnp.asarray(bool(adaptive)), jnp.asarray(bool(continuation)))
+    return cfg, dyn
+
+
 @eqx.filter_jit
 def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
     max_newton, check_tangent = cfg
@@ -381,11 +392,8 @@ def solve_equilibrium(
     if check_tangent is None:
         check_tangent = boundary.n_free <= EIGEN_THRESHOLD
     scales = default_scales(rod) if scales is None else scales
-    # static configuration (changes the compiled program) and dynamic (traced) settings
-    cfg = (max_newton, bool(check_tangent))
-    dyn = (jnp.asarray(load_steps, jnp.float64), jnp.asarray(max_increments),
-           jnp.asarray(min_increment, jnp.float64), jnp.asarray(singular_tol, jnp.float64),
-           jnp.asarray(bool(adaptive)), jnp.asarray(bool(continuation)))
+    cfg, dyn = solve_settings(max_newton, check_tangent, load_steps, max_increments, min_increment,
+                              singular_tol, adaptive, continuation)
     load = jnp.asarray(load, jnp.float64)  # an array, so new loads reuse the compilation
     load_start = jnp.asarray(load_start, jnp.float64)
     sol = _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn)

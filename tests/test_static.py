@@ -1,6 +1,7 @@
 """Issue 3: boundary conditions, Newton with the exact tangent, elastica, paper's static problems."""
 
 import json
+import logging
 
 import equinox as eqx
 import jax
@@ -188,8 +189,6 @@ def _solve_compilations(fn):
 
     Counted at tracing, which happens for every program the jit has not seen in this
     process, whether XLA then compiles it or finds it in the persistent cache."""
-    import logging
-
     seen = []
 
     class Grab(logging.Handler):
