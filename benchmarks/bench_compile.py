@@ -29,8 +29,8 @@ def measure(n):
     b = problems.cantilever_boundary(rod.reference, 1e10 * 0.01 * 0.001, 90.0)
     solver = st.choose_solver(b, None, "auto")
     check = b.n_free <= st.EIGEN_THRESHOLD
-    cfg, dyn = st.solve_settings(check_tangent=check)  # solve_equilibrium's defaults
-    args = (rod, b, jnp.asarray(1.0), jnp.asarray(0.0), rod.reference.nodes, st.default_scales(rod), solver, cfg, dyn)
+    b_all, free, X0, scales, solver, cfg, dyn = st.solve_arguments(rod, b, solver, check_tangent=check)
+    args = (rod, b_all, free, jnp.asarray(1.0), jnp.asarray(0.0), X0, scales, solver, cfg, dyn)
     t = time.perf_counter()
     lowered = st._solve.lower(*args)
     trace = time.perf_counter() - t

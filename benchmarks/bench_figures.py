@@ -1,9 +1,11 @@
 """Wall time of `cosserat-jax figures --fast` from an empty compilation cache, per figure.
 
 Runs the CLI in a subprocess with the persistent cache off (``COSSERAT_JAX_NO_CACHE=1``) and
-JAX's compile log on, and splits the run at the CLI's progress lines: per figure the wall
-time, the number of XLA compilations and the seconds they took.  This is the cost a user
-pays on a fresh machine; the issue's target for ``--fast`` is one minute on 2 cores.
+JAX's compile log on, twice: with ``--jobs 1`` (the figures one after the other in one
+process), split at the CLI's progress lines into per-figure wall time, XLA compilations and
+the seconds they took; then as a user runs it (default ``--jobs``: one worker process per
+core), for the wall time only (the workers' lines interleave).  This is the cost a user pays
+on a fresh machine; the issue's target for ``--fast`` is one minute on 2 cores.
 
 Usage: python benchmarks/bench_figures.py [--full] [--keep DIR] [--out results/figures_fast.json]
 """
@@ -22,11 +24,12 @@ _PROGRESS = re.compile(r"^\[\s*([\d.]+) s\] (.*)$")
 _COMPILE = re.compile(r"Finished XLA compilation of (\S+) in ([\d.eE+-]+) sec")
 
 
-def run(full: bool, keep: str | None = None):
+def run(full: bool, keep: str | None = None, jobs: int | None = 1):
     env = dict(os.environ, COSSERAT_JAX_NO_CACHE="1", JAX_LOG_COMPILES="1")
     with tempfile.TemporaryDirectory() as tmp:
         out = keep or tmp
         cmd = [sys.executable, "-m", "cosserat_jax.cli", "figures", "--out", out] + ([] if full else ["--fast"])
+        cmd += [] if jobs is None else ["--jobs", str(jobs)]
         t = time.perf_counter()
         # one pipe for progress (stdout) and the compile log (stderr): the lines keep the
         # order they were written in, so each compilation falls in the stage that ran it
@@ -47,6 +50,7 @@ def run(full: bool, keep: str | None = None):
             if stages:
                 stages[-1]["xla_compilations"] += 1
                 stages[-1]["xla_compile_s"] += float(m.group(2))
+    total = stages[-1]["start_s"] if stages else float("nan")  # the CLI's own clock
     for s, nxt in zip(stages, stages[1:]):
         s["wall_s"] = nxt["start_s"] - s["start_s"]
     stages = stages[:-1]  # the last mark is "wrote the figures"
@@ -57,8 +61,10 @@ def run(full: bool, keep: str | None = None):
             b[0] += 1
             b[1] += sec
     return {
-        "command": "COSSERAT_JAX_NO_CACHE=1 cosserat-jax figures --out DIR" + ("" if full else " --fast"),
+        "command": "COSSERAT_JAX_NO_CACHE=1 cosserat-jax figures --out DIR" + ("" if full else " --fast")
+                   + ("" if jobs is None else f" --jobs {jobs}"),
         "wall_s": wall,
+        "cli_clock_s": total,
         "stages": stages,
         "xla_compilations": len(compiles),
         "xla_compile_s": sum(s for _, s in compiles),
@@ -76,6 +82,7 @@ def main():
     name = "figures_full.json" if a.full else "figures_fast.json"
     out = a.out or os.path.join(os.path.dirname(__file__), "results", name)
     r = run(a.full, a.keep)
+    par = run(a.full, None, jobs=None)
     print(f"{'stage':<50} {'wall s':>8} {'compiles':>9} {'compile s':>10}")
     for s in r["stages"]:
         print(f"{s['stage'][:50]:<50} {s['wall_s']:>8.1f} {s['xla_compilations']:>9} {s['xla_compile_s']:>10.1f}")
@@ -84,7 +91,12 @@ def main():
     print(f"{'program (> 0.5 s to compile)':<40} {'count':>6} {'seconds':>8}")
     for k, v in r["programs_over_half_a_second"].items():
         print(f"{k[:40]:<40} {v['count']:>6} {v['seconds']:>8.1f}")
-    r.update(machine=platform.processor() or platform.machine(), cpus=os.cpu_count())
+    print(f"default --jobs (one worker per core): {par['wall_s']:.1f} s (process), "
+          f"{par['cli_clock_s']:.1f} s (CLI's clock), {par['xla_compilations']} XLA compilations, "
+          f"{par['xla_compile_s']:.1f} s compiling (summed over the workers)")
+    r.update(machine=platform.processor() or platform.machine(), cpus=os.cpu_count(),
+             default_jobs={k: par[k] for k in ("command", "wall_s", "cli_clock_s", "xla_compilations",
+                                                "xla_compile_s", "programs_over_half_a_second")})
     with open(out, "w") as fh:
         json.dump(r, fh, indent=1)
     print(f"wrote {out}")

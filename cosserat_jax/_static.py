@@ -11,7 +11,15 @@ increment whose Newton solve fails -- including one whose iterates reach ``J <= 
 the residual is NaN by construction -- is cut in half and retried.  The state reached
 carries the implicit-function derivative (`_at_equilibrium`), so `jax.grad` of anything
 computed from the solution differentiates the equilibrium, not the iterations.
+
+Inside the compiled solve the unknowns are all ``9 (N+1)`` components, the prescribed ones
+pinned by identity rows of `masked_residual` under a traced mask: which components a
+boundary prescribes is data, not the program's shape, so every boundary of a rod of N
+elements shares one compilation (the free components' Newton iterates, tangent
+eigenvalues and modes are those of the free-space `residual`).
 """
+
+import dataclasses
 
 import equinox as eqx
 import jax
@@ -155,7 +163,7 @@ def _is_none(x):
 
 @eqx.filter_custom_jvp
 def _at_equilibrium(u, args, *, linear_solver):
-    """The identity on an equilibrium ``u`` of `residual` at `args`, whose derivative is the
+    """The identity on an equilibrium ``u`` of `masked_residual` at `args`, whose derivative is the
     implicit function theorem's ``du = -K^{-1} (dR/dargs) dargs`` (``K`` the tangent).
 
     The equilibrium does not depend on the Newton start, so ``u``'s own tangent is dropped.
@@ -171,57 +179,145 @@ def _at_equilibrium_jvp(primals, tangents, *, linear_solver):
     _, t_args = tangents
     no_tangent = jax.tree_util.tree_map(_is_none, t_args, is_leaf=_is_none)
     fixed, varied = eqx.partition(args, no_tangent, is_leaf=_is_none)
-    _, dr = jax.jvp(lambda a: residual(u, eqx.combine(a, fixed)), (varied,), (t_args,))
-    K = lx.JacobianLinearOperator(residual, u, args, tags=lx.symmetric_tag)
+    _, dr = jax.jvp(lambda a: masked_residual(u, eqx.combine(a, fixed)), (varied,), (t_args,))
+    K = lx.JacobianLinearOperator(masked_residual, u, args, tags=lx.symmetric_tag)
     du = -lx.linear_solve(K, dr, linear_solver).value
     return u, du
 
 
-def _lowest_modes(w, v, boundary, scales, lam, k=N_EIGEN):
-    """The k algebraically lowest of the eigenpairs ``w`` (ascending), ``v`` of the
-    tangent, the modes as X-shaped arrays."""
-    k = min(k, w.shape[0])
-    idx = jnp.arange(k)
-    modes = jax.vmap(lambda vec: to_state(boundary, scales, vec, lam) - to_state(boundary, scales, 0 * vec, lam))(
-        v[:, idx].T
-    )
-    return idx, modes
+def _all_free(boundary: Boundary) -> Boundary:
+    """The `boundary` with every component free: the arrays `_solve` reads, under a pytree
+    structure shared by every boundary of the rod (the prescribed components travel as a
+    traced mask instead), so that one compiled program serves them all."""
+    size = boundary.start.size
+    return dataclasses.replace(boundary, mask=(False,) * size, free_index=jnp.arange(size))
+
+
+def _full_space_solver(solver, n_nodes: int):
+    """`solver` for `_solve`'s unknowns (every component): a `BlockTridiagonal` built for a
+    boundary's free components is rebuilt for all of them."""
+    linear = getattr(solver, "linear_solver", None)
+    if isinstance(linear, BlockTridiagonal) and linear.free_index.shape[0] != 9 * n_nodes:
+        full = BlockTridiagonal(free_index=jnp.arange(9 * n_nodes), mask=(False,) * (9 * n_nodes),
+                                n_nodes=n_nodes, probe_batch=linear.probe_batch)
+        solver = eqx.tree_at(lambda s: s.linear_solver, solver, full)
+    return solver
+
+
+def _component_scale(boundary: Boundary, scales: Scales):
+    """Scale of every component: ``d0*`` by the rod length, ``d1*, d2*`` as they are."""
+    return jnp.ones(boundary.start.shape).at[:, 0, :].set(scales.length).reshape(-1)
+
+
+def _masked_state(boundary: Boundary, scales: Scales, free, u, lam) -> Directors:
+    """`to_state` over every component: ``u`` (all components, scaled) where `free`, the
+    prescribed values elsewhere (so those entries of ``u`` never reach the energy)."""
+    local = (boundary.start + lam * (boundary.value - boundary.start)).reshape(-1)
+    local = jnp.where(free, u * _component_scale(boundary, scales), local).reshape(boundary.start.shape)
+    return jnp.einsum("njab,nja->njb", boundary.frames_at(lam), local)
+
+
+def _masked_unknowns(boundary: Boundary, scales: Scales, X, lam):
+    """`to_unknowns` over every component (the inverse of `_masked_state` on free entries)."""
+    local = jnp.einsum("njab,njb->nja", boundary.frames_at(lam), X).reshape(-1)
+    return local / _component_scale(boundary, scales)
+
+
+def _masked_potential(u, args):
+    rod, boundary, lam, scales, free = args
+    X = _masked_state(boundary, scales, free, u, lam)
+    return total_potential(rod, boundary, X, lam) / scales.energy
+
+
+def masked_residual(u, args):
+    """`residual` over every component, for a boundary given as a traced mask.
+
+    ``args = (rod, all-free boundary, lam, scales, free)``: rows of free components are the
+    scaled gradient of ``Pi``; a prescribed component ``i`` has the row ``u_i - p_i`` (its
+    prescribed value, scaled), so its tangent row is the identity and its column is zero in
+    the free rows.  Newton's iterates on the free components are those of `residual`.
+    NaN where an element has ``J <= 0``.
+    """
+    rod, boundary, lam, scales, free = args
+    val, g = jax.value_and_grad(_masked_potential)(u, args)
+    prescribed = (boundary.start + lam * (boundary.value - boundary.start)).reshape(-1)
+    r = jnp.where(free, g, u - prescribed / _component_scale(boundary, scales))
+    return jnp.where(jnp.isfinite(val), r, jnp.nan)
 
 
 def solve_settings(max_newton=25, check_tangent=True, load_steps=10, max_increments=400, min_increment=1e-7,
                    singular_tol=1e-11, adaptive=True, continuation=True):
     """`_solve`'s settings as ``(cfg, dyn)``: ``cfg`` changes the compiled program (Newton's
-    iteration cap, the eigen check), ``dyn`` is traced data shared by one compilation."""
-    cfg = (max_newton, bool(check_tangent))
+    iteration cap), ``dyn`` is traced data shared by one compilation."""
+    cfg = (max_newton,)
     dyn = (jnp.asarray(load_steps, jnp.float64), jnp.asarray(max_increments),
            jnp.asarray(min_increment, jnp.float64), jnp.asarray(singular_tol, jnp.float64),
-           jnp.asarray(bool(adaptive)), jnp.asarray(bool(continuation)))
+           jnp.asarray(bool(adaptive)), jnp.asarray(bool(continuation)), jnp.asarray(bool(check_tangent)))
     return cfg, dyn
 
 
+def solve_arguments(rod: Rod, boundary: Boundary, solver, X0=None, scales: Scales | None = None,
+                    *, check_tangent=True, **settings):
+    """`_solve`'s positional arguments after the two loads: ``(boundary, free, X0, scales,
+    solver, cfg, dyn)``.  The boundary's prescribed components become the traced mask
+    ``free``, so every boundary of a rod of N elements shares one compiled program per
+    solver type (`solve_equilibrium` and `benchmarks/bench_compile.py` build them here)."""
+    X0 = rod.reference.nodes if X0 is None else X0
+    scales = default_scales(rod) if scales is None else scales
+    free = jnp.asarray(~boundary.fixed.reshape(-1))
+    cfg, dyn = solve_settings(check_tangent=check_tangent, **settings)
+    return (_all_free(boundary), free, X0, scales, _full_space_solver(solver, boundary.n_nodes), cfg, dyn)
+
+
+def _check_tangent(K, r0, free, singular_tol):
+    """Eigen-analysis of the full-space tangent ``K`` at the state reached, residual ``r0``.
+
+    A prescribed component's row and column are the identity's; its diagonal entry is
+    raised above the spectrum of the free block (Gershgorin), so the eigenvalues of the free
+    block come first, in ascending order, exactly as the free-space tangent's.
+
+    Returns ``(w, v, zero, scale, step)``: eigenpairs, which of the free block's eigenvalues
+    count as zero (``|w| <= singular_tol * scale``, ``scale`` the largest
+    ``|w|`` of the free block), and the pseudo-inverse Newton step (zero modes left out).
+    """
+    Ks = 0.5 * (K + K.T)
+    fixed = ~free
+    top = 1.0 + 2.0 * jnp.max(jnp.where(free, jnp.sum(jnp.abs(Ks), axis=1), 0.0))
+    Ks = Ks + jnp.diag(jnp.where(fixed, top - 1.0, 0.0))
+    w, v = jnp.linalg.eigh(Ks)  # ascending: the free block's eigenvalues, then `top`s
+    n_free = jnp.sum(free)
+    in_block = jnp.arange(w.shape[0]) < n_free
+    scale = jnp.maximum(jnp.abs(w[0]), jnp.abs(w[jnp.maximum(n_free - 1, 0)]))
+    zero = in_block & (jnp.abs(w) <= singular_tol * scale)
+    step = v @ (jnp.where(zero, 0.0, 1.0 / jnp.where(zero, 1.0, w)) * (v.T @ r0))
+    return w, v, zero, scale, step
+
+
 @eqx.filter_jit
-def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
-    max_newton, check_tangent = cfg
-    load_steps, max_increments, min_increment, singular_tol, adaptive, continuation = dyn
+def _solve(rod, boundary, free, load, load_start, X0, scales, solver, cfg, dyn):
+    (max_newton,) = cfg
+    load_steps, max_increments, min_increment, singular_tol, adaptive, continuation, check_tangent = dyn
     load = jnp.asarray(load, jnp.float64)
     load_sg, load_start = jax.lax.stop_gradient((load, load_start))
     # `continuation` and `adaptive` are traced, so the direct solve (the paper's Newton from
     # an elastica guess) and load stepping share one compiled program: without continuation
     # the path starts at the target itself, and the loop below makes exactly one attempt.
+    # The unknowns are every component, the prescribed ones pinned by `masked_residual`'s
+    # rows: the boundary's structure is data (`free`), not the program's shape.
     lam0 = jnp.where(continuation, load_start, load_sg)
-    u0 = jax.lax.stop_gradient(to_unknowns(boundary, scales, X0, lam0))
+    u0 = jax.lax.stop_gradient(_masked_unknowns(boundary, scales, X0, lam0))
 
     # The load path is not differentiated (only the final solve below is), so its inputs
     # are cut from autodiff: this keeps jvp/vjp away from the iterations altogether.
-    rod_c, boundary_c, scales_c = jax.lax.stop_gradient((rod, boundary, scales))
+    rod_c, boundary_c, scales_c, free_c = jax.lax.stop_gradient((rod, boundary, scales, free))
 
     def attempt(u_pred, lam):
         lam = jax.lax.stop_gradient(lam)
         sol = optx.root_find(
-            residual, solver, u_pred, (rod_c, boundary_c, lam, scales_c),
+            masked_residual, solver, u_pred, (rod_c, boundary_c, lam, scales_c, free_c),
             max_steps=max_newton, throw=False, adjoint=optx.RecursiveCheckpointAdjoint(),
         )
-        X = to_state(boundary_c, scales_c, sol.value, lam)
+        X = _masked_state(boundary_c, scales_c, free_c, sol.value, lam)
         # The residual is NaN exactly where J <= 0 or det Fbar <= 0, which `min_jacobian`
         # checks without a second residual evaluation in the compiled program.
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
@@ -269,34 +365,36 @@ def _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn):
     # a failed direct solve reached no load at all
     lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(jnp.where(continuation, lam, 0.0)))
     u = jax.lax.stop_gradient(u)
-    if check_tangent:
+    args_c = (rod_c, boundary_c, jax.lax.stop_gradient(lam_f), scales_c, free_c)
+    n_modes = min(N_EIGEN, u.shape[0])
+
+    def checked(u):
         # Tangent and residual from one forward-mode pass; its eigen-decomposition gives the
         # stability report and a last Newton step with the pseudo-inverse (zero modes left
         # out), which brings the residual to round-off also where Newton converged only
         # linearly (a singular tangent, e.g. k = 0).
-        args_c = (rod_c, boundary_c, jax.lax.stop_gradient(lam_f), scales_c)
-        K, r0 = jax.jacfwd(lambda v: (residual(v, args_c),) * 2, has_aux=True)(u)
-        w, v = jnp.linalg.eigh(0.5 * (K + K.T))  # ascending
-        scale = jnp.max(jnp.abs(w))
-        zero = jnp.abs(w) <= singular_tol * scale
-        singular = jnp.any(zero)
-        step = v @ (jnp.where(zero, 0.0, 1.0 / jnp.where(zero, 1.0, w)) * (v.T @ r0))
+        K, r0 = jax.jacfwd(lambda v: (masked_residual(v, args_c),) * 2, has_aux=True)(u)
+        w, v, zero, scale, step = _check_tangent(K, r0, free_c, singular_tol)
         # (only on a completed path: a failed one returns the start of its failed increment)
         u = jnp.where(loop_ok & jnp.all(jnp.isfinite(step)), u - step, u)
-        idx, modes = _lowest_modes(w, v, boundary_c, scales_c, lam_f)
-        min_eigs = w[idx]
-    else:
-        singular = jnp.array(False)
-        scale = jnp.array(jnp.nan)
-        min_eigs = jnp.full((N_EIGEN,), jnp.nan)
-        modes = jnp.full((N_EIGEN,) + boundary.start.shape, jnp.nan)
+        R = boundary_c.frames_at(args_c[2])
+        s = _component_scale(boundary_c, scales_c).reshape(boundary_c.start.shape)
+        modes = jax.vmap(lambda vec: jnp.einsum("njab,nja->njb", R, vec.reshape(s.shape) * s))(v[:, :n_modes].T)
+        return u, jnp.any(zero), scale, w[:n_modes], modes
+
+    def unchecked(u):
+        nan = jnp.full((n_modes,) + boundary.start.shape, jnp.nan)
+        return u, jnp.array(False), jnp.array(jnp.nan), jnp.full((n_modes,), jnp.nan), nan
+
+    # traced: a check is one program with the unchecked solve (the eigh compiles once)
+    u, singular, scale, min_eigs, modes = jax.lax.cond(check_tangent, checked, unchecked, u)
 
     # The state reached carries the implicit-function derivative: nothing of the load
     # stepping is differentiated, and the primal program holds no second Newton solve.
-    args = (rod, boundary, lam_f, scales)
+    args = (rod, boundary, lam_f, scales, free)
     u_f = _at_equilibrium(u, args, linear_solver=_linear_solver(solver))
-    X = to_state(boundary, scales, u_f, lam_f)
-    r = residual(u_f, args)
+    X = _masked_state(boundary, scales, free, u_f, lam_f)
+    r = masked_residual(u_f, args)
     res_norm = jnp.max(jnp.abs(r)) if r.size else jnp.array(0.0)
     finite = jnp.all(jnp.isfinite(X)) & jnp.isfinite(res_norm)
 
@@ -391,12 +489,17 @@ def solve_equilibrium(
     solver = choose_solver(boundary, solver, tangent)
     if check_tangent is None:
         check_tangent = boundary.n_free <= EIGEN_THRESHOLD
-    scales = default_scales(rod) if scales is None else scales
-    cfg, dyn = solve_settings(max_newton, check_tangent, load_steps, max_increments, min_increment,
-                              singular_tol, adaptive, continuation)
+    b_all, free, X0, scales, solver, cfg, dyn = solve_arguments(
+        rod, boundary, solver, X0, scales, check_tangent=check_tangent, max_newton=max_newton,
+        load_steps=load_steps, max_increments=max_increments, min_increment=min_increment,
+        singular_tol=singular_tol, adaptive=adaptive, continuation=continuation)
     load = jnp.asarray(load, jnp.float64)  # an array, so new loads reuse the compilation
     load_start = jnp.asarray(load_start, jnp.float64)
-    sol = _solve(rod, boundary, load, load_start, X0, scales, solver, cfg, dyn)
+    sol = _solve(rod, b_all, free, load, load_start, X0, scales, solver, cfg, dyn)
+    # the lowest eigenpairs are those of the free components (the tangent's order)
+    k = min(N_EIGEN, boundary.n_free)
+    sol = eqx.tree_at(lambda s: (s.min_eigenvalues, s.null_modes), sol,
+                      (sol.min_eigenvalues[..., :k], sol.null_modes[..., :k, :, :, :]))
     if throw:
         X = sol.result.error_if(sol.X, ~sol.converged)
         sol = eqx.tree_at(lambda s: s.X, sol, X)

@@ -260,10 +260,9 @@ def _figure9_10_11c(args, summary, progress):
     summary["fig11c"] = rows
 
 
-def _figure_vibration_fitting(args, summary, progress):
-    """Our additions: the convergence of the cantilever's bending frequencies in N, and
-    fitting a coarse rod's constants to a fine one's tips by gradient descent."""
-    from . import calibration, motion, plotting
+def _figure_vibration(args, summary, progress):
+    """Our addition: the convergence of the cantilever's bending frequencies in N."""
+    from . import motion, plotting
 
     progress("Vibration: cantilever bending frequencies against Bernoulli-Euler, L0/H = 100")
     rows = []
@@ -271,6 +270,11 @@ def _figure_vibration_fitting(args, summary, progress):
         rows.append({"elements": n, **motion.vibration(n, 100.0, support="cantilever", modes=4)})
     plotting.figure_vibration(rows, path=os.path.join(args.out, "vibration_convergence.png"))
     summary["vibration"] = rows
+
+
+def _figure_fitting(args, summary, progress):
+    """Our addition: a coarse rod's constants fitted to a fine one's tips by gradient descent."""
+    from . import calibration, plotting
 
     progress("Fitting: N = 4 constants k1, k2 fitted to N = 8 tips (gradient descent, LBFGS)")
     coarse = calibration.calibrate_coarse(4, 8, loads=(2e-4, 6e-4), held_out=4e-4, steps=8)
@@ -281,28 +285,14 @@ def _figure_vibration_fitting(args, summary, progress):
     summary["fitting"]["converged"] = coarse.converged
 
 
-def _figures(args) -> int:
-    import jax
+def _figure3_7(args, summary, progress):
+    """Fig. 3: closed-form uniaxial stress (87)-(88) and the one-element model by Newton;
+    Fig. 7: N = 10 uniaxial tension and compression, and the singular k = 0 state."""
     import numpy as np
 
     from . import plotting, problems
-    from ._elastica import elastica
-
     from ._material import MooneyRivlin
-    from ._postprocess import bending_stiffness
 
-    os.makedirs(args.out, exist_ok=True)
-    t0 = time.time()
-    summary = {"density_kg_m3": 7800.0, "note": "density not given by the paper; 7800 used"}
-
-    def progress(msg):
-        # at each new figure, release the compiled programs of the previous one: thousands of
-        # executables in one process exhausted LLVM's code memory (an abort at Fig. 11(c))
-        if msg.startswith("Fig.") and not args.fast:
-            jax.clear_caches()
-        print(f"[{time.time() - t0:6.1f} s] {msg}", flush=True)
-
-    # Fig. 3: closed-form uniaxial stress (87)-(88), and the one-element model by Newton.
     progress("Fig. 3: uniaxial stress")
     mat = MooneyRivlin()
     K, mu, E = float(mat.bulk), float(mat.mu), float(mat.young)
@@ -323,33 +313,12 @@ def _figures(args) -> int:
         m_P.append(p)
     plotting.figure3(eps3, PA / E, PA / (l1**2) / E, l1 - 1, m_e3, m_P,
                      path=os.path.join(args.out, "fig3_uniaxial.png"))
-    summary["fig7_tension_stretch"] = float(problems.uniaxial(10, 0.3, tension=True)[2].X[-1, 0, 2])
-    summary["fig7_compression_stretch"] = float(problems.uniaxial(10, 0.3, tension=False)[2].X[-1, 0, 2])
 
-    # Fig. 8: N = 32 cantilever (--fast: 8, fewer programs to compile), paper's procedure
-    # (Newton from the elastica), and the elastica.
-    n8 = 8 if args.fast else 32
-    progress(f"Fig. 8: cantilever vs elastica (N = {n8}, Newton from the elastica)")
-    loads8 = [0.001, 0.01, 0.05] if args.fast else [0.001, 0.005, 0.01, 0.02, 0.05]
-    states, elas, rows = [], [], []
-    for p in loads8:
-        res = problems.cantilever(n8, p, 90.0, start="elastica")
-        rod = res.rod
-        el = elastica(p * 1e10 * 0.01, float(bending_stiffness(rod)), 1.0, 90.0)
-        states.append(res.solution.X)
-        elas.append((np.asarray(el.x1), np.asarray(el.x3)))
-        row = res.to_json()
-        row["elastica_tip"] = [float(v) for v in el.tip]
-        rows.append(row)
-        progress(f"  P/(mu A) = {p:g}: tip {row['tip'][0]:.5f}, {row['tip'][2]:.5f}; "
-                 f"stable {row['stable']}")
-    plotting.figure8(states, elas, loads8, path=os.path.join(args.out, "fig8_cantilever.png"))
-    summary["fig8"] = rows
-
-    # Fig. 7: N = 10 uniaxial tension and compression; k = 0 is reported singular.
     progress("Fig. 7: uniaxial tension/compression, N = 10")
     rod_t, _, sol_t = problems.uniaxial(10, 0.3, tension=True)
     _, _, sol_c = problems.uniaxial(10, 0.3, tension=False)
+    summary["fig7_tension_stretch"] = float(sol_t.X[-1, 0, 2])
+    summary["fig7_compression_stretch"] = float(sol_c.X[-1, 0, 2])
     _, _, sol_0 = problems.uniaxial(10, 0.3, tension=False, k=0.0)
     # k = 0: the state is not determined (the solver flags the singular tangent; its X is
     # arbitrary along the null modes).  Draw state (b) plus the zero mode that moves d1*.
@@ -368,13 +337,48 @@ def _figures(args) -> int:
     _, _, sol_0t = problems.uniaxial(10, 0.3, tension=True, k=0.0)
     summary["fig7_k0_zero_eigenvalues"] = int(np.sum(np.asarray(sol_0t.zero_modes())))
 
-    # Figs. 4 and 5: element-wise constructions and connected chains.
-    Ns = [4, 8, 16] if args.fast else [4, 8, 16, 32, 64]
-    Ss = [5.0, 10.0, 100.0]
-    chain_Ns = [4, 8] if args.fast else [4, 8, 16, 32]
-    for kind, elem_fn, chain_fn in (("ring", problems.ring_element, problems.ring_chain),
-                                    ("torsion", problems.torsion_element, problems.torsion_chain)):
-        progress(f"Fig. {4 if kind == 'ring' else 5}: {kind}, element-wise and chain")
+
+def _figure8(args, summary, progress):
+    """Fig. 8: N = 32 cantilever (--fast: 8), the paper's procedure (Newton from the
+    elastica), and the elastica."""
+    import numpy as np
+
+    from . import plotting, problems
+    from ._elastica import elastica
+    from ._postprocess import bending_stiffness
+
+    n8 = 8 if args.fast else 32
+    progress(f"Fig. 8: cantilever vs elastica (N = {n8}, Newton from the elastica)")
+    loads8 = [0.001, 0.01, 0.05] if args.fast else [0.001, 0.005, 0.01, 0.02, 0.05]
+    states, elas, rows = [], [], []
+    for p in loads8:
+        res = problems.cantilever(n8, p, 90.0, start="elastica")
+        rod = res.rod
+        el = elastica(p * 1e10 * 0.01, float(bending_stiffness(rod)), 1.0, 90.0)
+        states.append(res.solution.X)
+        elas.append((np.asarray(el.x1), np.asarray(el.x3)))
+        row = res.to_json()
+        row["elastica_tip"] = [float(v) for v in el.tip]
+        rows.append(row)
+        progress(f"  P/(mu A) = {p:g}: tip {row['tip'][0]:.5f}, {row['tip'][2]:.5f}; "
+                 f"stable {row['stable']}")
+    plotting.figure8(states, elas, loads8, path=os.path.join(args.out, "fig8_cantilever.png"))
+    summary["fig8"] = rows
+
+
+def _figure4_5(kind):
+    """Figs. 4 (ring) and 5 (torsion): element-wise constructions and connected chains."""
+
+    def run(args, summary, progress):
+        from . import plotting, problems
+
+        elem_fn, chain_fn = ((problems.ring_element, problems.ring_chain) if kind == "ring"
+                             else (problems.torsion_element, problems.torsion_chain))
+        Ns = [4, 8, 16] if args.fast else [4, 8, 16, 32, 64]
+        Ss = [5.0, 10.0, 100.0]
+        chain_Ns = [4, 8] if args.fast else [4, 8, 16, 32]
+        fig = 4 if kind == "ring" else 5
+        progress(f"Fig. {fig}: {kind}, element-wise and chain")
         table = {}
         for S in Ss:
             table[("element-wise", S)] = [(n, _ring_row(elem_fn(n, S))) for n in Ns]
@@ -382,15 +386,25 @@ def _figures(args) -> int:
             table[("chain", S)] = [(n, _ring_row(chain_fn(n, S))) for n in chain_Ns]
         plotting.figure_ring_torsion(table, kind, path=os.path.join(
             args.out, "fig4_ring.png" if kind == "ring" else "fig5_torsion.png"))
-        summary[f"fig{4 if kind == 'ring' else 5}"] = {
-            f"{c}, L0/H={S:g}": rows for (c, S), rows in table.items()}
+        summary[f"fig{fig}"] = {f"{c}, L0/H={S:g}": rows for (c, S), rows in table.items()}
 
-    # Fig. 12: buckling.
-    progress(f"Fig. 12: buckling, N = {n8}")
+    return run
+
+
+def _figure12(args, summary, progress):
+    """Fig. 12: buckling under a compressive end force, with the elastica."""
+    import numpy as np
+
+    from . import plotting, problems
+    from ._elastica import elastica
+    from ._postprocess import bending_stiffness
+
+    n12 = 8 if args.fast else 32
+    progress(f"Fig. 12: buckling, N = {n12}")
     ratios = [0.9, 1.05, 1.5, 3.0] if args.fast else [0.9, 1.05, 1.2, 1.5, 2.0, 3.0]
     curves, rows12 = [], []
     for r in ratios:
-        res = problems.buckling(n8, r)
+        res = problems.buckling(n12, r)
         X = np.asarray(res.solution.X)
         curves.append((X[:, 0, 2], X[:, 0, 0], "o", f"P/Pcr={r:g} ({res.procedure}, "
                        f"{'stable' if bool(res.solution.stable) else 'unstable'})"))
@@ -400,12 +414,16 @@ def _figures(args) -> int:
             P = r * problems.euler_load(res.rod)
             el = elastica(P, EI, 1.0, 0.0, kappa0_guess=problems.compressed_elastica_kappa0(P / EI))
             curves.append((np.asarray(el.x3), np.asarray(el.x1), "-", f"elastica {r:g}"))
-    plotting.figure_centerlines(curves, title=f"Fig. 12: compressive end force, N = {n8}",
+    plotting.figure_centerlines(curves, title=f"Fig. 12: compressive end force, N = {n12}",
                                 path=os.path.join(args.out, "fig12_buckling.png"))
     summary["fig12"] = rows12
     summary["fig12_critical_ratio_n8"] = problems.critical_load_ratio(8, 10.0)
 
-    # Fig. 11 (a, b): convergence in N, and the branch-I limit load per N.
+
+def _figure11(args, summary, progress):
+    """Fig. 11 (a, b): convergence in N, and the branch-I limit load per N."""
+    from . import plotting, problems
+
     progress("Fig. 11: convergence in N")
     n11 = (2, 4, 8) if args.fast else (2, 4, 8, 16, 32)
     rows11 = problems.fig11_table(n11, loads=(0.001, 0.01))
@@ -417,13 +435,81 @@ def _figures(args) -> int:
                            f"N={row['elements']}, P/muA={p} ({st['procedure']})"))
     plotting.figure_centerlines(curves, title="Fig. 11: tip positions (lines: clamp to tip)",
                                 path=os.path.join(args.out, "fig11_convergence.png"))
-    _figure9_10_11c(args, summary, progress)
-    _figure_vibration_fitting(args, summary, progress)
+
+
+# The independent units of `figures`, in the order of their keys in summary.json.  Units
+# share no state; each compiles its own programs, so they can run in separate processes.
+FIGURE_UNITS = {
+    "fig3_7": _figure3_7,
+    "fig8": _figure8,
+    "fig4": _figure4_5("ring"),
+    "fig5": _figure4_5("torsion"),
+    "fig12": _figure12,
+    "fig11": _figure11,
+    "fig9_10_11c": _figure9_10_11c,
+    "vibration": _figure_vibration,
+    "fitting": _figure_fitting,
+}
+# Longest first (the --fast wall times of benchmarks/README.md), so that a pool of workers
+# that takes the next unit when it is free ends its units at about the same time.
+_UNIT_SCHEDULE = ("fig9_10_11c", "fig11", "fig4", "fitting", "fig3_7", "fig5", "fig8", "fig12", "vibration")
+
+
+def _run_unit(name, args, t0):
+    """Run one figure unit and return its part of summary.json (also in a worker process)."""
+    import jax
+
+    _persistent_compilation_cache()  # a worker process starts with JAX's defaults
+
+    def progress(msg):
+        # at each new figure of the full run, release the compiled programs of the previous
+        # one: thousands of executables in one process exhausted LLVM's code memory (an
+        # abort at Fig. 11(c)); --fast keeps them, so figures share their programs
+        if msg.startswith("Fig.") and not args.fast:
+            jax.clear_caches()
+        print(f"[{time.time() - t0:6.1f} s] {msg}", flush=True)
+
+    summary = {}
+    FIGURE_UNITS[name](args, summary, progress)
+    return summary
+
+
+def _figures(args) -> int:
+    if args.jobs < 1:
+        return _fail(f"--jobs must be an integer >= 1, got {args.jobs}", 2)
+    os.makedirs(args.out, exist_ok=True)
+    t0 = time.time()
+    summary = {"density_kg_m3": 7800.0, "note": "density not given by the paper; 7800 used"}
+    parts = {}
+    if args.jobs == 1:
+        for name in FIGURE_UNITS:
+            parts[name] = _run_unit(name, args, t0)
+    else:
+        import concurrent.futures
+        import multiprocessing
+
+        # XLA compiles a program on one core, and most of this job is compiling: one worker
+        # process per core runs the units side by side.  "spawn": a forked JAX is unsafe.
+        ctx = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(min(args.jobs, len(FIGURE_UNITS)), mp_context=ctx) as pool:
+            futures = {name: pool.submit(_run_unit, name, args, t0) for name in _UNIT_SCHEDULE}
+            for name, fut in futures.items():
+                parts[name] = fut.result()
+    for name in FIGURE_UNITS:
+        summary.update(parts[name])
 
     with open(os.path.join(args.out, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=2)
-    progress(f"wrote the figures and summary.json to {args.out}")
+    print(f"[{time.time() - t0:6.1f} s] wrote the figures and summary.json to {args.out}", flush=True)
     return 0
+
+
+def _usable_cores() -> int:
+    """Cores this process may run on (the affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -517,7 +603,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG")
     f.add_argument("--out", default="figures_out")
-    f.add_argument("--fast", action="store_true")
+    f.add_argument("--fast", action="store_true", help="N = 8 and coarser sweeps")
+    f.add_argument("--jobs", type=int, default=_usable_cores(),
+                   help="worker processes running the figures side by side (default: one per core, "
+                        f"at most {len(FIGURE_UNITS)}); 1 runs them in this process, one after the other")
     f.set_defaults(func=_figures)
     return p
 

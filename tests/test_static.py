@@ -236,6 +236,31 @@ def test_direct_solve_shares_the_continuation_program():
     np.testing.assert_array_equal(failed.X, X0)
 
 
+def test_boundaries_of_one_rod_size_share_the_solve_program():
+    # Which components a boundary prescribes is data of the compiled solve (a traced mask):
+    # the planar cantilever (5 (N+1) unknowns, Section 10) reuses the 3-D one's program.
+    rod, _, _ = problems.uniaxial(4, 0.3, tension=True)  # the 3-D cantilever: compiles it
+    unit = float(rod.material.mu) * float(rod.reference.area)
+    b = problems.cantilever_boundary(rod.reference, 0.001 * unit, 90.0, planar=True)
+    sol, n = _solve_compilations(lambda: solve_equilibrium(rod, b, load=1.0))
+    assert n == 0
+    assert b.n_free == 2 + 5 * 4 and bool(sol.converged)  # clamp: d1* . e1, d2* . e2 free
+    # The free components' equilibrium and stability are those of the free-space problem:
+    # its residual vanishes to Newton's tolerance (1e-10), and the reported lowest
+    # eigenvalues are those of its own tangent (eigvalsh of jacfwd, an independent path):
+    # equal to round-off of the O(1)-scaled tangent (1e-9 of its largest eigenvalue).
+    args = (rod, b, 1.0, default_scales(rod))
+    u = to_unknowns(b, args[3], sol.X, 1.0)
+    assert float(jnp.max(jnp.abs(eqx.filter_jit(residual)(u, args)))) < 1e-10
+    K = np.asarray(eqx.filter_jit(tangent)(u, args))  # jitted: op by op it compiles for minutes
+    w = np.linalg.eigvalsh(0.5 * (K + K.T))
+    np.testing.assert_allclose(sol.min_eigenvalues, w[:6], rtol=0, atol=1e-9 * np.abs(w).max())
+    np.testing.assert_allclose(sol.tangent_scale, np.abs(w).max(), rtol=1e-9)
+    # the prescribed components hold their values exactly
+    fixed = b.fixed
+    np.testing.assert_array_equal(np.asarray(sol.X)[fixed], np.asarray(b.start)[fixed])
+
+
 def test_adaptive_stepping_recovers_where_one_step_fails():
     rod, b, _ = problems.uniaxial(4, 0.3, tension=True)
     sol = solve_equilibrium(rod, b, load=1.0, load_steps=1, max_newton=4, throw=False)
