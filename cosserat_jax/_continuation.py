@@ -525,10 +525,20 @@ def _path_states(rod, boundary, scales, u, lam):
     return X, jax.vmap(lambda x: clamp_curvature(rod, x))(X), jax.vmap(hourglass_indicator)(X)
 
 
+def _padded(a, size):
+    """``a`` (m, ...) padded to ``size`` rows with copies of its last row."""
+    a = np.asarray(a)
+    return np.concatenate([a, np.repeat(a[-1:], size - a.shape[0], axis=0)]) if a.shape[0] else a
+
+
 def _load_path(rod, boundary, scales, path, state_lam):
     """`LoadPath` of a `Path`; states at load factor ``state_lam`` (None: the path's own)."""
-    lam = jnp.asarray(path.lam) if state_lam is None else jnp.full(path.lam.shape, state_lam)
-    X, k0, hg = (np.asarray(a) for a in _path_states(rod, boundary, scales, jnp.asarray(path.u), lam))
+    lam = np.asarray(path.lam, float) if state_lam is None else np.full(path.lam.shape, float(state_lam))
+    # padded to the next power of two: paths of different lengths share a few programs
+    m = lam.shape[0]
+    size = 1 << max(m - 1, 0).bit_length()
+    X, k0, hg = (np.asarray(a)[:m] for a in _path_states(rod, boundary, scales, jnp.asarray(_padded(path.u, size)),
+                                                          jnp.asarray(_padded(lam, size))))
     return LoadPath(path=path, X=X, lam=path.lam, tip=X[:, -1, 0], kappa0=k0, hourglass=hg,
                     eigenvalues=path.eigenvalues, stable=path.eigenvalues[:, 0] > 0,
                     boundary=boundary, scales=scales)

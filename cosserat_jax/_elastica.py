@@ -71,21 +71,27 @@ def _shoot(q, alpha, k_guess, ts):
 
 
 @eqx.filter_jit
-def _elastica_core(q, alpha, guess, use_guess, n_points, steps):
-    ts = jnp.linspace(0.0, 1.0, n_points)
+def _clamp_curvature(q, alpha, guess, use_guess, steps):
+    """``kappa0 L0`` of the elastica at ``q`` (Newton on the shooting residual) and its flag."""
 
     def ramp():
         def step(k, frac):
-            k_new, _, ok = _shoot(frac * q, alpha, k, ts[-1:])
+            k_new, _, ok = _shoot(frac * q, alpha, k, jnp.array([1.0]))
             return jnp.where(ok, k_new, k), ok
 
         fracs = jnp.linspace(1.0 / steps, 1.0, steps)
         return jax.lax.scan(step, jnp.asarray(0.0), fracs[:-1])[0]
 
     # `use_guess` is traced (a branch, not a second program): a start from a given kappa(0)
-    # and the load ramp share one compilation per sample count
+    # and the load ramp share one compilation
     k_guess = jax.lax.cond(use_guess, lambda: guess, ramp)
-    return _shoot(q, alpha, k_guess, ts)
+    k0, _, ok = _shoot(q, alpha, k_guess, jnp.array([1.0]))
+    return k0, ok
+
+
+# The samples are a second, small program: the shooting above compiles once for every
+# sample count (the paper's figures draw 101 points, Newton starts need N + 1).
+_samples = eqx.filter_jit(_integrate)
 
 
 def elastica(
@@ -114,7 +120,8 @@ def elastica(
     alpha = jnp.deg2rad(jnp.asarray(alpha_deg, jnp.float64))
     use_guess = kappa0_guess is not None
     guess = jnp.asarray(0.0 if kappa0_guess is None else kappa0_guess, jnp.float64) * length
-    k0, ys, ok = _elastica_core(q, alpha, guess, jnp.asarray(use_guess), n_points, continuation_steps)
+    k0, ok = _clamp_curvature(q, alpha, guess, jnp.asarray(use_guess), continuation_steps)
+    ys = _samples(k0, q, alpha, jnp.linspace(0.0, 1.0, n_points))
     x1, x3, th = ys[:, 0] * length, ys[:, 1] * length, ys[:, 2]
     return ElasticaSolution(
         s=jnp.linspace(0.0, 1.0, n_points) * length,

@@ -445,6 +445,8 @@ def solve_equilibrium(
     Arguments:
         rod: the rod model.
         boundary: boundary conditions and dead loads (`Boundary`), scaled by the load factor.
+            Its prescribed components enter the compiled solve as data: every boundary of
+            a rod of N elements shares one compilation.
         load: target load factor (a JAX scalar is fine: one compilation serves all loads,
             and `jax.vmap` over it batches load cases).
         load_start: load factor at which the continuation starts from `X0` (an

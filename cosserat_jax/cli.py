@@ -477,26 +477,30 @@ def _run_unit(name, args, t0):
 def _figures(args) -> int:
     if args.jobs < 1:
         return _fail(f"--jobs must be an integer >= 1, got {args.jobs}", 2)
+    units = list(FIGURE_UNITS) if args.only is None else [u.strip() for u in args.only.split(",") if u.strip()]
+    unknown = [u for u in units if u not in FIGURE_UNITS]
+    if unknown or not units:
+        return _fail(f"--only takes a comma-separated subset of {','.join(FIGURE_UNITS)}, got {args.only!r}", 2)
     os.makedirs(args.out, exist_ok=True)
     t0 = time.time()
     summary = {"density_kg_m3": 7800.0, "note": "density not given by the paper; 7800 used"}
     parts = {}
     if args.jobs == 1:
-        for name in FIGURE_UNITS:
+        for name in units:
             parts[name] = _run_unit(name, args, t0)
     else:
         import concurrent.futures
         import multiprocessing
 
-        # XLA compiles a program on one core, and most of this job is compiling: one worker
-        # process per core runs the units side by side.  "spawn": a forked JAX is unsafe.
+        # Most of this job is XLA compiling, on about one core per program: worker
+        # processes run the units side by side.  "spawn": a forked JAX is unsafe.
         ctx = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(min(args.jobs, len(FIGURE_UNITS)), mp_context=ctx) as pool:
-            futures = {name: pool.submit(_run_unit, name, args, t0) for name in _UNIT_SCHEDULE}
+        with concurrent.futures.ProcessPoolExecutor(min(args.jobs, len(units)), mp_context=ctx) as pool:
+            futures = {name: pool.submit(_run_unit, name, args, t0) for name in _UNIT_SCHEDULE if name in units}
             for name, fut in futures.items():
                 parts[name] = fut.result()
     for name in FIGURE_UNITS:
-        summary.update(parts[name])
+        summary.update(parts.get(name, {}))
 
     with open(os.path.join(args.out, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=2)
@@ -607,6 +611,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--jobs", type=int, default=_usable_cores(),
                    help="worker processes running the figures side by side (default: one per core, "
                         f"at most {len(FIGURE_UNITS)}); 1 runs them in this process, one after the other")
+    f.add_argument("--only", metavar="UNITS", help="comma-separated subset of " + ",".join(FIGURE_UNITS)
+                   + " (summary.json then holds their numbers only)")
     f.set_defaults(func=_figures)
     return p
 

@@ -9,6 +9,7 @@ import dataclasses
 import functools
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -799,9 +800,13 @@ def solve_on_segment(rod, b, loads, lam_seg, X_seg, load_steps=2):
     if not on.any():
         return on, None
     start = np.clip(np.searchsorted(lam_seg, loads[on], side="right") - 1, 0, lam_seg.size - 1)
-    sols = solve_batch(rod, b, loads[on], X0=X_seg[start], load_start=lam_seg[start],
+    # padded to all the loads (copies of the last case): every stretch of a sweep runs the
+    # same batched program, however many of the loads lie on it
+    m, pad = start.size, loads.size - start.size
+    start, on_loads = np.append(start, np.repeat(start[-1], pad)), np.append(loads[on], np.repeat(loads[on][-1], pad))
+    sols = solve_batch(rod, b, on_loads, X0=np.asarray(X_seg)[start], load_start=np.asarray(lam_seg)[start],
                        load_steps=load_steps)
-    return on, sols
+    return on, jax.tree_util.tree_map(lambda a: a[:m], sols)
 
 
 def elastica_branches(q_top, alpha_deg=90.0, *, k_max=40.0, max_points=400):

@@ -406,6 +406,30 @@ def test_cli_vibrate_and_release(capsys):
     assert main(["release", "--elements", "4", "--load", "-1", "--periods", "2"]) == 2
 
 
+def test_figures_unit_in_a_worker_process_equals_in_process(tmp_path, capsys):
+    import argparse
+    import json
+    import time
+
+    from cosserat_jax import cli
+
+    # `figures --jobs 2` runs its units in spawned worker processes (their own JAX, float64
+    # set up by the import): a unit's numbers must not depend on the process it ran in.
+    # Same programs on the same machine: equal to round-off (1e-12 relative).
+    assert main(["figures", "--out", str(tmp_path), "--fast", "--only", "vibration", "--jobs", "2"]) == 0
+    worker = json.loads((tmp_path / "summary.json").read_text())
+    assert (tmp_path / "vibration_convergence.png").stat().st_size > 0
+    assert "fig8" not in worker  # --only: that unit's numbers alone
+    here = cli._run_unit("vibration", argparse.Namespace(out=str(tmp_path), fast=True), time.time())
+    assert [r["elements"] for r in worker["vibration"]] == [r["elements"] for r in here["vibration"]] == [4, 8]
+    for a, b in zip(worker["vibration"], here["vibration"]):
+        np.testing.assert_allclose(a["frequencies_hz"], b["frequencies_hz"], rtol=1e-12)
+    capsys.readouterr()
+    assert main(["figures", "--out", str(tmp_path), "--only", "fig99"]) == 2
+    assert "--only" in capsys.readouterr().err
+    assert main(["figures", "--out", str(tmp_path), "--jobs", "0"]) == 2
+
+
 def test_notebook_dynamics_runs():
     # last in this module: it reuses the programs compiled by the tests above
     run_notebook("dynamics")
