@@ -74,8 +74,11 @@ def headline() -> list[tuple[str, str]]:
             rows.append(("compile", f"N = {x['elements']}: _solve compiles in {x['xla_compile_s']:.1f} s "
                                     f"(+ {x['trace_lower_s']:.1f} s tracing)"))
     if (r := _load("figures_fast")) is not None:
-        rows.append(("figures_fast", f"figures --fast, empty cache: {r['wall_s']:.0f} s, "
+        rows.append(("figures_fast", f"figures --fast --jobs 1, empty cache: {r['wall_s']:.0f} s, "
                                      f"{r['xla_compile_s']:.0f} s of it compiling"))
+        if "default_jobs" in r:
+            rows.append(("figures_fast", f"figures --fast (default --jobs), empty cache: "
+                                         f"{r['default_jobs']['wall_s']:.0f} s"))
     if (r := _load("gradient")) is not None:
         for x in r["rows"]:
             rows.append(("gradient", f"N = {x['N']}: gradient / forward = {x['ratio']:.2f}"))

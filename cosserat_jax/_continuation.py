@@ -427,9 +427,18 @@ def _locate(correct, eigs, y, t, ds, k, kind, index, m, lam_scale, tol):
 # ------------------------------------------------------------------ rods
 
 
-def _rod_residual(u, lam, args):
-    rod, boundary, scales = args
-    return residual(u, (rod, boundary, lam, scales))
+def _rod_residual(u, t, args):
+    """The rod's residual along a path parameter ``t``: loads, moments and body force of
+    ``b0`` moved a fraction ``t`` towards ``b1``'s, at load factor ``lam0 + t dlam``.  Load
+    continuation is ``b0 = b1``, ``(lam0, dlam) = (0, 1)``; `continue_between` is
+    ``(1, 0)``.  One residual for both, so they share their compiled steps per rod size."""
+    rod, b0, b1, lam0, dlam, scales = args
+    return residual(u, (rod, _blend(b0, b1, t), lam0 + t * dlam, scales))
+
+
+def _load_args(rod, boundary, scales):
+    """`_rod_residual`'s arguments for continuation in the load factor."""
+    return (rod, boundary, boundary, jnp.asarray(0.0), jnp.asarray(1.0), scales)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -478,7 +487,7 @@ def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, 
     lam_scale = abs(float(lam_stop) - float(lam0)) if lam_scale is None else float(lam_scale)
 
     u0 = to_unknowns(boundary, scales, X0, lam0)
-    path = pseudo_arclength(_rod_residual, u0, lam0, (rod, boundary, scales), lam_stop=lam_stop,
+    path = pseudo_arclength(_rod_residual, u0, lam0, _load_args(rod, boundary, scales), lam_stop=lam_stop,
                             ds=ds, ds_max=ds_max,
                             lam_scale=lam_scale or 1.0, **kwargs)
     return _load_path(rod, boundary, scales, path, None)
@@ -508,12 +517,12 @@ def switch_branch(rod: Rod, boundary: Boundary, point: SpecialPoint, *, lam_stop
         raise ValueError(f"point must be a bifurcation, got a {point.kind!r}")
     scales = default_scales(rod)
     u0 = jnp.asarray(point.u, jnp.float64)
-    J = jax.jacfwd(_rod_residual)(u0, jnp.asarray(point.lam, jnp.float64), (rod, boundary, scales))
+    J = jax.jacfwd(_rod_residual)(u0, jnp.asarray(point.lam, jnp.float64), _load_args(rod, boundary, scales))
     w, V = jnp.linalg.eigh(0.5 * (J + J.T))
     mode = V[:, int(jnp.argmin(jnp.abs(w)))]
     lam_scale = abs(float(lam_stop) - point.lam) if lam_scale is None else float(lam_scale)
     t0 = jnp.concatenate([float(np.sign(side) or 1.0) * mode, jnp.zeros(1)])
-    path = pseudo_arclength(_rod_residual, u0, point.lam, (rod, boundary, scales), lam_stop=lam_stop,
+    path = pseudo_arclength(_rod_residual, u0, point.lam, _load_args(rod, boundary, scales), lam_stop=lam_stop,
                             ds=ds, ds_max=ds_max, lam_scale=lam_scale or 1.0, tangent0=t0, **kwargs)
     return _load_path(rod, boundary, scales, path, None)
 
@@ -552,11 +561,6 @@ def _blend(b0: Boundary, b1: Boundary, s) -> Boundary:
          b0.body_force + s * (b1.body_force - b0.body_force)))
 
 
-def _blend_residual(u, s, args):
-    rod, b0, b1, scales = args
-    return residual(u, (rod, _blend(b0, b1, s), 1.0, scales))
-
-
 def continue_between(rod: Rod, start: Boundary, end: Boundary, *, X0, s_stop=1.0, ds=0.02,
                      ds_max=0.1, **kwargs) -> LoadPath:
     """Pseudo-arclength continuation from the loads of `start` to those of `end`.
@@ -579,7 +583,8 @@ def continue_between(rod: Rod, start: Boundary, end: Boundary, *, X0, s_stop=1.0
     scales = default_scales(rod)
     X0 = jnp.asarray(X0, jnp.float64)
     u0 = to_unknowns(start, scales, X0, 1.0)
-    path = pseudo_arclength(_blend_residual, u0, 0.0, (rod, start, end, scales), lam_stop=s_stop,
+    args = (rod, start, end, jnp.asarray(1.0), jnp.asarray(0.0), scales)
+    path = pseudo_arclength(_rod_residual, u0, 0.0, args, lam_stop=s_stop,
                             ds=ds, ds_max=ds_max, lam_scale=1.0, **kwargs)
     return _load_path(rod, start, scales, path, 1.0)
 
