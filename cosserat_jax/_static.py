@@ -500,8 +500,9 @@ def solve_equilibrium(
     sol = _solve(rod, b_all, free, load, load_start, X0, scales, solver, cfg, dyn)
     # the lowest eigenpairs are those of the free components (the tangent's order)
     k = min(N_EIGEN, boundary.n_free)
-    sol = eqx.tree_at(lambda s: (s.min_eigenvalues, s.null_modes), sol,
-                      (sol.min_eigenvalues[..., :k], sol.null_modes[..., :k, :, :, :]))
+    if k < sol.min_eigenvalues.shape[-1]:
+        sol = eqx.tree_at(lambda s: (s.min_eigenvalues, s.null_modes), sol,
+                          (sol.min_eigenvalues[..., :k], sol.null_modes[..., :k, :, :, :]))
     if throw:
         X = sol.result.error_if(sol.X, ~sol.converged)
         sol = eqx.tree_at(lambda s: s.X, sol, X)
