@@ -190,10 +190,8 @@ def calibrate_coarse(n_coarse: int = 4, n_fine: int = 64, loads=COARSE_LOADS, *,
         return eqx.tree_at(lambda r: r.psi, coarse, PaperPsi(k))
 
     def observable(p):
-        # the held-out load is solved with the others (and left out of the fit), so the fit
-        # and the checks below run one batched program
-        tips, ok = _tips(rod_with(p), check_loads)
-        return tips[:, :-1], ok[:, :-1]
+        tips, ok = _tips(rod_with(p), loads)
+        return tips, ok
 
     n = coarse.psi.k.shape[0]
     p0 = {"k1": jnp.ones(n), "k2": jnp.ones(n)}
