@@ -1,7 +1,8 @@
 """Compile cost of the static solve: tracing + lowering, and XLA's compilation, per rod size.
 
-The suite and the figure script are compile-bound on 2 cores: every distinct rod size and
-boundary structure compiles `solve_equilibrium`'s program (`_solve`) once.  This measures it
+The suite and the figure script are compile-bound on 2 cores: every distinct rod size (and
+solver type) compiles `solve_equilibrium`'s program (`_solve`) once; the boundary's
+prescribed components are traced data of it.  This measures it
 for the Fig. 8 cantilever (continuation, default settings: dense tangent with the eigen
 check up to N = 8, structured above), with the size of the lowered program, and the run
 time of a solve after compilation.  The persistent compilation cache is off here.
