@@ -274,9 +274,14 @@ class Boundary(eqx.Module):
         R = rotation_matrix(lam * self.rotation)  # (n, 3, 3, 3)
         return jnp.einsum("njab,njcb->njca", R, self.frame)
 
+    def prescribed_at(self, lam) -> Float[Array, "nodes 3 3"]:
+        """Local values of the prescribed components at load factor ``lam`` (ramped from
+        `start` to `value`; the free entries hold the same ramp, unused)."""
+        return self.start + lam * (self.value - self.start)
+
     def full(self, u: Float[Array, " free"], lam) -> Float[Array, "nodes 3 3"]:
         """Free local components ``u`` -> full nodal directors ``X`` at load factor ``lam``."""
-        local = self.start + lam * (self.value - self.start)
+        local = self.prescribed_at(lam)
         flat = local.reshape(-1).at[self.free_index].set(u)
         local = flat.reshape(self.start.shape)
         return jnp.einsum("njab,nja->njb", self.frames_at(lam), local)

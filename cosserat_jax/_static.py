@@ -81,9 +81,13 @@ def default_scales(rod: Rod) -> Scales:
     )
 
 
+def _component_scale(boundary: Boundary, scales: Scales):
+    """Scale of every component: ``d0*`` by the rod length, ``d1*, d2*`` as they are."""
+    return jnp.ones(boundary.start.shape).at[:, 0, :].set(scales.length).reshape(-1)
+
+
 def _unknown_scale(boundary: Boundary, scales: Scales):
-    s = jnp.ones(boundary.start.shape).at[:, 0, :].set(scales.length)
-    return s.reshape(-1)[boundary.free_index]
+    return _component_scale(boundary, scales)[boundary.free_index]
 
 
 def to_state(boundary: Boundary, scales: Scales, u, lam) -> Directors:
@@ -204,16 +208,11 @@ def _full_space_solver(solver, n_nodes: int):
     return solver
 
 
-def _component_scale(boundary: Boundary, scales: Scales):
-    """Scale of every component: ``d0*`` by the rod length, ``d1*, d2*`` as they are."""
-    return jnp.ones(boundary.start.shape).at[:, 0, :].set(scales.length).reshape(-1)
-
-
 def _masked_state(boundary: Boundary, scales: Scales, free, u, lam) -> Directors:
     """`to_state` over every component: ``u`` (all components, scaled) where `free`, the
     prescribed values elsewhere (so those entries of ``u`` never reach the energy)."""
-    local = (boundary.start + lam * (boundary.value - boundary.start)).reshape(-1)
-    local = jnp.where(free, u * _component_scale(boundary, scales), local).reshape(boundary.start.shape)
+    local = jnp.where(free, u * _component_scale(boundary, scales), boundary.prescribed_at(lam).reshape(-1))
+    local = local.reshape(boundary.start.shape)
     return jnp.einsum("njab,nja->njb", boundary.frames_at(lam), local)
 
 
@@ -240,8 +239,7 @@ def masked_residual(u, args):
     """
     rod, boundary, lam, scales, free = args
     val, g = jax.value_and_grad(_masked_potential)(u, args)
-    prescribed = (boundary.start + lam * (boundary.value - boundary.start)).reshape(-1)
-    r = jnp.where(free, g, u - prescribed / _component_scale(boundary, scales))
+    r = jnp.where(free, g, u - boundary.prescribed_at(lam).reshape(-1) / _component_scale(boundary, scales))
     return jnp.where(jnp.isfinite(val), r, jnp.nan)
 
 

@@ -496,7 +496,9 @@ def _figures(args) -> int:
         # processes run the units side by side.  "spawn": a forked JAX is unsafe.
         ctx = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(min(args.jobs, len(units)), mp_context=ctx) as pool:
-            futures = {name: pool.submit(_run_unit, name, args, t0) for name in _UNIT_SCHEDULE if name in units}
+            # a unit missing from the schedule still runs (last)
+            order = sorted(units, key=lambda u: _UNIT_SCHEDULE.index(u) if u in _UNIT_SCHEDULE else len(FIGURE_UNITS))
+            futures = {name: pool.submit(_run_unit, name, args, t0) for name in order}
             for name, fut in futures.items():
                 parts[name] = fut.result()
     for name in FIGURE_UNITS:

@@ -791,7 +791,7 @@ def solve_on_segment(rod, b, loads, lam_seg, X_seg, load_steps=2):
         ``(on, solutions)``: the mask of `loads` on the stretch and the batched
         `StaticSolution` of those (None when no load is on it).
     """
-    from ._continuation import solve_batch
+    from ._continuation import _padded, solve_batch
 
     loads = np.asarray(loads, float)
     if lam_seg.size == 0:
@@ -802,10 +802,10 @@ def solve_on_segment(rod, b, loads, lam_seg, X_seg, load_steps=2):
     start = np.clip(np.searchsorted(lam_seg, loads[on], side="right") - 1, 0, lam_seg.size - 1)
     # padded to all the loads (copies of the last case): every stretch of a sweep runs the
     # same batched program, however many of the loads lie on it
-    m, pad = start.size, loads.size - start.size
-    start, on_loads = np.append(start, np.repeat(start[-1], pad)), np.append(loads[on], np.repeat(loads[on][-1], pad))
-    sols = solve_batch(rod, b, on_loads, X0=np.asarray(X_seg)[start], load_start=np.asarray(lam_seg)[start],
-                       load_steps=load_steps)
+    m = start.size
+    start = _padded(start, loads.size)
+    sols = solve_batch(rod, b, _padded(loads[on], loads.size), X0=np.asarray(X_seg)[start],
+                       load_start=np.asarray(lam_seg)[start], load_steps=load_steps)
     return on, jax.tree_util.tree_map(lambda a: a[:m], sols)
 
 
