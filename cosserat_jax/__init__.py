@@ -5,6 +5,10 @@ every result of this library is meant to be float64 and JAX defaults to float32.
 is a process-wide JAX setting; it is documented in the README and checked by the tests.
 Set the environment variable ``COSSERAT_JAX_NO_X64=1`` before import to opt out; the
 entry points then raise instead of computing silently in float32.
+
+Compile time: importing also adds an XLA:CPU flag that compiles this library's programs
+about 30 % faster (`_xla_flags`; jaxlib 0.10 only; ``COSSERAT_JAX_XLA_DEFAULTS=1`` keeps
+XLA's defaults).
 """
 
 import os as _os
@@ -13,6 +17,10 @@ import jax as _jax
 
 if _os.environ.get("COSSERAT_JAX_NO_X64", "") not in ("1", "true", "True"):
     _jax.config.update("jax_enable_x64", True)
+
+from ._xla_flags import apply_fast_compile_flags as _apply_fast_compile_flags
+
+_apply_fast_compile_flags()
 
 from ._constants import (
     HOURGLASS_CONTROL_K,
