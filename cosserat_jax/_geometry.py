@@ -111,6 +111,33 @@ def _element_reference(n1, n2, section: Section):
     return directors, reciprocal, dhalf, vol / dhalf, v_alpha, inertia, length
 
 
+# Elements per eager batch of `_element_references`: the eager operations then have the
+# same shapes for every N up to it (and its multiples), so XLA compiles them once.
+_ELEMENT_CHUNK = 16
+
+
+def _element_references(nodes, section: Section):
+    """`_element_reference` of every element: a tuple of arrays with a leading axis N.
+
+    Eager on purpose: compiled by XLA, the quadrature sums lose the exact cancellation
+    of odd integrands (V^alpha, y^{0 alpha} of a straight element come out ~1e-18, not
+    0), which changes which state the singular k = 0 problems drift to.  Run eagerly on
+    all N elements at once, each of its ~80 operations would be compiled anew for every
+    rod size (1.5 s per new N); on concrete inputs it runs on fixed-size batches of
+    `_ELEMENT_CHUNK` elements (the last one padded with copies of the last element), the
+    same operations element by element, so every N shares their compilations.  Traced
+    inputs (a rod built inside `jit`/`grad`) take one `vmap` in the caller's program.
+    """
+    batched = jax.vmap(_element_reference, in_axes=(0, 0, None))
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((nodes, section))):
+        return batched(nodes[:-1], nodes[1:], section)
+    X = np.asarray(nodes)
+    n = X.shape[0] - 1
+    idx = np.minimum(np.arange(-(-n // _ELEMENT_CHUNK) * _ELEMENT_CHUNK), n - 1)
+    parts = [batched(X[i], X[i + 1], section) for i in idx.reshape(-1, _ELEMENT_CHUNK)]
+    return tuple(jnp.asarray(np.concatenate([np.asarray(p[k]) for p in parts])[:n]) for k in range(len(parts[0])))
+
+
 class ReferenceRod(eqx.Module):
     """Stress-free reference configuration of a rod of N elements.
 
@@ -145,11 +172,7 @@ class ReferenceRod(eqx.Module):
             )
         self.nodes = nodes
         self.section = section
-        # Eager on purpose: compiled by XLA, the quadrature sums lose the exact cancellation
-        # of odd integrands (V^alpha, y^{0 alpha} of a straight element come out ~1e-18,
-        # not 0), which changes which state the singular k = 0 problems drift to.
-        out = jax.vmap(_element_reference, in_axes=(0, 0, None))(nodes[:-1], nodes[1:], section)
-        directors, reciprocal, dhalf, volume, v_alpha, inertia, length = out
+        directors, reciprocal, dhalf, volume, v_alpha, inertia, length = _element_references(nodes, section)
         self.elements = ElementReference(
             length=length,
             directors=directors,
@@ -228,6 +251,12 @@ def straight_rod(
     """
     check_int_at_least("n_elements", n_elements, 1)
     check_positive("length", length)
+    if node_positions is None and concrete(length) is not None:
+        # NumPy: eager jax.numpy would compile each of these operations for every new N
+        z = np.linspace(0.0, 1.0, n_elements + 1) * float(length)
+        nodes = np.zeros((n_elements + 1, 3, 3))
+        nodes[:, 0, 2], nodes[:, 1, 0], nodes[:, 2, 1] = z, 1.0, 1.0
+        return _rod(nodes, height, width, section)
     if node_positions is None:
         z = jnp.linspace(0.0, 1.0, n_elements + 1) * jnp.asarray(length, jnp.float64)
     else:
