@@ -38,8 +38,8 @@ from ._validate import check_int_at_least, check_positive, require_x64
 
 
 def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
-                batched_rod: bool = False, devices=None, batch_size: int | str | None = "auto",
-                **solve_kwargs):
+                batched_rod: bool = False, batched_boundary: bool = False, devices=None,
+                batch_size: int | str | None = "auto", **solve_kwargs):
     """Solve one equilibrium per load case in a single jitted, vmapped call.
 
     With several devices the batch is sharded over them: each device solves its slice, and
@@ -52,7 +52,11 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
         rod: one `Rod`, or with ``batched_rod=True`` a batch of rods (every leaf with a
             leading axis B), e.g. ``jax.vmap(lambda k: problems.paper_rod(8, k=k))(ks)``
             for a sweep over the hour-glass constant (any scalar parameter of the model).
-        boundary: the boundary conditions (shared by all cases).
+        boundary: the boundary conditions, shared by all cases; with
+            ``batched_boundary=True`` one per case (every array leaf with a leading axis
+            B, the same prescribed components), e.g. loads in several directions:
+            ``jax.tree_util.tree_map(lambda *a: jnp.stack(a), b1, b2)``.  One compiled
+            solve then serves cases that differ in their boundary too.
         load: (B,) load factors.
         X0: optional (B, N+1, 3, 3) starting states (equilibria at `load_start`).
         load_start: scalar or (B,) load factors of `X0`.
@@ -84,37 +88,47 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
         batch_size = 1 if jax.default_backend() == "cpu" else None
     if batch_size is not None:
         check_int_at_least("batch_size", batch_size, 1)
+    for name, flag, tree in (("rod", batched_rod, rod), ("boundary", batched_boundary, boundary)):
+        sizes = {a.shape[0] if a.ndim else None for a in jax.tree_util.tree_leaves(tree) if eqx.is_array(a)}
+        if flag and sizes != {B}:
+            raise ValueError(f"batched_{name}=True needs every array of the {name} with a leading axis of "
+                             f"the {B} load cases, got leading sizes {sorted(sizes, key=str)}")
     settings = tuple(sorted(dict(solve_kwargs, throw=False, batch_size=batch_size).items()))
+    batched = (bool(batched_rod), bool(batched_boundary))
     devices = list(jax.devices() if devices is None else devices)
     if len(devices) <= 1:
-        return _batched_solve(rod, boundary, load, X0, load_start, bool(batched_rod), settings)
+        return _batched_solve(rod, boundary, load, X0, load_start, batched, settings)
     pad = (-B) % len(devices)
     padded = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]) if pad else a
-    if batched_rod:
-        rod = jax.tree_util.tree_map(lambda a: padded(a) if eqx.is_array(a) else a, rod)
+    pad_tree = lambda t: jax.tree_util.tree_map(lambda a: padded(a) if eqx.is_array(a) else a, t)
+    rod = pad_tree(rod) if batched_rod else rod
+    boundary = pad_tree(boundary) if batched_boundary else boundary
     out = _sharded_solve(rod, boundary, padded(load), padded(X0), padded(load_start),
-                         bool(batched_rod), settings, devices)
+                         batched, settings, devices)
     return jax.tree_util.tree_map(lambda a: a[:B], out) if pad else out
 
 
-def _vmapped_solve(rod, boundary, load, X0, load_start, batched_rod, settings):
+def _vmapped_solve(rod, boundary, load, X0, load_start, batched, settings):
     kw = dict(settings)
     batch_size = kw.pop("batch_size")
+    batched_rod, batched_boundary = batched
+    # the shared ones enter as closed-over constants, the batched ones are mapped over
+    shared = {k: v for k, v, b in (("r", rod, batched_rod), ("b", boundary, batched_boundary)) if not b}
+    mapped = {k: v for k, v, b in (("r", rod, batched_rod), ("b", boundary, batched_boundary)) if b}
 
-    def one(r, lo, x, s):
-        return solve_equilibrium(r, boundary, load=lo, X0=x, load_start=s, **kw)
+    def one(m, lo, x, s):
+        parts = {**shared, **m}
+        return solve_equilibrium(parts["r"], parts["b"], load=lo, X0=x, load_start=s, **kw)
 
     if batch_size is None:
-        return jax.vmap(one, in_axes=(0 if batched_rod else None, 0, 0, 0))(rod, load, X0, load_start)
-    if batched_rod:
-        return jax.lax.map(lambda a: one(*a), (rod, load, X0, load_start), batch_size=batch_size)
-    return jax.lax.map(lambda a: one(rod, *a), (load, X0, load_start), batch_size=batch_size)
+        return jax.vmap(one)(mapped, load, X0, load_start)
+    return jax.lax.map(lambda a: one(*a), (mapped, load, X0, load_start), batch_size=batch_size)
 
 
 _batched_solve = eqx.filter_jit(_vmapped_solve)
 
 
-def _sharded_solve(rod, boundary, load, X0, load_start, batched_rod, settings, devices):
+def _sharded_solve(rod, boundary, load, X0, load_start, batched, settings, devices):
     # One vmapped solve per device on its slice of the batch, dispatched asynchronously so
     # the devices run concurrently and share no collectives (a slow case stalls only its
     # own slice); the slices are then joined into global arrays with a NamedSharding.
@@ -127,9 +141,10 @@ def _sharded_solve(rod, boundary, load, X0, load_start, batched_rod, settings, d
 
     def on(dev):
         sl = index_map[dev][0]
-        r = jax.tree_util.tree_map(lambda a: a[sl] if eqx.is_array(a) else a, rod) if batched_rod else rod
-        args = jax.device_put((r, boundary, load[sl], X0[sl], load_start[sl]), dev)
-        return _batched_solve(*args, batched_rod, settings)
+        part = lambda t, b: jax.tree_util.tree_map(lambda a: a[sl] if eqx.is_array(a) else a, t) if b else t
+        args = jax.device_put((part(rod, batched[0]), part(boundary, batched[1]), load[sl], X0[sl],
+                               load_start[sl]), dev)
+        return _batched_solve(*args, batched, settings)
 
     local = [d for d in devices if d.process_index == jax.process_index()]
     # each device gets its own executable; XLA compiles them in parallel threads

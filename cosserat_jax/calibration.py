@@ -152,13 +152,18 @@ def _two_directions(reference, P):
 
 
 def _tips(rod, loads, **kw):
+    """Tip displacements (2, L, 3) and converged flags (2, L) under the tip force along e1
+    and along e2 at each of the L `loads`."""
     unit = rod.material.mu * rod.reference.area
-    out, ok = [], []
-    for b in _two_directions(rod.reference, unit):
-        s = solve_batch(rod, b, loads, load_steps=4, check_tangent=False, devices=[jax.devices()[0]], **kw)
-        out.append(s.X[:, -1, 0] - rod.reference.nodes[-1, 0])
-        ok.append(s.converged)
-    return jnp.stack(out), jnp.stack(ok)
+    L = loads.shape[0]
+    # both directions in one batched solve: a gradient through it then holds one solve
+    # (and its adjoint) instead of two, which halves its compilation
+    both = jax.tree_util.tree_map(lambda *b: jnp.repeat(jnp.stack(b), L, axis=0),
+                                  *_two_directions(rod.reference, unit))
+    s = solve_batch(rod, both, jnp.tile(loads, 2), batched_boundary=True, load_steps=4, check_tangent=False,
+                    devices=[jax.devices()[0]], **kw)
+    tips = s.X[:, -1, 0] - rod.reference.nodes[-1, 0]
+    return tips.reshape(2, L, 3), s.converged.reshape(2, L)
 
 
 def coarse_tip_error(tips, reference_tips):

@@ -107,6 +107,17 @@ def test_batched_solves_equal_single_solves_and_isolate_failures():
     assert np.all(np.asarray(by_k.converged))
     ref = cj.solve_equilibrium(problems.paper_rod(4, k=1e-2), b, load=0.001, **kw)
     np.testing.assert_allclose(by_k.X[1], ref.X, atol=1e-9)
+    # a batch of boundaries: the end force at 90 deg (the first two cases) and at 45 deg
+    unit = float(rod.material.mu) * float(rod.reference.area)
+    b45 = problems.cantilever_boundary(rod.reference, unit, 45.0)
+    stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), b, b, b45)
+    by_b = solve_batch(rod, stacked, jnp.array([0.0005, 0.001, 0.001]), batched_boundary=True, **kw)
+    np.testing.assert_allclose(by_b.X[:2], batch.X[:2], rtol=0, atol=1e-9)
+    single = cj.solve_equilibrium(rod, b45, load=0.001, **kw)
+    assert bool(by_b.converged[2]) and float(jnp.max(jnp.abs(single.X - batch.X[1]))) > 1e-3  # a different state
+    np.testing.assert_allclose(by_b.X[2], single.X, rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="batched_boundary=True needs every array"):
+        solve_batch(rod, b, loads, batched_boundary=True, **kw)
 
 
 def test_self_contact():
