@@ -10,6 +10,7 @@ is found by `optimistix.Newton` on the end-moment residual, differentiating thro
 
 import diffrax
 import equinox as eqx
+import numpy as np
 import jax
 import jax.numpy as jnp
 import optimistix as optx
@@ -89,9 +90,18 @@ def _clamp_curvature(q, alpha, guess, use_guess, steps):
     return k0, ok
 
 
-# The samples are a second, small program: the shooting above compiles once for every
-# sample count (the paper's figures draw 101 points, Newton starts need N + 1).
-_samples = eqx.filter_jit(_integrate)
+# The samples are a second, small program, so that the shooting above compiles once for
+# every sample count (the paper's figures draw 101 points, Newton starts need N + 1).
+_integrate_jit = eqx.filter_jit(_integrate)
+# Sample counts are padded to at least this (with copies of the last sample point), so
+# that one compiled sampling program serves the figures and every N + 1 up to it.
+_MIN_SAMPLES = 128
+
+
+def _samples(k0, q, alpha, ts):
+    n = ts.shape[0]
+    pad = max(_MIN_SAMPLES, 1 << (n - 1).bit_length()) - n
+    return _integrate_jit(k0, q, alpha, np.concatenate([ts, np.full(pad, ts[-1])]))[:n]
 
 
 def elastica(
@@ -121,7 +131,7 @@ def elastica(
     use_guess = kappa0_guess is not None
     guess = jnp.asarray(0.0 if kappa0_guess is None else kappa0_guess, jnp.float64) * length
     k0, ok = _clamp_curvature(q, alpha, guess, jnp.asarray(use_guess), continuation_steps)
-    ys = _samples(k0, q, alpha, jnp.linspace(0.0, 1.0, n_points))
+    ys = _samples(k0, q, alpha, np.linspace(0.0, 1.0, n_points))
     x1, x3, th = ys[:, 0] * length, ys[:, 1] * length, ys[:, 2]
     return ElasticaSolution(
         s=jnp.linspace(0.0, 1.0, n_points) * length,
@@ -164,8 +174,6 @@ def elastica_roots(q, alpha_deg=90.0, *, k_max=40.0, n_grid=801):
     """All clamp curvatures ``kappa0 L0`` in ``[-k_max, k_max]`` of elastica equilibria at
     ``q = P L0^2 / E*I*`` (sign changes of the shooting residual on a grid, refined by
     `optimistix.Newton`), ascending.  Returns a list of floats."""
-    import numpy as np
-
     alpha = jnp.deg2rad(jnp.asarray(alpha_deg, jnp.float64))
     q = jnp.asarray(q, jnp.float64)
     grid = jnp.linspace(-k_max, k_max, n_grid)
