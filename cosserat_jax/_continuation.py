@@ -36,6 +36,12 @@ from ._static import (
 )
 from ._validate import check_int_at_least, check_positive, require_x64
 
+# Concrete batches up to this size on one CPU device are solved case by case through
+# `solve_equilibrium`'s shared program (`solve_batch`, ``batch_size="auto"``): the mapped
+# solve is slower than it per case only through the ~5 s of its own compilation, while
+# the Python loop costs ~25 ms more per case (benchmarks/bench_sweep.py: 256 cases).
+SMALL_BATCH = 32
+
 
 def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
                 batched_rod: bool = False, batched_boundary: bool = False, devices=None,
@@ -68,6 +74,11 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
             On CPU one case at a time is fastest (measured, 256 cases at N = 32: 13.4 s
             against 58.5 s for one vmap -- the vmapped working set leaves the cache and a
             vmapped while_loop runs until its slowest case -- and 20.2 s for a Python loop).
+            With ``"auto"`` on one CPU device, up to `SMALL_BATCH` cases given as concrete
+            arrays (not traced) are solved one after the other by `solve_equilibrium`'s
+            own compiled program, which every other solve of the rod size shares: a few
+            cases then cost no compilation of their own (a mapped solve is a new program
+            of ~5 s).  Inside `jit`/`grad`/`vmap` the batch is always one mapped solve.
         **solve_kwargs: static settings of `solve_equilibrium` (``throw`` is forced off).
 
     Returns:
@@ -84,7 +95,8 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
     if X0.shape != (B,) + shape:
         raise ValueError(f"X0 must have shape {(B,) + shape}, got {X0.shape}")
     load_start = jnp.broadcast_to(jnp.asarray(load_start, jnp.float64), (B,))
-    if batch_size == "auto":
+    auto = batch_size == "auto"
+    if auto:
         batch_size = 1 if jax.default_backend() == "cpu" else None
     if batch_size is not None:
         check_int_at_least("batch_size", batch_size, 1)
@@ -96,6 +108,10 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
     settings = tuple(sorted(dict(solve_kwargs, throw=False, batch_size=batch_size).items()))
     batched = (bool(batched_rod), bool(batched_boundary))
     devices = list(jax.devices() if devices is None else devices)
+    if (auto and B <= SMALL_BATCH and len(devices) <= 1 and devices[0].platform == "cpu"
+            and not any(isinstance(a, jax.core.Tracer)
+                        for a in jax.tree_util.tree_leaves((rod, boundary, load, X0, load_start)))):
+        return _solve_one_by_one(rod, boundary, load, X0, load_start, batched, dict(solve_kwargs))
     if len(devices) <= 1:
         return _batched_solve(rod, boundary, load, X0, load_start, batched, settings)
     pad = (-B) % len(devices)
@@ -106,6 +122,16 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
     out = _sharded_solve(rod, boundary, padded(load), padded(X0), padded(load_start),
                          batched, settings, devices)
     return jax.tree_util.tree_map(lambda a: a[:B], out) if pad else out
+
+
+def _solve_one_by_one(rod, boundary, load, X0, load_start, batched, solve_kwargs):
+    """`solve_batch`'s result from one `solve_equilibrium` call per case (concrete inputs)."""
+    case = lambda tree, i: jax.tree_util.tree_map(lambda a: a[i] if eqx.is_array(a) else a, tree)
+    sols = [solve_equilibrium(case(rod, i) if batched[0] else rod, case(boundary, i) if batched[1] else boundary,
+                              load=load[i], X0=X0[i], load_start=load_start[i], **dict(solve_kwargs, throw=False))
+            for i in range(load.shape[0])]
+    # stacked in NumPy: eager stacking would compile once per batch size and leaf shape
+    return jax.tree_util.tree_map(lambda *a: jnp.asarray(np.stack([np.asarray(x) for x in a])), *sols)
 
 
 def _vmapped_solve(rod, boundary, load, X0, load_start, batched, settings):

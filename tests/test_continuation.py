@@ -100,6 +100,12 @@ def test_batched_solves_equal_single_solves_and_isolate_failures():
         single = cj.solve_equilibrium(rod, b, load=loads[i], **kw)
         # both converge to the same Newton tolerance (1e-10 on the scaled residual)
         np.testing.assert_allclose(batch.X[i], single.X, rtol=0, atol=1e-9)
+    # a small concrete batch runs case by case through the single solve's program (the
+    # default); batch_size=1 forces the mapped solve, which gradients and vmap take
+    mapped = solve_batch(rod, b, loads, batch_size=1, **kw)
+    assert np.asarray(mapped.converged).tolist() == conv.tolist() and result_messages(mapped.result) == msgs
+    np.testing.assert_allclose(mapped.X[:2], batch.X[:2], rtol=0, atol=1e-9)
+    assert batch.min_eigenvalues.shape == mapped.min_eigenvalues.shape == (3, 6)
     # any scalar parameter: a batch of rods with different hour-glass constants k
     ks = jnp.array([1e-3, 1e-2, 1e-1])
     rods = jax.vmap(lambda k: problems.paper_rod(4, k=k))(ks)
@@ -111,7 +117,7 @@ def test_batched_solves_equal_single_solves_and_isolate_failures():
     unit = float(rod.material.mu) * float(rod.reference.area)
     b45 = problems.cantilever_boundary(rod.reference, unit, 45.0)
     stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), b, b, b45)
-    by_b = solve_batch(rod, stacked, jnp.array([0.0005, 0.001, 0.001]), batched_boundary=True, **kw)
+    by_b = solve_batch(rod, stacked, jnp.array([0.0005, 0.001, 0.001]), batched_boundary=True, batch_size=1, **kw)
     np.testing.assert_allclose(by_b.X[:2], batch.X[:2], rtol=0, atol=1e-9)
     single = cj.solve_equilibrium(rod, b45, load=0.001, **kw)
     assert bool(by_b.converged[2]) and float(jnp.max(jnp.abs(single.X - batch.X[1]))) > 1e-3  # a different state
