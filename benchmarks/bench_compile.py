@@ -6,8 +6,10 @@ prescribed components are traced data of it.  This measures it
 for the Fig. 8 cantilever (continuation, default settings: dense tangent with the eigen
 check up to N = 8, structured above), with the size of the lowered program, and the run
 time of a solve after compilation.  The persistent compilation cache is off here.
+Importing the package sets its XLA:CPU flag (`cosserat_jax._xla_flags`);
+``COSSERAT_JAX_XLA_DEFAULTS=1`` measures XLA's defaults instead.
 
-Usage: python benchmarks/bench_compile.py [--sizes 4,8,16,32] [--out results/compile.json]
+Usage: [COSSERAT_JAX_XLA_DEFAULTS=1] python benchmarks/bench_compile.py [--sizes 4,8,16,32] [--out results/compile.json]
 """
 
 import argparse
@@ -61,7 +63,7 @@ def main():
               f"{r['xla_compile_s']:>14.2f} {r['hlo_chars']:>10} {1e3 * r['run_s']:>8.1f}")
     with open(a.out, "w") as fh:
         json.dump({"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-                   "jax": jax.__version__, "rows": rows}, fh, indent=1)
+                   "jax": jax.__version__, "xla_flags": os.environ.get("XLA_FLAGS", ""), "rows": rows}, fh, indent=1)
     print(f"wrote {a.out}")
 
 

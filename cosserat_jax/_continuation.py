@@ -10,7 +10,7 @@ component of the tangent changes sign too, a *bifurcation* otherwise, and is loc
 regula falsi on the arclength to the requested tolerance in ``lam``.
 
 `continue_load` applies it to a rod (``lam`` = load factor of a `Boundary`), `solve_batch`
-vmaps `solve_equilibrium` over a batch of parameters in one jitted call.
+maps `solve_equilibrium` over a batch of loads (and rods or boundaries) in one jitted call.
 """
 
 import concurrent.futures
@@ -46,7 +46,8 @@ SMALL_BATCH = 32
 def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
                 batched_rod: bool = False, batched_boundary: bool = False, devices=None,
                 batch_size: int | str | None = "auto", **solve_kwargs):
-    """Solve one equilibrium per load case in a single jitted, vmapped call.
+    """Solve one equilibrium per load case: a jitted, mapped solve (small concrete batches
+    on CPU: case by case through `solve_equilibrium`'s program, see `batch_size`).
 
     With several devices the batch is sharded over them: each device solves its slice, and
     the results are global arrays with a `NamedSharding` on the 1-D mesh ``("batch",)``.

@@ -10,9 +10,9 @@ is found by `optimistix.Newton` on the end-moment residual, differentiating thro
 
 import diffrax
 import equinox as eqx
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float
 

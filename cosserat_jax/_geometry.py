@@ -11,8 +11,10 @@ field of Eq. (A.1).  Under (A.1) every integrand is a polynomial of degree <= 7 
 coordinates, which the section's four-point moment rule integrates exactly
 (`Section.quadrature`; for the paper's rectangle it is the 2 x 2 Gauss rule).
 
-Everything here is plain `jax.numpy`, so a reference rod built inside a function is
-differentiable with respect to its section sizes, length and node positions.
+Everything that can be traced is plain `jax.numpy`, so a reference rod built inside a
+function is differentiable with respect to its section sizes, length and node positions
+(concrete inputs take NumPy or fixed-size eager batches instead, which compile nothing
+per rod size).
 """
 
 from collections.abc import Callable
@@ -253,7 +255,7 @@ def straight_rod(
     check_positive("length", length)
     if node_positions is None and concrete(length) is not None:
         # NumPy: eager jax.numpy would compile each of these operations for every new N
-        z = np.linspace(0.0, 1.0, n_elements + 1) * float(length)
+        z = np.linspace(0.0, 1.0, n_elements + 1) * concrete(length)
         nodes = np.zeros((n_elements + 1, 3, 3))
         nodes[:, 0, 2], nodes[:, 1, 0], nodes[:, 2, 1] = z, 1.0, 1.0
         return _rod(nodes, height, width, section)
