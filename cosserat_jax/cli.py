@@ -633,7 +633,9 @@ def _persistent_compilation_cache() -> None:
         return
     root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     jax.config.update("jax_compilation_cache_dir", os.path.join(root, "cosserat-jax", "xla"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.3)
+    # every program, down to the small eager operations: some 750 of them, compiled in
+    # ~18 ms each, are 10 s of a `figures --fast` run (warm cache: 44 s instead of 52 s)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
 def main(argv=None) -> int:
