@@ -9,7 +9,7 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 # compilation cache lets all of them share one XLA compilation per program.  Results do not
 # depend on it (the key is the program and the JAX/XLA version).
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(tempfile.gettempdir(), "cosserat-jax-test-xla-cache"))
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.3")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
 import cosserat_jax  # noqa: E402,F401  (enables float64)
 import jax  # noqa: E402
