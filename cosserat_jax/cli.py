@@ -470,7 +470,9 @@ def _run_unit(name, args, t0):
         print(f"[{time.time() - t0:6.1f} s] {msg}", flush=True)
 
     summary = {}
+    start = time.time()
     FIGURE_UNITS[name](args, summary, progress)
+    print(f"[{time.time() - t0:6.1f} s]   unit {name} done in {time.time() - start:.1f} s", flush=True)
     return summary
 
 
