@@ -7,7 +7,7 @@ Set the environment variable ``COSSERAT_JAX_NO_X64=1`` before import to opt out;
 entry points then raise instead of computing silently in float32.
 
 Compile time: importing also adds an XLA:CPU flag that compiles this library's programs
-about 30 % faster (`_xla_flags`; jaxlib 0.10 only; ``COSSERAT_JAX_XLA_DEFAULTS=1`` keeps
+about a third faster (`_xla_flags`; jaxlib 0.10 only; ``COSSERAT_JAX_XLA_DEFAULTS=1`` keeps
 XLA's defaults).
 """
 

@@ -4,7 +4,7 @@ Everything here is compile-bound on CPU: a static solve of a rod of N elements i
 program of a few seconds to compile, and runs in milliseconds.  On jaxlib 0.10 XLA:CPU
 generates its elementwise fusions with MLIR fusion emitters by default; for this
 library's programs (second derivatives of the element energy inside Newton loops) the
-older elemental emitters compile them about 30 % faster with the same run time and the
+older elemental emitters compile them about a third faster with the same run time and the
 same results to round-off (``benchmarks/bench_compile.py``, ``benchmarks/README.md``).
 XLA reads ``XLA_FLAGS`` when its CPU backend starts, i.e. at the first JAX computation
 of the process, so the flag is added to the environment on import (it reaches worker

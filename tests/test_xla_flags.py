@@ -8,11 +8,11 @@ import sys
 import jaxlib
 import pytest
 
-from cosserat_jax._xla_flags import FAST_COMPILE_FLAGS, MEASURED_JAXLIB, OPT_OUT, fast_compile_flags
+from cosserat_jax._xla_flags import FAST_COMPILE_FLAGS, MEASURED_JAXLIB, OPT_OUT, _series, fast_compile_flags
 
 FLAG = FAST_COMPILE_FLAGS[0]
 NAME = FLAG.split("=")[0]
-MEASURED = tuple(int(p) for p in jaxlib.__version__.split(".")[:2]) in MEASURED_JAXLIB
+MEASURED = _series(jaxlib.__version__) in MEASURED_JAXLIB
 
 
 def test_flag_is_added_only_for_measured_jaxlib_and_never_over_the_users():
@@ -37,6 +37,7 @@ print(json.dumps({"flags": os.environ.get("XLA_FLAGS", ""), "f": cj.internal_for
 
 
 def _probe(env_extra):
+    # (the test cache directory is inherited; XLA_FLAGS is part of JAX's cache key)
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", OPT_OUT)}
     env.update(env_extra)
     r = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env)
