@@ -102,8 +102,8 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
     if batch_size is not None:
         check_int_at_least("batch_size", batch_size, 1)
     for name, flag, tree in (("rod", batched_rod, rod), ("boundary", batched_boundary, boundary)):
-        sizes = {a.shape[0] if a.ndim else None for a in jax.tree_util.tree_leaves(tree) if eqx.is_array(a)}
-        if flag and sizes != {B}:
+        sizes = {a.shape[0] if a.ndim else None for a in jax.tree_util.tree_leaves(tree) if eqx.is_array(a)} if flag else {B}
+        if sizes != {B}:
             raise ValueError(f"batched_{name}=True needs every array of the {name} with a leading axis of "
                              f"the {B} load cases, got leading sizes {sorted(sizes, key=str)}")
     settings = tuple(sorted(dict(solve_kwargs, throw=False, batch_size=batch_size).items()))

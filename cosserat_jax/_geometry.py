@@ -253,27 +253,26 @@ def straight_rod(
     """
     check_int_at_least("n_elements", n_elements, 1)
     check_positive("length", length)
-    if node_positions is None and concrete(length) is not None:
-        # NumPy: eager jax.numpy would compile each of these operations for every new N
-        z = np.linspace(0.0, 1.0, n_elements + 1) * concrete(length)
-        nodes = np.zeros((n_elements + 1, 3, 3))
-        nodes[:, 0, 2], nodes[:, 1, 0], nodes[:, 2, 1] = z, 1.0, 1.0
-        return _rod(nodes, height, width, section)
     if node_positions is None:
-        z = jnp.linspace(0.0, 1.0, n_elements + 1) * jnp.asarray(length, jnp.float64)
+        lc = concrete(length)
+        z = (jnp.linspace(0.0, 1.0, n_elements + 1) * jnp.asarray(length, jnp.float64) if lc is None
+             else np.linspace(0.0, 1.0, n_elements + 1) * lc)  # the same values as jnp's
     else:
         z = jnp.asarray(node_positions, dtype=jnp.float64)
-        zc = concrete(z)
         if z.shape != (n_elements + 1,):
             raise ValueError(
                 f"node_positions must have shape ({n_elements + 1},), got {tuple(z.shape)}"
             )
+        zc = concrete(z)
         if zc is not None and not np.all(np.diff(zc) > 0):
             raise ValueError("node_positions must be strictly increasing")
-    n = z.shape[0]
-    e = jnp.eye(3)
-    d0 = jnp.zeros((n, 3)).at[:, 2].set(z)
-    nodes = jnp.stack([d0, jnp.broadcast_to(e[0], (n, 3)), jnp.broadcast_to(e[1], (n, 3))], 1)
+        z = z if zc is None else zc
+    # NumPy for concrete positions: eager jax.numpy would compile each of these operations
+    # anew for every N
+    xp = np if isinstance(z, np.ndarray) else jnp
+    zero, one = xp.zeros_like(z), xp.ones_like(z)
+    nodes = xp.stack([xp.stack([zero, zero, z], -1), xp.stack([one, zero, zero], -1),
+                      xp.stack([zero, one, zero], -1)], 1)
     return _rod(nodes, height, width, section)
 
 

@@ -197,13 +197,12 @@ def _all_free(boundary: Boundary) -> Boundary:
     return dataclasses.replace(boundary, mask=(False,) * size, free_index=jnp.arange(size))
 
 
-def _full_space_solver(solver, n_nodes: int):
+def _full_space_solver(solver, all_free: Boundary):
     """`solver` for `_solve`'s unknowns (every component): a `BlockTridiagonal` built for a
-    boundary's free components is rebuilt for all of them."""
+    boundary's free components is rebuilt for `all_free` (`_all_free` of it)."""
     linear = getattr(solver, "linear_solver", None)
-    if isinstance(linear, BlockTridiagonal) and linear.free_index.shape[0] != 9 * n_nodes:
-        full = BlockTridiagonal(free_index=jnp.arange(9 * n_nodes), mask=(False,) * (9 * n_nodes),
-                                n_nodes=n_nodes, probe_batch=linear.probe_batch)
+    if isinstance(linear, BlockTridiagonal) and linear.free_index.shape[0] != all_free.start.size:
+        full = BlockTridiagonal.for_boundary(all_free, probe_batch=linear.probe_batch)
         solver = eqx.tree_at(lambda s: s.linear_solver, solver, full)
     return solver
 
@@ -264,7 +263,8 @@ def solve_arguments(rod: Rod, boundary: Boundary, solver, X0=None, scales: Scale
     scales = default_scales(rod) if scales is None else scales
     free = jnp.asarray(~boundary.fixed.reshape(-1))
     cfg, dyn = solve_settings(check_tangent=check_tangent, **settings)
-    return (_all_free(boundary), free, X0, scales, _full_space_solver(solver, boundary.n_nodes), cfg, dyn)
+    b_all = _all_free(boundary)
+    return (b_all, free, X0, scales, _full_space_solver(solver, b_all), cfg, dyn)
 
 
 def _check_tangent(K, r0, free, singular_tol):

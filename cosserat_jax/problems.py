@@ -791,7 +791,7 @@ def solve_on_segment(rod, b, loads, lam_seg, X_seg, load_steps=2):
         ``(on, solutions)``: the mask of `loads` on the stretch and the batched
         `StaticSolution` of those (None when no load is on it).
     """
-    from ._continuation import _padded, solve_batch
+    from ._continuation import SMALL_BATCH, _padded, solve_batch
 
     loads = np.asarray(loads, float)
     if lam_seg.size == 0:
@@ -800,13 +800,15 @@ def solve_on_segment(rod, b, loads, lam_seg, X_seg, load_steps=2):
     if not on.any():
         return on, None
     start = np.clip(np.searchsorted(lam_seg, loads[on], side="right") - 1, 0, lam_seg.size - 1)
-    # padded to all the loads (copies of the last case): every stretch of a sweep runs the
-    # same batched program, however many of the loads lie on it
+    # a sweep of more than SMALL_BATCH loads is one mapped program: padded to all the loads
+    # (copies of the last case), every stretch of it runs the same one, however many of the
+    # loads lie on it (smaller batches run case by case through the shared single solve,
+    # where padding would only add solves)
     m = start.size
-    start = _padded(start, loads.size)
-    sols = solve_batch(rod, b, _padded(loads[on], loads.size), X0=np.asarray(X_seg)[start],
+    start = _padded(start, loads.size if loads.size > SMALL_BATCH else m)
+    sols = solve_batch(rod, b, _padded(loads[on], start.size), X0=np.asarray(X_seg)[start],
                        load_start=np.asarray(lam_seg)[start], load_steps=load_steps)
-    return on, jax.tree_util.tree_map(lambda a: a[:m], sols)
+    return on, (sols if start.size == m else jax.tree_util.tree_map(lambda a: a[:m], sols))
 
 
 def elastica_branches(q_top, alpha_deg=90.0, *, k_max=40.0, max_points=400):
