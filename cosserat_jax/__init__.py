@@ -94,6 +94,7 @@ from ._dynamics import (
     linear_momentum,
     simulate,
 )
+from ._padding import PAD_MULTIPLE, padded_elements
 from ._static import gravity_work, min_jacobian, solve_equilibrium, total_potential
 
 __version__ = "0.1.0"
@@ -138,6 +139,8 @@ __all__ = [
     "section_couples",
     "section_moments",
     "solve_equilibrium",
+    "padded_elements",
+    "PAD_MULTIPLE",
     "strains",
     "total_potential",
     "AbstractMaterial",

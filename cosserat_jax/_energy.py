@@ -94,15 +94,18 @@ def element_energy(d: Float[Array, "6 3"], eref, material, psi_e) -> Float[Array
     """Strain energy ``m Sigma`` [J] of one element from its directors ``d_0..d_5``.
 
     ``m Sigma = D^{1/2} V W(Cbar) + m Psi`` (50, 58, 65).  A deformation with
-    ``J <= 0`` or ``det Fbar <= 0`` (49) has energy ``+inf`` (never NaN).
+    ``J <= 0`` or ``det Fbar <= 0`` (49) has energy ``+inf`` (never NaN).  An element with
+    ``D^{1/2} V = 0`` is an inert padding element (`_padding`): energy 0 for any ``d``.
     """
-    kin = element_kinematics(d, eref)
+    dV = eref.dhalf * eref.volume
+    inert = dV == 0
+    # its kinematics from the reference directors: finite, whatever its nodes do
+    kin = element_kinematics(jnp.where(inert, eref.directors, d), eref)
     valid = (kin.J > 0) & (kin.Jbar > 0)
     # Evaluate on a harmless stand-in where invalid, so no NaN reaches value or gradient.
     Cbar = jnp.where(valid, kin.Cbar, jnp.eye(3))
-    dV = eref.dhalf * eref.volume
     e = dV * material(Cbar) + psi_e.energy(kin.beta, kin.kappa, dV)
-    return jnp.where(valid, e, jnp.inf)
+    return jnp.where(inert, 0.0, jnp.where(valid, e, jnp.inf))
 
 
 def element_energies(rod: Rod, X: Directors) -> Float[Array, " elements"]:

@@ -32,6 +32,7 @@ from ._boundary import Boundary, moment_work
 from ._custom_types import Directors
 from ._energy import Rod, element_energies
 from ._kinematics import element_directors, rod_kinematics
+from ._padding import pad_boundary, pad_rod, pad_state, padded_elements
 from ._solution import RESULTS, StaticSolution
 from ._validate import require_x64
 
@@ -121,9 +122,12 @@ def tangent(u, args):
 
 
 def min_jacobian(rod: Rod, X: Directors) -> jax.Array:
-    """Smallest of ``J`` and ``det Fbar`` over the elements."""
+    """Smallest of ``J`` and ``det Fbar`` over the elements (inert padding elements of
+    `_padding`, ``D^{1/2} V = 0``, left out)."""
     kin = rod_kinematics(X, rod.reference)
-    return jnp.minimum(jnp.min(kin.J), jnp.min(kin.Jbar))
+    el = rod.reference.elements
+    real = el.dhalf * el.volume != 0
+    return jnp.minimum(jnp.min(jnp.where(real, kin.J, jnp.inf)), jnp.min(jnp.where(real, kin.Jbar, jnp.inf)))
 
 
 def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tangent: str = "dense"):
@@ -436,6 +440,7 @@ def solve_equilibrium(
     singular_tol: float = 1e-11,
     scales: Scales | None = None,
     tangent: str = "auto",
+    pad: bool = True,
     throw: bool = True,
 ) -> StaticSolution:
     """Solve for static equilibrium at load factor `load`.
@@ -469,6 +474,12 @@ def solve_equilibrium(
             (jacfwd + LU), ``"structured"`` (coloured probes + block-tridiagonal, O(N)), or
             ``"auto"``: structured above `STRUCTURED_THRESHOLD` free unknowns.  Both give
             the same Newton iterates to round-off.  Ignored when `solver` is given.
+        pad: solve the rod as one of `padded_elements(N)` elements (4, 8, then multiples
+            of 8; the extra elements carry no energy, the extra nodes are held), so that
+            rods of N = 1..4, 5..8, 9..16, ... share one compiled program (compiling takes
+            seconds, a solve milliseconds).  The solution is that of the rod itself, to
+            round-off; ``False`` compiles for N itself (faster runs of many solves of a
+            rod far below its bucket's size: a dense Newton iteration costs O(N^2)).
         throw: raise if the solve did not converge; use ``throw=False`` under `vmap`.
 
     Returns:
@@ -489,6 +500,12 @@ def solve_equilibrium(
     solver = choose_solver(boundary, solver, tangent)
     if check_tangent is None:
         check_tangent = boundary.n_free <= EIGEN_THRESHOLD
+    n = rod.n_elements
+    scales = default_scales(rod) if scales is None else scales  # of the rod itself
+    if pad and padded_elements(n) != n:
+        rod = pad_rod(rod, padded_elements(n))
+        boundary = pad_boundary(boundary, rod.reference.nodes)
+        X0 = pad_state(X0, rod.reference.nodes)
     b_all, free, X0, scales, solver, cfg, dyn = solve_arguments(
         rod, boundary, solver, X0, scales, check_tangent=check_tangent, max_newton=max_newton,
         load_steps=load_steps, max_increments=max_increments, min_increment=min_increment,
@@ -496,6 +513,9 @@ def solve_equilibrium(
     load = jnp.asarray(load, jnp.float64)  # an array, so new loads reuse the compilation
     load_start = jnp.asarray(load_start, jnp.float64)
     sol = _solve(rod, b_all, free, load, load_start, X0, scales, solver, cfg, dyn)
+    if sol.X.shape[-3] != n + 1:  # padded: the rod's own nodes
+        sol = eqx.tree_at(lambda s: (s.X, s.null_modes), sol,
+                          (sol.X[..., : n + 1, :, :], sol.null_modes[..., : n + 1, :, :]))
     # the lowest eigenpairs are those of the free components (the tangent's order)
     k = min(N_EIGEN, boundary.n_free)
     if k < sol.min_eigenvalues.shape[-1]:

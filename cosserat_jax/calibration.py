@@ -31,7 +31,7 @@ from ._fit import fit
 from ._geometry import straight_rod
 from ._static import solve_equilibrium
 from ._validate import check_int_at_least, check_nonnegative
-from ._vibration import natural_frequencies
+from ._vibration import free_matrices
 from .problems import cantilever_boundary, paper_rod
 
 TRUE_CONSTANTS = {"k1": 1.3, "k3": 0.8, "k4": 0.7}  # multipliers of the paper's k1, k3, k4
@@ -226,9 +226,12 @@ def fit_y44(*, height=0.1, width=0.07, length=1.0, steps: int = 100) -> FitRepor
     frequency equals the Bernoulli-Euler value (132); expected: Eq. (134),
     ``y^{44} = (L / K)^4`` with ``cos K cosh K = 1``.
 
-    The default section is not square: a square one bends in its two planes at the same
-    frequency, and within that double eigenvalue the mode picked by its overlap, and so
-    the gradient of its frequency, is fixed only by round-off.
+    The symmetric bending pattern (125) is an eigenvector of the free-free element by its
+    symmetry, so its frequency is the Rayleigh quotient ``p.K p / p.M p``: smooth in
+    ``y^{44}``.  Picking the mode of largest overlap with ``p`` instead is not: where the
+    mode's eigenvalue is (nearly) double -- at the starting guess, and for any square
+    section -- the overlap splits between the pair by round-off, and on some CPUs the
+    descent followed another mode (measured: stuck at ``y^{44}`` 100x too large).
     """
     H, W, L = height, width, length
     ref = straight_rod(1, L, H, W)
@@ -238,14 +241,14 @@ def fit_y44(*, height=0.1, width=0.07, length=1.0, steps: int = 100) -> FitRepor
     target = E * H**2 / (12 * float(base.density)) * (BEAM_FREE_FREE_K / L) ** 4  # (132)
     p = np.zeros((2, 3, 3))
     p[0, 1, 2], p[1, 1, 2] = 1.0, -1.0  # symmetric bending pattern (125)
+    v = jnp.asarray(p.reshape(-1)[np.asarray(b.free_index)])  # global frames: local = global
     scale = 1e-4  # y44 ~ 2e-4 m^4 for L = 1: fit y44 / scale, an O(1) unknown
 
     def observable(params):
         y = base.inertia.at[:, 4, 4].set(params["y44"] * scale)
         rod = eqx.tree_at(lambda r: r.inertia, base, y)
-        vib = natural_frequencies(rod, b, ref.nodes, 0.0)
-        overlap = jnp.abs(jnp.einsum("mijk,ijk->m", vib.modes, jnp.asarray(p)))
-        w2 = vib.omega2[jnp.argmax(overlap)]
+        K, M = free_matrices(rod, b, ref.nodes, 0.0)
+        w2 = (v @ K @ v) / (v @ M @ v)
         return jnp.atleast_1d(w2 / target), jnp.asarray(True)
 
     res = fit(observable, {"y44": jnp.asarray(H**2 * L**2 / 144 / scale)}, jnp.ones(1), steps=steps, tol=1e-24)

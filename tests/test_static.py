@@ -261,6 +261,25 @@ def test_boundaries_of_one_rod_size_share_the_solve_program():
     np.testing.assert_array_equal(np.asarray(sol.X)[fixed], np.asarray(b.start)[fixed])
 
 
+def test_rod_sizes_of_one_bucket_share_the_solve_program():
+    # N = 1..4 are solved as N = 4 (`_padding`: inert elements of zero volume, held nodes),
+    # so after one of them compiled the bucket's program the others compile no solve; the
+    # padded rod's equilibrium is the rod's own: the closed-form uniform state (87).
+    assert [cj.padded_elements(n) for n in (1, 4, 5, 8, 9, 16, 17, 64)] == [4, 4, 8, 8, 16, 16, 24, 64]
+    problems.uniaxial(4, 0.3, tension=True)  # compiles it (if not yet)
+    eps3 = brentq(lambda e: uniaxial_closed_form(e, K, MU)[1] - 0.3 * E, -0.6, 0.9, xtol=1e-15)
+    l1, _ = uniaxial_closed_form(eps3, K, MU)
+    for n in (1, 2, 3):
+        (rod, b, sol), count = _solve_compilations(lambda: problems.uniaxial(n, 0.3, tension=True))
+        assert count == 0
+        assert bool(sol.converged) and sol.X.shape == (n + 1, 3, 3) and sol.null_modes.shape[-3:] == (n + 1, 3, 3)
+        X = np.asarray(sol.X)
+        # Newton tolerance 1e-10 on the scaled residual -> states to ~1e-12; 1e-8 as in Fig. 7's test
+        np.testing.assert_allclose(X[:, 0, 2], (1 + eps3) * np.linspace(0, 1, n + 1), atol=1e-8)
+        np.testing.assert_allclose(np.linalg.norm(X[:, 1], axis=1), l1, rtol=1e-8)
+        assert float(sol.min_jacobian) == pytest.approx(l1**2 * (1 + eps3), rel=1e-8)  # J, inert ones left out
+
+
 def test_adaptive_stepping_recovers_where_one_step_fails():
     rod, b, _ = problems.uniaxial(4, 0.3, tension=True)
     sol = solve_equilibrium(rod, b, load=1.0, load_steps=1, max_newton=4, throw=False)

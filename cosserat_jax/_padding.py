@@ -1,0 +1,104 @@
+"""Rod sizes in buckets: a rod of N elements solved as one of `padded_elements(N)`.
+
+Every distinct array shape is a new XLA compilation, and on a 2-core CPU compiling the
+static solve takes seconds while running one takes milliseconds.  `solve_equilibrium`
+therefore appends inert elements and held nodes to a rod of N elements, up to 4 (N <= 4),
+8 (N <= 8) or the next multiple of `PAD_MULTIPLE`, so every N of a bucket shares one
+compiled program.  The buckets stay narrow because a Newton iteration with the dense
+tangent costs O(N^2): padding N = 4 to 8 made a run of many solves 4x slower (measured,
+`problems.fig11_table`), which is what its saved compilation is worth.
+
+An inert element has ``D^{1/2} V = 0``, which no reference rod can have (`ReferenceRod`
+requires it > 0): `element_energy` gives it zero energy whatever its nodes do, and
+`min_jacobian` skips it.  The extra nodes copy the last node and are prescribed at their
+reference values, so the free unknowns, their residual, Newton iterates and tangent
+eigenvalues are those of the rod itself (to round-off: sums over more elements may group
+their terms differently).
+"""
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._boundary import Boundary
+from ._custom_types import Directors
+from ._energy import Rod
+
+PAD_MULTIPLE = 8
+
+
+def padded_elements(n: int) -> int:
+    """The element count a rod of ``n`` elements is solved with: 4 for ``n <= 4``, 8 for
+    ``n <= 8``, else ``n`` rounded up to a multiple of `PAD_MULTIPLE`."""
+    if n <= 4:
+        return 4
+    return -(-n // PAD_MULTIPLE) * PAD_MULTIPLE
+
+
+def _traced(*arrays) -> bool:
+    return any(isinstance(a, jax.core.Tracer) for a in arrays)
+
+
+def _concat(a, tail):
+    """``a`` with ``tail`` appended along axis 0: in NumPy for concrete arrays (a new rod
+    size then compiles no eager concatenations), in jax.numpy under a transformation."""
+    if _traced(a, tail):
+        return jnp.concatenate([a, jnp.asarray(tail, a.dtype)], axis=0)
+    a = np.asarray(a)
+    return jnp.asarray(np.concatenate([a, np.asarray(tail, a.dtype)], axis=0))
+
+
+def _repeat_last(a, extra: int):
+    """``a`` with its last entry along axis 0 repeated ``extra`` times."""
+    last = a[-1:] if _traced(a) else np.asarray(a)[-1:]
+    return _concat(a, jnp.repeat(last, extra, axis=0) if _traced(a) else np.repeat(last, extra, axis=0))
+
+
+def _tail(a, start: int):
+    return a[start:] if _traced(a) else np.asarray(a)[start:]
+
+
+def pad_rod(rod: Rod, m: int) -> Rod:
+    """`rod` (N elements) with ``m - N`` inert elements appended (copies of the last element
+    with zero volume) and its last node repeated: the same energy for every state."""
+    n = rod.n_elements
+    extra = m - n
+    if extra == 0:
+        return rod
+    per_element = lambda tree: jax.tree_util.tree_map(lambda a: _repeat_last(a, extra), tree)
+    el = per_element(rod.reference.elements)
+    el = dataclasses.replace(el, volume=_concat(rod.reference.elements.volume, np.zeros(extra)))
+    # psi leaves all have a leading element axis (PaperPsi.k, QuadraticPsi.K)
+    # tree_at, not replace: ReferenceRod's __init__ builds the element constants from nodes
+    reference = eqx.tree_at(lambda r: (r.nodes, r.elements), rod.reference,
+                            (_repeat_last(rod.reference.nodes, extra), el))
+    return dataclasses.replace(rod, reference=reference, psi=per_element(rod.psi),
+                               inertia=_repeat_last(rod.inertia, extra))
+
+
+def pad_boundary(boundary: Boundary, padded_reference_nodes: Directors) -> Boundary:
+    """`boundary` with the padded rod's extra nodes held at their reference values (global
+    frames, no loads); the free components and their flat indices are unchanged."""
+    extra = padded_reference_nodes.shape[0] - boundary.n_nodes
+    if extra == 0:
+        return boundary
+    tail = _tail(padded_reference_nodes, boundary.n_nodes)
+    zeros = lambda a: _concat(a, np.zeros((extra,) + a.shape[1:]))
+    return dataclasses.replace(
+        boundary,
+        mask=boundary.mask + (True,) * (9 * extra),
+        start=_concat(boundary.start, tail),
+        value=_concat(boundary.value, tail),
+        frame=_concat(boundary.frame, np.broadcast_to(np.eye(3), (extra, 3, 3, 3))),
+        rotation=zeros(boundary.rotation),
+        loads=zeros(boundary.loads),
+        moments=zeros(boundary.moments),
+    )
+
+
+def pad_state(X: Directors, padded_reference_nodes: Directors) -> Directors:
+    """A state of the rod extended by the padded rod's extra (held) nodes."""
+    return _concat(X, _tail(padded_reference_nodes, X.shape[0]))
