@@ -5,7 +5,9 @@ solver type) compiles `solve_equilibrium`'s program (`_solve`) once; the boundar
 prescribed components are traced data of it.  This measures it
 for the Fig. 8 cantilever (continuation, default settings: dense tangent with the eigen
 check up to N = 8, structured above), with the size of the lowered program, and the run
-time of a solve after compilation.  The persistent compilation cache is off here.
+time of a solve after compilation.  The persistent compilation cache is off here.  The
+sizes are bucket sizes of `solve_equilibrium`'s padding (`_padding`), so `_solve` called
+directly here is the program it runs.
 Importing the package sets its XLA:CPU flag (`cosserat_jax._xla_flags`);
 ``COSSERAT_JAX_XLA_DEFAULTS=1`` measures XLA's defaults instead.
 

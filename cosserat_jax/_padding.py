@@ -71,10 +71,10 @@ def pad_rod(rod: Rod, m: int) -> Rod:
     per_element = lambda tree: jax.tree_util.tree_map(lambda a: _repeat_last(a, extra), tree)
     el = per_element(rod.reference.elements)
     el = dataclasses.replace(el, volume=_concat(rod.reference.elements.volume, np.zeros(extra)))
-    # psi leaves all have a leading element axis (PaperPsi.k, QuadraticPsi.K)
     # tree_at, not replace: ReferenceRod's __init__ builds the element constants from nodes
     reference = eqx.tree_at(lambda r: (r.nodes, r.elements), rod.reference,
                             (_repeat_last(rod.reference.nodes, extra), el))
+    # every psi leaf has a leading element axis (PaperPsi.k, QuadraticPsi.K)
     return dataclasses.replace(rod, reference=reference, psi=per_element(rod.psi),
                                inertia=_repeat_last(rod.inertia, extra))
 

@@ -16,7 +16,9 @@ Inside the compiled solve the unknowns are all ``9 (N+1)`` components, the presc
 pinned by identity rows of `masked_residual` under a traced mask: which components a
 boundary prescribes is data, not the program's shape, so every boundary of a rod of N
 elements shares one compilation (the free components' Newton iterates, tangent
-eigenvalues and modes are those of the free-space `residual`).
+eigenvalues and modes are those of the free-space `residual`).  `solve_equilibrium`
+also pads the rod to its bucket of sizes (`_padding`: N = 1..4, 5..8, 9..16, ... share a
+program).
 """
 
 import dataclasses

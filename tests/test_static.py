@@ -278,6 +278,17 @@ def test_rod_sizes_of_one_bucket_share_the_solve_program():
         np.testing.assert_allclose(X[:, 0, 2], (1 + eps3) * np.linspace(0, 1, n + 1), atol=1e-8)
         np.testing.assert_allclose(np.linalg.norm(X[:, 1], axis=1), l1, rtol=1e-8)
         assert float(sol.min_jacobian) == pytest.approx(l1**2 * (1 + eps3), rel=1e-8)  # J, inert ones left out
+    # N = 3 (padded to 4): the reported eigenvalues are those of the rod's own tangent
+    # (eigvalsh of jacfwd of the unpadded residual, an independent path), to round-off of
+    # the O(1)-scaled tangent (1e-9 of its largest eigenvalue), and its residual vanishes
+    # to Newton's tolerance (1e-10)
+    rod, b, sol = problems.uniaxial(3, 0.3, tension=True)
+    args = (rod, b, 1.0, default_scales(rod))
+    u = to_unknowns(b, args[3], sol.X, 1.0)
+    assert float(jnp.max(jnp.abs(eqx.filter_jit(residual)(u, args)))) < 1e-10
+    K_own = np.asarray(eqx.filter_jit(tangent)(u, args))
+    w = np.linalg.eigvalsh(0.5 * (K_own + K_own.T))
+    np.testing.assert_allclose(sol.min_eigenvalues, w[:6], rtol=0, atol=1e-9 * np.abs(w).max())
 
 
 def test_adaptive_stepping_recovers_where_one_step_fails():
