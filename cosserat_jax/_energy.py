@@ -97,13 +97,13 @@ def element_energy(d: Float[Array, "6 3"], eref, material, psi_e) -> Float[Array
     ``J <= 0`` or ``det Fbar <= 0`` (49) has energy ``+inf`` (never NaN).  An element with
     ``D^{1/2} V = 0`` is an inert padding element (`_padding`): energy 0 for any ``d``.
     """
-    dV = eref.dhalf * eref.volume
-    inert = dV == 0
+    inert = eref.inert
     # its kinematics from the reference directors: finite, whatever its nodes do
     kin = element_kinematics(jnp.where(inert, eref.directors, d), eref)
     valid = (kin.J > 0) & (kin.Jbar > 0)
     # Evaluate on a harmless stand-in where invalid, so no NaN reaches value or gradient.
     Cbar = jnp.where(valid, kin.Cbar, jnp.eye(3))
+    dV = eref.dhalf * eref.volume
     e = dV * material(Cbar) + psi_e.energy(kin.beta, kin.kappa, dV)
     return jnp.where(inert, 0.0, jnp.where(valid, e, jnp.inf))
 

@@ -57,6 +57,12 @@ class ElementReference(eqx.Module):
     v_alpha: Float[Array, "elements 2 3"]
     inertia: Float[Array, "elements 6 6"]
 
+    @property
+    def inert(self):
+        """Which elements are inert padding (``D^{1/2} V = 0``, `_padding`): no reference
+        rod has one, `element_energy` gives them zero energy, `min_jacobian` skips them."""
+        return self.dhalf * self.volume == 0
+
 
 def _element_reference(n1, n2, section: Section):
     """Reference constants of one element from its two nodal director triples."""

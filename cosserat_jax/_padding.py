@@ -8,9 +8,9 @@ compiled program.  The buckets stay narrow because a Newton iteration with the d
 tangent costs O(N^2): padding N = 4 to 8 made a run of many solves 4x slower (measured,
 `problems.fig11_table`), which is what its saved compilation is worth.
 
-An inert element has ``D^{1/2} V = 0``, which no reference rod can have (`ReferenceRod`
-requires it > 0): `element_energy` gives it zero energy whatever its nodes do, and
-`min_jacobian` skips it.  The extra nodes copy the last node and are prescribed at their
+An inert element has ``D^{1/2} V = 0`` (`ElementReference.inert`), which no reference rod
+can have (`ReferenceRod` requires it > 0): `element_energy` gives it zero energy whatever
+its nodes do, and `min_jacobian` skips it.  The extra nodes copy the last node and are prescribed at their
 reference values, so the free unknowns, their residual, Newton iterates and tangent
 eigenvalues are those of the rod itself (to round-off: sums over more elements may group
 their terms differently).
@@ -51,14 +51,14 @@ def _concat(a, tail):
     return jnp.asarray(np.concatenate([a, np.asarray(tail, a.dtype)], axis=0))
 
 
+def _tail(a, start: int):
+    """``a[start:]`` (NumPy for a concrete array)."""
+    return a[start:] if _traced(a) else np.asarray(a)[start:]
+
+
 def _repeat_last(a, extra: int):
     """``a`` with its last entry along axis 0 repeated ``extra`` times."""
-    last = a[-1:] if _traced(a) else np.asarray(a)[-1:]
-    return _concat(a, jnp.repeat(last, extra, axis=0) if _traced(a) else np.repeat(last, extra, axis=0))
-
-
-def _tail(a, start: int):
-    return a[start:] if _traced(a) else np.asarray(a)[start:]
+    return _concat(a, _tail(a, a.shape[0] - 1).repeat(extra, axis=0))
 
 
 def pad_rod(rod: Rod, m: int) -> Rod:

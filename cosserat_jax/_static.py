@@ -127,8 +127,7 @@ def min_jacobian(rod: Rod, X: Directors) -> jax.Array:
     """Smallest of ``J`` and ``det Fbar`` over the elements (inert padding elements of
     `_padding`, ``D^{1/2} V = 0``, left out)."""
     kin = rod_kinematics(X, rod.reference)
-    el = rod.reference.elements
-    real = el.dhalf * el.volume != 0
+    real = ~rod.reference.elements.inert
     return jnp.minimum(jnp.min(jnp.where(real, kin.J, jnp.inf)), jnp.min(jnp.where(real, kin.Jbar, jnp.inf)))
 
 
@@ -503,9 +502,10 @@ def solve_equilibrium(
     if check_tangent is None:
         check_tangent = boundary.n_free <= EIGEN_THRESHOLD
     n = rod.n_elements
+    m = padded_elements(n) if pad else n
     scales = default_scales(rod) if scales is None else scales  # of the rod itself
-    if pad and padded_elements(n) != n:
-        rod = pad_rod(rod, padded_elements(n))
+    if m != n:
+        rod = pad_rod(rod, m)
         boundary = pad_boundary(boundary, rod.reference.nodes)
         X0 = pad_state(X0, rod.reference.nodes)
     b_all, free, X0, scales, solver, cfg, dyn = solve_arguments(
@@ -515,7 +515,7 @@ def solve_equilibrium(
     load = jnp.asarray(load, jnp.float64)  # an array, so new loads reuse the compilation
     load_start = jnp.asarray(load_start, jnp.float64)
     sol = _solve(rod, b_all, free, load, load_start, X0, scales, solver, cfg, dyn)
-    if sol.X.shape[-3] != n + 1:  # padded: the rod's own nodes
+    if m != n:  # the rod's own nodes
         sol = eqx.tree_at(lambda s: (s.X, s.null_modes), sol,
                           (sol.X[..., : n + 1, :, :], sol.null_modes[..., : n + 1, :, :]))
     # the lowest eigenpairs are those of the free components (the tangent's order)
