@@ -17,7 +17,7 @@ pinned by identity rows of `masked_residual` under a traced mask: which componen
 boundary prescribes is data, not the program's shape, so every boundary of a rod of N
 elements shares one compilation (the free components' Newton iterates, tangent
 eigenvalues and modes are those of the free-space `residual`).  `solve_equilibrium`
-also pads the rod to its bucket of sizes (`_padding`: N = 1..4, 5..8, 9..16, ... share a
+also pads the rod to its bucket of sizes (`_padding`: N = 1..8, 9..16, ... share a
 program).
 """
 
@@ -475,9 +475,9 @@ def solve_equilibrium(
             (jacfwd + LU), ``"structured"`` (coloured probes + block-tridiagonal, O(N)), or
             ``"auto"``: structured above `STRUCTURED_THRESHOLD` free unknowns.  Both give
             the same Newton iterates to round-off.  Ignored when `solver` is given.
-        pad: solve the rod as one of `padded_elements(N)` elements (4, 8, then multiples
+        pad: solve the rod as one of `padded_elements(N)` elements (8, then multiples
             of 8; the extra elements carry no energy, the extra nodes are held), so that
-            rods of N = 1..4, 5..8, 9..16, ... share one compiled program (compiling takes
+            rods of N = 1..8, 9..16, ... share one compiled program (compiling takes
             seconds, a solve milliseconds).  The solution is that of the rod itself, to
             round-off; ``False`` compiles for N itself (faster runs of many solves of a
             rod far below its bucket's size: a dense Newton iteration costs O(N^2)).

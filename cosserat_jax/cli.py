@@ -254,7 +254,10 @@ def _figure9_10_11c(args, summary, progress):
     }
 
     progress("Fig. 11(c): branch II at the highest load against N")
-    n11c = (4, 8) if args.fast else (8, 16, 32, 64)
+    # --fast: N = 8 alone -- at N = 4 the end-moment protocol does not reach branch II (the
+    # row was "not reached" after 16 s of its own continuation programs), and N = 16 from
+    # the N = 8 state needs the protocol too
+    n11c = (8,) if args.fast else (8, 16, 32, 64)
     rows = problems.fig11c_table(n11c, 0.05, reference_n=n)
     plotting.figure11c(rows, path=os.path.join(args.out, "fig11c_branch2.png"))
     summary["fig11c"] = rows
@@ -314,12 +317,13 @@ def _figure3_7(args, summary, progress):
     plotting.figure3(eps3, PA / E, PA / (l1**2) / E, l1 - 1, m_e3, m_P,
                      path=os.path.join(args.out, "fig3_uniaxial.png"))
 
-    progress("Fig. 7: uniaxial tension/compression, N = 10")
-    rod_t, _, sol_t = problems.uniaxial(10, 0.3, tension=True)
-    _, _, sol_c = problems.uniaxial(10, 0.3, tension=False)
+    n7 = 8 if args.fast else 10
+    progress(f"Fig. 7: uniaxial tension/compression, N = {n7}")
+    rod_t, _, sol_t = problems.uniaxial(n7, 0.3, tension=True)
+    _, _, sol_c = problems.uniaxial(n7, 0.3, tension=False)
     summary["fig7_tension_stretch"] = float(sol_t.X[-1, 0, 2])
     summary["fig7_compression_stretch"] = float(sol_c.X[-1, 0, 2])
-    _, _, sol_0 = problems.uniaxial(10, 0.3, tension=False, k=0.0)
+    _, _, sol_0 = problems.uniaxial(n7, 0.3, tension=False, k=0.0)
     # k = 0: the state is not determined (the solver flags the singular tangent; its X is
     # arbitrary along the null modes).  Draw state (b) plus the zero mode that moves d1*.
     # The two zero-energy modes are the eigenvalues nearest 0: in compression, round-off of
@@ -334,7 +338,7 @@ def _figure3_7(args, summary, progress):
                      float(rod_t.reference.height), path=os.path.join(args.out, "fig7_uniaxial_n10.png"))
     summary["fig7_k0_reason"] = sol_0.reason
     # counted in tension, where the zero modes are exact (round-off only), as the test does
-    _, _, sol_0t = problems.uniaxial(10, 0.3, tension=True, k=0.0)
+    _, _, sol_0t = problems.uniaxial(n7, 0.3, tension=True, k=0.0)
     summary["fig7_k0_zero_eigenvalues"] = int(np.sum(np.asarray(sol_0t.zero_modes())))
 
 
@@ -450,9 +454,11 @@ FIGURE_UNITS = {
     "vibration": _figure_vibration,
     "fitting": _figure_fitting,
 }
-# Longest first (the --fast wall times of benchmarks/README.md), so that a pool of workers
-# that takes the next unit when it is free ends its units at about the same time.
-_UNIT_SCHEDULE = ("fig9_10_11c", "fig11", "fig4", "fitting", "fig3_7", "fig5", "fig8", "fig12", "vibration")
+# The longest unit first; then the units are ordered so that a second worker compiles the
+# programs most units share (the static solve, the elastica) early, where the CLI's
+# persistent cache passes them on to the other worker, and ends with short units, so that
+# a pool of workers that takes the next unit when it is free ends at about the same time.
+_UNIT_SCHEDULE = ("fig9_10_11c", "fig3_7", "fig8", "fig11", "fitting", "fig4", "vibration", "fig5", "fig12")
 
 
 def _run_unit(name, args, t0):

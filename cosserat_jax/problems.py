@@ -7,6 +7,7 @@ Defaults follow Eqs. (89), (161), (162): ``L0 = 1 m``, ``H = W = 0.1 m``,
 
 import dataclasses
 import functools
+import math
 
 import equinox as eqx
 import jax
@@ -598,8 +599,9 @@ def branch_one(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, angle_d
     unit = float(rod.material.mu) * float(rod.reference.area)  # P for P/(mu* A) = 1
     b = cantilever_boundary(rod.reference, unit, angle_deg)
 
-    def solve(p, X, p0):
-        return solve_equilibrium(rod, b, load=p, X0=X, load_start=p0, load_steps=steps, throw=False)
+    def solve(p, X, p0, n_steps=steps, min_increment=1e-7):
+        return solve_equilibrium(rod, b, load=p, X0=X, load_start=p0, load_steps=n_steps,
+                                 min_increment=min_increment, throw=False)
 
     def good(s):
         return bool(s.converged) and float(s.min_eigenvalues[0]) > 0
@@ -612,9 +614,16 @@ def branch_one(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, angle_d
             X, p_prev = s.X, p
             continue
         lo, hi = p_prev, p
+        # the bisection's solves step no further than the continuation's nominal
+        # increment: as the bracket shrinks they take one or two steps, not `steps`
+        increment = (p - p_prev) / steps
         while hi - lo > rtol * hi:
             mid = 0.5 * (lo + hi)
-            sm = solve(mid, X, lo)
+            # Above the limit load there is no state to reach: the adaptive stepping halves
+            # its increment until `min_increment` before it gives up, ~700 Newton iterations
+            # at 1e-7; 1e-2 (7 halvings) gives the same bisection (limit loads identical at
+            # N = 2..32, `figures` Fig. 11) at a third of the cost.
+            sm = solve(mid, X, lo, max(1, math.ceil((mid - lo) / increment - 1e-9)), 1e-2)
             if good(sm):
                 lo, X = mid, sm.X
             else:

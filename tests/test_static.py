@@ -262,14 +262,14 @@ def test_boundaries_of_one_rod_size_share_the_solve_program():
 
 
 def test_rod_sizes_of_one_bucket_share_the_solve_program():
-    # N = 1..4 are solved as N = 4 (`_padding`: inert elements of zero volume, held nodes),
+    # N = 1..8 are solved as N = 8 (`_padding`: inert elements of zero volume, held nodes),
     # so after one of them compiled the bucket's program the others compile no solve; the
     # padded rod's equilibrium is the rod's own: the closed-form uniform state (87).
-    assert [cj.padded_elements(n) for n in (1, 4, 5, 8, 9, 16, 17, 64)] == [4, 4, 8, 8, 16, 16, 24, 64]
+    assert [cj.padded_elements(n) for n in (1, 4, 5, 8, 9, 16, 17, 64)] == [8, 8, 8, 8, 16, 16, 24, 64]
     problems.uniaxial(4, 0.3, tension=True)  # compiles it (if not yet)
     eps3 = brentq(lambda e: uniaxial_closed_form(e, K, MU)[1] - 0.3 * E, -0.6, 0.9, xtol=1e-15)
     l1, _ = uniaxial_closed_form(eps3, K, MU)
-    for n in (1, 2, 3):
+    for n in (1, 2, 3, 6):
         (rod, b, sol), count = _solve_compilations(lambda: problems.uniaxial(n, 0.3, tension=True))
         assert count == 0
         assert bool(sol.converged) and sol.X.shape == (n + 1, 3, 3) and sol.null_modes.shape[-3:] == (n + 1, 3, 3)
@@ -278,7 +278,7 @@ def test_rod_sizes_of_one_bucket_share_the_solve_program():
         np.testing.assert_allclose(X[:, 0, 2], (1 + eps3) * np.linspace(0, 1, n + 1), atol=1e-8)
         np.testing.assert_allclose(np.linalg.norm(X[:, 1], axis=1), l1, rtol=1e-8)
         assert float(sol.min_jacobian) == pytest.approx(l1**2 * (1 + eps3), rel=1e-8)  # J, inert ones left out
-    # N = 3 (padded to 4): the reported eigenvalues are those of the rod's own tangent
+    # N = 3 (padded to 8): the reported eigenvalues are those of the rod's own tangent
     # (eigvalsh of jacfwd of the unpadded residual, an independent path), to round-off of
     # the O(1)-scaled tangent (1e-9 of its largest eigenvalue), and its residual vanishes
     # to Newton's tolerance (1e-10)
