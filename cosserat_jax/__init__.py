@@ -63,6 +63,7 @@ from ._continuation import (
 from ._banded import BlockTridiagonal, TangentBlocks, tangent_blocks
 from ._mass import MassOperator, block_tridiagonal_solve, mass_operator
 from ._material import INCOMPRESSIBLE_BULK_RATIO, AbstractMaterial, MooneyRivlin, NeoHookean, StVenantKirchhoff
+from ._newton import DenseNewton
 from ._section import SECTION_SHAPES, Section
 from ._boundary import Boundary, moment_work, rotation_matrix
 from ._elastica import ElasticaSolution, elastica, elastica_directors
@@ -162,6 +163,7 @@ __all__ = [
     "arc_rod",
     "block_tridiagonal_solve",
     "BlockTridiagonal",
+    "DenseNewton",
     "LoadPath",
     "Path",
     "SpecialPoint",

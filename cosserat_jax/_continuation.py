@@ -2,8 +2,9 @@
 
 `pseudo_arclength` follows the solution curve of any residual ``R(u, lam) = 0`` (u: (m,),
 lam: scalar) by arclength: a bordered tangent predictor (nonsingular at folds, where
-``dR/du`` is), an `optimistix.Newton` corrector on the augmented system
-``[R(u, lam); t . (y - y_i) - ds] = 0`` with its exact Jacobian by ``jax.jacfwd``, and step-size
+``dR/du`` is), a Newton corrector (`DenseNewton` through `optimistix.root_find`) on the
+augmented system ``[R(u, lam); t . (y - y_i) - ds] = 0`` with its exact Jacobian by
+``jax.jacfwd`` -- the Jacobian it keeps also gives the next tangent and the eigenvalues --, and step-size
 control (halve on failure, grow after easy steps).  Between consecutive points the lowest
 eigenvalues of the symmetric ``dR/du`` are compared; a sign change is a *fold* when the load
 component of the tangent changes sign too, a *bifurcation* otherwise, and is located by
@@ -15,6 +16,7 @@ maps `solve_equilibrium` over a batch of loads (and rods or boundaries) in one j
 
 import concurrent.futures
 import dataclasses
+import functools
 from collections.abc import Callable
 
 import equinox as eqx
@@ -25,6 +27,7 @@ import optimistix as optx
 
 from ._boundary import Boundary
 from ._energy import Rod
+from ._newton import DenseNewton
 from ._postprocess import clamp_curvature, hourglass_indicator
 from ._static import (
     default_scales,
@@ -224,9 +227,9 @@ class Path:
 
 
 class _Steps(eqx.Module):
-    """The jitted pieces of one continuation problem; `fun` is static (hashed by identity),
-    its data travel in ``args``, so repeated continuations of one problem family share one
-    compilation."""
+    """The jitted corrector of one continuation problem; `fun` is static (hashed by
+    identity), its data travel in ``args``, so repeated continuations of one problem family
+    share one compilation."""
 
     fun: Callable = eqx.field(static=True)
     n_eigs: int = eqx.field(static=True)
@@ -240,23 +243,26 @@ class _Steps(eqx.Module):
             r = self.fun(y[:m], y[m] * lam_scale, args)
             return jnp.concatenate([r, (jnp.dot(t, y - y_c) - ds)[None]])
 
-        sol = optx.root_find(F, optx.Newton(rtol=self.tol, atol=self.tol), y_pred, None,
+        # DenseNewton keeps the Jacobian of its last iterate: its first m rows are
+        # ``[R_u, R_lam lam_scale]``, from which `_bordered_tangent` takes the path's
+        # tangent and the eigenvalues (no second Jacobian program to compile)
+        sol = optx.root_find(F, DenseNewton(rtol=self.tol, atol=self.tol), y_pred, None,
                              max_steps=self.max_newton, throw=False)
-        y = sol.value
+        y = sol.value - sol.state.diff  # optimistix.Newton's answer: the last step applied
         r = F(y, None)
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(r))
-        return y, ok, sol.stats["num_steps"]
+        return y, ok, sol.stats["num_steps"], sol.state.tangent[:m]
 
-    def tangent_and_eigs(self, u, lam, t_prev, args, lam_scale):
-        """Bordered tangent ``[R_u R_lam; t_prev] t = e`` and the lowest eigenvalues of the
-        symmetric part of ``R_u``, from one Jacobian evaluation."""
-        Ju, Jl = jax.jacfwd(self.fun, argnums=(0, 1))(u, lam, args)
-        m = u.shape[0]
-        A = jnp.zeros((m + 1, m + 1)).at[:m, :m].set(Ju).at[:m, m].set(Jl * lam_scale)
-        A = A.at[m].set(t_prev)
-        t = jnp.linalg.solve(A, jnp.zeros(m + 1).at[m].set(1.0))
-        w = jnp.linalg.eigvalsh(0.5 * (Ju + Ju.T))
-        return t / jnp.linalg.norm(t), w[: min(self.n_eigs, w.shape[0])]
+
+@functools.partial(jax.jit, static_argnums=2)
+def _bordered_tangent(J, t_prev, n_eigs):
+    """From ``J = [R_u, R_lam lam_scale]`` (m, m + 1): the unit tangent ``t`` of the
+    bordered system ``[J; t_prev] t = e_m`` and the `n_eigs` lowest eigenvalues of the
+    symmetric part of ``R_u``."""
+    m = J.shape[0]
+    t = jnp.linalg.solve(jnp.concatenate([J, t_prev[None]]), jnp.zeros(m + 1).at[m].set(1.0))
+    w = jnp.linalg.eigvalsh(0.5 * (J[:, :m] + J[:, :m].T))
+    return t / jnp.linalg.norm(t), w[: min(n_eigs, m)]
 
 
 def pseudo_arclength(
@@ -310,36 +316,39 @@ def pseudo_arclength(
     steps = _Steps(fun, int(n_eigs), int(max_newton), float(tol))
     # scalars go in as arrays: Python floats would be static and recompile every call
     f64 = lambda v: jnp.asarray(v, jnp.float64)
-    te_j, correct_j = _jitted(steps)
-    tangent_and_eigs = lambda u, lam, tp: te_j(u, f64(lam), tp, args, f64(lam_scale))
-    tangent = lambda u, lam, tp: tangent_and_eigs(u, lam, tp)[0]
-    eigs = lambda u, lam: tangent_and_eigs(u, lam, jnp.zeros(u.shape[0] + 1).at[-1].set(1.0))[1]
+    correct_j = _jitted(steps)
     correct = lambda yp, yc, t, d: correct_j(yp, yc, t, f64(d), args, f64(lam_scale))
     u0 = jnp.asarray(u0, jnp.float64)
     m = u0.shape[0]
     lam0 = float(lam0)
     y = jnp.concatenate([u0, jnp.array([lam0 / lam_scale])])
-    if tangent0 is None:
-        t = tangent(u0, lam0, jnp.zeros(m + 1).at[m].set(float(np.sign(direction) or 1.0)))
-    else:
+    e_lam = jnp.zeros(m + 1).at[m].set(1.0)
+    # the Jacobian at the start: a corrector at fixed lam from the start itself (a solution,
+    # so Newton stops at its first iterate, where the Jacobian is taken)
+    y_start, ok0, _, J = correct(y, y, e_lam, 0.0)
+    if not bool(ok0):
+        raise ValueError("pseudo_arclength: (u0, lam0) is not a solution (the corrector at lam0 failed)")
+    t, w0 = _bordered_tangent(J, e_lam * float(np.sign(direction) or 1.0), steps.n_eigs)
+    if tangent0 is not None:
         t = jnp.asarray(tangent0, jnp.float64)
         if t.shape != (m + 1,):
             raise ValueError(f"tangent0 must have shape ({m + 1},), got {tuple(t.shape)}")
         t = t / jnp.linalg.norm(t)
-    ys, ts, ws = [np.asarray(y)], [np.asarray(t)], [np.asarray(eigs(u0, lam0))]
+    tangent_at = lambda J, tp: _bordered_tangent(J, tp, steps.n_eigs)
+    ys, ts, ws = [np.asarray(y)], [np.asarray(t)], [np.asarray(w0)]
     special, reason, completed = [], "", False
     stop = float(lam_stop) / lam_scale
     sense = np.sign(stop - y[m]) or 1.0
     while len(ys) < max_points:
         y_pred = y + ds * t
-        y_new, ok, its = correct(y_pred, y, t, ds)
+        y_new, ok, its, J = correct(y_pred, y, t, ds)
         if not bool(ok):
             ds *= 0.5
             if ds < ds_min:
                 reason = f"the corrector failed with the smallest step ds_min = {ds_min:g}"
                 break
             continue
-        t_new, w_new = tangent_and_eigs(y_new[:m], float(y_new[m]) * lam_scale, t)
+        t_new, w_new = tangent_at(J, t)
         w_new = np.asarray(w_new)
         # a corrector that lands far from the predictor, or a sharp turn of the tangent,
         # means the step jumped to another part of the curve: retry shorter
@@ -353,7 +362,7 @@ def pseudo_arclength(
         crossed_stop = (float(y_new[m]) - stop) * sense > 0
         if crossed_stop:
             # land exactly on lam_stop: solve for the arclength where lam = stop
-            y_new, t_new, w_new, ok_end = _land(correct, tangent, eigs, y, t, ds, stop, m, lam_scale)
+            y_new, t_new, w_new, ok_end = _land(correct, tangent_at, y, t, ds, stop, m)
             if not ok_end:
                 reason = "could not land on lam_stop"
                 break
@@ -361,7 +370,7 @@ def pseudo_arclength(
         if n_old != n_new:
             k = min(n_old, n_new)  # in ascending order, the eigenvalue that crossed zero
             kind = "fold" if np.sign(ts[-1][m]) != np.sign(np.asarray(t_new)[m]) else "bifurcation"
-            special.append(_locate(correct, eigs, y, t, float(jnp.dot(t, y_new - y)), k, kind,
+            special.append(_locate(correct, tangent_at, y, ws[-1], t, float(jnp.dot(t, y_new - y)), k, kind,
                                    len(ys) - 1, m, lam_scale, locate_tol))
         ys.append(np.asarray(y_new))
         ts.append(np.asarray(t_new))
@@ -385,13 +394,13 @@ _JITTED = {}
 
 
 def _jitted(steps):
-    """One pair of jitted functions per distinct `_Steps` (equal fun and settings)."""
+    """One jitted corrector per distinct `_Steps` (equal fun and settings)."""
     if steps not in _JITTED:
-        _JITTED[steps] = (eqx.filter_jit(steps.tangent_and_eigs), eqx.filter_jit(steps.correct))
+        _JITTED[steps] = eqx.filter_jit(steps.correct)
     return _JITTED[steps]
 
 
-def _land(correct, tangent_fn, eigs, y, t, ds, stop, m, lam_scale):
+def _land(correct, tangent_at, y, t, ds, stop, m):
     """Correct onto ``lam = stop`` (Newton in u at fixed lam) from the secant point."""
     # (a signed guard: on a path along which lam decreases, t[m] < 0)
     step = float(t[m]) * ds
@@ -400,14 +409,14 @@ def _land(correct, tangent_fn, eigs, y, t, ds, stop, m, lam_scale):
     # fixed-parameter corrector: constraint lam = stop, i.e. tangent e_lam
     e = jnp.zeros(m + 1).at[m].set(1.0)
     anchor = jnp.zeros(m + 1).at[m].set(stop)
-    y_end, ok, _ = correct(y_guess, anchor, e, 0.0)
+    y_end, ok, _, J = correct(y_guess, anchor, e, 0.0)
     if not bool(ok):
         # Where lam changes slowly along the path (dlam/ds small) the fixed-lam Newton can
         # start too far away: walk the arclength onto lam = stop by secant steps with the
         # ordinary corrector, then fix lam from there.
         d, y_near = frac * ds, None
         for _ in range(4):
-            y_try, ok_try, _ = correct(y + d * t, y, t, d)
+            y_try, ok_try, _, _ = correct(y + d * t, y, t, d)
             if not bool(ok_try) or float(y_try[m]) == float(y[m]):
                 break
             y_near = y_try
@@ -415,23 +424,24 @@ def _land(correct, tangent_fn, eigs, y, t, ds, stop, m, lam_scale):
                 break
             d *= (stop - float(y[m])) / (float(y_try[m]) - float(y[m]))
         if y_near is not None:
-            y_end, ok, _ = correct(y_near.at[m].set(stop), anchor, e, 0.0)
+            y_end, ok, _, J = correct(y_near.at[m].set(stop), anchor, e, 0.0)
     if not bool(ok):
         return y, t, None, False
-    t_end = tangent_fn(y_end[:m], float(y_end[m]) * lam_scale, t)
-    return y_end, t_end, np.asarray(eigs(y_end[:m], float(y_end[m]) * lam_scale)), True
+    t_end, w_end = tangent_at(J, t)
+    return y_end, t_end, np.asarray(w_end), True
 
 
-def _locate(correct, eigs, y, t, ds, k, kind, index, m, lam_scale, tol):
-    """Regula falsi (Illinois) on the arclength s in (0, ds) for eigenvalue k = 0."""
+def _locate(correct, tangent_at, y, w_y, t, ds, k, kind, index, m, lam_scale, tol):
+    """Regula falsi (Illinois) on the arclength s in (0, ds) for eigenvalue k = 0 (``w_y``:
+    the eigenvalues at ``y``)."""
 
     def at(s):
-        y_s, ok, _ = correct(y + s * t, y, t, s)
+        y_s, ok, _, J = correct(y + s * t, y, t, s)
         ok = bool(ok) and float(jnp.linalg.norm(y_s - y - s * t)) <= 0.5 * s
-        w = np.asarray(eigs(y_s[:m], float(y_s[m]) * lam_scale))
+        w = np.asarray(tangent_at(J, t)[1])
         return y_s, float(w[k]), ok
 
-    a, fa = 0.0, float(np.asarray(eigs(y[:m], float(y[m]) * lam_scale))[k])
+    a, fa = 0.0, float(w_y[k])
     yb, fb, _ = at(ds)
     b = ds
     lam_a, lam_b = float(y[m]) * lam_scale, float(yb[m]) * lam_scale

@@ -6,7 +6,8 @@ unknowns are scaled (``d0*`` by the rod length, ``d1*, d2*`` as they are) and th
 the gradient of ``Pi / (E* V_rod)``, so tolerances are dimensionless.
 
 `solve_equilibrium` runs adaptive load stepping in a single jitted `lax.while_loop`: each
-increment is an `optimistix.root_find` with `optimistix.Newton` from a secant predictor; an
+increment is an `optimistix.root_find` with `DenseNewton` (or `optimistix.Newton` with the
+structured tangent) from a secant predictor; an
 increment whose Newton solve fails -- including one whose iterates reach ``J <= 0``, where
 the residual is NaN by construction -- is cut in half and retried.  The state reached
 carries the implicit-function derivative (`_at_equilibrium`), so `jax.grad` of anything
@@ -34,6 +35,7 @@ from ._boundary import Boundary, moment_work
 from ._custom_types import Directors
 from ._energy import Rod, element_energies
 from ._kinematics import element_directors, rod_kinematics
+from ._newton import DenseNewton
 from ._padding import pad_boundary, pad_rod, pad_state, padded_elements
 from ._solution import RESULTS, StaticSolution
 from ._validate import require_x64
@@ -132,15 +134,16 @@ def min_jacobian(rod: Rod, X: Directors) -> jax.Array:
 
 
 def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tangent: str = "dense"):
-    """`optimistix.Newton` with dimensionless tolerances suited to the scaled residual.
+    """Newton's method with dimensionless tolerances suited to the scaled residual.
 
-    ``tangent="dense"``: the exact tangent materialised by forward mode and LU-factored
-    (optimistix's default linear solver).  ``tangent="structured"``: the same exact tangent
+    ``tangent="dense"``: `DenseNewton`, the exact tangent materialised by forward mode and
+    LU-factored, kept in its state for the stability check (same iterates as
+    `optimistix.Newton`).  ``tangent="structured"``: `optimistix.Newton` with the same exact tangent
     recovered block by block from 27 coloured Jacobian-vector products and solved by block
     Thomas elimination (`BlockTridiagonal`), O(N); needs the `boundary`.
     """
     if tangent == "dense":
-        return optx.Newton(rtol=rtol, atol=atol)
+        return DenseNewton(rtol=rtol, atol=atol)
     if tangent == "structured":
         if boundary is None:
             raise ValueError("tangent='structured' needs the boundary (its free components)")
@@ -313,6 +316,9 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, cfg, dyn):
     # The load path is not differentiated (only the final solve below is), so its inputs
     # are cut from autodiff: this keeps jvp/vjp away from the iterations altogether.
     rod_c, boundary_c, scales_c, free_c = jax.lax.stop_gradient((rod, boundary, scales, free))
+    # `DenseNewton` returns the tangent and residual at its last iterate: the check below
+    # reads them instead of compiling a second tangent
+    keeps_tangent = isinstance(solver, DenseNewton)
 
     def attempt(u_pred, lam):
         lam = jax.lax.stop_gradient(lam)
@@ -325,31 +331,39 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, cfg, dyn):
         # checks without a second residual evaluation in the compiled program.
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
         ok = ok & (min_jacobian(rod_c, X) > 0)
-        return sol.value, ok, sol.stats["num_steps"]
+        if keeps_tangent:
+            # the path goes on from optimistix.Newton's answer (the last step applied); the
+            # check works at the iterate the tangent belongs to
+            at = (sol.state.tangent, sol.state.f, sol.value)
+            return sol.value - sol.state.diff, ok, sol.stats["num_steps"], at
+        return sol.value, ok, sol.stats["num_steps"], ()
 
     dlam0 = (load_sg - lam0) / load_steps
-    # carry: lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code
+    # carry: lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code, and
+    # `DenseNewton`'s tangent and residual at its last iterate (u before the last step)
     def cond(c):
         return c[8] == 0
 
     def body(c):
-        lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code = c
+        lam, dlam, u, u_prev, lam_prev, steps, iters, attempts, status, code, at = c
         lam_try = jnp.where(jnp.abs(load_sg - lam) <= jnp.abs(dlam), load_sg, lam + dlam)
         slope = jnp.where(steps > 0, (u - u_prev) / jnp.where(steps > 0, lam - lam_prev, 1.0), 0.0)
         u_pred = u + (lam_try - lam) * slope
-        u_new, ok, n_it = attempt(u_pred, lam_try)
+        u_new, ok, n_it, at_new = attempt(u_pred, lam_try)
         iters = iters + n_it
         attempts = attempts + 1
         lam_n = jnp.where(ok, lam_try, lam)
         u_prev_n = jnp.where(ok, u, u_prev)
         lam_prev_n = jnp.where(ok, lam, lam_prev)
         u_n = jnp.where(ok, u_new, u)
+        at_n = jax.tree_util.tree_map(lambda new, old: jnp.where(ok, new, old), at_new, at)
         steps = steps + ok.astype(steps.dtype)
         grow = jnp.where(n_it <= 4, 1.5, 1.0)
         dlam_n = jnp.where(ok, jnp.sign(dlam0) * jnp.minimum(jnp.abs(dlam * grow), jnp.abs(dlam0)),
                            0.5 * dlam)
         done = ok & (lam_try == load_sg)
-        too_small = (~ok) & (jnp.abs(dlam_n) < min_increment * jnp.abs(load_sg - lam0))
+        # (<=: a path of zero length, load == load_start, cannot shrink its increment)
+        too_small = (~ok) & (jnp.abs(dlam_n) <= min_increment * jnp.abs(load_sg - lam0))
         fail_now = (~ok) & ~(adaptive & continuation)
         out_of_steps = attempts >= max_increments
         status_n = jnp.where(done, 1, jnp.where(fail_now | too_small | out_of_steps, 2, 0))
@@ -358,12 +372,15 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, cfg, dyn):
             RESULTS.where(fail_now, RESULTS.not_adaptive,
                           RESULTS.where(too_small, RESULTS.load_step_failed,
                                         RESULTS.where(out_of_steps, RESULTS.max_load_steps, code))))
-        return (lam_n, dlam_n, u_n, u_prev_n, lam_prev_n, steps, iters, attempts, status_n, code_n)
+        return (lam_n, dlam_n, u_n, u_prev_n, lam_prev_n, steps, iters, attempts, status_n, code_n, at_n)
 
     zero_i = jnp.array(0)
-    init = (lam0, dlam0, u0, u0, lam0, zero_i, zero_i, zero_i,
-            jnp.where(continuation & (load_sg == lam0), 1, 0), RESULTS.successful)
-    lam, _, u, _, _, steps, iters, _, status, code = jax.lax.while_loop(cond, body, init)
+    n_u = u0.shape[0]
+    # the tangent of an accepted state comes from its Newton solve: a path already at its
+    # load (load == load_start) still takes one (from X0, at the load)
+    at0 = (jnp.zeros((n_u, n_u)), jnp.zeros(n_u), jnp.zeros(n_u)) if keeps_tangent else ()
+    init = (lam0, dlam0, u0, u0, lam0, zero_i, zero_i, zero_i, jnp.array(0), RESULTS.successful, at0)
+    lam, _, u, _, _, steps, iters, _, status, code, at = jax.lax.while_loop(cond, body, init)
     loop_ok = status == 1
     # a failed direct solve reached no load at all
     lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(jnp.where(continuation, lam, 0.0)))
@@ -376,14 +393,21 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, cfg, dyn):
         # stability report and a last Newton step with the pseudo-inverse (zero modes left
         # out), which brings the residual to round-off also where Newton converged only
         # linearly (a singular tangent, e.g. k = 0).
-        K, r0 = jax.jacfwd(lambda v: (masked_residual(v, args_c),) * 2, has_aux=True)(u)
+        if keeps_tangent:  # at the iterate before Newton's last step
+            K, r0, base = at
+        else:
+            K, r0 = jax.jacfwd(lambda v: (masked_residual(v, args_c),) * 2, has_aux=True)(u)
+            base = u
         w, v, zero, scale, step = _check_tangent(K, r0, free_c, singular_tol)
         # (only on a completed path: a failed one returns the start of its failed increment)
-        u = jnp.where(loop_ok & jnp.all(jnp.isfinite(step)), u - step, u)
+        u = jnp.where(loop_ok & jnp.all(jnp.isfinite(step)), base - step, u)
         R = boundary_c.frames_at(args_c[2])
         s = _component_scale(boundary_c, scales_c).reshape(boundary_c.start.shape)
         modes = jax.vmap(lambda vec: jnp.einsum("njab,nja->njb", R, vec.reshape(s.shape) * s))(v[:, :n_modes].T)
-        return u, jnp.any(zero), scale, w[:n_modes], modes
+        w = w[:n_modes]
+        if keeps_tangent:  # a failed first increment accepted no state, so has no tangent
+            scale, w, modes = (jnp.where(steps > 0, a, jnp.nan) for a in (scale, w, modes))
+        return u, jnp.any(zero), scale, w, modes
 
     def unchecked(u):
         nan = jnp.full((n_modes,) + boundary.start.shape, jnp.nan)
@@ -458,8 +482,8 @@ def solve_equilibrium(
         X0: initial state (N+1, 3, 3); defaults to the reference.  With
             ``continuation=False`` it is the Newton starting guess at the full load (the
             paper's procedure with an elastica guess).
-        solver: an optimistix root finder; default `optimistix.Newton(rtol=atol=1e-10)` with
-            the linear solver chosen by `tangent`.
+        solver: an optimistix root finder; default (`default_solver`, rtol = atol = 1e-10)
+            `DenseNewton`, or `optimistix.Newton` with `BlockTridiagonal`, as `tangent` chooses.
         load_steps: nominal number of equal load increments (also the largest increment).
         adaptive: cut a failed increment in half and retry (otherwise fail at once).
         continuation: step the load from 0 (True) or solve directly at `load` (False).

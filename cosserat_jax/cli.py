@@ -333,7 +333,7 @@ def _figure3_7(args, summary, progress):
     mode = modes[int(np.argmax(np.abs(modes[:, :, 1, 0]).max(axis=1)))]
     hg = np.asarray(sol_c.X) + 0.3 * mode / np.abs(mode[:, 1, 0]).max()
     plotting.figure7([sol_t.X, sol_c.X, hg],
-                     ["(a) tension, k = 0.001", "(b) compression, k = 0.001",
+                     [f"(a) tension, N = {n7}, k = 0.001", f"(b) compression, N = {n7}, k = 0.001",
                       "(c) k = 0: singular tangent (reported); (b) + 0.3 x its hour-glass null mode"],
                      float(rod_t.reference.height), path=os.path.join(args.out, "fig7_uniaxial_n10.png"))
     summary["fig7_k0_reason"] = sol_0.reason

@@ -963,6 +963,10 @@ def fig9_states(n_elements=32, loads=FIG9_LOADS, *, k=HOURGLASS_CONTROL_K, slend
     b = cantilever_boundary(rod.reference, unit, 90.0)
     loads = np.asarray(sorted(loads), float)
     top = float(loads[-1])
+    # the elastica first: in `figures`, another worker meanwhile compiles the static solve
+    # that the end-moment protocol below needs, and it passes on through the persistent cache
+    elastica_shapes = _elastica_branch_shapes(loads, unit, float(bending_stiffness(rod)),
+                                              float(rod.reference.total_length))
     one = continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.05, ds_max=0.2, stop_at_first_fold=True)
     segs = {"I": _up_to_first_fold(one)}
     lp, _ = cosserat_curled_branch(n_elements, top, slenderness=slenderness, k=k)
@@ -988,9 +992,7 @@ def fig9_states(n_elements=32, loads=FIG9_LOADS, *, k=HOURGLASS_CONTROL_K, slend
             row["stable_in_plane"][i] = st["unstable_in_plane"] == 0
             row["touching"][i], row["gap"][i] = bool(touch), float(gap)
         out[br] = row
-    EI = float(bending_stiffness(rod))
-    L = float(rod.reference.total_length)
-    out["elastica"] = _elastica_branch_shapes(loads, unit, EI, L)
+    out["elastica"] = elastica_shapes
     return out
 
 

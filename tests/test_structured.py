@@ -89,7 +89,7 @@ def test_structured_newton_and_its_adjoint_equal_the_dense_ones():
     # "auto" picks the structured path here, the dense one for a small rod
     assert isinstance(choose_solver(b, None, "auto").linear_solver, cj.BlockTridiagonal)
     small = problems.cantilever_boundary(problems.paper_rod(2).reference, P_BIG, 90.0)
-    assert not isinstance(choose_solver(small, None, "auto").linear_solver, cj.BlockTridiagonal)
+    assert isinstance(choose_solver(small, None, "auto"), cj.DenseNewton)
 
 
 def test_bad_tangent_choice_and_operator_size_are_reported():
