@@ -73,20 +73,27 @@ def _shoot(q, alpha, k_guess, ts):
 
 @eqx.filter_jit
 def _clamp_curvature(q, alpha, guess, use_guess, steps):
-    """``kappa0 L0`` of the elastica at ``q`` (Newton on the shooting residual) and its flag."""
+    """``kappa0 L0`` of the elastica at ``q`` (Newton on the shooting residual) and its flag.
 
-    def ramp():
-        def step(k, frac):
-            k_new, _, ok = _shoot(frac * q, alpha, k, jnp.array([1.0]))
-            return jnp.where(ok, k_new, k), ok
+    The load ramp ``q / steps, 2 q / steps, ..., q`` from ``kappa0 = 0``, or with `use_guess`
+    one solve at ``q`` from `guess` (its other steps skipped): one scan of one shooting
+    solve, so the shooting (diffrax inside optimistix) is compiled once, not once for the
+    ramp and once for the last solve.
+    """
 
-        fracs = jnp.linspace(1.0 / steps, 1.0, steps)
-        return jax.lax.scan(step, jnp.asarray(0.0), fracs[:-1])[0]
+    def step(carry, frac):
+        k, ok, first = carry
 
-    # `use_guess` is traced (a branch, not a second program): a start from a given kappa(0)
-    # and the load ramp share one compilation
-    k_guess = jax.lax.cond(use_guess, lambda: guess, ramp)
-    k0, _, ok = _shoot(q, alpha, k_guess, jnp.array([1.0]))
+        def shoot(k):
+            k_new, _, ok_new = _shoot(frac * q, alpha, k, jnp.array([1.0]))
+            return jnp.where(ok_new, k_new, k), ok_new
+
+        # `use_guess` is traced: a start from a given kappa(0) and the load ramp share one program
+        k, ok = jax.lax.cond(use_guess & ~first, lambda k: (k, ok), shoot, k)
+        return (k, ok, jnp.array(False)), None
+
+    fracs = jnp.where(use_guess, 1.0, jnp.linspace(1.0 / steps, 1.0, steps))
+    (k0, ok, _), _ = jax.lax.scan(step, (jnp.where(use_guess, guess, 0.0), jnp.array(False), jnp.array(True)), fracs)
     return k0, ok
 
 
