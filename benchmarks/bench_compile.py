@@ -11,7 +11,7 @@ directly here is the program it runs.
 Importing the package sets its XLA:CPU flag (`cosserat_jax._xla_flags`);
 ``COSSERAT_JAX_XLA_DEFAULTS=1`` measures XLA's defaults instead.
 
-Usage: [COSSERAT_JAX_XLA_DEFAULTS=1] python benchmarks/bench_compile.py [--sizes 4,8,16,32] [--out results/compile.json]
+Usage: [COSSERAT_JAX_XLA_DEFAULTS=1] python benchmarks/bench_compile.py [--sizes 8,16,32] [--out results/compile.json]
 """
 
 import argparse
@@ -54,7 +54,7 @@ def measure(n):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", default="4,8,16,32")
+    ap.add_argument("--sizes", default="8,16,32")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results", "compile.json"))
     a = ap.parse_args()
     jax.config.update("jax_enable_x64", True)

@@ -4,8 +4,10 @@ Runs the CLI in a subprocess with the persistent cache off (``COSSERAT_JAX_NO_CA
 JAX's compile log on, twice: with ``--jobs 1`` (the figures one after the other in one
 process), split at the CLI's progress lines into per-figure wall time, XLA compilations and
 the seconds they took; then as a user runs it (default ``--jobs``: one worker process per
-core), for the wall time only (the workers' lines interleave).  This is the cost a user pays
-on a fresh machine; the issue's target for ``--fast`` is one minute on 2 cores.
+core), for the wall time only (the workers' lines interleave); and last exactly as a user
+runs it on a fresh machine: default ``--jobs`` with the CLI's persistent compilation cache
+on, in an empty directory (the workers pass compiled programs on through it).  The issue's
+target for ``--fast`` is one minute on 2 cores.
 
 Usage: python benchmarks/bench_figures.py [--full] [--keep DIR] [--out results/figures_fast.json]
 """
@@ -24,9 +26,13 @@ _PROGRESS = re.compile(r"^\[\s*([\d.]+) s\] (.*)$")
 _COMPILE = re.compile(r"Finished XLA compilation of (\S+) in ([\d.eE+-]+) sec")
 
 
-def run(full: bool, keep: str | None = None, jobs: int | None = 1):
+def run(full: bool, keep: str | None = None, jobs: int | None = 1, cache: bool = False):
     env = dict(os.environ, COSSERAT_JAX_NO_CACHE="1", JAX_LOG_COMPILES="1")
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, tempfile.TemporaryDirectory() as cache_home:
+        if cache:  # the CLI's default cache, under an empty XDG_CACHE_HOME
+            env.pop("COSSERAT_JAX_NO_CACHE")
+            env.pop("JAX_COMPILATION_CACHE_DIR", None)
+            env["XDG_CACHE_HOME"] = cache_home
         out = keep or tmp
         cmd = [sys.executable, "-m", "cosserat_jax.cli", "figures", "--out", out] + ([] if full else ["--fast"])
         cmd += [] if jobs is None else ["--jobs", str(jobs)]
@@ -61,7 +67,8 @@ def run(full: bool, keep: str | None = None, jobs: int | None = 1):
             b[0] += 1
             b[1] += sec
     return {
-        "command": "COSSERAT_JAX_NO_CACHE=1 cosserat-jax figures --out DIR" + ("" if full else " --fast")
+        "command": ("XDG_CACHE_HOME=EMPTY_DIR" if cache else "COSSERAT_JAX_NO_CACHE=1")
+                   + " cosserat-jax figures --out DIR" + ("" if full else " --fast")
                    + ("" if jobs is None else f" --jobs {jobs}"),
         "wall_s": wall,
         "cli_clock_s": total,
@@ -83,6 +90,7 @@ def main():
     out = a.out or os.path.join(os.path.dirname(__file__), "results", name)
     r = run(a.full, a.keep)
     par = run(a.full, None, jobs=None)
+    fresh = run(a.full, None, jobs=None, cache=True)
     print(f"{'stage':<50} {'wall s':>8} {'compiles':>9} {'compile s':>10}")
     for s in r["stages"]:
         print(f"{s['stage'][:50]:<50} {s['wall_s']:>8.1f} {s['xla_compilations']:>9} {s['xla_compile_s']:>10.1f}")
@@ -94,9 +102,14 @@ def main():
     print(f"default --jobs (one worker per core): {par['wall_s']:.1f} s (process), "
           f"{par['cli_clock_s']:.1f} s (CLI's clock), {par['xla_compilations']} XLA compilations, "
           f"{par['xla_compile_s']:.1f} s compiling (summed over the workers)")
+    print(f"as on a fresh machine (default --jobs, the CLI's persistent cache on and empty): "
+          f"{fresh['wall_s']:.1f} s (process), {fresh['cli_clock_s']:.1f} s (CLI's clock), "
+          f"{fresh['xla_compilations']} XLA compilations")
     r.update(machine=platform.processor() or platform.machine(), cpus=os.cpu_count(),
              default_jobs={k: par[k] for k in ("command", "wall_s", "cli_clock_s", "xla_compilations",
-                                                "xla_compile_s", "programs_over_half_a_second")})
+                                                "xla_compile_s", "programs_over_half_a_second")},
+             fresh_machine={k: fresh[k] for k in ("command", "wall_s", "cli_clock_s", "xla_compilations",
+                                                   "xla_compile_s")})
     with open(out, "w") as fh:
         json.dump(r, fh, indent=1)
     print(f"wrote {out}")
