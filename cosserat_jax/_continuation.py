@@ -293,7 +293,7 @@ def pseudo_arclength(
         fun: ``(u (m,), lam, args) -> R (m,)``; its ``dR/du`` should be symmetric (a
             gradient) for the eigenvalues to mean stability.  Pass one function object
             (not a fresh closure) for problems of one family: it keys the compilation.
-        u0, lam0: a solution to start from.
+        u0, lam0: a solution to start from (``ValueError`` where ``dR/du`` is not finite there).
         args: a pytree of arrays passed to `fun` (traced, not compiled in).
         lam_stop: the parameter value to stop at.
         ds, ds_min, ds_max: initial, smallest and largest arclength step in the norm of
@@ -323,11 +323,13 @@ def pseudo_arclength(
     lam0 = float(lam0)
     y = jnp.concatenate([u0, jnp.array([lam0 / lam_scale])])
     e_lam = jnp.zeros(m + 1).at[m].set(1.0)
-    # the Jacobian at the start: a corrector at fixed lam from the start itself (a solution,
-    # so Newton stops at its first iterate, where the Jacobian is taken)
-    y_start, ok0, _, J = correct(y, y, e_lam, 0.0)
-    if not bool(ok0):
-        raise ValueError("pseudo_arclength: (u0, lam0) is not a solution (the corrector at lam0 failed)")
+    # The Jacobian at the start, from a corrector at fixed lam started there: u0 solves R,
+    # so Newton stops at its first iterate, whose Jacobian it keeps -- also where its step
+    # is not finite (the bordered matrix is singular at a bifurcation point, where
+    # `switch_branch` starts with its own `tangent0`).
+    _, _, _, J = correct(y, y, e_lam, 0.0)
+    if not bool(jnp.all(jnp.isfinite(J))):
+        raise ValueError("pseudo_arclength: the Jacobian of fun at (u0, lam0) is not finite")
     t, w0 = _bordered_tangent(J, e_lam * float(np.sign(direction) or 1.0), steps.n_eigs)
     if tangent0 is not None:
         t = jnp.asarray(tangent0, jnp.float64)
