@@ -27,7 +27,7 @@ import optimistix as optx
 
 from ._boundary import Boundary
 from ._energy import Rod
-from ._newton import DenseNewton
+from ._newton import DenseNewton, newton_answer
 from ._postprocess import clamp_curvature, hourglass_indicator
 from ._static import (
     default_scales,
@@ -248,7 +248,7 @@ class _Steps(eqx.Module):
         # tangent and the eigenvalues (no second Jacobian program to compile)
         sol = optx.root_find(F, DenseNewton(rtol=self.tol, atol=self.tol), y_pred, None,
                              max_steps=self.max_newton, throw=False)
-        y = sol.value - sol.state.diff  # optimistix.Newton's answer: the last step applied
+        y = newton_answer(sol)  # the last step applied
         r = F(y, None)
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(r))
         return y, ok, sol.stats["num_steps"], sol.state.tangent[:m]
@@ -327,16 +327,16 @@ def pseudo_arclength(
     # so Newton stops at its first iterate, whose Jacobian it keeps -- also where its step
     # is not finite (the bordered matrix is singular at a bifurcation point, where
     # `switch_branch` starts with its own `tangent0`).
+    tangent_at = lambda J, tp: _bordered_tangent(J, tp, steps.n_eigs)
     _, _, _, J = correct(y, y, e_lam, 0.0)
     if not bool(jnp.all(jnp.isfinite(J))):
         raise ValueError("pseudo_arclength: the Jacobian of fun at (u0, lam0) is not finite")
-    t, w0 = _bordered_tangent(J, e_lam * float(np.sign(direction) or 1.0), steps.n_eigs)
+    t, w0 = tangent_at(J, e_lam * float(np.sign(direction) or 1.0))
     if tangent0 is not None:
         t = jnp.asarray(tangent0, jnp.float64)
         if t.shape != (m + 1,):
             raise ValueError(f"tangent0 must have shape ({m + 1},), got {tuple(t.shape)}")
         t = t / jnp.linalg.norm(t)
-    tangent_at = lambda J, tp: _bordered_tangent(J, tp, steps.n_eigs)
     ys, ts, ws = [np.asarray(y)], [np.asarray(t)], [np.asarray(w0)]
     special, reason, completed = [], "", False
     stop = float(lam_stop) / lam_scale

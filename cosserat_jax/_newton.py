@@ -84,3 +84,9 @@ class DenseNewton(optx.AbstractRootFinder):
     def postprocess(self, fn, y, aux, args, options, state, tags, result):
         del fn, args, options, state, tags, result
         return y, aux, {}
+
+
+def newton_answer(sol: optx.Solution):
+    """`optimistix.Newton`'s answer from a `DenseNewton` solution: its last iterate with the
+    step kept in its state applied."""
+    return sol.value - sol.state.diff

@@ -11,8 +11,8 @@ is still less than the ~8 s that tracing and compiling a second program takes.
 
 An inert element has ``D^{1/2} V = 0`` (`ElementReference.inert`), which no reference rod
 can have (`ReferenceRod` requires it > 0): `element_energy` gives it zero energy whatever
-its nodes do, and `min_jacobian` skips it.  The extra nodes copy the last node and are prescribed at their
-reference values, so the free unknowns, their residual, Newton iterates and tangent
+its nodes do, and `min_jacobian` skips it.  The extra nodes copy the last node and are
+prescribed at their reference values, so the free unknowns, their residual, Newton iterates and tangent
 eigenvalues are those of the rod itself (to round-off: sums over more elements may group
 their terms differently).
 """

@@ -35,7 +35,7 @@ from ._boundary import Boundary, moment_work
 from ._custom_types import Directors
 from ._energy import Rod, element_energies
 from ._kinematics import element_directors, rod_kinematics
-from ._newton import DenseNewton
+from ._newton import DenseNewton, newton_answer
 from ._padding import pad_boundary, pad_rod, pad_state, padded_elements
 from ._solution import RESULTS, StaticSolution
 from ._validate import require_x64
@@ -335,7 +335,7 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, cfg, dyn):
             # the path goes on from optimistix.Newton's answer (the last step applied); the
             # check works at the iterate the tangent belongs to
             at = (sol.state.tangent, sol.state.f, sol.value)
-            return sol.value - sol.state.diff, ok, sol.stats["num_steps"], at
+            return newton_answer(sol), ok, sol.stats["num_steps"], at
         return sol.value, ok, sol.stats["num_steps"], ()
 
     dlam0 = (load_sg - lam0) / load_steps
