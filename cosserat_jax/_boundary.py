@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from ._arrays import as_float, namespace, set_at, to_jax
 from ._geometry import ReferenceRod
 
 DIRECTORS = {"d0": 0, "d1": 1, "d2": 2}
@@ -131,18 +132,16 @@ class Boundary(eqx.Module):
         """All components free, no loads."""
         X0 = reference.nodes
         n = X0.shape[0]
-        frame = jnp.broadcast_to(jnp.eye(3), (n, 3, 3, 3))
         fixed = np.zeros((n, 3, 3), bool)
+        # NumPy-built, so that a boundary for a new rod size compiles nothing (`_arrays`)
         return cls(
             mask=tuple(bool(v) for v in fixed.reshape(-1)),
             start=X0,
             value=X0,
-            frame=frame,
-            rotation=jnp.zeros((n, 3, 3)),
-            loads=jnp.zeros((n, 3, 3)),
-            moments=jnp.zeros((n, 3)),
-            body_force=jnp.zeros(3),
-            free_index=jnp.asarray(np.flatnonzero(~fixed)),
+            **to_jax({"frame": np.array(np.broadcast_to(np.eye(3), (n, 3, 3, 3))),
+                      "rotation": np.zeros((n, 3, 3)), "loads": np.zeros((n, 3, 3)),
+                      "moments": np.zeros((n, 3)), "body_force": np.zeros(3),
+                      "free_index": np.flatnonzero(~fixed)}),
         )
 
     @property
@@ -173,16 +172,17 @@ class Boundary(eqx.Module):
         R = np.asarray(axes, float)
         if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-12):
             raise ValueError("axes must be a (3, 3) matrix with orthonormal rows")
-        frame = self.frame.at[i, j].set(jnp.asarray(R))
-        glob = jnp.einsum("ab,b->a", jnp.asarray(R), self._global_start(i, j))
+        frame = set_at(self.frame, (i, j), R)
+        glob = R @ self._global_start(i, j)
         return eqx.tree_at(
             lambda b: (b.frame, b.start, b.value),
             self,
-            (frame, self.start.at[i, j].set(glob), self.value.at[i, j].set(glob)),
+            (frame, set_at(self.start, (i, j), glob), set_at(self.value, (i, j), glob)),
         )
 
     def _global_start(self, i, j):
-        return jnp.einsum("ab,a->b", self.frame[i, j], self.start[i, j])
+        xp = namespace(self.frame, self.start)
+        return as_float(xp, self.frame)[i, j].T @ as_float(xp, self.start)[i, j]
 
     def fix(self, node: int, director, components=None, value=None, *, ramp=True) -> "Boundary":
         """Prescribe local components of a nodal director.
@@ -201,16 +201,17 @@ class Boundary(eqx.Module):
         fixed[i, j, comps] = True
         new_value, new_start = self.value, self.start
         if value is not None:
-            v = jnp.broadcast_to(jnp.asarray(value, jnp.float64), (len(comps),))
-            new_value = self.value.at[i, j, jnp.asarray(comps)].set(v)
+            xp = namespace(value)
+            v = xp.broadcast_to(as_float(xp, value), (len(comps),))
+            new_value = set_at(self.value, (i, j, np.asarray(comps)), v)
             if not ramp:
-                new_start = self.start.at[i, j, jnp.asarray(comps)].set(v)
+                new_start = set_at(self.start, (i, j, np.asarray(comps)), v)
         return dataclasses.replace(
             self,
             mask=tuple(bool(v) for v in fixed.reshape(-1)),
             value=new_value,
             start=new_start,
-            free_index=jnp.asarray(np.flatnonzero(~fixed)),
+            free_index=to_jax(np.flatnonzero(~fixed)),
         )
 
     def clamp(self, node: int) -> "Boundary":
@@ -223,10 +224,10 @@ class Boundary(eqx.Module):
     def load(self, node: int, director, vector) -> "Boundary":
         """Add a dead load (global components) on a nodal director at load factor 1."""
         i, j = self._node(node), _director_index(director)
-        v = jnp.asarray(vector, jnp.float64)
+        v = as_float(namespace(vector), vector)
         if v.shape != (3,):
             raise ValueError(f"load vector must have shape (3,), got {tuple(v.shape)}")
-        return eqx.tree_at(lambda b: b.loads, self, self.loads.at[i, j].add(v))
+        return eqx.tree_at(lambda b: b.loads, self, set_at(self.loads, (i, j), v, add=True))
 
     def moment(self, node: int, vector) -> "Boundary":
         """Add a moment ``M`` (3,) [N m] on a node's cross-section at load factor 1.
@@ -241,10 +242,10 @@ class Boundary(eqx.Module):
         vectors only when they share an axis.
         """
         i = self._node(node)
-        v = jnp.asarray(vector, jnp.float64)
+        v = as_float(namespace(vector), vector)
         if v.shape != (3,):
             raise ValueError(f"moment vector must have shape (3,), got {tuple(v.shape)}")
-        return eqx.tree_at(lambda b: b.moments, self, self.moments.at[i].add(v))
+        return eqx.tree_at(lambda b: b.moments, self, set_at(self.moments, i, v, add=True))
 
     def rotate(self, node: int, omega, directors=("d1", "d2")) -> "Boundary":
         """Rotate the local frames of a node's directors by the rotation vector ``omega``
@@ -252,20 +253,20 @@ class Boundary(eqx.Module):
         follow the rotation: a fixed ``d1*`` becomes ``exp(lam [omega]_x) D1*``.  Including
         ``"d0"`` rotates a prescribed position about the global origin."""
         i = self._node(node)
-        w = jnp.asarray(omega, jnp.float64)
+        w = as_float(namespace(omega), omega)
         if w.shape != (3,):
             raise ValueError(f"omega must have shape (3,), got {tuple(w.shape)}")
         rot = self.rotation
         for d in directors:
-            rot = rot.at[i, _director_index(d)].set(w)
+            rot = set_at(rot, (i, _director_index(d)), w)
         return eqx.tree_at(lambda b: b.rotation, self, rot)
 
     def gravity(self, g) -> "Boundary":
         """Uniform body force per unit mass ``g`` (3,) [m/s^2], enters through ``B^i`` (B.2)."""
-        g = jnp.asarray(g, jnp.float64)
+        g = as_float(namespace(g), g)
         if g.shape != (3,):
             raise ValueError(f"gravity must have shape (3,), got {tuple(g.shape)}")
-        return eqx.tree_at(lambda b: b.body_force, self, g)
+        return eqx.tree_at(lambda b: b.body_force, self, to_jax(g))
 
     # ------------------------------------------------------------------ the two maps
 

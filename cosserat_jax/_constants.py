@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._arrays import as_float, namespace, to_jax
 from ._geometry import ReferenceRod
 from ._material import AbstractMaterial
 from ._validate import check_nonnegative, concrete
@@ -52,11 +53,12 @@ def torsion_function(eta, terms: int = 2000):
         eta: aspect ratio ``H / W`` (> 0), scalar or array.
         terms: number of series terms.
     """
-    eta = jnp.asarray(eta, jnp.float64)
-    e = jnp.minimum(eta, 1.0 / eta)
-    k = 2.0 * jnp.arange(1, terms + 1, dtype=jnp.float64) - 1.0
-    s = jnp.sum(jnp.tanh(k * jnp.pi / (2 * e[..., None])) / k**5, axis=-1)
-    return e * (1 - 192.0 * e / jnp.pi**5 * s)
+    xp = namespace(eta)
+    eta = as_float(xp, eta)
+    e = xp.minimum(eta, 1.0 / eta)
+    k = 2.0 * np.arange(1, terms + 1, dtype=np.float64) - 1.0
+    s = xp.sum(xp.tanh(k * np.pi / (2 * e[..., None])) / k**5, axis=-1)
+    return e * (1 - 192.0 * e / np.pi**5 * s)
 
 
 class PaperPsi(eqx.Module):
@@ -154,37 +156,41 @@ def paper_constants(
         k: hour-glass constant of (121), >= 0 (paper: 0.001).
     """
     check_nonnegative("k", k)
+    xp = namespace(reference, material, k)
     sec = reference.section
-    r1, r2 = sec.I1 / sec.area, sec.I2 / sec.area  # squared radii of gyration
-    L2 = reference.elements.length**2
-    E, mu = material.young, material.shear
-    k = jnp.asarray(k, jnp.float64)
-    zero = jnp.zeros_like(L2)
-    ks = jnp.stack(
+    A, I1, I2, J = (as_float(xp, v) for v in (sec.area, sec.I1, sec.I2, sec.J))
+    r1, r2 = I1 / A, I2 / A  # squared radii of gyration
+    L2 = as_float(xp, reference.elements.length) ** 2
+    E, mu = as_float(xp, material.young), as_float(xp, material.shear)
+    k = as_float(xp, k)
+    zero = xp.zeros_like(L2)
+    ks = xp.stack(
         [
             E * r1 / L2,
             E * r2 / L2,
-            mu * sec.J / sec.area / L2,
+            mu * J / A / L2,
             12 * k * mu * r1 / L2,
             12 * k * mu * r2 / L2,
-            12 * k * mu * jnp.sqrt(r1 * r2) / L2,
+            12 * k * mu * xp.sqrt(r1 * r2) / L2,
             zero,
             zero,
         ],
         axis=-1,
     )
-    return PaperPsi(ks)
+    return PaperPsi(to_jax(ks))
 
 
 def galerkin_constants(reference: ReferenceRod, material) -> PaperPsi:
     """Constants of the linear Galerkin element, Eq. (D.10) (requires ``material.bulk``);
     ``H^2``, ``W^2`` there are ``12 I1/A``, ``12 I2/A`` for a general section."""
+    xp = namespace(reference, material)
     sec = reference.section
-    L2 = reference.elements.length**2
-    K, mu = material.bulk, material.shear
+    A, I1, I2 = (as_float(xp, v) for v in (sec.area, sec.I1, sec.I2))
+    L2 = as_float(xp, reference.elements.length) ** 2
+    K, mu = as_float(xp, material.bulk), as_float(xp, material.shear)
     c = K + 4.0 * mu / 3.0
-    h2, w2 = 12 * sec.I1 / sec.area / L2, 12 * sec.I2 / sec.area / L2
-    ks = jnp.stack(
+    h2, w2 = 12 * I1 / A / L2, 12 * I2 / A / L2
+    ks = xp.stack(
         [
             (mu + c * h2) / 12,
             (mu + c * w2) / 12,
@@ -192,12 +198,12 @@ def galerkin_constants(reference: ReferenceRod, material) -> PaperPsi:
             (c + mu * h2) / 12,
             (c + mu * w2) / 12,
             mu * (4 + h2 + w2) / 12,
-            jnp.broadcast_to((K - 2 * mu / 3) / 6, L2.shape),
+            xp.broadcast_to((K - 2 * mu / 3) / 6, L2.shape),
             mu * (h2 - w2) / 6,
         ],
         axis=-1,
     )
-    return PaperPsi(ks)
+    return PaperPsi(to_jax(ks))
 
 
 INERTIA_PRESETS = ("paper", "integrated", "diagonal")
@@ -222,17 +228,25 @@ def director_inertia(reference: ReferenceRod, preset: str = "paper"):
     y = reference.elements.inertia
     if preset == "integrated":
         return y
-    L = reference.elements.length
+    xp = namespace(reference)
     sec = reference.section
-    y11 = jnp.broadcast_to(12 * sec.I1 / sec.area / jnp.pi**2, L.shape)
-    y22 = jnp.broadcast_to(12 * sec.I2 / sec.area / jnp.pi**2, L.shape)
+    L = as_float(xp, reference.elements.length)
+    A, I1, I2 = (as_float(xp, v) for v in (sec.area, sec.I1, sec.I2))
+    y11 = xp.broadcast_to(12 * I1 / A / np.pi**2, L.shape)
+    y22 = xp.broadcast_to(12 * I2 / A / np.pi**2, L.shape)
     if preset == "paper":
-        y33 = L**2 / jnp.pi**2
+        y33 = L**2 / np.pi**2
         y44 = y55 = (L / BEAM_FREE_FREE_K) ** 4
     else:
         y33 = L**2 / 4
         y44 = L**2 * y11 / 4
         y55 = L**2 * y22 / 4
-    for i, v in ((1, y11), (2, y22), (3, y33), (4, y44), (5, y55)):
-        y = y.at[:, i, i].set(v)
-    return y
+    diagonal = [(i, v) for i, v in ((1, y11), (2, y22), (3, y33), (4, y44), (5, y55))]
+    if xp is jnp:
+        for i, v in diagonal:
+            y = y.at[:, i, i].set(v)
+        return y
+    y = np.array(y)
+    for i, v in diagonal:
+        y[:, i, i] = v
+    return to_jax(y)

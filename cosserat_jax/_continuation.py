@@ -130,7 +130,8 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
 
 def _solve_one_by_one(rod, boundary, load, X0, load_start, batched, solve_kwargs):
     """`solve_batch`'s result from one `solve_equilibrium` call per case (concrete inputs)."""
-    case = lambda tree, i: jax.tree_util.tree_map(lambda a: a[i] if eqx.is_array(a) else a, tree)
+    # NumPy slices: indexing a JAX array eagerly compiles a slicing program per leaf shape
+    case = lambda tree, i: jax.tree_util.tree_map(lambda a: np.asarray(a)[i] if eqx.is_array(a) else a, tree)
     sols = [solve_equilibrium(case(rod, i) if batched[0] else rod, case(boundary, i) if batched[1] else boundary,
                               load=load[i], X0=X0[i], load_start=load_start[i], **dict(solve_kwargs, throw=False))
             for i in range(load.shape[0])]
@@ -254,6 +255,11 @@ class _Steps(eqx.Module):
         return y, ok, sol.stats["num_steps"], sol.state.tangent[:m]
 
 
+# `to_unknowns` as one program for the eager calls below (its ~40 small operations were
+# each compiled anew per rod size)
+_unknowns = eqx.filter_jit(to_unknowns)
+
+
 @functools.partial(jax.jit, static_argnums=2)
 def _bordered_tangent(J, t_prev, n_eigs):
     """From ``J = [R_u, R_lam lam_scale]`` (m, m + 1): the unit tangent ``t`` of the
@@ -314,47 +320,56 @@ def pseudo_arclength(
     check_positive("ds", ds)
     check_int_at_least("max_points", max_points, 2)
     steps = _Steps(fun, int(n_eigs), int(max_newton), float(tol))
-    # scalars go in as arrays: Python floats would be static and recompile every call
-    f64 = lambda v: jnp.asarray(v, jnp.float64)
+    # The path's bookkeeping is NumPy (eager jax.numpy would compile each of its small
+    # operations anew for every problem size); scalars go in as arrays: Python floats
+    # would be static and recompile every call.
+    f64 = lambda v: np.asarray(v, np.float64)
     correct_j = _jitted(steps)
-    correct = lambda yp, yc, t, d: correct_j(yp, yc, t, f64(d), args, f64(lam_scale))
-    u0 = jnp.asarray(u0, jnp.float64)
+
+    def correct(yp, yc, t, d):
+        y, ok, its, J = correct_j(yp, yc, t, f64(d), args, f64(lam_scale))
+        return np.asarray(y), bool(ok), int(its), J
+
+    def tangent_at(J, tp):
+        t, w = _bordered_tangent(J, tp, steps.n_eigs)
+        return np.asarray(t), np.asarray(w)
+
+    u0 = np.asarray(u0, np.float64)
     m = u0.shape[0]
     lam0 = float(lam0)
-    y = jnp.concatenate([u0, jnp.array([lam0 / lam_scale])])
-    e_lam = jnp.zeros(m + 1).at[m].set(1.0)
+    y = np.concatenate([u0, [lam0 / lam_scale]])
+    e_lam = np.zeros(m + 1)
+    e_lam[m] = 1.0
     # The Jacobian at the start, from a corrector at fixed lam started there: u0 solves R,
     # so Newton stops at its first iterate, whose Jacobian it keeps -- also where its step
     # is not finite (the bordered matrix is singular at a bifurcation point, where
     # `switch_branch` starts with its own `tangent0`).
-    tangent_at = lambda J, tp: _bordered_tangent(J, tp, steps.n_eigs)
     _, _, _, J = correct(y, y, e_lam, 0.0)
-    if not bool(jnp.all(jnp.isfinite(J))):
+    if not np.all(np.isfinite(np.asarray(J))):
         raise ValueError("pseudo_arclength: the Jacobian of fun at (u0, lam0) is not finite")
     t, w0 = tangent_at(J, e_lam * float(np.sign(direction) or 1.0))
     if tangent0 is not None:
-        t = jnp.asarray(tangent0, jnp.float64)
+        t = np.asarray(tangent0, np.float64)
         if t.shape != (m + 1,):
             raise ValueError(f"tangent0 must have shape ({m + 1},), got {tuple(t.shape)}")
-        t = t / jnp.linalg.norm(t)
-    ys, ts, ws = [np.asarray(y)], [np.asarray(t)], [np.asarray(w0)]
+        t = t / np.linalg.norm(t)
+    ys, ts, ws = [y], [t], [w0]
     special, reason, completed = [], "", False
     stop = float(lam_stop) / lam_scale
     sense = np.sign(stop - y[m]) or 1.0
     while len(ys) < max_points:
         y_pred = y + ds * t
         y_new, ok, its, J = correct(y_pred, y, t, ds)
-        if not bool(ok):
+        if not ok:
             ds *= 0.5
             if ds < ds_min:
                 reason = f"the corrector failed with the smallest step ds_min = {ds_min:g}"
                 break
             continue
         t_new, w_new = tangent_at(J, t)
-        w_new = np.asarray(w_new)
         # a corrector that lands far from the predictor, or a sharp turn of the tangent,
         # means the step jumped to another part of the curve: retry shorter
-        jumped = float(jnp.linalg.norm(y_new - y_pred)) > 0.5 * ds or float(jnp.dot(t, t_new)) < 0.8
+        jumped = float(np.linalg.norm(y_new - y_pred)) > 0.5 * ds or float(t @ t_new) < 0.8
         if jumped:
             ds *= 0.5
             if ds < ds_min:
@@ -371,11 +386,11 @@ def pseudo_arclength(
         n_old, n_new = int(np.sum(ws[-1] < 0)), int(np.sum(w_new < 0))
         if n_old != n_new:
             k = min(n_old, n_new)  # in ascending order, the eigenvalue that crossed zero
-            kind = "fold" if np.sign(ts[-1][m]) != np.sign(np.asarray(t_new)[m]) else "bifurcation"
-            special.append(_locate(correct, tangent_at, y, ws[-1], t, float(jnp.dot(t, y_new - y)), k, kind,
+            kind = "fold" if np.sign(ts[-1][m]) != np.sign(t_new[m]) else "bifurcation"
+            special.append(_locate(correct, tangent_at, y, ws[-1], t, float(t @ (y_new - y)), k, kind,
                                    len(ys) - 1, m, lam_scale, locate_tol))
-        ys.append(np.asarray(y_new))
-        ts.append(np.asarray(t_new))
+        ys.append(y_new)
+        ts.append(t_new)
         ws.append(w_new)
         y, t = y_new, t_new
         if crossed_stop:
@@ -384,7 +399,7 @@ def pseudo_arclength(
         if stop_at_first_fold and any(p.kind == "fold" for p in special):
             reason = "stopped at the first fold"
             break
-        ds = min(ds * (1.5 if int(its) <= 4 else 1.0), ds_max)
+        ds = min(ds * (1.5 if its <= 4 else 1.0), ds_max)
     else:
         reason = f"max_points = {max_points} reached before lam_stop"
     Y = np.array(ys)
@@ -409,28 +424,30 @@ def _land(correct, tangent_at, y, t, ds, stop, m):
     frac = (stop - float(y[m])) / (step if abs(step) > 1e-300 else 1e-300)
     y_guess = y + frac * ds * t
     # fixed-parameter corrector: constraint lam = stop, i.e. tangent e_lam
-    e = jnp.zeros(m + 1).at[m].set(1.0)
-    anchor = jnp.zeros(m + 1).at[m].set(stop)
+    e, anchor = np.zeros(m + 1), np.zeros(m + 1)
+    e[m], anchor[m] = 1.0, stop
     y_end, ok, _, J = correct(y_guess, anchor, e, 0.0)
-    if not bool(ok):
+    if not ok:
         # Where lam changes slowly along the path (dlam/ds small) the fixed-lam Newton can
         # start too far away: walk the arclength onto lam = stop by secant steps with the
         # ordinary corrector, then fix lam from there.
         d, y_near = frac * ds, None
         for _ in range(4):
             y_try, ok_try, _, _ = correct(y + d * t, y, t, d)
-            if not bool(ok_try) or float(y_try[m]) == float(y[m]):
+            if not ok_try or float(y_try[m]) == float(y[m]):
                 break
             y_near = y_try
             if abs(float(y_try[m]) - stop) <= 1e-10 * max(abs(stop), 1.0):
                 break
             d *= (stop - float(y[m])) / (float(y_try[m]) - float(y[m]))
         if y_near is not None:
-            y_end, ok, _, J = correct(y_near.at[m].set(stop), anchor, e, 0.0)
-    if not bool(ok):
+            y_near = y_near.copy()
+            y_near[m] = stop
+            y_end, ok, _, J = correct(y_near, anchor, e, 0.0)
+    if not ok:
         return y, t, None, False
     t_end, w_end = tangent_at(J, t)
-    return y_end, t_end, np.asarray(w_end), True
+    return y_end, t_end, w_end, True
 
 
 def _locate(correct, tangent_at, y, w_y, t, ds, k, kind, index, m, lam_scale, tol):
@@ -439,8 +456,8 @@ def _locate(correct, tangent_at, y, w_y, t, ds, k, kind, index, m, lam_scale, to
 
     def at(s):
         y_s, ok, _, J = correct(y + s * t, y, t, s)
-        ok = bool(ok) and float(jnp.linalg.norm(y_s - y - s * t)) <= 0.5 * s
-        w = np.asarray(tangent_at(J, t)[1])
+        ok = ok and float(np.linalg.norm(y_s - y - s * t)) <= 0.5 * s
+        w = tangent_at(J, t)[1]
         return y_s, float(w[k]), ok
 
     a, fa = 0.0, float(w_y[k])
@@ -540,7 +557,7 @@ def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, 
     X0 = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
     lam_scale = abs(float(lam_stop) - float(lam0)) if lam_scale is None else float(lam_scale)
 
-    u0 = to_unknowns(boundary, scales, X0, lam0)
+    u0 = _unknowns(boundary, scales, X0, lam0)
     path = pseudo_arclength(_rod_residual, u0, lam0, _load_args(rod, boundary, scales), lam_stop=lam_stop,
                             ds=ds, ds_max=ds_max,
                             lam_scale=lam_scale or 1.0, **kwargs)
@@ -636,7 +653,7 @@ def continue_between(rod: Rod, start: Boundary, end: Boundary, *, X0, s_stop=1.0
         raise ValueError("continue_between: start and end must prescribe the same components")
     scales = default_scales(rod)
     X0 = jnp.asarray(X0, jnp.float64)
-    u0 = to_unknowns(start, scales, X0, 1.0)
+    u0 = _unknowns(start, scales, X0, 1.0)
     args = (rod, start, end, jnp.asarray(1.0), jnp.asarray(0.0), scales)
     path = pseudo_arclength(_rod_residual, u0, 0.0, args, lam_stop=s_stop,
                             ds=ds, ds_max=ds_max, lam_scale=1.0, **kwargs)
@@ -664,7 +681,7 @@ def continue_parameter(make_rod: Callable, boundary: Boundary, *, p0, p_stop, X0
         a `LoadPath` whose ``lam`` is the parameter; ``kappa0`` uses the rod at `p0`.
     """
     scales = default_scales(make_rod(p0))
-    u0 = to_unknowns(boundary, scales, jnp.asarray(X0, jnp.float64), lam)
+    u0 = _unknowns(boundary, scales, jnp.asarray(X0, jnp.float64), lam)
     scale = abs(float(p_stop) - float(p0)) if p_scale is None else float(p_scale)
     kwargs.setdefault("direction", float(np.sign(float(p_stop) - float(p0)) or 1.0))
     path = pseudo_arclength(_parameter_residual, u0, float(p0), (make_rod, boundary, jnp.asarray(lam, jnp.float64), scales),
@@ -696,7 +713,7 @@ def continue_homotopy(rod: Rod, boundary: Boundary, X0, *, lam=1.0, ds=0.05, ds_
     """
     scales = default_scales(rod)
     lam = jnp.asarray(lam, jnp.float64)
-    u0 = to_unknowns(boundary, scales, jnp.asarray(X0, jnp.float64), lam)
+    u0 = _unknowns(boundary, scales, jnp.asarray(X0, jnp.float64), lam)
     r0 = residual(u0, (rod, boundary, lam, scales))
     if not bool(jnp.all(jnp.isfinite(r0))):
         raise ValueError("continue_homotopy: the guess X0 has an element with J <= 0")

@@ -16,6 +16,8 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float
 
+from ._arrays import as_float, namespace, to_jax
+
 
 class ElasticaSolution(eqx.Module):
     """Elastica equilibrium.
@@ -133,33 +135,40 @@ def elastica(
             load is ramped from zero in `continuation_steps` steps (branch I).
         continuation_steps: steps of the load ramp when no guess is given.
     """
-    q = jnp.asarray(P, jnp.float64) * length**2 / bending_stiffness
-    alpha = jnp.deg2rad(jnp.asarray(alpha_deg, jnp.float64))
+    # the scalar bookkeeping in NumPy (for concrete arguments): eager jax.numpy would
+    # compile each small operation in every new process
+    xp = namespace(P, bending_stiffness, length, alpha_deg, kappa0_guess)
+    q = as_float(xp, P) * length**2 / bending_stiffness
+    alpha = xp.deg2rad(as_float(xp, alpha_deg))
     use_guess = kappa0_guess is not None
-    guess = jnp.asarray(0.0 if kappa0_guess is None else kappa0_guess, jnp.float64) * length
-    k0, ok = _clamp_curvature(q, alpha, guess, jnp.asarray(use_guess), continuation_steps)
+    guess = as_float(xp, 0.0 if kappa0_guess is None else kappa0_guess) * length
+    k0, ok = _clamp_curvature(q, alpha, guess, np.asarray(use_guess), continuation_steps)
     ys = _samples(k0, q, alpha, np.linspace(0.0, 1.0, n_points))
+    xp = namespace(k0, ys)  # (traced when called inside a transformation)
+    k0, ys = xp.asarray(k0), xp.asarray(ys)
     x1, x3, th = ys[:, 0] * length, ys[:, 1] * length, ys[:, 2]
-    return ElasticaSolution(
-        s=jnp.linspace(0.0, 1.0, n_points) * length,
+    return ElasticaSolution(**to_jax(dict(
+        s=xp.linspace(0.0, 1.0, n_points) * length,
         x1=x1,
         x3=x3,
         theta=th,
         kappa0=k0 / length,
-        tip=jnp.stack([x1[-1], 0.0, x3[-1]]),
+        tip=xp.stack([x1[-1], xp.zeros_like(x1[-1]), x3[-1]]),
         tip_angle=th[-1],
         converged=ok,
-    )
+    )))
 
 
 def elastica_directors(sol: ElasticaSolution) -> Float[Array, "M 3 3"]:
     """Nodal directors of an elastica state (154) with unit section stretches."""
-    c, s = jnp.cos(sol.theta), jnp.sin(sol.theta)
-    z = jnp.zeros_like(c)
-    d0 = jnp.stack([sol.x1, z, sol.x3], -1)
-    d1 = jnp.stack([c, z, -s], -1)
-    d2 = jnp.stack([z, jnp.ones_like(c), z], -1)
-    return jnp.stack([d0, d1, d2], axis=1)
+    xp = namespace(sol)
+    theta, x1, x3 = (as_float(xp, v) for v in (sol.theta, sol.x1, sol.x3))
+    c, s = xp.cos(theta), xp.sin(theta)
+    z = xp.zeros_like(c)
+    d0 = xp.stack([x1, z, x3], -1)
+    d1 = xp.stack([c, z, -s], -1)
+    d2 = xp.stack([z, xp.ones_like(c), z], -1)
+    return to_jax(xp.stack([d0, d1, d2], axis=1))
 
 
 # --------------------------------------------------------------------- branches

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._arrays import as_float, namespace, to_jax
 from ._section import Section
 from ._validate import check_int_at_least, check_positive, concrete, require_x64
 
@@ -64,43 +65,51 @@ class ElementReference(eqx.Module):
         return self.dhalf * self.volume == 0
 
 
-def _element_reference(n1, n2, section: Section):
-    """Reference constants of one element from its two nodal director triples."""
-    length = jnp.linalg.norm(n2[0] - n1[0])
-    d0 = 0.5 * (n1[0] + n2[0])
-    d1 = 0.5 * (n1[1] + n2[1])
-    d2 = 0.5 * (n1[2] + n2[2])
-    d3 = (n2[0] - n1[0]) / length
-    d4 = (n2[1] - n1[1]) / length
-    d5 = (n2[2] - n1[2]) / length
-    directors = jnp.stack([d0, d1, d2, d3, d4, d5])
-    dmat = jnp.stack([d1, d2, d3], axis=1)  # columns D_1, D_2, D_3
-    reciprocal = jnp.linalg.inv(dmat)  # rows D^1, D^2, D^3 (15)
-    dhalf = jnp.dot(jnp.cross(d1, d2), d3)
+def _element_references(nodes, section: Section):
+    """Reference constants of every element from the nodal directors (N+1, 3, 3): a tuple
+    of arrays with a leading axis N, batched over elements and quadrature points.
+
+    NumPy for concrete inputs (`_arrays`): no compilation, and the quadrature sums keep
+    the exact cancellation of odd integrands (V^alpha, y^{0 alpha} of a straight element
+    are exactly 0, not ~1e-18 -- which would change which state the singular k = 0
+    problems drift to), which XLA's fused, reassociated sums lose.  Traced inputs (a rod
+    built inside `jit`/`grad`) take the same code in `jax.numpy`.
+    """
+    xp = namespace(nodes, section)
+    nodes = as_float(xp, nodes)
+    n1, n2 = nodes[:-1], nodes[1:]
+    length = xp.sqrt(xp.sum((n2[:, 0] - n1[:, 0]) ** 2, axis=-1))
+    inv_length = 1.0 / length[:, None]
+    d0 = 0.5 * (n1[:, 0] + n2[:, 0])
+    d1 = 0.5 * (n1[:, 1] + n2[:, 1])
+    d2 = 0.5 * (n1[:, 2] + n2[:, 2])
+    d3 = (n2[:, 0] - n1[:, 0]) * inv_length
+    d4 = (n2[:, 1] - n1[:, 1]) * inv_length
+    d5 = (n2[:, 2] - n1[:, 2]) * inv_length
+    directors = xp.stack([d0, d1, d2, d3, d4, d5], axis=1)
+    reciprocal = xp.linalg.inv(xp.stack([d1, d2, d3], axis=-1))  # rows D^1, D^2, D^3 (15)
+    dhalf = xp.sum(xp.cross(d1, d2) * d3, axis=-1)
 
     section_pts, section_w = section.quadrature()
-    t3 = 0.5 * length * jnp.asarray(_GAUSS_X)
-    w3 = 0.5 * length * jnp.asarray(_GAUSS_W)
-
-    def at_point(a, b, c):
-        # Covariant base vectors of (A.1) and their reciprocals (A.5).
-        g1 = d1 + c * d4
-        g2 = d2 + c * d5
-        g3 = d3 + a * d4 + b * d5
-        ghalf = jnp.dot(jnp.cross(g1, g2), g3)
-        # G^1 G^{1/2} = G_2 x G_3, G^2 G^{1/2} = G_3 x G_1, G^3 G^{1/2} = G_1 x G_2
-        c1 = jnp.cross(g2, g3)
-        c2 = jnp.cross(g3, g1)
-        c3 = jnp.cross(g1, g2)
-        va1 = c1 * c + c3 * a  # (C.12) integrand times G^{1/2}
-        va2 = c2 * c + c3 * b
-        phi = jnp.array([1.0, a, b, c, a * c, b * c])  # weights of (B.1)
-        return ghalf, jnp.stack([va1, va2]), ghalf * jnp.outer(phi, phi)
-
-    pts = jax.vmap(
-        lambda ab, wab: jax.vmap(lambda c, wc: (wab * wc, at_point(ab[0], ab[1], c)))(t3, w3)
-    )(section_pts, section_w)
-    weights, (ghalf, va, yy) = pts
+    section_pts, section_w = as_float(xp, section_pts), as_float(xp, section_w)
+    # axes: element, section point, theta3bar point, vector component
+    a = section_pts[None, :, None, 0:1]
+    b = section_pts[None, :, None, 1:2]
+    c = (0.5 * length[:, None] * _GAUSS_X[None, :])[:, None, :, None]
+    weights = section_w[None, :, None] * (0.5 * length[:, None] * _GAUSS_W[None, :])[:, None, :]
+    at = lambda v: v[:, None, None, :]
+    # covariant base vectors of (A.1) and their reciprocals (A.5)
+    g1 = at(d1) + c * at(d4)
+    g2 = at(d2) + c * at(d5)
+    g3 = at(d3) + a * at(d4) + b * at(d5)
+    # G^1 G^{1/2} = G_2 x G_3, G^2 G^{1/2} = G_3 x G_1, G^3 G^{1/2} = G_1 x G_2
+    c1, c2, c3 = xp.cross(g2, g3), xp.cross(g3, g1), xp.cross(g1, g2)
+    ghalf = xp.sum(c3 * g3, axis=-1)
+    va = xp.stack([c1 * c + c3 * a, c2 * c + c3 * b], axis=-2)  # (C.12) integrands times G^{1/2}
+    one = xp.ones_like(ghalf)
+    a, b, c = (xp.broadcast_to(v[..., 0], ghalf.shape) for v in (a, b, c))
+    phi = xp.stack([one, a, b, c, a * c, b * c], axis=-1)  # weights of (B.1)
+    yy = ghalf[..., None, None] * (phi[..., :, None] * phi[..., None, :])
 
     n_half = section_pts.shape[0] // 2
 
@@ -108,42 +117,15 @@ def _element_reference(n1, n2, section: Section):
         # add the values at opposite points first (section points p and p + n/2, see
         # `Section.quadrature`; theta3bar and -theta3bar), so that odd integrands (V^alpha
         # of a straight element) vanish exactly instead of to round-off
-        g = weights.reshape(weights.shape + (1,) * (f.ndim - 2)) * f
+        g = weights.reshape(weights.shape + (1,) * (f.ndim - 3)) * f
         if section_pts.shape[0] % 2 == 0:
-            g = g[:n_half] + g[n_half:]
-        return jnp.sum(g[:, :2] + g[:, ::-1][:, :2], axis=(0, 1))
+            g = g[:, :n_half] + g[:, n_half:]
+        return xp.sum(g[:, :, :2] + g[:, :, ::-1][:, :, :2], axis=(1, 2))
 
     vol = integral(ghalf)  # D^{1/2} V
-    v_alpha = integral(va) / vol
-    inertia = integral(yy) / vol
+    v_alpha = integral(va) / vol[:, None, None]
+    inertia = integral(yy) / vol[:, None, None]
     return directors, reciprocal, dhalf, vol / dhalf, v_alpha, inertia, length
-
-
-# Elements per eager batch of `_element_references`: the eager operations then have the
-# same shapes for every N up to it (and its multiples), so XLA compiles them once.
-_ELEMENT_CHUNK = 16
-
-
-def _element_references(nodes, section: Section):
-    """`_element_reference` of every element: a tuple of arrays with a leading axis N.
-
-    Eager on purpose: compiled by XLA, the quadrature sums lose the exact cancellation
-    of odd integrands (V^alpha, y^{0 alpha} of a straight element come out ~1e-18, not
-    0), which changes which state the singular k = 0 problems drift to.  Run eagerly on
-    all N elements at once, each of its ~80 operations would be compiled anew for every
-    rod size (1.5 s per new N); on concrete inputs it runs on fixed-size batches of
-    `_ELEMENT_CHUNK` elements (the last one padded with copies of the last element), the
-    same operations element by element, so every N shares their compilations.  Traced
-    inputs (a rod built inside `jit`/`grad`) take one `vmap` in the caller's program.
-    """
-    batched = jax.vmap(_element_reference, in_axes=(0, 0, None))
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((nodes, section))):
-        return batched(nodes[:-1], nodes[1:], section)
-    X = np.asarray(nodes)
-    n = X.shape[0] - 1
-    idx = np.minimum(np.arange(-(-n // _ELEMENT_CHUNK) * _ELEMENT_CHUNK), n - 1)
-    parts = [batched(X[i], X[i + 1], section) for i in idx.reshape(-1, _ELEMENT_CHUNK)]
-    return tuple(jnp.asarray(np.concatenate([np.asarray(p[k]) for p in parts])[:n]) for k in range(len(parts[0])))
 
 
 class ReferenceRod(eqx.Module):
@@ -173,14 +155,14 @@ class ReferenceRod(eqx.Module):
             raise ValueError("give either height and width or section=, not both")
         if not isinstance(section, Section):
             raise TypeError(f"section must be a Section, got {type(section).__name__}")
-        nodes = jnp.asarray(nodes, dtype=jnp.float64)
+        nodes = to_jax(as_float(namespace(nodes), nodes))
         if nodes.ndim != 3 or nodes.shape[1:] != (3, 3) or nodes.shape[0] < 2:
             raise ValueError(
                 f"nodes must have shape (N+1, 3, 3) with N >= 1, got {tuple(nodes.shape)}"
             )
         self.nodes = nodes
         self.section = section
-        directors, reciprocal, dhalf, volume, v_alpha, inertia, length = _element_references(nodes, section)
+        directors, reciprocal, dhalf, volume, v_alpha, inertia, length = to_jax(_element_references(nodes, section))
         self.elements = ElementReference(
             length=length,
             directors=directors,

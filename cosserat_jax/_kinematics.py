@@ -99,6 +99,9 @@ def element_kinematics(d: Float[Array, "6 3"], eref) -> Kinematics:
     return Kinematics(F, J, beta, kappa, omega, Fbar, Cbar, Jbar, dinv)
 
 
+# jitted: called eagerly (post-processing), its ~100 small operations were each compiled
+# anew per rod size; as one program it compiles once per size
+@eqx.filter_jit
 def rod_kinematics(X: Directors, reference) -> Kinematics:
     """`element_kinematics` of every element (leaves with a leading element axis)."""
     d = element_directors(X, reference.elements.length)

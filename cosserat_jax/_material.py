@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._arrays import as_float, namespace
 from ._kinematics import det3
 from ._validate import check_open_interval, check_positive
 
@@ -69,6 +70,8 @@ class AbstractMaterial(eqx.Module):
 
 
 def _moduli_from_mu_nu(mu, nu):
+    xp = namespace(mu, nu)  # NumPy scalars for a concrete material: no eager compilations
+    mu, nu = as_float(xp, mu), as_float(xp, nu)
     bulk = 2 * mu * (1 + nu) / (3 * (1 - 2 * nu))  # Eq. (89)
     young = 2 * mu * (1 + nu)
     return bulk, young

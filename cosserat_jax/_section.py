@@ -24,10 +24,10 @@ used to draw it and as the contact thickness, not in the mechanics.
 """
 
 import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._arrays import as_float, namespace, to_jax
 from ._validate import check_positive, concrete
 
 SECTION_SHAPES = ("rectangle", "circle", "ellipse", "general")
@@ -78,16 +78,18 @@ class Section(eqx.Module):
         ``J`` from the Saint-Venant series (114)."""
         check_positive("height", height)
         check_positive("width", width)
-        H, W = jnp.asarray(height, jnp.float64), jnp.asarray(width, jnp.float64)
-        return cls(H * W, H**3 * W / 12, H * W**3 / 12, _rectangle_torsion(H, W), H, W, "rectangle")
+        xp = namespace(height, width)
+        H, W = as_float(xp, height), as_float(xp, width)
+        return cls(*to_jax((H * W, H**3 * W / 12, H * W**3 / 12, _rectangle_torsion(H, W), H, W)), "rectangle")
 
     @classmethod
     def circle(cls, radius) -> "Section":
         """Solid circle of radius ``r``: ``A = pi r^2``, ``I1 = I2 = pi r^4/4``, ``J = pi r^4/2``."""
         check_positive("radius", radius)
-        r = jnp.asarray(radius, jnp.float64)
-        I = jnp.pi * r**4 / 4
-        return cls(jnp.pi * r**2, I, I, 2 * I, 2 * r, 2 * r, "circle")
+        xp = namespace(radius)
+        r = as_float(xp, radius)
+        I = np.pi * r**4 / 4
+        return cls(*to_jax((np.pi * r**2, I, I, 2 * I, 2 * r, 2 * r)), "circle")
 
     @classmethod
     def ellipse(cls, a1, a2) -> "Section":
@@ -95,9 +97,10 @@ class Section(eqx.Module):
         ``I1 = pi a1^3 a2/4``, ``I2 = pi a1 a2^3/4``, ``J = pi a1^3 a2^3/(a1^2 + a2^2)``."""
         check_positive("a1", a1)
         check_positive("a2", a2)
-        a, b = jnp.asarray(a1, jnp.float64), jnp.asarray(a2, jnp.float64)
-        return cls(jnp.pi * a * b, jnp.pi * a**3 * b / 4, jnp.pi * a * b**3 / 4,
-                   jnp.pi * a**3 * b**3 / (a**2 + b**2), 2 * a, 2 * b, "ellipse")
+        xp = namespace(a1, a2)
+        a, b = as_float(xp, a1), as_float(xp, a2)
+        return cls(*to_jax((np.pi * a * b, np.pi * a**3 * b / 4, np.pi * a * b**3 / 4,
+                            np.pi * a**3 * b**3 / (a**2 + b**2), 2 * a, 2 * b)), "ellipse")
 
     @classmethod
     def general(cls, area, I1, I2, J, height=None, width=None) -> "Section":
@@ -107,24 +110,29 @@ class Section(eqx.Module):
         ``height``, ``width`` default to the rectangle with the same radii of gyration,
         ``sqrt(12 I_alpha / A)``.
         """
-        vals = [jnp.asarray(v, jnp.float64) for v in (area, I1, I2, J)]
+        xp = namespace(area, I1, I2, J, height, width)
+        vals = [as_float(xp, v) for v in (area, I1, I2, J)]
         for name, v in zip(("area", "I1", "I2", "J"), vals):
             check_positive(f"section {name}", v)
         A, i1, i2, j = vals
-        h = jnp.sqrt(12 * i1 / A) if height is None else jnp.asarray(height, jnp.float64)
-        w = jnp.sqrt(12 * i2 / A) if width is None else jnp.asarray(width, jnp.float64)
-        return cls(A, i1, i2, j, h, w, "general")
+        h = xp.sqrt(12 * i1 / A) if height is None else as_float(xp, height)
+        w = xp.sqrt(12 * i2 / A) if width is None else as_float(xp, width)
+        return cls(*to_jax((A, i1, i2, j, h, w)), "general")
 
     @property
     def gyration(self) -> tuple:
-        """Radii of gyration ``(sqrt(I1/A), sqrt(I2/A))`` [m]."""
-        return jnp.sqrt(self.I1 / self.area), jnp.sqrt(self.I2 / self.area)
+        """Radii of gyration ``(sqrt(I1/A), sqrt(I2/A))`` [m] (NumPy scalars for a concrete
+        section)."""
+        xp = namespace(self)
+        A = as_float(xp, self.area)
+        return xp.sqrt(as_float(xp, self.I1) / A), xp.sqrt(as_float(xp, self.I2) / A)
 
     def quadrature(self):
         """Points ``(theta^1, theta^2)`` (4, 2) [m] and weights (4,) [m^2] of the rule that
         integrates every polynomial of degree <= 3 the element integrals need (module doc).
         Points ``p`` and ``p + 2`` are opposite (the element integrals add them first)."""
+        xp = namespace(self)
         r1, r2 = self.gyration
-        s = jnp.asarray(np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float))
-        pts = s * jnp.stack([r1, r2])
-        return pts, jnp.full(4, self.area / 4)
+        s = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float)
+        pts = s * xp.stack([r1, r2])
+        return pts, xp.full(4, as_float(xp, self.area) / 4)

@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._arrays import as_float, namespace
 from ._boundary import Boundary
 from ._constants import BEAM_FREE_FREE_K, PaperPsi
 from ._continuation import solve_batch
@@ -147,23 +148,28 @@ COARSE_LOADS = (2e-4, 4e-4, 6e-4, 8e-4, 1e-3)  # P / (mu* A), below the N = 4 br
 def _two_directions(reference, P):
     """The partial clamp (156) with a tip force along e1 (in plane) and along e2."""
     base = cantilever_boundary(reference, 0.0, 90.0)
-    e = jnp.eye(3)
+    e = np.eye(3)
     return base.load(-1, "d0", P * e[0]), base.load(-1, "d0", P * e[1])
 
 
 def _tips(rod, loads, **kw):
     """Tip displacements (2, L, 3) and converged flags (2, L) under the tip force along e1
     and along e2 at each of the L `loads`."""
-    unit = rod.material.mu * rod.reference.area
+    # NumPy where concrete (also inside the fit's gradient, which traces only the
+    # constants): eager jax.numpy would compile each of these small operations
+    xp = namespace(rod.material, rod.reference)
+    unit = as_float(xp, rod.material.mu) * as_float(xp, rod.reference.area)
     L = loads.shape[0]
+    dirs = _two_directions(rod.reference, unit)
+    xp = namespace(dirs, loads)
     # both directions in one batched solve: a gradient through it then holds one solve
     # (and its adjoint) instead of two, which halves its compilation
-    both = jax.tree_util.tree_map(lambda *b: jnp.repeat(jnp.stack(b), L, axis=0),
-                                  *_two_directions(rod.reference, unit))
-    s = solve_batch(rod, both, jnp.tile(loads, 2), batched_boundary=True, load_steps=4, check_tangent=False,
-                    devices=[jax.devices()[0]], **kw)
-    tips = s.X[:, -1, 0] - rod.reference.nodes[-1, 0]
-    return tips.reshape(2, L, 3), s.converged.reshape(2, L)
+    both = jax.tree_util.tree_map(lambda *b: xp.repeat(xp.stack([xp.asarray(v) for v in b]), L, axis=0), *dirs)
+    s = solve_batch(rod, both, xp.tile(as_float(xp, loads), 2), batched_boundary=True, load_steps=4,
+                    check_tangent=False, devices=[jax.devices()[0]], **kw)
+    xp = namespace(s.X)
+    tips = as_float(xp, s.X)[:, -1, 0] - as_float(xp, rod.reference.nodes)[-1, 0]
+    return tips.reshape(2, L, 3), xp.asarray(s.converged).reshape(2, L)
 
 
 def coarse_tip_error(tips, reference_tips):

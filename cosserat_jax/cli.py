@@ -205,6 +205,7 @@ def _figure9_10_11c(args, summary, progress):
     from . import plotting, problems
     from ._constants import HOURGLASS_CONTROL_K
     from ._continuation import continue_load, path_planar_stability
+    from ._elliptic import branch_curves
     from ._postprocess import bending_stiffness
 
     n = 8 if args.fast else 32
@@ -239,18 +240,18 @@ def _figure9_10_11c(args, summary, progress):
         lp = f9["paths"]["curled"]
         marks.append((float(lp.kappa0[lp.path.folds[0].index]), f9["fold"]))
     q_top = 0.05 * unit / EI
-    el = problems.elastica_branches(q_top, 90.0)
+    el = branch_curves(q_top, 90.0)  # closed form (elliptic integrals)
     scale = EI / unit  # q -> P/(mu* A)
-    elas = [("elastica I", el["I"].u[:, 0], el["I"].lam * scale)]
-    elas += [("elastica curled", c.u[:, 0], c.lam * scale) for c in el["curled"]]
+    elas = [("elastica I", el["I"]["kappa0"], el["I"]["q"] * scale)]
+    elas += [("elastica curled", c["kappa0"], c["q"] * scale) for c in el["curled"]]
     for c in el["curled"]:
-        marks += [(float(f.u[0]), f.lam * scale) for f in c.folds]
+        marks += [(f["kappa0"], f["q"] * scale) for f in c["folds"]]
     plotting.figure10(curves, elas, marks, path=os.path.join(args.out, "fig10_branches.png"))
     summary["fig10"] = {
         "elements": n,
         "branch_one_limit_paper_k": one.limit_points[:1],
         "curled_fold_cosserat": f9["fold"],
-        "curled_fold_elastica": [f.lam * scale for c in el["curled"] for f in c.folds],
+        "curled_fold_elastica": [f["q"] * scale for c in el["curled"] for f in c["folds"]],
     }
 
     progress("Fig. 11(c): branch II at the highest load against N")
@@ -348,7 +349,7 @@ def _figure8(args, summary, progress):
     import numpy as np
 
     from . import plotting, problems
-    from ._elastica import elastica
+    from ._elliptic import elastica_exact
     from ._postprocess import bending_stiffness
 
     n8 = 8 if args.fast else 32
@@ -358,7 +359,7 @@ def _figure8(args, summary, progress):
     for p in loads8:
         res = problems.cantilever(n8, p, 90.0, start="elastica")
         rod = res.rod
-        el = elastica(p * 1e10 * 0.01, float(bending_stiffness(rod)), 1.0, 90.0)
+        el = elastica_exact(p * 1e10 * 0.01, float(bending_stiffness(rod)), 1.0, 90.0)
         states.append(res.solution.X)
         elas.append((np.asarray(el.x1), np.asarray(el.x3)))
         row = res.to_json()
@@ -400,7 +401,7 @@ def _figure12(args, summary, progress):
     import numpy as np
 
     from . import plotting, problems
-    from ._elastica import elastica
+    from ._elliptic import elastica_exact
     from ._postprocess import bending_stiffness
 
     n12 = 8 if args.fast else 32
@@ -416,7 +417,7 @@ def _figure12(args, summary, progress):
         if r > 1:
             EI = float(bending_stiffness(res.rod))
             P = r * problems.euler_load(res.rod)
-            el = elastica(P, EI, 1.0, 0.0, kappa0_guess=problems.compressed_elastica_kappa0(P / EI))
+            el = elastica_exact(P, EI, 1.0, 0.0, kappa0_guess=problems.compressed_elastica_kappa0(P / EI))
             curves.append((np.asarray(el.x3), np.asarray(el.x1), "-", f"elastica {r:g}"))
     plotting.figure_centerlines(curves, title=f"Fig. 12: compressive end force, N = {n12}",
                                 path=os.path.join(args.out, "fig12_buckling.png"))
@@ -455,9 +456,9 @@ FIGURE_UNITS = {
     "fitting": _figure_fitting,
 }
 # The longest unit first; then the units are ordered so that a second worker compiles the
-# programs most units share (the static solve, the elastica) early, where the CLI's
-# persistent cache passes them on to the other worker, and ends with short units, so that
-# a pool of workers that takes the next unit when it is free ends at about the same time.
+# program most units share (the static solve) early, where the CLI's persistent cache
+# passes it on to the other worker, and ends with short units, so that a pool of workers
+# that takes the next unit when it is free ends at about the same time.
 _UNIT_SCHEDULE = ("fig9_10_11c", "fig3_7", "fig8", "fig11", "fitting", "fig4", "vibration", "fig5", "fig12")
 
 

@@ -14,8 +14,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._arrays import namespace
 from ._boundary import Boundary
-from ._elastica import elastica, elastica_directors
+from ._elastica import elastica_directors
+from ._elliptic import branch_curves, centreline, elastica_exact, mode_solutions
 from ._energy import Rod, make_rod
 from ._geometry import straight_rod
 from ._material import MooneyRivlin
@@ -41,7 +43,8 @@ def cantilever_boundary(reference, P, alpha_deg, *, planar: bool = False) -> Bou
     (``d0* . e2 = d1* . e2 = 0``, ``d2* || e2``): the 5(N+1) unknowns of Section 10.
     """
     a = np.deg2rad(alpha_deg)
-    force = jnp.stack([P * jnp.sin(a), 0.0 * P, -P * jnp.cos(a)])
+    xp = namespace(P, alpha_deg)
+    force = xp.stack([P * xp.sin(a), 0.0 * P, -P * xp.cos(a)])
     b = (
         Boundary.free(reference)
         .fix(0, "d0")
@@ -149,7 +152,7 @@ def cantilever(
         if limit_factor is not None:
             limit = limit_factor * float(load)
     else:
-        el = elastica(P, float(bending_stiffness(rod)), length, angle_deg, n_points=n_elements + 1)
+        el = elastica_exact(P, float(bending_stiffness(rod)), length, angle_deg, n_points=n_elements + 1)
         X0 = elastica_directors(el)
         sol = solve_equilibrium(rod, boundary, load=1.0, X0=X0, continuation=False, throw=False)
     return CantileverResult(rod, boundary, sol, float(load), start, limit)
@@ -326,7 +329,7 @@ def ring_element(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsion
     check_int_at_least("elements", n_elements, 1)
     rod = _single_element(slenderness, n_elements, k=k)
     ref = rod.reference
-    e3 = jnp.array([0.0, 0.0, 1.0])
+    e3 = np.array([0.0, 0.0, 1.0])
     b = (Boundary.free(ref).fix(0, "d0").fix(1, "d0", [0, 1])
          .fix(0, "d1", [1]).fix(1, "d1", [1]).fix(0, "d2", [0, 2]).fix(1, "d2", [0, 2])
          .load(0, "d1", e3).load(1, "d1", -e3))
@@ -365,7 +368,7 @@ def rod_kinematics_J(rod: Rod, X):
     """Mean element ``J`` (the element-wise constructions are uniform)."""
     from ._kinematics import rod_kinematics
 
-    return jnp.mean(rod_kinematics(jnp.asarray(X), rod.reference).J)
+    return np.mean(np.asarray(rod_kinematics(X, rod.reference).J))
 
 
 def torsion_element(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsionResult:
@@ -388,13 +391,14 @@ def torsion_element(n_elements: int, slenderness: float, *, k=0.001) -> RingTors
         return np.array([[c_, s_, 0.0], [-s_, c_, 0.0], [0.0, 0.0, 1.0]])
 
     A, B = frame(-g / 2), frame(g / 2)
-    e1, e2 = jnp.eye(3)[0], jnp.eye(3)[1]
+    e1, e2 = np.eye(3)[0], np.eye(3)[1]
     b = Boundary.free(ref).fix(0, "d0").fix(1, "d0", [0, 1])
     for node, R in ((0, A), (1, B)):
         b = (b.with_frame(node, "d1", R).fix(node, "d1", [1, 2], 0.0, ramp=False)
              .with_frame(node, "d2", R).fix(node, "d2", [0, 2], 0.0, ramp=False))
     b = b.load(0, "d1", -e2).load(0, "d2", e1).load(1, "d1", e2).load(1, "d2", -e1)
-    X0 = ref.nodes.at[0, 1].set(A[0]).at[0, 2].set(A[1]).at[1, 1].set(B[0]).at[1, 2].set(B[1])
+    X0 = np.array(ref.nodes)
+    X0[0, 1], X0[0, 2], X0[1, 1], X0[1, 2] = A[0], A[1], B[0], B[1]
     from ._energy import internal_forces
 
     mu = float(rod.material.mu)
@@ -561,7 +565,7 @@ def buckling(n_elements=32, load_ratio=1.5, *, slenderness=10.0, k=0.001) -> Can
         q = P / EI
         k0 = compressed_elastica_kappa0(q)
         if k0 > 0:
-            el = elastica(P, EI, 1.0, 0.0, n_points=n_elements + 1, kappa0_guess=k0)
+            el = elastica_exact(P, EI, 1.0, 0.0, n_points=n_elements + 1, kappa0_guess=k0)
             bent = solve_equilibrium(rod, b, load=1.0, X0=elastica_directors(el),
                                      continuation=False, throw=False)
             if bool(bent.converged):
@@ -641,8 +645,8 @@ def fig8_table(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, k=0.001
     for p in loads:
         paper = cantilever(n_elements, p, 90.0, k=k, start="elastica")
         rod = paper.rod
-        el = elastica(p * float(rod.material.mu) * float(rod.reference.area),
-                      float(bending_stiffness(rod)), 1.0, 90.0)
+        el = elastica_exact(p * float(rod.material.mu) * float(rod.reference.area),
+                            float(bending_stiffness(rod)), 1.0, 90.0)
         zero = states.get(p)
         rows.append({
             "load": p,
@@ -902,7 +906,6 @@ def cosserat_curled_branch(n_elements=32, top=0.05, kappa0_l=None, *, start="mom
         N = 32); treat them as read-only.
     """
     from ._continuation import continue_load
-    from ._elastica import elastica_roots
 
     if start not in ("moment", "elastica"):
         raise ValueError(f"start must be 'moment' or 'elastica', got {start!r}")
@@ -919,13 +922,12 @@ def cosserat_curled_branch(n_elements=32, top=0.05, kappa0_l=None, *, start="mom
         L = float(rod.reference.total_length)
         q = top * unit * L**2 / EI
         if kappa0_l is None:
-            el_one = elastica(top * unit, EI, L, angle_deg)
-            roots = [r for r in elastica_roots(q, angle_deg)
-                     if abs(r - float(el_one.kappa0) * L) > 1e-6 * max(1.0, abs(r))]
+            # the curled roots: every mode but branch I's (mode 0) and the straight state
+            roots = [k0 for j, _, k0 in mode_solutions(q, angle_deg) if j > 0]
             if not roots:
                 raise ValueError(f"no curled elastica solution at P/(mu* A) = {top}")
             kappa0_l = min(roots, key=abs)
-        el = elastica(top * unit, EI, L, angle_deg, n_points=n_elements + 1, kappa0_guess=kappa0_l / L)
+        el = elastica_exact(top * unit, EI, L, angle_deg, n_points=n_elements + 1, kappa0_guess=kappa0_l / L)
         sol = solve_equilibrium(rod, b, load=top, X0=elastica_directors(el), continuation=False,
                                 throw=False)
         if not bool(sol.converged):
@@ -963,8 +965,7 @@ def fig9_states(n_elements=32, loads=FIG9_LOADS, *, k=HOURGLASS_CONTROL_K, slend
     b = cantilever_boundary(rod.reference, unit, 90.0)
     loads = np.asarray(sorted(loads), float)
     top = float(loads[-1])
-    # the elastica first: in `figures`, another worker meanwhile compiles the static solve
-    # that the end-moment protocol below needs, and it passes on through the persistent cache
+    # (closed form: no compilation)
     elastica_shapes = _elastica_branch_shapes(loads, unit, float(bending_stiffness(rod)),
                                               float(rod.reference.total_length))
     one = continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.05, ds_max=0.2, stop_at_first_fold=True)
@@ -997,31 +998,34 @@ def fig9_states(n_elements=32, loads=FIG9_LOADS, *, k=HOURGLASS_CONTROL_K, slend
 
 
 def _elastica_branch_shapes(loads, unit, EI, L):
-    """Elastica centrelines ``(x3, x1)`` on branches I, II, III at each ``P/(mu* A)`` (None
-    where the branch does not exist): the curled curve of `elastica_branches` split at its
-    fold like `curled_sides`, its ``kappa0`` interpolated at each load as the shooting guess."""
+    """Elastica centrelines ``(x3, x1)`` [m] on branches I, II, III at each ``P/(mu* A)``
+    (None where the branch does not exist), in closed form (`_elliptic`): branch I is mode
+    0; the first curled curve (modes 1 and 2) is split at its fold like `curled_sides`, the
+    side that ends at ``kappa0 > 0`` at the top load being branch II."""
     q = np.asarray(loads) * unit * L**2 / EI
-    br = elastica_branches(float(q[-1]), 90.0)
-    sides = {}
-    for c in br["curled"]:
-        if not c.folds:
-            continue
-        i = c.folds[0].index + 1
-        for qs, ks in ((c.lam[:i][::-1], c.u[:i, 0][::-1]), (c.lam[i:], c.u[i:, 0])):
-            sides.setdefault("II" if ks[-1] > 0 else "III", (qs, ks))
-        break
+    curves = branch_curves(float(q[-1]) * (1 + 1e-12), 90.0)
+    curled = next((c for c in curves["curled"] if c["folds"]), None)
     out = {b: [] for b in ("I", "II", "III")}
-    for p, qi in zip(loads, q):
-        P = p * unit
-        out["I"].append(elastica(P, EI, L, 90.0, n_points=101))
-        for b in ("II", "III"):
-            if b not in sides or not sides[b][0][0] <= qi <= sides[b][0][-1] * (1 + 1e-9):
-                out[b].append(None)
-                continue
-            guess = float(np.interp(qi, *sides[b])) / L
-            out[b].append(elastica(P, EI, L, 90.0, n_points=101, kappa0_guess=guess))
-    return {b: [None if el is None or not bool(el.converged) else (np.asarray(el.x3), np.asarray(el.x1))
-                for el in v] for b, v in out.items()}
+    s = np.linspace(0.0, 1.0, 101)
+    shape = lambda qi, j, k: tuple(v * L for v in centreline(qi, 90.0, j, k, s)[1::-1])
+    for qi in q:
+        sols = mode_solutions(qi, 90.0, max_mode=2)
+        out["I"].append(next((shape(qi, j, k) for j, k, _ in sols if j == 0), None))
+        if curled is None:
+            out["II"].append(None)
+            out["III"].append(None)
+            continue
+        tau_fold = curled["folds"][0]["tau"]
+        # the side of the fold holding the curve's end on mode 2 (tau > tau_fold) ends at kappa0 > 0
+        s0 = np.sin(np.pi / 4)
+        side = {}
+        for j, k, _ in sols:
+            if j in (1, 2):
+                tau = -(k - s0) if j == 1 else k - s0
+                side["II" if tau > tau_fold else "III"] = shape(qi, j, k)
+        out["II"].append(side.get("II"))
+        out["III"].append(side.get("III"))
+    return out
 
 
 def _resample(X, n_elements):
