@@ -34,6 +34,17 @@ from ._constants import HOURGLASS_CONTROL_K, torsion_function
 from ._validate import check_int_at_least, check_positive
 
 
+def _clamp_curvature_of(rod: Rod, X) -> float:
+    """`clamp_curvature` of a concrete state, on the rod padded to its size bucket
+    (`_padding`): the inert elements and held copies of the last node leave the clamp's
+    section couple unchanged, and every N of a bucket shares one compiled program (it
+    compiles in ~1 s per rod size)."""
+    from ._padding import pad_rod, pad_state, padded_elements
+
+    padded = pad_rod(rod, padded_elements(rod.n_elements))
+    return float(clamp_curvature(padded, pad_state(np.asarray(X), padded.reference.nodes)))
+
+
 def cantilever_boundary(reference, P, alpha_deg, *, planar: bool = False) -> Boundary:
     """The partial clamp of (156) in 3-D and the end force ``P (sin a e1 - cos a e3)``.
 
@@ -90,7 +101,7 @@ class CantileverResult:
         return {
             "tip": [float(v) for v in X[-1, 0]],
             "tip_angle": float(section_angle(X)[-1]),
-            "kappa0": float(clamp_curvature(self.rod, X)),
+            "kappa0": _clamp_curvature_of(self.rod, X),
             "stretch1_clamp": float(nodal_stretches(X)[0, 0]),
             "converged": bool(sol.converged),
             "iterations": int(sol.iterations),
@@ -1085,7 +1096,7 @@ def fig11c_table(n_values=(8, 16, 32, 64), load=0.05, *, branch="II", k=HOURGLAS
             procedure = "not reached"
         st = planar_stability(rod, b, sol.X, load)
         rows.append({"elements": n, "tip": [float(v) for v in sol.X[-1, 0]],
-                     "kappa0": float(clamp_curvature(rod, sol.X)), "converged": bool(sol.converged),
+                     "kappa0": _clamp_curvature_of(rod, sol.X), "converged": bool(sol.converged),
                      "stable": bool(sol.min_eigenvalues[0] > 0),
                      "unstable_in_plane": st["unstable_in_plane"],
                      "unstable_out_of_plane": st["unstable_out_of_plane"],
