@@ -132,11 +132,12 @@ def _solve_one_by_one(rod, boundary, load, X0, load_start, batched, solve_kwargs
     """`solve_batch`'s result from one `solve_equilibrium` call per case (concrete inputs)."""
     # NumPy slices: indexing a JAX array eagerly compiles a slicing program per leaf shape
     case = lambda tree, i: jax.tree_util.tree_map(lambda a: np.asarray(a)[i] if eqx.is_array(a) else a, tree)
+    load, X0, load_start = np.asarray(load), np.asarray(X0), np.asarray(load_start)
     sols = [solve_equilibrium(case(rod, i) if batched[0] else rod, case(boundary, i) if batched[1] else boundary,
                               load=load[i], X0=X0[i], load_start=load_start[i], **dict(solve_kwargs, throw=False))
             for i in range(load.shape[0])]
     # stacked in NumPy: eager stacking would compile once per batch size and leaf shape
-    return jax.tree_util.tree_map(lambda *a: jnp.asarray(np.stack([np.asarray(x) for x in a])), *sols)
+    return jax.tree_util.tree_map(lambda *a: jax.device_put(np.stack([np.asarray(x) for x in a])), *sols)
 
 
 def _vmapped_solve(rod, boundary, load, X0, load_start, batched, settings):

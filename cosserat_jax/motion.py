@@ -48,6 +48,10 @@ def bernoulli_euler_hz(rod: Rod, support: str, n: int, plane: int = 1) -> float:
 KINDS = ("bending-1", "bending-2", "axial", "torsion", "section-shear", "section-extension")
 
 
+# one program per rod size for the eager calls of `mode_kind` (not each small operation)
+_mass_operator = eqx.filter_jit(mass_operator)
+
+
 def mode_kind(rod: Rod, mode) -> str:
     """Label a mode shape (N+1, 3, 3) of a straight rod along ``e3`` by where its kinetic
     energy sits (lumped by the diagonal of the mass operator).
@@ -57,7 +61,7 @@ def mode_kind(rod: Rod, mode) -> str:
     antisymmetric part of ``(d1* . e2, d2* . e1)``; ``section-shear``: its symmetric part;
     ``section-extension``: ``d1* . e1``, ``d2* . e2``.
     """
-    m = np.asarray(mass_operator(rod).diag)
+    m = np.asarray(_mass_operator(rod).diag)
     w = np.stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], axis=1)  # (n, 3) per director family
     P = np.asarray(mode)
     tors = 0.5 * (P[:, 1, 1] - P[:, 2, 0])
