@@ -96,7 +96,7 @@ from ._dynamics import (
     simulate,
 )
 from ._padding import PAD_MULTIPLE, padded_elements
-from ._static import gravity_work, min_jacobian, solve_equilibrium, total_potential
+from ._static import attach_equilibrium, gravity_work, min_jacobian, solve_equilibrium, total_potential
 
 __version__ = "0.1.0"
 
@@ -139,6 +139,7 @@ __all__ = [
     "section_angle",
     "section_couples",
     "section_moments",
+    "attach_equilibrium",
     "solve_equilibrium",
     "padded_elements",
     "PAD_MULTIPLE",

@@ -17,6 +17,7 @@ maps `solve_equilibrium` over a batch of loads (and rods or boundaries) in one j
 import concurrent.futures
 import dataclasses
 import functools
+import inspect
 from collections.abc import Callable
 
 import equinox as eqx
@@ -33,7 +34,6 @@ from ._static import (
     default_scales,
     residual,
     solve_equilibrium,
-    tangent,
     to_state,
     to_unknowns,
 )
@@ -615,9 +615,10 @@ def _padded(a, size):
 def _load_path(rod, boundary, scales, path, state_lam):
     """`LoadPath` of a `Path`; states at load factor ``state_lam`` (None: the path's own)."""
     lam = np.asarray(path.lam, float) if state_lam is None else np.full(path.lam.shape, float(state_lam))
-    # padded to the next power of two: paths of different lengths share a few programs
+    # padded to the next power of two, at least 128: paths of different lengths share a
+    # few programs (one for the paths of up to 128 points)
     m = lam.shape[0]
-    size = 1 << max(m - 1, 0).bit_length()
+    size = max(128, 1 << max(m - 1, 0).bit_length())
     X, k0, hg = (np.asarray(a)[:m] for a in _path_states(rod, boundary, scales, jnp.asarray(_padded(path.u, size)),
                                                           jnp.asarray(_padded(lam, size))))
     return LoadPath(path=path, X=X, lam=path.lam, tip=X[:, -1, 0], kappa0=k0, hourglass=hg,
@@ -750,10 +751,22 @@ def path_frequencies(rod: Rod, path: LoadPath, n_modes: int = 6) -> np.ndarray:
     return np.asarray(_path_omega2(rod, path.boundary, jnp.asarray(path.X), jnp.asarray(path.lam), n))
 
 
-@eqx.filter_jit
 def _scaled_tangent(rod, boundary, X, lam):
+    """The scaled tangent ``dR/du`` (m, m) on the free components at ``(X, lam)``: the first
+    m columns of the Jacobian that the arclength corrector keeps (`_Steps.correct` at fixed
+    ``lam``, started at the state, with `pseudo_arclength`'s default settings), so that it
+    shares the corrector `continue_load` compiled for the rod and boundary instead of a
+    Jacobian program of its own (2.7 s to compile at N = 8)."""
     scales = default_scales(rod)
-    return tangent(to_unknowns(boundary, scales, X, lam), (rod, boundary, lam, scales))
+    u = np.asarray(_unknowns(boundary, scales, jnp.asarray(X, jnp.float64), lam))
+    m = u.shape[0]
+    y = np.concatenate([u, [float(lam)]])  # lam_scale = 1
+    e_lam = np.zeros(m + 1)
+    e_lam[m] = 1.0
+    defaults = inspect.signature(pseudo_arclength).parameters
+    correct = _jitted(_Steps(_rod_residual, *(defaults[k].default for k in ("n_eigs", "max_newton", "tol"))))
+    _, _, _, J = correct(y, y, e_lam, np.asarray(0.0), _load_args(rod, boundary, scales), np.asarray(1.0))
+    return np.asarray(J)[:, :m]
 
 
 def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 0.0), n_eigs=3):
@@ -776,7 +789,7 @@ def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 
     frame = np.asarray(boundary.frame)
     if not np.array_equal(frame, np.broadcast_to(np.eye(3), frame.shape)):
         raise ValueError("planar_stability needs the global axes as the boundary's local frames")
-    K = np.asarray(_scaled_tangent(rod, boundary, jnp.asarray(X), jnp.asarray(lam, jnp.float64)))
+    K = _scaled_tangent(rod, boundary, X, lam)
     K = 0.5 * (K + K.T)
     n = boundary.n_nodes
     comp = np.broadcast_to(np.arange(3), (n, 3, 3))

@@ -35,8 +35,8 @@ class FitResult(eqx.Module):
     iterations: int = eqx.field(static=True)
 
 
-def _loss_and_ok(observable, loss, params, target):
-    pred, ok = observable(params)
+def _loss_and_ok(observable, loss, params, target, aux=None):
+    pred, ok = observable(params) if aux is None else observable(params, aux)
     return loss(pred, target), ok
 
 
@@ -46,8 +46,8 @@ _value_ok = eqx.filter_jit(_loss_and_ok)
 
 
 @eqx.filter_jit
-def _value_and_grad(observable, loss, params, target):
-    return jax.value_and_grad(lambda p: _loss_and_ok(observable, loss, p, target), has_aux=True)(params)
+def _value_and_grad(observable, loss, params, target, aux=None):
+    return jax.value_and_grad(lambda p: _loss_and_ok(observable, loss, p, target, aux), has_aux=True)(params)
 
 
 @eqx.filter_jit
@@ -117,6 +117,7 @@ def fit(
     loss: Callable = relative_mse,
     divergence: float = 1e6,
     raise_on_failure: bool = False,
+    prepare: Callable | None = None,
 ) -> FitResult:
     """Minimise ``loss(observable(params)[0], target)`` over `params` with optax.
 
@@ -134,12 +135,23 @@ def fit(
         loss: ``(prediction, target) -> scalar``.
         divergence: stop when the loss exceeds ``divergence * best``.
         raise_on_failure: raise `FitError` instead of returning the message.
+        prepare: optional ``params -> aux``, run eagerly (outside the compiled steps) before
+            every evaluation; the observable is then called as ``observable(params, aux)``.
+            For equilibria: `prepare` solves them (`solve_batch`, whose compiled solve
+            every other solve of the rod size shares) and the observable re-attaches them
+            to the parameters with `attach_equilibrium`, so that the gradient program holds
+            no Newton solve (the fitting figure's gradient: ~3x less to compile).
     """
+    if prepare is not None and optimizer is not None:
+        raise ValueError("prepare needs the default optimizer (optimizer=None): its line search runs on "
+                         "the host, where prepare runs; an optax line search would evaluate the "
+                         "observable inside the compiled update, without prepare")
     host_lbfgs = optimizer is None
     optimizer = _LBFGS if host_lbfgs else optimizer
     target = jnp.asarray(target, jnp.float64)
-    value_ok = lambda p: _value_ok(observable, loss, p, target)
-    value_and_grad = lambda p: _value_and_grad(observable, loss, p, target)
+    aux = (lambda p: None) if prepare is None else prepare
+    value_ok = lambda p: _value_ok(observable, loss, p, target, aux(p))
+    value_and_grad = lambda p: _value_and_grad(observable, loss, p, target, aux(p))
 
     def update(grad, state, params, val):
         return _update(optimizer, observable, loss, grad, state, params, val, target)

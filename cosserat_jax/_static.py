@@ -447,6 +447,36 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, cfg, dyn):
     )
 
 
+def attach_equilibrium(rod: Rod, boundary: Boundary, X: Directors, load=1.0, *,
+                       scales: Scales | None = None, tangent: str = "auto", pad: bool = True) -> Directors:
+    """An equilibrium ``X`` (N+1, 3, 3) of `rod` under `boundary` at load factor `load`,
+    returned as a differentiable function of the rod and the boundary.
+
+    The value is ``X`` itself (for instance `solve_equilibrium`'s converged state, solved
+    apart); its derivative is the implicit function theorem's, the same that
+    `solve_equilibrium` carries (`_at_equilibrium`: one solve with the tangent).  A
+    gradient program built on it holds no Newton solve and no load stepping -- `fit`'s
+    ``prepare`` hook solves the equilibria with the shared compiled solve, and the
+    observable attaches them here.  ``X`` must be converged: its derivative is otherwise
+    that of a non-equilibrium.  `scales`, `tangent`, `pad` as in `solve_equilibrium`.
+    """
+    boundary.check(rod.reference)
+    X = jnp.asarray(X, jnp.float64)
+    solver = choose_solver(boundary, None, tangent)
+    n = rod.n_elements
+    m = padded_elements(n) if pad else n
+    scales = default_scales(rod) if scales is None else scales
+    if m != n:
+        rod = pad_rod(rod, m)
+        boundary = pad_boundary(boundary, rod.reference.nodes)
+        X = pad_state(X, rod.reference.nodes)
+    b_all, free, X, scales, solver, _, _ = solve_arguments(rod, boundary, solver, X, scales, check_tangent=False)
+    lam = jnp.asarray(load, jnp.float64)
+    u = jax.lax.stop_gradient(_masked_unknowns(b_all, scales, X, lam))
+    u_f = _at_equilibrium(u, (rod, b_all, lam, scales, free), linear_solver=_linear_solver(solver))
+    return _masked_state(b_all, scales, free, u_f, lam)[..., : n + 1, :, :]
+
+
 def solve_equilibrium(
     rod: Rod,
     boundary: Boundary,

@@ -30,7 +30,7 @@ from ._continuation import solve_batch
 from ._energy import make_rod, strain_energy
 from ._fit import fit
 from ._geometry import straight_rod
-from ._static import solve_equilibrium
+from ._static import attach_equilibrium, solve_equilibrium
 from ._validate import check_int_at_least, check_nonnegative
 from ._vibration import free_matrices
 from .problems import cantilever_boundary, paper_rod
@@ -152,9 +152,9 @@ def _two_directions(reference, P):
     return base.load(-1, "d0", P * e[0]), base.load(-1, "d0", P * e[1])
 
 
-def _tips(rod, loads, **kw):
-    """Tip displacements (2, L, 3) and converged flags (2, L) under the tip force along e1
-    and along e2 at each of the L `loads`."""
+def _cases(rod, loads):
+    """The 2 L load cases of `_tips`: batched boundaries (tip force along e1, then e2, each
+    at every load) and their load factors."""
     # NumPy where concrete (also inside the fit's gradient, which traces only the
     # constants): eager jax.numpy would compile each of these small operations
     xp = namespace(rod.material, rod.reference)
@@ -162,14 +162,39 @@ def _tips(rod, loads, **kw):
     L = loads.shape[0]
     dirs = _two_directions(rod.reference, unit)
     xp = namespace(dirs, loads)
+    both = jax.tree_util.tree_map(lambda *b: xp.repeat(xp.stack([xp.asarray(v) for v in b]), L, axis=0), *dirs)
+    return both, xp.tile(as_float(xp, loads), 2)
+
+
+def _tip_displacements(rod, X):
+    """Tip displacements (2, L, 3) of the 2 L states ``X`` of `_cases`."""
+    xp = namespace(X, rod.reference)
+    return (as_float(xp, X)[:, -1, 0] - as_float(xp, rod.reference.nodes)[-1, 0]).reshape(2, -1, 3)
+
+
+def _solve_cases(rod, loads, **kw):
+    """The equilibria (2 L, N+1, 3, 3) of `_cases` and their converged flags (2 L,)."""
+    both, factors = _cases(rod, loads)
     # both directions in one batched solve: a gradient through it then holds one solve
     # (and its adjoint) instead of two, which halves its compilation
-    both = jax.tree_util.tree_map(lambda *b: xp.repeat(xp.stack([xp.asarray(v) for v in b]), L, axis=0), *dirs)
-    s = solve_batch(rod, both, xp.tile(as_float(xp, loads), 2), batched_boundary=True, load_steps=4,
-                    check_tangent=False, devices=[jax.devices()[0]], **kw)
-    xp = namespace(s.X)
-    tips = as_float(xp, s.X)[:, -1, 0] - as_float(xp, rod.reference.nodes)[-1, 0]
-    return tips.reshape(2, L, 3), xp.asarray(s.converged).reshape(2, L)
+    s = solve_batch(rod, both, factors, batched_boundary=True, load_steps=4, check_tangent=False,
+                    devices=[jax.devices()[0]], **kw)
+    return s.X, s.converged
+
+
+def _tips(rod, loads, **kw):
+    """Tip displacements (2, L, 3) and converged flags (2, L) under the tip force along e1
+    and along e2 at each of the L `loads`."""
+    X, ok = _solve_cases(rod, loads, **kw)
+    return _tip_displacements(rod, X), namespace(ok).asarray(ok).reshape(2, -1)
+
+
+def _attached_tips(rod, loads, X):
+    """`_tips` of equilibria ``X`` solved apart, as a differentiable function of the rod
+    (`attach_equilibrium`): the fit's gradient program then holds no solve."""
+    both, factors = _cases(rod, loads)
+    Xa = jax.vmap(lambda b, lam, x: attach_equilibrium(rod, b, x, lam))(both, factors, X)
+    return _tip_displacements(rod, Xa)
 
 
 def coarse_tip_error(tips, reference_tips):
@@ -200,14 +225,19 @@ def calibrate_coarse(n_coarse: int = 4, n_fine: int = 64, loads=COARSE_LOADS, *,
         k = coarse.psi.k.at[:, 0].mul(p["k1"]).at[:, 1].mul(p["k2"])
         return eqx.tree_at(lambda r: r.psi, coarse, PaperPsi(k))
 
-    def observable(p):
-        tips, ok = _tips(rod_with(p), loads)
-        return tips, ok
+    def prepare(p):
+        # the equilibria by the static solve every rod of the size shares (compiled once)
+        X, ok = _solve_cases(rod_with(p), loads)
+        return np.asarray(X), np.asarray(ok).reshape(2, -1)
+
+    def observable(p, solved):
+        X, ok = solved
+        return _attached_tips(rod_with(p), loads, X), ok
 
     n = coarse.psi.k.shape[0]
     p0 = {"k1": jnp.ones(n), "k2": jnp.ones(n)}
     target = fine[:, :-1]
-    res = fit(observable, p0, target, steps=steps, tol=1e-24)
+    res = fit(observable, p0, target, steps=steps, tol=1e-24, prepare=prepare)
     before, _ = _tips(coarse, check_loads)
     after, _ = _tips(rod_with(res.params), check_loads)
     extra = {

@@ -459,7 +459,7 @@ FIGURE_UNITS = {
 # program most units share (the static solve) early, where the CLI's persistent cache
 # passes it on to the other worker, and ends with short units, so that a pool of workers
 # that takes the next unit when it is free ends at about the same time.
-_UNIT_SCHEDULE = ("fig9_10_11c", "fig3_7", "fig8", "fig11", "fitting", "fig4", "vibration", "fig5", "fig12")
+_UNIT_SCHEDULE = ("fig9_10_11c", "fig3_7", "fitting", "fig8", "fig11", "vibration", "fig4", "fig5", "fig12")
 
 
 def _run_unit(name, args, t0):

@@ -51,6 +51,29 @@ def test_fit_stops_on_unconverged_equilibrium():
             steps=3, raise_on_failure=True)
 
 
+def test_attached_equilibrium_carries_the_implicit_derivative():
+    # `attach_equilibrium` (what case (b)'s fit differentiates, with `prepare` solving the
+    # equilibria apart) against finite differences of the solve itself
+    base = problems.paper_rod(4)
+    unit = float(base.material.mu) * float(base.reference.area)
+    b = problems.cantilever_boundary(base.reference, 4e-4 * unit, 90.0)
+    rod_with = lambda s: eqx.tree_at(lambda r: r.psi, base, cj.PaperPsi(base.psi.k.at[:, 0].mul(s)))
+    solve = lambda s: cj.solve_equilibrium(rod_with(s), b, load_steps=4, check_tangent=False)
+    X = solve(1.0).X
+    tip = lambda s: cj.attach_equilibrium(rod_with(s), b, X)[-1, 0, 0]
+    assert float(tip(1.0)) == float(X[-1, 0, 0])  # the value is the state given
+    g = float(jax.grad(tip)(1.0))
+    # Richardson on central differences, h = 0.02 and 0.01: truncation O(h^4) ~ 1e-9, the
+    # solves' tolerance 1e-10 over h ~ 1e-8 (relative)
+    D = lambda h: (float(solve(1 + h).X[-1, 0, 0]) - float(solve(1 - h).X[-1, 0, 0])) / (2 * h)
+    fd = (4 * D(0.01) - D(0.02)) / 3
+    assert g == pytest.approx(fd, rel=1e-6)
+    assert abs(g) > 1e-6 * abs(float(X[-1, 0, 0]))  # a derivative that can fail the check
+    with pytest.raises(ValueError, match="prepare"):
+        fit(lambda p, aux: (p["k"], True), {"k": jnp.asarray(1.0)}, jnp.ones(()), optax.adam(1e-3),
+            prepare=lambda p: None)
+
+
 def test_notebook_fitting_runs():
     # last in this module: it reuses the programs compiled by the tests above
     run_notebook("fitting")
