@@ -34,15 +34,20 @@ from ._constants import HOURGLASS_CONTROL_K, torsion_function
 from ._validate import check_int_at_least, check_positive
 
 
-def _clamp_curvature_of(rod: Rod, X) -> float:
-    """`clamp_curvature` of a concrete state, on the rod padded to its size bucket
-    (`_padding`): the inert elements and held copies of the last node leave the clamp's
-    section couple unchanged, and every N of a bucket shares one compiled program (it
-    compiles in ~1 s per rod size)."""
+def _on_bucket(rod: Rod, X):
+    """A concrete state and its rod padded to the rod's size bucket (`_padding`): the
+    jitted post-processing then compiles once per bucket, not per N (~1 s each).  The
+    inert elements and held copies of the last node leave every quantity of the real
+    nodes and elements unchanged (section couples, kinematics)."""
     from ._padding import pad_rod, pad_state, padded_elements
 
     padded = pad_rod(rod, padded_elements(rod.n_elements))
-    return float(clamp_curvature(padded, pad_state(np.asarray(X), padded.reference.nodes)))
+    return padded, pad_state(np.asarray(X), padded.reference.nodes)
+
+
+def _clamp_curvature_of(rod: Rod, X) -> float:
+    """`clamp_curvature` of a concrete state (on its bucket's rod, `_on_bucket`)."""
+    return float(clamp_curvature(*_on_bucket(rod, X)))
 
 
 def cantilever_boundary(reference, P, alpha_deg, *, planar: bool = False) -> Boundary:
@@ -379,7 +384,8 @@ def rod_kinematics_J(rod: Rod, X):
     """Mean element ``J`` (the element-wise constructions are uniform)."""
     from ._kinematics import rod_kinematics
 
-    return np.mean(np.asarray(rod_kinematics(X, rod.reference).J))
+    padded, Xp = _on_bucket(rod, X)
+    return np.mean(np.asarray(rod_kinematics(Xp, padded.reference).J)[: rod.n_elements])
 
 
 def torsion_element(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsionResult:
@@ -464,7 +470,8 @@ def ring_chain(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsionRe
 
     rod, b, sol = _chain(n_elements, slenderness, (0.0, 1.0, 0.0), k)
     X = sol.X
-    m = section_moments(X, section_couples(rod, X))
+    padded, Xp = _on_bucket(rod, X)
+    m = np.asarray(section_moments(Xp, section_couples(padded, Xp)))[: n_elements + 1]
     E, H = float(rod.material.young), float(rod.reference.height)
     Mbar = 6 * abs(float(m[-1, 1])) / (E * H**4 * np.pi)
     Xn = np.asarray(X)
@@ -483,7 +490,8 @@ def torsion_chain(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsio
 
     rod, b, sol = _chain(n_elements, slenderness, (0.0, 0.0, 1.0), k)
     X = sol.X
-    m = section_moments(X, section_couples(rod, X))
+    padded, Xp = _on_bucket(rod, X)
+    m = np.asarray(section_moments(Xp, section_couples(padded, Xp)))[: n_elements + 1]
     mu, H = float(rod.material.mu), float(rod.reference.height)
     Tbar = abs(float(m[-1, 2])) / (2 * mu * H**4 * float(torsion_function(1.0)) * np.pi / 3.0)
     Xn = np.asarray(X)
