@@ -67,6 +67,7 @@ from ._newton import DenseNewton
 from ._section import SECTION_SHAPES, Section
 from ._boundary import Boundary, moment_work, rotation_matrix
 from ._elastica import ElasticaSolution, elastica, elastica_directors
+from ._elliptic import elastica_exact
 from ._postprocess import (
     axial_stretches,
     bending_stiffness,
@@ -131,6 +132,7 @@ __all__ = [
     "clamp_curvature",
     "elastica",
     "elastica_directors",
+    "elastica_exact",
     "gravity_work",
     "hourglass_indicator",
     "min_jacobian",

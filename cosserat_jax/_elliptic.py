@@ -267,6 +267,15 @@ def elastica_exact(P, bending_stiffness, length=1.0, alpha_deg=90.0, *, n_points
         tip=np.array([x1[-1] * L, 0.0, x3[-1] * L]), tip_angle=np.float64(th[-1]), converged=np.bool_(True))))
 
 
+def curve_position(j: int, k, alpha_deg=90.0):
+    """Position ``tau`` of mode `j`'s equilibrium with modulus `k` along its curled curve
+    (`branch_curves`): ``-(k - sin(alpha/2))`` on the odd mode, ``+(k - ...)`` on the even
+    one, so that ``tau`` runs from the odd mode's far end through ``kappa0 = 0`` to the even
+    mode's."""
+    s0 = np.sin(_alpha(alpha_deg)[0] / 2)
+    return -(k - s0) if j % 2 else k - s0
+
+
 def _golden_min(f, a, b, iterations=120):
     """Minimiser of a unimodal `f` on ``[a, b]`` (golden section, to round-off in ``k``)."""
     g = 0.5 * (np.sqrt(5.0) - 1.0)
@@ -310,7 +319,8 @@ def branch_curves(q_top, alpha_deg=90.0, *, n: int = 4000):
     out = {"I": {"kappa0": k0[keep], "q": q0[keep]}, "curled": []}
     K_min = float(ellipk(s0 * s0))
     for c in range(1, int(np.sqrt(top) / (2 * K_min)) + 2):
-        parts = [(2 * c - 1, k[::-1], kp[::-1], -(k[::-1] - s0)), (2 * c, k, kp, k - s0)]
+        parts = [(j, kk, kkp, curve_position(j, kk, alpha_deg)) for j, kk, kkp in
+                 ((2 * c - 1, k[::-1], kp[::-1]), (2 * c, k, kp))]
         q = np.concatenate([along(j, kk, kkp)[0] for j, kk, kkp, _ in parts])
         kap = np.concatenate([along(j, kk, kkp)[1] for j, kk, kkp, _ in parts])
         tau = np.concatenate([t for *_, t in parts])
@@ -323,7 +333,7 @@ def branch_curves(q_top, alpha_deg=90.0, *, n: int = 4000):
                 lo, hi = sorted((kk[i - 1], kk[i + 1]))
                 kf = _golden_min(lambda x: float(along(j, x)[0]), lo, hi)
                 qf, kapf = along(j, kf)
-                folds.append({"kappa0": float(kapf), "q": float(qf), "tau": float(-(kf - s0) if j % 2 else kf - s0)})
+                folds.append({"kappa0": float(kapf), "q": float(qf), "tau": float(curve_position(j, kf, alpha_deg))})
         keep = q <= top
         out["curled"].append({"kappa0": kap[keep], "q": q[keep], "tau": tau[keep], "folds": folds})
     return out

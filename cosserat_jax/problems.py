@@ -17,7 +17,7 @@ import numpy as np
 from ._arrays import namespace
 from ._boundary import Boundary
 from ._elastica import elastica_directors
-from ._elliptic import branch_curves, centreline, elastica_exact, mode_solutions
+from ._elliptic import branch_curves, centreline, curve_position, elastica_exact, mode_solutions
 from ._energy import Rod, make_rod
 from ._geometry import straight_rod
 from ._material import MooneyRivlin
@@ -1036,12 +1036,10 @@ def _elastica_branch_shapes(loads, unit, EI, L):
             continue
         tau_fold = curled["folds"][0]["tau"]
         # the side of the fold holding the curve's end on mode 2 (tau > tau_fold) ends at kappa0 > 0
-        s0 = np.sin(np.pi / 4)
         side = {}
         for j, k, _ in sols:
             if j in (1, 2):
-                tau = -(k - s0) if j == 1 else k - s0
-                side["II" if tau > tau_fold else "III"] = shape(qi, j, k)
+                side["II" if curve_position(j, k, 90.0) > tau_fold else "III"] = shape(qi, j, k)
         out["II"].append(side.get("II"))
         out["III"].append(side.get("III"))
     return out
