@@ -37,6 +37,10 @@ from ._validate import check_int_at_least, check_positive
 _DUPLICATIONS = 32  # each quarters the spread of the arguments: 4^-32 ~ 5e-20
 
 
+class BeyondRange(ValueError):
+    """A load whose equilibria need moduli closer to 1 than float64 resolves (``k' < 1e-6``)."""
+
+
 def carlson_rf(x, y, z):
     """Carlson's ``R_F(x, y, z)`` (arrays, ``x, y, z >= 0``, at most one zero)."""
     x, y, z = np.broadcast_arrays(*(np.asarray(v, float) for v in (x, y, z)))
@@ -196,6 +200,9 @@ def mode_solutions(q, alpha_deg=90.0, *, max_mode=None):
     out = [(-1, 0.0, 0.0)] if alpha == 0.0 else []
     for j in range(0, top + 1):
         w = mode_curve(j, k_grid, alpha, kp_grid)[0] - root_q
+        if w[-1] < 0:  # sqrt(q) -> infinity as k -> 1: this mode's last crossing lies beyond the grid
+            raise BeyondRange(f"q = {float(q)!r} is beyond the closed form's range for mode {j} (sqrt(q) <= "
+                             f"{root_q + float(w[-1]):.4g} there, k' >= 1e-6); use the shooting `elastica`")
         for i in np.flatnonzero(np.sign(w[:-1]) * np.sign(w[1:]) < 0):
             k = _bisect_k(j, k_grid[i], k_grid[i + 1], root_q, alpha)
             out.append((j, float(k), mirror * root_q * float(mode_curve(j, k, alpha)[1])))
@@ -236,6 +243,10 @@ def elastica_exact(P, bending_stiffness, length=1.0, alpha_deg=90.0, *, n_points
     Returns:
         An `ElasticaSolution` (``converged`` False when no equilibrium of the mode exists at
         this load).
+
+    Raises:
+        ValueError: bad arguments, or a load beyond the moduli the closed form resolves in
+            float64 (``k' >= 1e-6``: ``q = P L0^2 / E*I*`` up to ~200 on branch I).
     """
     from ._arrays import to_jax
     from ._elastica import ElasticaSolution
@@ -315,6 +326,9 @@ def branch_curves(q_top, alpha_deg=90.0, *, n: int = 4000):
         return rq * rq, mirror * rq * f
 
     q0, k0 = along(0, k, kp)
+    if q0[-1] < top:
+        raise BeyondRange(f"q_top = {top!r} is beyond the closed form's range (q <= {float(q0[-1]):.4g} on "
+                         "branch I, k' >= 1e-6)")
     keep = q0 <= top
     out = {"I": {"kappa0": k0[keep], "q": q0[keep]}, "curled": []}
     K_min = float(ellipk(s0 * s0))

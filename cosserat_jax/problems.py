@@ -16,8 +16,8 @@ import numpy as np
 
 from ._arrays import namespace
 from ._boundary import Boundary
-from ._elastica import elastica_directors
-from ._elliptic import branch_curves, centreline, curve_position, elastica_exact, mode_solutions
+from ._elastica import elastica, elastica_directors
+from ._elliptic import BeyondRange, branch_curves, centreline, curve_position, elastica_exact, mode_solutions
 from ._energy import Rod, make_rod
 from ._geometry import straight_rod
 from ._material import MooneyRivlin
@@ -48,6 +48,15 @@ def _on_bucket(rod: Rod, X):
 def _clamp_curvature_of(rod: Rod, X) -> float:
     """`clamp_curvature` of a concrete state (on its bucket's rod, `_on_bucket`)."""
     return float(clamp_curvature(*_on_bucket(rod, X)))
+
+
+def _elastica_start(P, EI, length, angle_deg, n_points, kappa0_guess=None):
+    """The elastica for a Newton start: in closed form (`elastica_exact`, no compilation),
+    by shooting (`elastica`) at loads beyond the closed form's range."""
+    try:
+        return elastica_exact(P, EI, length, angle_deg, n_points=n_points, kappa0_guess=kappa0_guess)
+    except BeyondRange:
+        return elastica(P, EI, length, angle_deg, n_points=n_points, kappa0_guess=kappa0_guess)
 
 
 def cantilever_boundary(reference, P, alpha_deg, *, planar: bool = False) -> Boundary:
@@ -168,7 +177,7 @@ def cantilever(
         if limit_factor is not None:
             limit = limit_factor * float(load)
     else:
-        el = elastica_exact(P, float(bending_stiffness(rod)), length, angle_deg, n_points=n_elements + 1)
+        el = _elastica_start(P, float(bending_stiffness(rod)), length, angle_deg, n_elements + 1)
         X0 = elastica_directors(el)
         sol = solve_equilibrium(rod, boundary, load=1.0, X0=X0, continuation=False, throw=False)
     return CantileverResult(rod, boundary, sol, float(load), start, limit)
@@ -584,7 +593,7 @@ def buckling(n_elements=32, load_ratio=1.5, *, slenderness=10.0, k=0.001) -> Can
         q = P / EI
         k0 = compressed_elastica_kappa0(q)
         if k0 > 0:
-            el = elastica_exact(P, EI, 1.0, 0.0, n_points=n_elements + 1, kappa0_guess=k0)
+            el = _elastica_start(P, EI, 1.0, 0.0, n_elements + 1, kappa0_guess=k0)
             bent = solve_equilibrium(rod, b, load=1.0, X0=elastica_directors(el),
                                      continuation=False, throw=False)
             if bool(bent.converged):
@@ -664,8 +673,8 @@ def fig8_table(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, k=0.001
     for p in loads:
         paper = cantilever(n_elements, p, 90.0, k=k, start="elastica")
         rod = paper.rod
-        el = elastica_exact(p * float(rod.material.mu) * float(rod.reference.area),
-                            float(bending_stiffness(rod)), 1.0, 90.0)
+        el = _elastica_start(p * float(rod.material.mu) * float(rod.reference.area),
+                             float(bending_stiffness(rod)), 1.0, 90.0, 101)
         zero = states.get(p)
         rows.append({
             "load": p,

@@ -97,3 +97,12 @@ def test_bad_input_names_the_field():
         ell.elastica_exact(1.0, 1.0, 1.0, 180.0)
     with pytest.raises(ValueError, match="n_points"):
         ell.elastica_exact(1.0, 1.0, n_points=1)
+    # beyond the moduli grid (k' >= 1e-6: sqrt(q) up to ~14 on branch I) it says so
+    with pytest.raises(ValueError, match="beyond the closed form's range for mode 0"):
+        ell.elastica_exact(400.0, 1.0)
+    # where the Newton starts need it there, the shooting solution takes over
+    from cosserat_jax import problems
+
+    start = problems._elastica_start(250.0, 1.0, 1.0, 90.0, 11)
+    assert bool(start.converged) and start.x1.shape == (11,)
+    assert float(start.kappa0) == float(elastica(250.0, 1.0, 1.0, 90.0, n_points=11).kappa0)
