@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._arrays import as_float, namespace, to_jax
+from ._arrays import as_float, namespace, set_at, to_jax
 from ._geometry import ReferenceRod
 from ._material import AbstractMaterial
 from ._validate import check_nonnegative, concrete
@@ -241,12 +241,6 @@ def director_inertia(reference: ReferenceRod, preset: str = "paper"):
         y33 = L**2 / 4
         y44 = L**2 * y11 / 4
         y55 = L**2 * y22 / 4
-    diagonal = [(i, v) for i, v in ((1, y11), (2, y22), (3, y33), (4, y44), (5, y55))]
-    if xp is jnp:
-        for i, v in diagonal:
-            y = y.at[:, i, i].set(v)
-        return y
-    y = np.array(y)
-    for i, v in diagonal:
-        y[:, i, i] = v
-    return to_jax(y)
+    for i, v in ((1, y11), (2, y22), (3, y33), (4, y44), (5, y55)):
+        y = set_at(y, (slice(None), i, i), v)
+    return y

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._arrays import traced
 from ._boundary import Boundary
 from ._energy import Rod
 from ._newton import DenseNewton, newton_answer
@@ -113,8 +114,7 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
     batched = (bool(batched_rod), bool(batched_boundary))
     devices = list(jax.devices() if devices is None else devices)
     if (auto and B <= SMALL_BATCH and len(devices) <= 1 and devices[0].platform == "cpu"
-            and not any(isinstance(a, jax.core.Tracer)
-                        for a in jax.tree_util.tree_leaves((rod, boundary, load, X0, load_start)))):
+            and not traced(rod, boundary, load, X0, load_start)):
         return _solve_one_by_one(rod, boundary, load, X0, load_start, batched, dict(solve_kwargs))
     if len(devices) <= 1:
         return _batched_solve(rod, boundary, load, X0, load_start, batched, settings)
@@ -751,6 +751,13 @@ def path_frequencies(rod: Rod, path: LoadPath, n_modes: int = 6) -> np.ndarray:
     return np.asarray(_path_omega2(rod, path.boundary, jnp.asarray(path.X), jnp.asarray(path.lam), n))
 
 
+@functools.cache
+def _default_corrector():
+    """The jitted corrector of `continue_load` with `pseudo_arclength`'s default settings."""
+    defaults = inspect.signature(pseudo_arclength).parameters
+    return _jitted(_Steps(_rod_residual, *(defaults[k].default for k in ("n_eigs", "max_newton", "tol"))))
+
+
 def _scaled_tangent(rod, boundary, X, lam):
     """The scaled tangent ``dR/du`` (m, m) on the free components at ``(X, lam)``: the first
     m columns of the Jacobian that the arclength corrector keeps (`_Steps.correct` at fixed
@@ -763,9 +770,7 @@ def _scaled_tangent(rod, boundary, X, lam):
     y = np.concatenate([u, [float(lam)]])  # lam_scale = 1
     e_lam = np.zeros(m + 1)
     e_lam[m] = 1.0
-    defaults = inspect.signature(pseudo_arclength).parameters
-    correct = _jitted(_Steps(_rod_residual, *(defaults[k].default for k in ("n_eigs", "max_newton", "tol"))))
-    _, _, _, J = correct(y, y, e_lam, np.asarray(0.0), _load_args(rod, boundary, scales), np.asarray(1.0))
+    _, _, _, J = _default_corrector()(y, y, e_lam, np.asarray(0.0), _load_args(rod, boundary, scales), np.asarray(1.0))
     return np.asarray(J)[:, :m]
 
 

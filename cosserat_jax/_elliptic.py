@@ -333,16 +333,14 @@ def branch_curves(q_top, alpha_deg=90.0, *, n: int = 4000):
     out = {"I": {"kappa0": k0[keep], "q": q0[keep]}, "curled": []}
     K_min = float(ellipk(s0 * s0))
     for c in range(1, int(np.sqrt(top) / (2 * K_min)) + 2):
-        parts = [(j, kk, kkp, curve_position(j, kk, alpha_deg)) for j, kk, kkp in
+        # (mode, moduli, q, kappa0, tau) of the odd mode from its far end in, then the even one
+        parts = [(j, kk, *along(j, kk, kkp), curve_position(j, kk, alpha_deg)) for j, kk, kkp in
                  ((2 * c - 1, k[::-1], kp[::-1]), (2 * c, k, kp))]
-        q = np.concatenate([along(j, kk, kkp)[0] for j, kk, kkp, _ in parts])
-        kap = np.concatenate([along(j, kk, kkp)[1] for j, kk, kkp, _ in parts])
-        tau = np.concatenate([t for *_, t in parts])
+        q, kap, tau = (np.concatenate([part[i] for part in parts]) for i in (2, 3, 4))
         if q.min() > top:
             break
         folds = []
-        for j, kk, kkp, _ in parts:
-            qj = along(j, kk, kkp)[0]
+        for j, kk, qj, _, _ in parts:
             for i in np.flatnonzero((qj[1:-1] < qj[:-2]) & (qj[1:-1] <= qj[2:])) + 1:
                 lo, hi = sorted((kk[i - 1], kk[i + 1]))
                 kf = _golden_min(lambda x: float(along(j, x)[0]), lo, hi)

@@ -255,9 +255,8 @@ def straight_rod(
         if zc is not None and not np.all(np.diff(zc) > 0):
             raise ValueError("node_positions must be strictly increasing")
         z = z if zc is None else zc
-    # NumPy for concrete positions: eager jax.numpy would compile each of these operations
-    # anew for every N
-    xp = np if isinstance(z, np.ndarray) else jnp
+    # NumPy for concrete positions (`_arrays`)
+    xp = namespace(z)
     zero, one = xp.zeros_like(z), xp.ones_like(z)
     nodes = xp.stack([xp.stack([zero, zero, z], -1), xp.stack([one, zero, zero], -1),
                       xp.stack([zero, one, zero], -1)], 1)
@@ -328,7 +327,7 @@ def sampled_rod(points, d1, height=0.1, width=0.1, *, section: Section | None = 
         raise ValueError("d1: every section direction must have a part normal to the centreline")
     n /= size[:, None]
     d2 = np.cross(t, n)
-    return _rod(jnp.asarray(np.stack([P, n, d2], axis=1)), height, width, section)
+    return _rod(np.stack([P, n, d2], axis=1), height, width, section)
 
 
 def _plane_basis(plane: str):

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._arrays import to_jax, traced
 from ._boundary import Boundary
 from ._custom_types import Directors
 from ._energy import Rod
@@ -39,22 +40,18 @@ def padded_elements(n: int) -> int:
     return -(-n // PAD_MULTIPLE) * PAD_MULTIPLE
 
 
-def _traced(*arrays) -> bool:
-    return any(isinstance(a, jax.core.Tracer) for a in arrays)
-
-
 def _concat(a, tail):
     """``a`` with ``tail`` appended along axis 0: in NumPy for concrete arrays (a new rod
     size then compiles no eager concatenations), in jax.numpy under a transformation."""
-    if _traced(a, tail):
+    if traced(a, tail):
         return jnp.concatenate([a, jnp.asarray(tail, a.dtype)], axis=0)
     a = np.asarray(a)
-    return jnp.asarray(np.concatenate([a, np.asarray(tail, a.dtype)], axis=0))
+    return to_jax(np.concatenate([a, np.asarray(tail, a.dtype)], axis=0))
 
 
 def _tail(a, start: int):
     """``a[start:]`` (NumPy for a concrete array)."""
-    return a[start:] if _traced(a) else np.asarray(a)[start:]
+    return a[start:] if traced(a) else np.asarray(a)[start:]
 
 
 def _repeat_last(a, extra: int):

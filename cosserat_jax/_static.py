@@ -447,6 +447,18 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, cfg, dyn):
     )
 
 
+def _on_bucket(rod: Rod, boundary: Boundary, X: Directors, scales: Scales | None, pad: bool):
+    """The problem padded to the rod's size bucket (`padded_elements`; unchanged without
+    `pad`), with the scales of the rod itself: ``(rod, boundary, X, scales)``."""
+    scales = default_scales(rod) if scales is None else scales
+    m = padded_elements(rod.n_elements) if pad else rod.n_elements
+    if m != rod.n_elements:
+        rod = pad_rod(rod, m)
+        boundary = pad_boundary(boundary, rod.reference.nodes)
+        X = pad_state(X, rod.reference.nodes)
+    return rod, boundary, X, scales
+
+
 def attach_equilibrium(rod: Rod, boundary: Boundary, X: Directors, load=1.0, *,
                        scales: Scales | None = None, tangent: str = "auto", pad: bool = True) -> Directors:
     """An equilibrium ``X`` (N+1, 3, 3) of `rod` under `boundary` at load factor `load`,
@@ -461,15 +473,9 @@ def attach_equilibrium(rod: Rod, boundary: Boundary, X: Directors, load=1.0, *,
     that of a non-equilibrium.  `scales`, `tangent`, `pad` as in `solve_equilibrium`.
     """
     boundary.check(rod.reference)
-    X = jnp.asarray(X, jnp.float64)
     solver = choose_solver(boundary, None, tangent)
     n = rod.n_elements
-    m = padded_elements(n) if pad else n
-    scales = default_scales(rod) if scales is None else scales
-    if m != n:
-        rod = pad_rod(rod, m)
-        boundary = pad_boundary(boundary, rod.reference.nodes)
-        X = pad_state(X, rod.reference.nodes)
+    rod, boundary, X, scales = _on_bucket(rod, boundary, jnp.asarray(X, jnp.float64), scales, pad)
     b_all, free, X, scales, solver, _, _ = solve_arguments(rod, boundary, solver, X, scales, check_tangent=False)
     lam = jnp.asarray(load, jnp.float64)
     u = jax.lax.stop_gradient(_masked_unknowns(b_all, scales, X, lam))
@@ -556,12 +562,8 @@ def solve_equilibrium(
     if check_tangent is None:
         check_tangent = boundary.n_free <= EIGEN_THRESHOLD
     n = rod.n_elements
-    m = padded_elements(n) if pad else n
-    scales = default_scales(rod) if scales is None else scales  # of the rod itself
-    if m != n:
-        rod = pad_rod(rod, m)
-        boundary = pad_boundary(boundary, rod.reference.nodes)
-        X0 = pad_state(X0, rod.reference.nodes)
+    rod, boundary, X0, scales = _on_bucket(rod, boundary, X0, scales, pad)
+    m = rod.n_elements
     b_all, free, X0, scales, solver, cfg, dyn = solve_arguments(
         rod, boundary, solver, X0, scales, check_tangent=check_tangent, max_newton=max_newton,
         load_steps=load_steps, max_increments=max_increments, min_increment=min_increment,

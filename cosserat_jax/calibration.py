@@ -175,8 +175,6 @@ def _tip_displacements(rod, X):
 def _solve_cases(rod, loads, **kw):
     """The equilibria (2 L, N+1, 3, 3) of `_cases` and their converged flags (2 L,)."""
     both, factors = _cases(rod, loads)
-    # both directions in one batched solve: a gradient through it then holds one solve
-    # (and its adjoint) instead of two, which halves its compilation
     s = solve_batch(rod, both, factors, batched_boundary=True, load_steps=4, check_tangent=False,
                     devices=[jax.devices()[0]], **kw)
     return s.X, s.converged

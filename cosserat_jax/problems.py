@@ -34,7 +34,7 @@ from ._constants import HOURGLASS_CONTROL_K, torsion_function
 from ._validate import check_int_at_least, check_positive
 
 
-def _on_bucket(rod: Rod, X):
+def _padded_state(rod: Rod, X):
     """A concrete state and its rod padded to the rod's size bucket (`_padding`): the
     jitted post-processing then compiles once per bucket, not per N (~1 s each).  The
     inert elements and held copies of the last node leave every quantity of the real
@@ -46,8 +46,8 @@ def _on_bucket(rod: Rod, X):
 
 
 def _clamp_curvature_of(rod: Rod, X) -> float:
-    """`clamp_curvature` of a concrete state (on its bucket's rod, `_on_bucket`)."""
-    return float(clamp_curvature(*_on_bucket(rod, X)))
+    """`clamp_curvature` of a concrete state (on its bucket's rod, `_padded_state`)."""
+    return float(clamp_curvature(*_padded_state(rod, X)))
 
 
 def _elastica_start(P, EI, length, angle_deg, n_points, kappa0_guess=None):
@@ -393,7 +393,7 @@ def rod_kinematics_J(rod: Rod, X):
     """Mean element ``J`` (the element-wise constructions are uniform)."""
     from ._kinematics import rod_kinematics
 
-    padded, Xp = _on_bucket(rod, X)
+    padded, Xp = _padded_state(rod, X)
     return np.mean(np.asarray(rod_kinematics(Xp, padded.reference).J)[: rod.n_elements])
 
 
@@ -479,7 +479,7 @@ def ring_chain(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsionRe
 
     rod, b, sol = _chain(n_elements, slenderness, (0.0, 1.0, 0.0), k)
     X = sol.X
-    padded, Xp = _on_bucket(rod, X)
+    padded, Xp = _padded_state(rod, X)
     m = np.asarray(section_moments(Xp, section_couples(padded, Xp)))[: n_elements + 1]
     E, H = float(rod.material.young), float(rod.reference.height)
     Mbar = 6 * abs(float(m[-1, 1])) / (E * H**4 * np.pi)
@@ -499,7 +499,7 @@ def torsion_chain(n_elements: int, slenderness: float, *, k=0.001) -> RingTorsio
 
     rod, b, sol = _chain(n_elements, slenderness, (0.0, 0.0, 1.0), k)
     X = sol.X
-    padded, Xp = _on_bucket(rod, X)
+    padded, Xp = _padded_state(rod, X)
     m = np.asarray(section_moments(Xp, section_couples(padded, Xp)))[: n_elements + 1]
     mu, H = float(rod.material.mu), float(rod.reference.height)
     Tbar = abs(float(m[-1, 2])) / (2 * mu * H**4 * float(torsion_function(1.0)) * np.pi / 3.0)
