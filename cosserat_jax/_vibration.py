@@ -8,12 +8,14 @@ n-dof system is O(n^3) anyway); the mass is assembled from its banded form.
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
+from ._arrays import to_jax, traced
 from ._boundary import Boundary
 from ._energy import Rod
 from ._mass import mass_operator
-from ._static import total_potential
+from ._static import _all_free, _on_bucket, total_potential
 
 
 class Vibration(eqx.Module):
@@ -44,6 +46,24 @@ def free_matrices(rod: Rod, boundary: Boundary, X, lam=1.0):
     return 0.5 * (K + K.T), 0.5 * (Mloc + Mloc.T)
 
 
+def _generalized_eigh(K, M, xp):
+    """``K v = w^2 M v`` by the Cholesky factor ``M = L L^T``: ``(w^2, v)``, ascending,
+    ``v`` M-orthonormal (columns).  ``xp``: `numpy` or `jax.numpy`."""
+    L = xp.linalg.cholesky(M)
+    Li = xp.linalg.solve(L, xp.eye(L.shape[0]))
+    A = Li @ K @ Li.T
+    w2, V = xp.linalg.eigh(0.5 * (A + A.T))
+    return w2, Li.T @ V
+
+
+@eqx.filter_jit
+def _bucket_matrices(rod: Rod, all_free: Boundary, X, lam):
+    """`free_matrices` over every local component of a padded rod, and its local frames:
+    one compiled program per size bucket (`padded_elements`)."""
+    K, M = free_matrices(rod, all_free, X, lam)
+    return K, M, all_free.frames_at(jnp.asarray(lam, jnp.float64))
+
+
 def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0) -> Vibration:
     """Natural frequencies and modes about the equilibrium ``X`` at load factor ``lam``.
 
@@ -52,14 +72,29 @@ def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0) -> Vibration:
         boundary: constraints; only free components vibrate.
         X: equilibrium nodal directors (N+1, 3, 3).
         lam: load factor of the equilibrium (loads enter ``K`` through the potential).
+
+    Called with concrete arrays, the matrices come from one compiled program per size
+    bucket (the rod padded with inert elements as in `solve_equilibrium`: a rod of 4
+    elements and one of 8 share it) and the eigen-analysis runs in NumPy; under a JAX
+    transformation (`jit`, `vmap`) everything is traced.
     """
-    K, M = free_matrices(rod, boundary, X, lam)
-    L = jnp.linalg.cholesky(M)
-    Li = jax.scipy.linalg.solve_triangular(L, jnp.eye(L.shape[0]), lower=True)
-    A = Li @ K @ Li.T
-    w2, V = jnp.linalg.eigh(0.5 * (A + A.T))
-    vecs = Li.T @ V  # M-orthonormal
-    lam = jnp.asarray(lam, jnp.float64)
-    zero = boundary.full(jnp.zeros(boundary.n_free), lam)
-    modes = jax.vmap(lambda v: boundary.full(v, lam) - zero)(vecs.T)
-    return Vibration(omega2=w2, frequencies_hz=jnp.sqrt(jnp.maximum(w2, 0.0)) / (2 * jnp.pi), modes=modes)
+    if traced(rod, boundary, X, lam):
+        K, M = free_matrices(rod, boundary, X, lam)
+        w2, vecs = _generalized_eigh(K, M, jnp)
+        lam = jnp.asarray(lam, jnp.float64)
+        zero = boundary.full(jnp.zeros(boundary.n_free), lam)
+        modes = jax.vmap(lambda v: boundary.full(v, lam) - zero)(vecs.T)
+        return Vibration(omega2=w2, frequencies_hz=jnp.sqrt(jnp.maximum(w2, 0.0)) / (2 * jnp.pi), modes=modes)
+    # (the padded nodes are held, and an inert element has no energy and no mass: the free
+    # block of the padded rod's matrices is the rod's own)
+    rod_p, b_p, X_p, _ = _on_bucket(rod, boundary, X, None, True)
+    K, M, frames = (np.asarray(a) for a in _bucket_matrices(rod_p, _all_free(b_p), X_p, lam))
+    free = np.asarray(boundary.free_index)
+    block = np.ix_(free, free)
+    w2, vecs = _generalized_eigh(K[block], M[block], np)
+    # a mode is an increment of the free local components, in global components
+    local = np.zeros((free.size, boundary.start.size))
+    local[:, free] = vecs.T
+    local = local.reshape((free.size,) + boundary.start.shape)
+    modes = np.einsum("njab,mnja->mnjb", frames[: boundary.n_nodes], local)
+    return to_jax(Vibration(omega2=w2, frequencies_hz=np.sqrt(np.maximum(w2, 0.0)) / (2 * np.pi), modes=modes))

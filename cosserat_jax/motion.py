@@ -86,7 +86,8 @@ def support_boundary(rod: Rod, support: str) -> Boundary:
     raise ValueError(f"support must be 'cantilever' or 'free', got {support!r}")
 
 
-_frequencies = eqx.filter_jit(natural_frequencies)
+# concrete calls share one compiled program per size bucket (`natural_frequencies`)
+_frequencies = natural_frequencies
 
 
 def vibration(n_elements=32, slenderness=10.0, *, support="cantilever", inertia="paper",

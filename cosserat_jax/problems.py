@@ -620,8 +620,10 @@ def branch_one(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, angle_d
     """Branch I by continuation from zero load through the given ``P / (mu* A)`` values.
 
     Each load is reached from the previous state (adaptive, `steps` nominal increments);
-    the stability of every state is checked, and at the first loss of stability the
-    crossing is bisected to `rtol` relative in load.
+    the stability of every state is checked, and the first loss of stability is bracketed
+    to `rtol` relative in load (a stable state below, none above): by probes from below
+    along the secant of the squared lowest eigenvalue (`_fold_estimate`), with bisection
+    as the safeguard.
 
     Returns:
         ``(states, limit_load)``: `states` maps each load below the limit to its
@@ -639,29 +641,67 @@ def branch_one(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, angle_d
         return bool(s.converged) and float(s.min_eigenvalues[0]) > 0
 
     states, X, p_prev = {}, rod.reference.nodes, 0.0
+    stable = []  # (load, lowest tangent eigenvalue) of the stable states reached
     for p in sorted(loads):
         s = solve(p, X, p_prev)
         if good(s):
             states[p] = CantileverResult(rod, b, s, p, "zero")
             X, p_prev = s.X, p
+            stable.append((p, float(s.min_eigenvalues[0])))
             continue
         lo, hi = p_prev, p
-        # the bisection's solves step no further than the continuation's nominal
-        # increment: as the bracket shrinks they take one or two steps, not `steps`
+        # the bracket's solves step no further than the continuation's nominal increment:
+        # as the bracket shrinks they take one or two steps, not `steps`
         increment = (p - p_prev) / steps
+        reach = math.inf  # the model's last predicted distance from `lo` to the fold
         while hi - lo > rtol * hi:
-            mid = 0.5 * (lo + hi)
-            # Above the limit load there is no state to reach: the adaptive stepping halves
-            # its increment until `min_increment` before it gives up, ~700 Newton iterations
-            # at 1e-7; 1e-2 (7 halvings) gives the same bisection (limit loads identical at
-            # N = 2..32, `figures` Fig. 11) at a third of the cost.
-            sm = solve(mid, X, lo, max(1, math.ceil((mid - lo) / increment - 1e-9)), 1e-2)
-            if good(sm):
-                lo, X = mid, sm.X
+            tol = rtol * hi
+            est = _fold_estimate(stable, 4.0 * tol)
+            # A failed probe costs ~15 successful ones (below): the model's probes approach
+            # the fold from below, 80 % of the predicted distance at a time, and a last
+            # probe just above `lo` closes the bracket.  The secant of lambda^2 overshoots
+            # (lambda^2 is concave in the load here); where the model fails or does not
+            # halve its predicted distance per step, the bracket is bisected.
+            if est is None or not lo < est < hi or est - lo > 0.5 * reach:
+                x, reach = 0.5 * (lo + hi), math.inf
+            elif est - lo > tol:
+                x, reach = lo + 0.8 * (est - lo), est - lo
             else:
-                hi = mid
+                x, reach = lo + 0.9 * tol, est - lo
+            # Above the limit load there is no state to reach: the adaptive stepping halves
+            # its increment until `min_increment` before it gives up, ~200 Newton iterations
+            # at 1e-2 (~700 at 1e-7; a successful probe takes ~5); 1e-2 gives the same limit
+            # loads as 1e-7 (N = 2..32, `figures` Fig. 11) at a third of the cost.
+            sm = solve(x, X, lo, max(1, math.ceil((x - lo) / increment - 1e-9)), 1e-2)
+            if good(sm):
+                lo, X = x, sm.X
+                stable.append((x, float(sm.min_eigenvalues[0])))
+            else:
+                hi = x
         return states, 0.5 * (lo + hi)
     return states, None
+
+
+def _fold_estimate(stable, spacing):
+    """The load where the lowest tangent eigenvalue of the branch's stable states reaches
+    zero, extrapolated from the last state and the latest one at least `spacing` below it.
+
+    At a fold (limit point) of a load-controlled branch the lowest eigenvalue vanishes like
+    ``sqrt(P_c - P)``: its square is linear in the load near ``P_c``, so the secant of
+    ``lambda^2`` converges on the fold.  ``None`` without two such states or where
+    ``lambda`` does not decrease (no fold in sight).
+    """
+    if not stable:
+        return None
+    p2, l2 = stable[-1]
+    earlier = [(p, lam) for p, lam in stable[:-1] if p <= p2 - spacing]
+    if not earlier:
+        return None
+    p1, l1 = earlier[-1]
+    g1, g2 = l1 * l1, l2 * l2
+    if not (l1 > l2 > 0 and g1 > g2):
+        return None
+    return p2 + g2 * (p2 - p1) / (g1 - g2)
 
 
 def fig8_table(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, k=0.001, rtol=1e-6):

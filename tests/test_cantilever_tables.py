@@ -5,6 +5,7 @@ at small load, the limit point reported instead of a state -- are tested here an
 test_static.py without a table of their own, to keep the suite's compile time down.)"""
 
 import numpy as np
+import pytest
 from helpers import figure_summary
 
 from cosserat_jax import problems
@@ -22,6 +23,18 @@ def test_branch_one_limit_is_located_to_1e6():
     above = solve_equilibrium(rod, b, load=limit * (1 + 1e-6), X0=X, load_start=0.001, throw=False)
     assert bool(below.converged) and float(below.min_eigenvalues[0]) > 0
     assert not (bool(above.converged) and float(above.min_eigenvalues[0]) > 0)
+
+
+def test_fold_estimate_is_exact_for_a_square_root_eigenvalue():
+    # Near a fold the lowest eigenvalue vanishes like c sqrt(P_c - P): the secant of its
+    # square through two states is exact for that law (float64 round-off), and no estimate
+    # is made from a single state, states closer than the spacing, or a rising eigenvalue.
+    lam = lambda p: 3e-4 * np.sqrt(0.0031 - p)
+    stable = [(p, lam(p)) for p in (0.001, 0.002, 0.0029, 0.00295)]
+    assert problems._fold_estimate(stable, 1e-4) == pytest.approx(0.0031, rel=1e-12)
+    assert problems._fold_estimate(stable[:1], 1e-4) is None
+    assert problems._fold_estimate(stable, 1.0) is None
+    assert problems._fold_estimate([(0.001, 1e-5), (0.002, 2e-5)], 1e-4) is None
 
 
 def test_fig11_rows_small():

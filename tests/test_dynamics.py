@@ -230,6 +230,27 @@ def test_cantilever_frequency_converges_to_bernoulli_euler():
     assert f10 < fbe10 and 0.005 < 1 - f10 / fbe10 < 0.03
 
 
+def test_concrete_frequencies_equal_the_traced_eigenproblem():
+    # Concrete calls pad the rod to its size bucket and solve the eigenproblem in NumPy;
+    # under jit the unpadded K v = w^2 M v is traced.  An inert element has no energy and no
+    # mass and the padded nodes are held, so the two agree to round-off: eps * |w^2|_max
+    # (the section modes make |w^2|_max / w_1^2 ~ 1e3 at L0/H = 10, N = 3).
+    rod = paper_rod(3, 10.0)
+    b = motion.support_boundary(rod, "cantilever")
+    concrete = cj.natural_frequencies(rod, b, rod.reference.nodes, 0.0)
+    jitted = eqx.filter_jit(cj.natural_frequencies)(rod, b, rod.reference.nodes, 0.0)
+    w2, w2_ref = np.asarray(concrete.omega2), np.asarray(jitted.omega2)
+    np.testing.assert_allclose(w2, w2_ref, rtol=0, atol=1e-12 * np.abs(w2_ref).max())
+    assert concrete.modes.shape == jitted.modes.shape == (b.n_free,) + rod.reference.nodes.shape
+    # a simple eigenvalue's mode is unique up to sign (M-normalized); the square section's
+    # bending pairs are degenerate, so compare the lowest axial mode
+    gaps = np.diff(w2_ref)
+    simple = [i for i in range(1, len(w2) - 1) if min(gaps[i - 1], gaps[i]) > 1e-3 * abs(w2_ref[i])]
+    i = next(i for i in simple if motion.mode_kind(rod, jitted.modes[i]) == "axial")
+    a, r = np.asarray(concrete.modes[i]), np.asarray(jitted.modes[i])
+    np.testing.assert_allclose(a * np.sign(np.vdot(a, r)), r, atol=1e-9 * np.abs(r).max())
+
+
 def test_diagonal_inertia_converges_more_slowly():
     # (150): the diagonal preset drops y^44 = y^55's correction (134) -- its first-mode
     # error at N = 8 is larger than the "paper" preset's.
