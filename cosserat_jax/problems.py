@@ -698,10 +698,9 @@ def _fold_estimate(stable, spacing):
     if not earlier:
         return None
     p1, l1 = earlier[-1]
-    g1, g2 = l1 * l1, l2 * l2
-    if not (l1 > l2 > 0 and g1 > g2):
+    if not l1 > l2 > 0:
         return None
-    return p2 + g2 * (p2 - p1) / (g1 - g2)
+    return p2 + l2 * l2 * (p2 - p1) / (l1 * l1 - l2 * l2)
 
 
 def fig8_table(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, k=0.001, rtol=1e-6):
