@@ -233,8 +233,9 @@ def test_cantilever_frequency_converges_to_bernoulli_euler():
 def test_concrete_frequencies_equal_the_traced_eigenproblem():
     # Concrete calls pad the rod to its size bucket and solve the eigenproblem in NumPy;
     # under jit the unpadded K v = w^2 M v is traced.  An inert element has no energy and no
-    # mass and the padded nodes are held, so the two agree to round-off: eps * |w^2|_max
-    # (the section modes make |w^2|_max / w_1^2 ~ 1e3 at L0/H = 10, N = 3).
+    # mass and the padded nodes are held, so the two agree to round-off: measured up to
+    # 6e-16 |w^2|_max (N = 1..12); the bound 1e-12 |w^2|_max (the section modes make
+    # |w^2|_max / w_1^2 = 1.5e5 here) leaves room for other LAPACK builds.
     rod = paper_rod(3, 10.0)
     b = motion.support_boundary(rod, "cantilever")
     concrete = cj.natural_frequencies(rod, b, rod.reference.nodes, 0.0)
