@@ -100,3 +100,16 @@ def pad_boundary(boundary: Boundary, padded_reference_nodes: Directors) -> Bound
 def pad_state(X: Directors, padded_reference_nodes: Directors) -> Directors:
     """A state of the rod extended by the padded rod's extra (held) nodes."""
     return _concat(X, _tail(padded_reference_nodes, X.shape[0]))
+
+
+def pad_problem(rod: Rod, X: Directors, boundary: Boundary | None = None):
+    """`rod`, a state ``X`` of it and (optionally) its `boundary`, padded to the rod's size
+    bucket (`padded_elements`): ``(rod, X, boundary)``, unchanged when the rod fills its
+    bucket.  A program of the padded problem is then compiled once per bucket, not per N."""
+    m = padded_elements(rod.n_elements)
+    if m == rod.n_elements:
+        return rod, X, boundary
+    rod = pad_rod(rod, m)
+    if boundary is not None:
+        boundary = pad_boundary(boundary, rod.reference.nodes)
+    return rod, pad_state(X, rod.reference.nodes), boundary

@@ -36,7 +36,7 @@ from ._custom_types import Directors
 from ._energy import Rod, element_energies
 from ._kinematics import element_directors, rod_kinematics
 from ._newton import DenseNewton, newton_answer
-from ._padding import pad_boundary, pad_rod, pad_state, padded_elements
+from ._padding import pad_problem
 from ._solution import RESULTS, StaticSolution
 from ._validate import require_x64
 
@@ -451,11 +451,8 @@ def _on_bucket(rod: Rod, boundary: Boundary, X: Directors, scales: Scales | None
     """The problem padded to the rod's size bucket (`padded_elements`; unchanged without
     `pad`), with the scales of the rod itself: ``(rod, boundary, X, scales)``."""
     scales = default_scales(rod) if scales is None else scales
-    m = padded_elements(rod.n_elements) if pad else rod.n_elements
-    if m != rod.n_elements:
-        rod = pad_rod(rod, m)
-        boundary = pad_boundary(boundary, rod.reference.nodes)
-        X = pad_state(X, rod.reference.nodes)
+    if pad:
+        rod, X, boundary = pad_problem(rod, X, boundary)
     return rod, boundary, X, scales
 
 

@@ -15,7 +15,8 @@ from ._arrays import to_jax, traced
 from ._boundary import Boundary
 from ._energy import Rod
 from ._mass import mass_operator
-from ._static import _all_free, _on_bucket, total_potential
+from ._padding import pad_problem
+from ._static import _all_free, total_potential
 
 
 class Vibration(eqx.Module):
@@ -87,7 +88,7 @@ def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0) -> Vibration:
         return Vibration(omega2=w2, frequencies_hz=jnp.sqrt(jnp.maximum(w2, 0.0)) / (2 * jnp.pi), modes=modes)
     # (the padded nodes are held, and an inert element has no energy and no mass: the free
     # block of the padded rod's matrices is the rod's own)
-    rod_p, b_p, X_p, _ = _on_bucket(rod, boundary, X, None, True)
+    rod_p, X_p, b_p = pad_problem(rod, X, boundary)
     K, M, frames = (np.asarray(a) for a in _bucket_matrices(rod_p, _all_free(b_p), X_p, lam))
     free = np.asarray(boundary.free_index)
     block = np.ix_(free, free)

@@ -86,10 +86,6 @@ def support_boundary(rod: Rod, support: str) -> Boundary:
     raise ValueError(f"support must be 'cantilever' or 'free', got {support!r}")
 
 
-# concrete calls share one compiled program per size bucket (`natural_frequencies`)
-_frequencies = natural_frequencies
-
-
 def vibration(n_elements=32, slenderness=10.0, *, support="cantilever", inertia="paper",
               modes=6, k=0.001, density=7800.0) -> dict:
     """The lowest `modes` elastic natural frequencies about the reference (CLI ``vibrate``).
@@ -105,7 +101,7 @@ def vibration(n_elements=32, slenderness=10.0, *, support="cantilever", inertia=
     check_int_at_least("modes", modes, 1)
     rod = paper_rod(n_elements, slenderness, k=k, inertia=inertia, density=density)
     b = support_boundary(rod, support)
-    vib = _frequencies(rod, b, rod.reference.nodes, 0.0)
+    vib = natural_frequencies(rod, b, rod.reference.nodes, 0.0)
     f = np.asarray(vib.frequencies_hz)
     w2 = np.asarray(vib.omega2)
     floor = 1e-4 * bernoulli_euler_hz(rod, support, 1)
@@ -187,7 +183,7 @@ def released_cantilever(n_elements=32, load=0.001, periods=5.0, *, slenderness=1
     P = float(load) * float(rod.material.mu) * float(rod.reference.area)
     b = cantilever_boundary(rod.reference, P, 90.0)
     static = solve_equilibrium(rod, b, load=1.0)
-    vib = _frequencies(rod, b, rod.reference.nodes, 0.0)
+    vib = natural_frequencies(rod, b, rod.reference.nodes, 0.0)
     f0 = float(vib.frequencies_hz[0])
     t1 = periods / f0
     n_save = int(np.ceil(periods * samples_per_period)) + 1

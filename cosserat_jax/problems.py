@@ -21,6 +21,7 @@ from ._elliptic import BeyondRange, branch_curves, centreline, curve_position, e
 from ._energy import Rod, make_rod
 from ._geometry import straight_rod
 from ._material import MooneyRivlin
+from ._padding import pad_problem
 from ._postprocess import (
     bending_stiffness,
     clamp_curvature,
@@ -35,14 +36,12 @@ from ._validate import check_int_at_least, check_positive
 
 
 def _padded_state(rod: Rod, X):
-    """A concrete state and its rod padded to the rod's size bucket (`_padding`): the
+    """A concrete state and its rod padded to the rod's size bucket (`pad_problem`): the
     jitted post-processing then compiles once per bucket, not per N (~1 s each).  The
     inert elements and held copies of the last node leave every quantity of the real
     nodes and elements unchanged (section couples, kinematics)."""
-    from ._padding import pad_rod, pad_state, padded_elements
-
-    padded = pad_rod(rod, padded_elements(rod.n_elements))
-    return padded, pad_state(np.asarray(X), padded.reference.nodes)
+    padded, Xp, _ = pad_problem(rod, np.asarray(X))
+    return padded, Xp
 
 
 def _clamp_curvature_of(rod: Rod, X) -> float:

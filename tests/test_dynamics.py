@@ -204,7 +204,7 @@ def test_bad_input_is_rejected():
 # ----------------------------------------------------------------- eigen-analysis
 
 
-_frequencies = motion._frequencies
+_frequencies = cj.natural_frequencies
 
 
 def _cantilever_f1(n, slenderness, inertia="paper"):
