@@ -6,9 +6,9 @@ prescribed components are traced data of it.  This measures it
 for the Fig. 8 cantilever (continuation, default settings: dense tangent with the eigen
 check up to N = 8, structured above), with the size of the lowered program, and the run
 time of a solve after compilation.  The persistent compilation cache is off here.  The
-sizes are bucket sizes of `solve_equilibrium`'s padding (`_padding`), so `_solve` called
+sizes are bucket sizes of `solve_equilibrium`'s padding (`pad_problem`), so `_solve` called
 directly here is the program it runs.
-Importing the package sets its XLA:CPU flag (`cosserat_jax._xla_flags`);
+Importing the package sets its XLA:CPU flag (`cosserat_jax._config`);
 ``COSSERAT_JAX_XLA_DEFAULTS=1`` measures XLA's defaults instead.
 
 Usage: [COSSERAT_JAX_XLA_DEFAULTS=1] python benchmarks/bench_compile.py [--sizes 8,16,32] [--out results/compile.json]
@@ -26,26 +26,28 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from cosserat_jax import _static as st  # noqa: E402
-from cosserat_jax import problems  # noqa: E402
+import cosserat_jax as cj  # noqa: E402
+from cosserat_jax import paper  # noqa: E402
 
 
 def measure(n):
-    rod = problems.paper_rod(n)
-    b = problems.cantilever_boundary(rod.reference, 1e10 * 0.01 * 0.001, 90.0)
+    rod = paper.paper_rod(n)
+    b = paper.cantilever_boundary(rod.reference, 0.001 * paper.load_unit(rod), 90.0)
     solver = st.choose_solver(b, None, "auto")
     check = b.n_free <= st.EIGEN_THRESHOLD
-    b_all, free, X0, scales, solver, cfg, dyn = st.solve_arguments(rod, b, solver, check_tangent=check)
-    args = (rod, b_all, free, jnp.asarray(1.0), jnp.asarray(0.0), X0, scales, solver, cfg, dyn)
+    b_all, free, X0, scales, solver, max_newton, settings = st.solve.solve_arguments(
+        rod, b, solver, check=cj.TangentCheck() if check else None)
+    args = (rod, b_all, free, jnp.asarray(1.0), jnp.asarray(0.0), X0, scales, solver, max_newton, settings)
     t = time.perf_counter()
-    lowered = st._solve.lower(*args)
+    lowered = st.solve._solve.lower(*args)
     trace = time.perf_counter() - t
     t = time.perf_counter()
     lowered.compile()
     comp = time.perf_counter() - t
-    sol = st._solve(*args)  # through the jit's own cache (may compile once more)
+    sol = st.solve._solve(*args)  # through the jit's own cache (may compile once more)
     sol.X.block_until_ready()
     t = time.perf_counter()
-    st._solve(*args).X.block_until_ready()
+    st.solve._solve(*args).X.block_until_ready()
     run = time.perf_counter() - t
     return {"elements": n, "free_unknowns": int(b.n_free), "tangent": "structured" if b.n_free > st.STRUCTURED_THRESHOLD
             else "dense", "eigen_check": check, "trace_lower_s": trace, "xla_compile_s": comp,

@@ -89,7 +89,7 @@ def _twist_by_eigenvalue(rows, single, doubled_only, options):
     at 1.00 of the reference's twist, `critical_drive` at the default resolution and twice it."""
     from cosseratbench.experiments import twist
 
-    from cosserat_jax.cosseratbench import critical_drive
+    from cosserat_jax.contrib.cosseratbench import critical_drive
 
     exp = registry.load_experiment("twist")
     rod = twist.build(exp.values()["tension"]).rods[twist.LEVELS.index(1.0)]

@@ -12,7 +12,7 @@ import pathlib
 import sys
 import time
 
-from cosserat_jax.problem_file import parse_problem, solve_problem
+from cosserat_jax.io import parse_problem, solve_problem
 
 HERE = pathlib.Path(__file__).parent
 SPEC = json.loads((HERE.parent / "docs" / "examples" / "quarter_arc.json").read_text())

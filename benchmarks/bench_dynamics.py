@@ -20,8 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import cosserat_jax as cj
-from cosserat_jax import motion
-from cosserat_jax.problems import cantilever_boundary, paper_rod
+from cosserat_jax import paper
+from cosserat_jax.paper import cantilever_boundary, paper_rod
 
 QUICK = "--quick" in sys.argv
 OUT = os.path.join(os.path.dirname(__file__), "results", "dynamics.json")
@@ -29,10 +29,10 @@ OUT = os.path.join(os.path.dirname(__file__), "results", "dynamics.json")
 
 def setup(n):
     rod = paper_rod(n, 10.0)
-    P = 0.001 * float(rod.material.mu) * float(rod.reference.area)
+    P = 0.001 * paper.load_unit(rod)
     b = cantilever_boundary(rod.reference, P, 90.0)
     X0 = cj.solve_equilibrium(rod, b, load=1.0).X
-    vib = motion._frequencies(rod, b, rod.reference.nodes, 0.0)
+    vib = paper._frequencies(rod, b, rod.reference.nodes, 0.0)
     w = np.sqrt(np.maximum(np.asarray(vib.omega2), 0.0))
     return rod, b, X0, float(vib.frequencies_hz[0]), float(w.max())
 

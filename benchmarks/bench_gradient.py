@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 
 import cosserat_jax as cj
-from cosserat_jax import problems
+from cosserat_jax import paper
 
 
 def best(fn, repeat):
@@ -37,14 +37,14 @@ def best(fn, repeat):
 
 
 def run(N, repeat=5):
-    rod = problems.paper_rod(N)
-    unit = float(rod.material.mu) * float(rod.reference.area)
-    b = problems.cantilever_boundary(rod.reference, unit, 90.0)
+    rod = paper.paper_rod(N)
+    unit = paper.load_unit(rod)
+    b = paper.cantilever_boundary(rod.reference, unit, 90.0)
 
     @eqx.filter_jit
     def tip(load, k):
         r = eqx.tree_at(lambda r: r.psi.k, rod, k)
-        s = cj.solve_equilibrium(r, b, load=load, load_steps=10, check_tangent=False, throw=False)
+        s = cj.solve_equilibrium(r, b, load=load, stepping=cj.LoadStepping(steps=10), check=None, throw=False)
         return s.X[-1, 0, 0], s.iterations
 
     grad = eqx.filter_jit(jax.grad(lambda p, k: tip(p, k)[0], argnums=(0, 1)))

@@ -23,7 +23,7 @@ import lineax as lx
 import numpy as np
 
 import cosserat_jax as cj
-from cosserat_jax import problems
+from cosserat_jax import paper
 from cosserat_jax._static import default_scales, residual, to_unknowns
 
 
@@ -38,8 +38,8 @@ def _step(linear_solver):
 
 
 def measure(N, kind, repeat):
-    rod = problems.paper_rod(N)
-    b = problems.cantilever_boundary(rod.reference, 1.0e5, 90.0)
+    rod = paper.paper_rod(N)
+    b = paper.cantilever_boundary(rod.reference, 1.0e5, 90.0)
     sc = default_scales(rod)
     args = (rod, b, jnp.asarray(1.0), sc)
     u = to_unknowns(b, sc, rod.reference.nodes, 1.0)

@@ -19,27 +19,27 @@ import numpy as np
 from scipy.optimize import fsolve
 
 import cosserat_jax as cj
-from cosserat_jax import problems
+from cosserat_jax import paper
 from cosserat_jax._static import default_scales, residual, to_state, to_unknowns
 
 LOADS = (0.001, 0.005, 0.01, 0.02, 0.05)
 
 
 def run(N):
-    rod = problems.paper_rod(N)
+    rod = paper.paper_rod(N)
     EI = float(cj.bending_stiffness(rod))
     guesses, bounds = [], []
     for p in LOADS:
-        P = p * 1e10 * 0.01
+        P = p * paper.load_unit(rod)
         el = cj.elastica(P, EI, 1.0, 90.0, n_points=N + 1)
         guesses.append(cj.elastica_directors(el))
-        bounds.append(problems.cantilever_boundary(rod.reference, P, 90.0))
+        bounds.append(paper.cantilever_boundary(rod.reference, P, 90.0))
 
     def ours(check, kind="auto"):
         out = []
         for X0, b in zip(guesses, bounds):
-            s = cj.solve_equilibrium(rod, b, X0=X0, continuation=False, check_tangent=check, throw=False,
-                                     tangent=kind)
+            s = cj.solve_equilibrium(rod, b, X0=X0, stepping=cj.DirectSolve(), check=cj.TangentCheck() if check else None,
+                                     throw=False, tangent=kind)
             out.append(s)
         jax.block_until_ready(out[-1].X)
         return out

@@ -29,8 +29,8 @@ import numpy as np
 from scipy.optimize import fsolve
 
 import cosserat_jax as cj
-from cosserat_jax import problems
-from cosserat_jax._continuation import solve_batch
+from cosserat_jax import paper
+from cosserat_jax import solve_batch
 from cosserat_jax._static import default_scales, residual, to_state, to_unknowns
 
 _ap = argparse.ArgumentParser()
@@ -53,9 +53,9 @@ FLAG = "--xla_force_host_platform_device_count"
 
 def sharded():
     """Time the batch on all (forced) devices against the first device alone."""
-    rod = problems.paper_rod(N)
-    unit = float(rod.material.mu) * float(rod.reference.area)
-    b = problems.cantilever_boundary(rod.reference, unit, 90.0)
+    rod = paper.paper_rod(N)
+    unit = paper.load_unit(rod)
+    b = paper.cantilever_boundary(rod.reference, unit, 90.0)
     loads = jnp.linspace(1e-4, TOP, COUNT)
     out = {"N": N, "cases": COUNT, "devices": jax.device_count(), "cpus": os.cpu_count()}
     for name, devs in (("one_device", jax.devices()[:1]), ("sharded", None)):
@@ -90,9 +90,9 @@ def main():
             env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {FLAG}={ARGS.devices}".strip()
             sys.exit(subprocess.call([sys.executable] + sys.argv, env=env))
         return sharded()
-    rod = problems.paper_rod(N)
-    unit = float(rod.material.mu) * float(rod.reference.area)
-    b = problems.cantilever_boundary(rod.reference, unit, 90.0)
+    rod = paper.paper_rod(N)
+    unit = paper.load_unit(rod)
+    b = paper.cantilever_boundary(rod.reference, unit, 90.0)
     loads = jnp.linspace(1e-4, TOP, COUNT)
 
     t = time.perf_counter()

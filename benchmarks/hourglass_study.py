@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 import cosserat_jax as cj
-from cosserat_jax import problems
+from cosserat_jax import paper
 
 OUT = pathlib.Path(__file__).parent / "results"
 
@@ -35,10 +35,10 @@ def limit_load(n, k, top=0.05):
     continuation -- natural stepping can jump over a fold onto another stable state."""
     if k == 0.0:
         return 0.0
-    rod = problems.paper_rod(n, k=k)
-    unit = float(rod.material.mu) * float(rod.reference.area)
-    b = problems.cantilever_boundary(rod.reference, unit, 90.0)
-    lp = cj.continue_load(rod, b, lam_stop=top, lam_scale=top, ds=0.02, stop_at_first_fold=True)
+    rod = paper.paper_rod(n, k=k)
+    unit = paper.load_unit(rod)
+    b = paper.cantilever_boundary(rod.reference, unit, 90.0)
+    lp = cj.continue_load(rod, b, lam_stop=top, lam_scale=top, stop_at_first_fold=True)
     if lp.path.special:
         return lp.path.special[0].lam
     if not lp.path.completed:
@@ -47,14 +47,14 @@ def limit_load(n, k, top=0.05):
 
 
 def responses(k):
-    _, _, uni = problems.uniaxial(10, 0.3, k=k)
-    ring = problems.ring_element(8, 10.0, k=k)
-    tor = problems.torsion_element(8, 10.0, k=k)
-    small = problems.cantilever(16, 1e-6, 90.0, k=k, load_steps=1)
-    rod = problems.paper_rod(32, 100.0, k=k)
+    _, _, uni = paper.uniaxial(10, 0.3, k=k)
+    ring = paper.ring_element(8, 10.0, k=k)
+    tor = paper.torsion_element(8, 10.0, k=k)
+    small = paper.cantilever(16, 1e-6, 90.0, k=k, load_steps=1)
+    rod = paper.paper_rod(32, 100.0, k=k)
     EI = float(cj.bending_stiffness(rod))
-    load = 2.0 * EI / (float(rod.material.mu) * float(rod.reference.area))  # q = 2
-    thin = problems.cantilever(32, load, 90.0, slenderness=100.0, k=k, load_steps=10)
+    load = 2.0 * EI / paper.load_unit(rod)  # q = 2
+    thin = paper.cantilever(32, load, 90.0, slenderness=100.0, k=k, load_steps=10)
     ok = all(bool(v) for v in (uni.converged, ring.converged, tor.converged,
                                small.solution.converged, thin.solution.converged))
     return {"uniaxial_lambda3": float(uni.X[-1, 0, 2]), "ring_Mbar": ring.normalized,

@@ -19,8 +19,8 @@ import time
 
 import numpy as np
 
-from cosserat_jax import spatial as S
-from cosserat_jax.plotting import plot_rod_3d, plt
+from cosserat_jax import paper as S
+from cosserat_jax.figures.plotting import plot_rod_3d, plt
 
 HERE = pathlib.Path(__file__).parent
 

@@ -7,198 +7,154 @@ Set the environment variable ``COSSERAT_JAX_NO_X64=1`` before import to opt out;
 entry points then raise instead of computing silently in float32.
 
 Compile time: importing also adds an XLA:CPU flag that compiles this library's programs
-about a third faster (`_xla_flags`; jaxlib 0.10 only; ``COSSERAT_JAX_XLA_DEFAULTS=1`` keeps
+about a third faster (`_config`; jaxlib 0.10 only; ``COSSERAT_JAX_XLA_DEFAULTS=1`` keeps
 XLA's defaults).
+
+The public names below are grouped by layer (docs/design.md); the paper's problems are in
+`cosserat_jax.paper`, problem files and export in `cosserat_jax.io`, the figures in
+`cosserat_jax.figures`.
 """
 
-import os as _os
+from . import _config
 
-import jax as _jax
+_config.configure()
 
-if _os.environ.get("COSSERAT_JAX_NO_X64", "") not in ("1", "true", "True"):
-    _jax.config.update("jax_enable_x64", True)
-
-from ._xla_flags import apply_fast_compile_flags as _apply_fast_compile_flags
-
-_apply_fast_compile_flags()
-
-from ._constants import (
-    HOURGLASS_CONTROL_K,
-    BEAM_FREE_FREE_K,
-    INERTIA_PRESETS,
-    PaperPsi,
-    QuadraticPsi,
-    director_inertia,
-    galerkin_constants,
-    paper_constants,
-    torsion_function,
+# ---------------------------------------------------------------- the model
+from ._model.energy import (
+    element_couples as element_couples,
+    element_energies as element_energies,
+    element_energy as element_energy,
+    element_stress as element_stress,
+    internal_forces as internal_forces,
+    strain_energy as strain_energy,
 )
-from ._energy import (
-    Rod,
-    element_couples,
-    element_energies,
-    element_energy,
-    element_stress,
-    internal_forces,
-    make_rod,
-    strain_energy,
+from ._model.geometry import (
+    ElementReference as ElementReference,
+    ReferenceRod as ReferenceRod,
+    arc_rod as arc_rod,
+    curved_rod as curved_rod,
+    helix_rod as helix_rod,
+    sampled_rod as sampled_rod,
+    straight_rod as straight_rod,
 )
-from ._geometry import ElementReference, ReferenceRod, arc_rod, curved_rod, helix_rod, sampled_rod, straight_rod
-from ._kinematics import Kinematics, element_directors, element_kinematics, rod_kinematics
-from ._continuation import (
-    LoadPath,
-    Path,
-    SpecialPoint,
-    continue_between,
-    continue_homotopy,
-    continue_load,
-    continue_parameter,
-    path_frequencies,
-    path_planar_stability,
-    planar_stability,
-    pseudo_arclength,
-    solve_batch,
-    switch_branch,
+from ._model.inertia import INERTIA_PRESETS as INERTIA_PRESETS, director_inertia as director_inertia
+from ._model.kinematics import (
+    Kinematics as Kinematics,
+    director_velocities as director_velocities,
+    element_directors as element_directors,
+    element_kinematics as element_kinematics,
+    rod_kinematics as rod_kinematics,
 )
-from ._banded import BlockTridiagonal, TangentBlocks, tangent_blocks
-from ._mass import MassOperator, block_tridiagonal_solve, mass_operator
-from ._material import INCOMPRESSIBLE_BULK_RATIO, AbstractMaterial, MooneyRivlin, NeoHookean, StVenantKirchhoff
-from ._newton import DenseNewton
-from ._section import SECTION_SHAPES, Section
-from ._boundary import Boundary, moment_work, rotation_matrix
-from ._elastica import ElasticaSolution, elastica, elastica_directors
-from ._elliptic import elastica_exact
+from ._model.material import (
+    INCOMPRESSIBLE_BULK_RATIO as INCOMPRESSIBLE_BULK_RATIO,
+    AbstractMaterial as AbstractMaterial,
+    AbstractShearPoissonMaterial as AbstractShearPoissonMaterial,
+    MooneyRivlin as MooneyRivlin,
+    NeoHookean as NeoHookean,
+    StVenantKirchhoff as StVenantKirchhoff,
+)
+from ._model.paper_values import (
+    BEAM_FREE_FREE_K as BEAM_FREE_FREE_K,
+    HOURGLASS_CONTROL_K as HOURGLASS_CONTROL_K,
+    PAPER_K as PAPER_K,
+)
+from ._model.psi import (
+    AbstractPsi as AbstractPsi,
+    PaperPsi as PaperPsi,
+    QuadraticPsi as QuadraticPsi,
+    galerkin_constants as galerkin_constants,
+    paper_constants as paper_constants,
+)
+from ._model.rod import Rod as Rod, make_rod as make_rod
+from ._model.section import SECTION_SHAPES as SECTION_SHAPES, Section as Section, torsion_function as torsion_function
+
+# ---------------------------------------------------------------- boundary, potential, mass, damping, post-processing
+from ._boundary import Boundary as Boundary, moment_work as moment_work, rotation_matrix as rotation_matrix
+from ._damping import (
+    Damping as Damping,
+    damping_forces as damping_forces,
+    dissipation_rate as dissipation_rate,
+    dissipative_couples as dissipative_couples,
+)
+from ._mass import MassOperator as MassOperator, mass_operator as mass_operator
+from ._misc.buckets import PAD_MULTIPLE as PAD_MULTIPLE, padded_elements as padded_elements
+from ._misc.linalg import block_tridiagonal_solve as block_tridiagonal_solve
 from ._postprocess import (
-    axial_stretches,
-    bending_stiffness,
-    clamp_curvature,
-    hourglass_indicator,
-    nodal_stretches,
-    section_angle,
-    section_couples,
-    section_moments,
-    strains,
+    axial_stretches as axial_stretches,
+    bending_stiffness as bending_stiffness,
+    clamp_curvature as clamp_curvature,
+    hourglass_indicator as hourglass_indicator,
+    nodal_stretches as nodal_stretches,
+    section_angle as section_angle,
+    section_couples as section_couples,
+    section_moments as section_moments,
+    self_contact as self_contact,
+    strains as strains,
 )
-from ._fit import FitError, FitResult, fit, relative_mse
-from ._solution import RESULTS, StaticSolution
-from ._vibration import Vibration, free_matrices, natural_frequencies
+from ._potential import gravity_work as gravity_work, min_jacobian as min_jacobian, total_potential as total_potential
+from ._solution import (
+    CONTINUATION_RESULTS as CONTINUATION_RESULTS,
+    DYNAMICS_RESULTS as DYNAMICS_RESULTS,
+    FIT_RESULTS as FIT_RESULTS,
+    RESULTS as RESULTS,
+    StaticSolution as StaticSolution,
+    result_messages as result_messages,
+)
+
+# ---------------------------------------------------------------- solvers
+from ._solver.arclength import (
+    Path as Path,
+    PseudoArclength as PseudoArclength,
+    SpecialPoint as SpecialPoint,
+    pseudo_arclength as pseudo_arclength,
+)
+from ._solver.block_tridiagonal import (
+    BlockTridiagonal as BlockTridiagonal,
+    TangentBlocks as TangentBlocks,
+    tangent_blocks as tangent_blocks,
+)
+from ._solver.load_stepping import DirectSolve as DirectSolve, LoadStepping as LoadStepping
+from ._solver.newton import DenseNewton as DenseNewton
+from ._solver.tangent_check import TangentCheck as TangentCheck
+
+# ---------------------------------------------------------------- statics, dynamics, vibration, elastica
 from ._dynamics import (
-    DYNAMICS_RESULTS,
-    Damping,
-    Trajectory,
-    angular_momentum,
-    damping_forces,
-    director_velocities,
-    dissipation_rate,
-    dissipative_couples,
-    implicit_solver,
-    kinetic_energy,
-    linear_momentum,
-    simulate,
+    Trajectory as Trajectory,
+    angular_momentum as angular_momentum,
+    implicit_solver as implicit_solver,
+    kinetic_energy as kinetic_energy,
+    linear_momentum as linear_momentum,
+    simulate as simulate,
 )
-from ._padding import PAD_MULTIPLE, padded_elements
-from ._static import attach_equilibrium, gravity_work, min_jacobian, solve_equilibrium, total_potential
+from ._elastica import (
+    ElasticaSolution as ElasticaSolution,
+    elastica as elastica,
+    elastica_directors as elastica_directors,
+    elastica_exact as elastica_exact,
+)
+from ._static import (
+    attach_equilibrium as attach_equilibrium,
+    solve_equilibrium as solve_equilibrium,
+)
+from ._vibration import Vibration as Vibration, free_matrices as free_matrices, natural_frequencies as natural_frequencies
+
+# ---------------------------------------------------------------- continuation, batches, stability, fitting
+from ._batch import solve_batch as solve_batch
+from ._continuation import (
+    LoadPath as LoadPath,
+    continue_between as continue_between,
+    continue_homotopy as continue_homotopy,
+    continue_load as continue_load,
+    continue_parameter as continue_parameter,
+    switch_branch as switch_branch,
+)
+from ._fit import FitError as FitError, FitResult as FitResult, fit as fit, relative_mse as relative_mse
+from ._stability import (
+    path_frequencies as path_frequencies,
+    path_planar_stability as path_planar_stability,
+    planar_stability as planar_stability,
+)
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "HOURGLASS_CONTROL_K",
-    "DYNAMICS_RESULTS",
-    "Damping",
-    "Trajectory",
-    "angular_momentum",
-    "damping_forces",
-    "director_velocities",
-    "dissipation_rate",
-    "dissipative_couples",
-    "implicit_solver",
-    "kinetic_energy",
-    "linear_momentum",
-    "simulate",
-    "FitError",
-    "FitResult",
-    "Vibration",
-    "fit",
-    "free_matrices",
-    "natural_frequencies",
-    "relative_mse",
-    "Boundary",
-    "moment_work",
-    "ElasticaSolution",
-    "RESULTS",
-    "StaticSolution",
-    "axial_stretches",
-    "bending_stiffness",
-    "clamp_curvature",
-    "elastica",
-    "elastica_directors",
-    "elastica_exact",
-    "gravity_work",
-    "hourglass_indicator",
-    "min_jacobian",
-    "nodal_stretches",
-    "rotation_matrix",
-    "section_angle",
-    "section_couples",
-    "section_moments",
-    "attach_equilibrium",
-    "solve_equilibrium",
-    "padded_elements",
-    "PAD_MULTIPLE",
-    "strains",
-    "total_potential",
-    "AbstractMaterial",
-    "INCOMPRESSIBLE_BULK_RATIO",
-    "SECTION_SHAPES",
-    "Section",
-    "BEAM_FREE_FREE_K",
-    "ElementReference",
-    "INERTIA_PRESETS",
-    "Kinematics",
-    "MassOperator",
-    "MooneyRivlin",
-    "NeoHookean",
-    "PaperPsi",
-    "QuadraticPsi",
-    "ReferenceRod",
-    "Rod",
-    "StVenantKirchhoff",
-    "arc_rod",
-    "block_tridiagonal_solve",
-    "BlockTridiagonal",
-    "DenseNewton",
-    "LoadPath",
-    "Path",
-    "SpecialPoint",
-    "continue_between",
-    "continue_homotopy",
-    "continue_load",
-    "continue_parameter",
-    "path_frequencies",
-    "path_planar_stability",
-    "planar_stability",
-    "pseudo_arclength",
-    "solve_batch",
-    "switch_branch",
-    "TangentBlocks",
-    "tangent_blocks",
-    "curved_rod",
-    "director_inertia",
-    "element_couples",
-    "element_directors",
-    "element_energies",
-    "element_energy",
-    "element_kinematics",
-    "element_stress",
-    "galerkin_constants",
-    "helix_rod",
-    "internal_forces",
-    "make_rod",
-    "mass_operator",
-    "paper_constants",
-    "rod_kinematics",
-    "sampled_rod",
-    "straight_rod",
-    "strain_energy",
-    "torsion_function",
-]
+__all__ = sorted(name for name in dir() if not name.startswith("_") and name not in ("annotations",))

@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._arrays import as_float, namespace, set_at, to_jax
-from ._geometry import ReferenceRod
+from ._misc.arrays import as_float, namespace, set_at, to_jax
+from ._model.geometry import ReferenceRod
 
 DIRECTORS = {"d0": 0, "d1": 1, "d2": 2}
 
@@ -291,6 +291,13 @@ class Boundary(eqx.Module):
         """Full ``X`` -> its free local components at load factor ``lam``."""
         local = jnp.einsum("njab,njb->nja", self.frames_at(lam), X)
         return local.reshape(-1)[self.free_index]
+
+    def all_free(self) -> "Boundary":
+        """This boundary with every component free: the same arrays under a pytree structure
+        that every boundary of the rod shares (a solver then passes which components are
+        prescribed as a traced mask, so one compiled program serves them all)."""
+        size = self.start.size
+        return dataclasses.replace(self, mask=(False,) * size, free_index=jnp.arange(size))
 
     def check(self, reference: ReferenceRod) -> None:
         """Raise `ValueError` if the boundary does not fit the reference rod."""

@@ -16,6 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from ._solution import FIT_RESULTS
+
 
 class FitResult(eqx.Module):
     """Outcome of `fit`.
@@ -24,8 +26,9 @@ class FitResult(eqx.Module):
         params: fitted parameters (the last good iterate).
         loss_history: loss at every completed iteration (list of floats).
         converged: the loss fell below `tol` or the step became negligible.
-        message: why the loop stopped.
+        message: why the loop stopped, with the iteration (and the load cases) where it did.
         iterations: completed iterations.
+        result: a `FIT_RESULTS` code (`reason` is its message).
     """
 
     params: object
@@ -33,6 +36,11 @@ class FitResult(eqx.Module):
     converged: bool = eqx.field(static=True)
     message: str = eqx.field(static=True)
     iterations: int = eqx.field(static=True)
+    result: FIT_RESULTS
+
+    @property
+    def reason(self) -> str:
+        return FIT_RESULTS[self.result]
 
 
 def _loss_and_ok(observable, loss, params, target, aux=None):
@@ -61,9 +69,11 @@ def _update(optimizer, observable, loss, grad, state, params, val, target):
 
 
 # The default: L-BFGS directions (optax.scale_by_lbfgs) with an Armijo backtracking line
-# search run on the host with the already compiled value-and-gradient.  optax.lbfgs()'s own
-# zoom line search would trace the observable (an equilibrium solve) again inside the
-# update: twice the compile time for every new observable.
+# search run on the host with the already compiled value-and-gradient.  optax's line
+# searches (`scale_by_zoom_linesearch`, `scale_by_backtracking_linesearch`) call the
+# objective inside the update: they would trace the observable (an equilibrium solve) a
+# second time into the compiled update -- twice the compile time for every new
+# observable -- and could not run `fit`'s host-side ``prepare`` hook at their trial points.
 _LBFGS = optax.scale_by_lbfgs()
 _ARMIJO = 1e-4
 _MAX_HALVINGS = 50
@@ -170,6 +180,7 @@ def fit(
     state = canonical(optimizer.init(params))
     history, best = [], np.inf
     message, converged = f"reached the maximum of {steps} iterations", False
+    result = FIT_RESULTS.max_iterations
     evaluated = None  # the line search's accepted point, already evaluated
     for it in range(steps):
         if evaluated is not None:
@@ -185,15 +196,18 @@ def fit(
         if not ok.all():
             bad = [int(i) for i in np.flatnonzero(~ok)]
             message = f"iteration {it}: the equilibrium of load case(s) {bad} did not converge"
+            result = FIT_RESULTS.equilibrium_failed
             break
         val = float(val)
         if not np.isfinite(val) or val > divergence * best:
             message = f"iteration {it}: the loss diverged ({val!r}, best {best!r})"
+            result = FIT_RESULTS.diverged
             break
         history.append(val)
         best = min(best, val)
         if val < tol:
             message, converged = f"loss {val:.3e} below tol {tol:.1e}", True
+            result = FIT_RESULTS.loss_below_tol
             break
         if host_lbfgs:
             d, slope, state = _lbfgs_direction(grad, state, params)
@@ -202,6 +216,7 @@ def fit(
             found = _backtrack(value_and_grad, params, val, d, float(slope), t0)
             if found is None:
                 message, converged = f"iteration {it}: the step vanished (no decrease along the line)", True
+                result = FIT_RESULTS.step_vanished
                 break
             new, evaluated = found
         else:
@@ -211,8 +226,9 @@ def fit(
         params = new
         if step == 0.0:
             message, converged = f"iteration {it}: the step vanished", True
+            result = FIT_RESULTS.step_vanished
             break
-    if raise_on_failure and not converged and "maximum" not in message:
+    if raise_on_failure and result in (FIT_RESULTS.equilibrium_failed, FIT_RESULTS.diverged):
         raise FitError(message)
     return FitResult(params=params, loss_history=history, converged=converged, message=message,
-                     iterations=len(history))
+                     iterations=len(history), result=result)

@@ -17,6 +17,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._misc.linalg import block_tridiagonal_solve
+from ._model.rod import Rod
+
 
 def _element_map(length):
     """``B`` with ``w_i = sum_a B[i, a] v_a``, slots ``a = (I: 0, 1, 2, I+1: 0, 1, 2)`` (70)."""
@@ -69,7 +72,7 @@ class MassOperator(eqx.Module):
         return full.reshape(9 * n, 9 * n)
 
 
-def mass_operator(rod) -> MassOperator:
+def mass_operator(rod: Rod) -> MassOperator:
     """Assemble the `MassOperator` of a `Rod` from ``m`` and ``y^{ij}`` (Eqs. 142, 147)."""
     L = rod.reference.elements.length
     B = jax.vmap(_element_map)(L)  # (N, 6, 6)
@@ -78,73 +81,3 @@ def mass_operator(rod) -> MassOperator:
     diag = jnp.zeros((n, 3, 3))
     diag = diag.at[:-1].add(Me[:, :3, :3]).at[1:].add(Me[:, 3:, 3:])
     return MassOperator(diag=diag, upper=Me[:, :3, 3:])
-
-
-class BlockTridiagonalFactor(eqx.Module):
-    """Thomas-algorithm factors of a symmetric block-tridiagonal matrix.
-
-    Factor once (`block_tridiagonal_factor`), then each `solve` is two scans of small
-    matrix products -- what a time integrator needs at every right-hand-side evaluation.
-
-    Attributes:
-        pivot_inv: (n, b, b) inverses of the eliminated diagonal blocks.
-        c: (n, b, b) the eliminated super-diagonal blocks ``pivot^{-1} upper``.
-        lower: (n, b, b) sub-diagonal blocks (``lower[0] = 0``).
-    """
-
-    pivot_inv: Float[Array, "n b b"]
-    c: Float[Array, "n b b"]
-    lower: Float[Array, "n b b"]
-
-    def solve(self, rhs: Float[Array, "n b k"]) -> Float[Array, "n b k"]:
-        """Solve for (n, b, k) right-hand sides, O(n b^2 k)."""
-
-        def forward(d_prev, xs):
-            pinv, a, r = xs
-            d = pinv @ (r - a @ d_prev)
-            return d, d
-
-        zero = jnp.zeros(rhs.shape[1:], rhs.dtype)
-        _, d = jax.lax.scan(forward, zero, (self.pivot_inv, self.lower, rhs))
-
-        def backward(x_next, xs):
-            c, dd = xs
-            x = dd - c @ x_next
-            return x, x
-
-        _, x = jax.lax.scan(backward, zero, (self.c, d), reverse=True)
-        return x
-
-
-def block_tridiagonal_factor(diag, upper, lower=None) -> BlockTridiagonalFactor:
-    """Factor a block-tridiagonal matrix: diag (n, b, b), upper (n-1, b, b) and lower
-    (n-1, b, b) (``lower[I]`` couples row I+1 with column I; default ``upper^T``, symmetric).
-    """
-    lower = jnp.swapaxes(upper, 1, 2) if lower is None else lower
-    upper_ext = jnp.concatenate([upper, jnp.zeros_like(diag[:1])], axis=0)
-    lower_ext = jnp.concatenate([jnp.zeros_like(diag[:1]), lower], axis=0)
-
-    def forward(c_prev, xs):
-        b, a, c = xs
-        pinv = jnp.linalg.inv(b - a @ c_prev)
-        c_new = pinv @ c
-        return c_new, (pinv, c_new)
-
-    bsz = diag.shape[1]
-    _, (pinv, c) = jax.lax.scan(forward, jnp.zeros((bsz, bsz), diag.dtype), (diag, lower_ext, upper_ext))
-    return BlockTridiagonalFactor(pivot_inv=pinv, c=c, lower=lower_ext)
-
-
-def block_tridiagonal_solve(diag, upper, rhs):
-    """Solve a symmetric block-tridiagonal system with blocks (b, b) by the Thomas algorithm.
-
-    Arguments:
-        diag: (n, b, b) diagonal blocks.
-        upper: (n-1, b, b) super-diagonal blocks (the sub-diagonal is their transpose).
-        rhs: (n, b, k) right-hand sides.
-
-    Returns:
-        (n, b, k) solution.  Cost O(n b^3); see `block_tridiagonal_factor` to reuse the
-        elimination for many right-hand sides.
-    """
-    return block_tridiagonal_factor(diag, upper).solve(rhs)

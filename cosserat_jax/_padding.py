@@ -1,13 +1,8 @@
 """Rod sizes in buckets: a rod of N elements solved as one of `padded_elements(N)`.
 
-Every distinct array shape is a new XLA compilation, and on a 2-core CPU compiling the
-static solve takes seconds while running one takes milliseconds.  `solve_equilibrium`
-therefore appends inert elements and held nodes to a rod of N elements, up to 8 (N <= 8)
-or the next multiple of `PAD_MULTIPLE`, so every N of a bucket shares one compiled
-program.  The buckets stay narrow because a Newton iteration with the dense tangent costs
-O(N^2): padding N = 4 to 8 makes a solve ~3x slower once compiled (1.0 ms instead of
-0.36 ms per Newton iteration, measured), which for up to thousands of Newton iterations
-is still less than the ~8 s that tracing and compiling a second program takes.
+`solve_equilibrium` (and the vibration matrices and post-processing of concrete states)
+append inert elements and held nodes to a rod of N elements, up to its size bucket
+(`_misc.buckets`), so that every N of a bucket shares one compiled program.
 
 An inert element has ``D^{1/2} V = 0`` (`ElementReference.inert`), which no reference rod
 can have (`ReferenceRod` requires it > 0): `element_energy` gives it zero energy whatever
@@ -24,20 +19,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._arrays import to_jax, traced
 from ._boundary import Boundary
 from ._custom_types import Directors
-from ._energy import Rod
-
-PAD_MULTIPLE = 8
-
-
-def padded_elements(n: int) -> int:
-    """The element count a rod of ``n`` elements is solved with: 8 for ``n <= 8``, else
-    ``n`` rounded up to a multiple of `PAD_MULTIPLE`."""
-    if n <= PAD_MULTIPLE:
-        return PAD_MULTIPLE
-    return -(-n // PAD_MULTIPLE) * PAD_MULTIPLE
+from ._misc.arrays import to_jax, traced
+from ._misc.buckets import padded_elements
+from ._model.rod import Rod
 
 
 def _concat(a, tail):

@@ -2,16 +2,16 @@
 
 The functions are jitted: they are mostly called outside any jit, on solutions and along
 load paths, where each would dispatch -- and on first use compile -- dozens of single
-operations per rod size (half the compile count of `cosserat-jax figures --fast`).
-Under an outer `jit`, `grad` or `vmap` they trace inline as before."""
+operations per rod size.  Under an outer `jit`, `grad` or `vmap` they trace inline."""
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from ._custom_types import Directors
-from ._energy import Rod, element_energy
-from ._kinematics import element_directors, rod_kinematics
+from ._model.energy import element_energy
+from ._model.kinematics import element_directors, rod_kinematics
+from ._model.rod import Rod
 
 
 def _element_node_gradients(rod: Rod, X: Directors, g=None):

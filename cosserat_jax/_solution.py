@@ -1,7 +1,17 @@
-"""Result codes and solution types (failure as data, as in optimistix/lineax)."""
+"""Result codes and the static solution (failure as data, as in optimistix/lineax).
 
+The convention of every result type of the library (`StaticSolution`, `Path`, `LoadPath`,
+`Trajectory`, `FitResult`, the paper problems' results): an `eqx.Module` with a ``result``
+field -- an item of one of the enumerations below, whose messages are the human-readable
+reasons -- and a ``reason`` property (``""`` on success); the ones the CLI prints have a
+``to_json()`` that returns plain JSON values (``None`` where a number is undefined, never
+NaN).  A batched result's messages: `result_messages`.
+"""
+
+import diffrax
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
@@ -22,6 +32,7 @@ class RESULTS(optx.RESULTS):  # pyright: ignore
     )
     limit_point = "A limit point (fold) of the load path was met before the target load."
     nonfinite_state = "The solver produced a non-finite state."
+    search_failed = "The scalar search around the equilibrium solves did not converge."
 
 
 class StaticSolution(eqx.Module):
@@ -79,10 +90,44 @@ class StaticSolution(eqx.Module):
         return RESULTS[self.result]
 
 
-def result_messages(result) -> list:
-    """The messages of a batched `RESULTS` item (e.g. ``solve_batch(...).result``), one per
-    case ("" for success)."""
-    import numpy as np
+class CONTINUATION_RESULTS(optx.RESULTS):  # pyright: ignore
+    """Result codes of `pseudo_arclength` and the continuations built on it."""
 
+    successful = ""
+    stopped_at_fold = "Stopped at the first fold (stop_at_first_fold)."
+    corrector_failed = "The corrector failed with the smallest arclength step ds_min."
+    turns_too_sharply = "The path turns too sharply to follow with the smallest arclength step ds_min."
+    landing_failed = "The path could not be landed on lam_stop."
+    max_points = "The maximum number of path points was reached before lam_stop."
+
+
+class DYNAMICS_RESULTS(diffrax.RESULTS):  # pyright: ignore
+    """Result codes of `simulate` (diffrax's, plus why a run was stopped)."""
+
+    element_inverted = (
+        "An element's J or det(Fbar) fell to `jacobian_floor` (the rod is inverting, J <= 0)."
+    )
+    nonfinite_state = "The state became non-finite (the integration blew up)."
+
+
+class FIT_RESULTS(optx.RESULTS):  # pyright: ignore
+    """Result codes of `fit` (its ``message`` adds the iteration and the load cases)."""
+
+    successful = ""
+    loss_below_tol = "The loss fell below tol."
+    step_vanished = "The step vanished (no decrease along the search direction)."
+    max_iterations = "The maximum number of iterations was reached."
+    equilibrium_failed = "An equilibrium of the observable did not converge."
+    diverged = "The loss became non-finite or grew past divergence times its best value."
+
+
+def reason_of(result) -> str:
+    """The message of a concrete (unbatched) result item."""
+    return result._enumeration[result]
+
+
+def result_messages(result) -> list:
+    """The messages of a batched result item (e.g. ``solve_batch(...).result``), one per
+    case ("" for success)."""
     values = np.atleast_1d(np.asarray(result._value))
     return [result._enumeration._index_to_message[int(v)] for v in values]

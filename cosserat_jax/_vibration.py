@@ -11,12 +11,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._arrays import to_jax, traced
 from ._boundary import Boundary
-from ._energy import Rod
 from ._mass import mass_operator
+from ._misc.arrays import to_jax, traced
+from ._misc.linalg import generalized_eigh
+from ._model.rod import Rod
 from ._padding import pad_problem
-from ._static import _all_free, total_potential
+from ._potential import total_potential
 
 
 class Vibration(eqx.Module):
@@ -47,16 +48,6 @@ def free_matrices(rod: Rod, boundary: Boundary, X, lam=1.0):
     return 0.5 * (K + K.T), 0.5 * (Mloc + Mloc.T)
 
 
-def _generalized_eigh(K, M, xp):
-    """``K v = w^2 M v`` by the Cholesky factor ``M = L L^T``: ``(w^2, v)``, ascending,
-    ``v`` M-orthonormal (columns).  ``xp``: `numpy` or `jax.numpy`."""
-    L = xp.linalg.cholesky(M)
-    Li = xp.linalg.solve(L, xp.eye(L.shape[0]))
-    A = Li @ K @ Li.T
-    w2, V = xp.linalg.eigh(0.5 * (A + A.T))
-    return w2, Li.T @ V
-
-
 @eqx.filter_jit
 def _bucket_matrices(rod: Rod, all_free: Boundary, X, lam):
     """`free_matrices` over every local component of a padded rod, and its local frames:
@@ -81,7 +72,7 @@ def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0) -> Vibration:
     """
     if traced(rod, boundary, X, lam):
         K, M = free_matrices(rod, boundary, X, lam)
-        w2, vecs = _generalized_eigh(K, M, jnp)
+        w2, vecs = generalized_eigh(K, M, jnp)
         lam = jnp.asarray(lam, jnp.float64)
         zero = boundary.full(jnp.zeros(boundary.n_free), lam)
         modes = jax.vmap(lambda v: boundary.full(v, lam) - zero)(vecs.T)
@@ -89,10 +80,10 @@ def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0) -> Vibration:
     # (the padded nodes are held, and an inert element has no energy and no mass: the free
     # block of the padded rod's matrices is the rod's own)
     rod_p, X_p, b_p = pad_problem(rod, X, boundary)
-    K, M, frames = (np.asarray(a) for a in _bucket_matrices(rod_p, _all_free(b_p), X_p, lam))
+    K, M, frames = (np.asarray(a) for a in _bucket_matrices(rod_p, b_p.all_free(), X_p, lam))
     free = np.asarray(boundary.free_index)
     block = np.ix_(free, free)
-    w2, vecs = _generalized_eigh(K[block], M[block], np)
+    w2, vecs = generalized_eigh(K[block], M[block], np)
     # a mode is an increment of the free local components, in global components
     local = np.zeros((free.size, boundary.start.size))
     local[:, free] = vecs.T

@@ -5,7 +5,9 @@ Nothing here imports the library's kinematics: the oracles recompute ``F``, ``be
 """
 
 import numpy as np
+from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation
+from scipy.special import ellipe, ellipeinc, ellipk, ellipkinc
 
 
 def random_rotation(rng):
@@ -85,7 +87,9 @@ def relerr(a, b):
     return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)
 
 
-NOTEBOOK_DIR = __import__("pathlib").Path(__file__).parent.parent / "notebooks"
+REPO = __import__("pathlib").Path(__file__).parent.parent
+TESTS = REPO / "tests"
+NOTEBOOK_DIR = REPO / "notebooks"
 
 
 def run_notebook(name):
@@ -124,3 +128,34 @@ def figure_summary():
     import json
 
     return json.loads((NOTEBOOK_DIR.parent / "docs" / "figures" / "summary.json").read_text())
+
+
+def uniaxial_closed_form(eps3, K, mu):
+    """(87): lambda_1 from the lateral equation, then P/A."""
+    l3 = 1 + eps3
+
+    def lateral(l1):
+        J = l1**2 * l3
+        return K * (J - 1) + J ** (-2 / 3) * mu * (l1**2 - l3**2) / 3
+
+    l1 = brentq(lateral, 0.3, 3.0, xtol=1e-15, rtol=1e-15)
+    J = l1**2 * l3
+    P_A = (K * (J - 1) + 2 / 3 * J ** (-2 / 3) * mu * (l3**2 - l1**2)) / l3
+    return l1, P_A
+
+
+def exact_vertical_elastica(q):
+    """Elliptic-integral solution of theta'' + q cos theta = 0, theta(0)=0, theta'(1)=0."""
+    p = np.sqrt(q)
+
+    def length_residual(thL):
+        k = np.sqrt((1 + np.sin(thL)) / 2)
+        phi0 = np.arcsin(1 / (np.sqrt(2) * k))
+        return (ellipk(k**2) - ellipkinc(phi0, k**2)) / p - 1.0
+
+    thL = brentq(length_residual, 1e-9, np.pi / 2 - 1e-12, xtol=1e-15)
+    k = np.sqrt((1 + np.sin(thL)) / 2)
+    phi0 = np.arcsin(1 / (np.sqrt(2) * k))
+    x3 = np.sqrt(2 * np.sin(thL)) / p
+    x1 = (p - 2 * (ellipe(k**2) - ellipeinc(phi0, k**2))) / p
+    return x1, x3, thL, np.sqrt(2 * np.sin(thL)) * p

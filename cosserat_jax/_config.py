@@ -1,0 +1,121 @@
+"""Process-wide JAX configuration of cosserat-jax, in one place: float64, an XLA:CPU compile
+flag, and the persistent compilation cache.
+
+* **Float64.**  Importing `cosserat_jax` turns on JAX's ``jax_enable_x64`` (a process-wide
+  JAX setting), because every result of this library is meant to be float64 and JAX
+  defaults to float32.  ``COSSERAT_JAX_NO_X64=1`` before the import opts out; the entry
+  points then raise (`require_x64`) instead of computing silently in float32.
+* **Compile flag.**  Everything here is compile-bound on CPU: a static solve of a rod of N
+  elements is one XLA program of seconds to compile that runs in milliseconds.  On jaxlib
+  0.10 XLA:CPU generates its elementwise fusions with MLIR fusion emitters by default; for
+  this library's programs (second derivatives of the element energy inside Newton loops)
+  the older elemental emitters compile them about a third faster with the same run time
+  and the same results to round-off (``benchmarks/bench_compile.py``).  XLA reads
+  ``XLA_FLAGS`` when its CPU backend starts, i.e. at the first JAX computation of the
+  process, so the flag is added to the environment on import (it reaches worker processes
+  and notebook kernels started from this one too).  It is added only where it is known to
+  be safe: XLA aborts the whole process on a flag it does not know, and the flag exists
+  only in some XLA versions, so it is applied only for the jaxlib series in
+  `MEASURED_JAXLIB`.  A flag of the same name already in ``XLA_FLAGS`` is left as the user
+  set it, and ``COSSERAT_JAX_XLA_DEFAULTS=1`` keeps XLA's defaults altogether.
+* **Compilation cache** (`enable_compilation_cache`): the CLI keeps XLA's compiled programs
+  between runs in ``$XDG_CACHE_HOME/cosserat-jax/xla``.
+"""
+
+import os
+
+FAST_COMPILE_FLAGS = ("--xla_cpu_use_fusion_emitters=false",)
+# jaxlib (major, minor) series in which the flags exist and were measured.
+MEASURED_JAXLIB = ((0, 10),)
+OPT_OUT = "COSSERAT_JAX_XLA_DEFAULTS"
+
+
+def _series(version: str) -> tuple[int, int] | None:
+    parts = version.split(".")
+    try:
+        return int(parts[0]), int(parts[1])
+    except (IndexError, ValueError):
+        return None
+
+
+def fast_compile_flags(environ, jaxlib_version: str) -> tuple[str, ...]:
+    """The flags of `FAST_COMPILE_FLAGS` to add to ``XLA_FLAGS`` for this environment.
+
+    Arguments:
+        environ: the process environment (a mapping).
+        jaxlib_version: ``jaxlib.__version__``.
+
+    Returns:
+        The flags to add: none under ``COSSERAT_JAX_XLA_DEFAULTS=1``, outside the jaxlib
+        series in `MEASURED_JAXLIB`, or for a flag name the user already set.
+    """
+    if _flag(environ, OPT_OUT):
+        return ()
+    if _series(jaxlib_version) not in MEASURED_JAXLIB:
+        return ()
+    present = environ.get("XLA_FLAGS", "")
+    return tuple(f for f in FAST_COMPILE_FLAGS if f.split("=")[0] not in present)
+
+
+def apply_fast_compile_flags() -> tuple[str, ...]:
+    """Append `fast_compile_flags` to ``os.environ["XLA_FLAGS"]``; returns what was added.
+
+    Takes effect if it runs before the process's first JAX computation (importing
+    `cosserat_jax` does), and in every process started from this one afterwards.
+    """
+    import jaxlib
+
+    add = fast_compile_flags(os.environ, jaxlib.__version__)
+    if add:
+        os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""), *add]).strip()
+    return add
+
+
+X64_OPT_OUT = "COSSERAT_JAX_NO_X64"
+CACHE_OPT_OUT = "COSSERAT_JAX_NO_CACHE"
+
+
+def _flag(environ, name) -> bool:
+    return environ.get(name, "") in ("1", "true", "True")
+
+
+def enable_x64() -> bool:
+    """Turn on ``jax_enable_x64`` unless ``COSSERAT_JAX_NO_X64=1``; returns whether it did."""
+    if _flag(os.environ, X64_OPT_OUT):
+        return False
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    return True
+
+
+def compilation_cache_dir(environ) -> str:
+    """``$XDG_CACHE_HOME/cosserat-jax/xla`` (default ``~/.cache/cosserat-jax/xla``)."""
+    root = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(root, "cosserat-jax", "xla")
+
+
+def enable_compilation_cache() -> str | None:
+    """Keep XLA's compiled programs between runs in `compilation_cache_dir` (each CLI command
+    is a new process, and much of its time is compilation).  The key is the program and the
+    JAX/XLA version, so results do not depend on it.  Left alone when the user configured
+    JAX's cache (``JAX_COMPILATION_CACHE_DIR`` or ``jax_compilation_cache_dir``);
+    ``COSSERAT_JAX_NO_CACHE=1`` turns it off.  Returns the folder used, or None."""
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR") or _flag(os.environ, CACHE_OPT_OUT):
+        return None
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:
+        return None
+    path = compilation_cache_dir(os.environ)
+    jax.config.update("jax_compilation_cache_dir", path)
+    # every program, down to the small eager operations (many of them, each quick to
+    # compile, add up to seconds of a run)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    return path
+
+
+def configure() -> None:
+    """What importing `cosserat_jax` does: `enable_x64` and `apply_fast_compile_flags`."""
+    enable_x64()
+    apply_fast_compile_flags()

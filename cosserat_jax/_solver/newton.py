@@ -1,0 +1,92 @@
+"""Newton's method whose state keeps the exact tangent at the point it returns.
+
+`solve_equilibrium` checks the tangent stiffness where Newton stopped (stability, zero
+modes, a last pseudo-inverse step).  With `optimistix.Newton` that check materialises the
+tangent a second time after the loop, and XLA compiles the forward-over-reverse
+derivative of the energy twice (a large part of the solve's compile time:
+`benchmarks/bench_compile.py`).  `DenseNewton` materialises the tangent with `jax.jacfwd`
+at the start of each step instead, keeps it (and the residual and the step it computes
+there) in its state, and applies that step at the start of the next one -- so the iterate
+it returns is the one its state's tangent belongs to, and the check reads it from
+``solution.state``.
+"""
+
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+from jaxtyping import Array, Float
+
+
+class _DenseNewtonState(eqx.Module):
+    y: Float[Array, " n"]  # the current iterate
+    tangent: Float[Array, "n n"]  # dR/dy at it
+    f: Float[Array, " n"]  # R at the current iterate
+    diff: Float[Array, " n"]  # the Newton step from it, applied by the next step
+
+
+class DenseNewton(optx.AbstractRootFinder):
+    """Newton's method with the dense exact tangent (`jax.jacfwd`, LU-solved) for a root of
+    ``fn: (n,) -> (n,)``; an `optimistix` root finder (`optimistix.root_find`).
+
+    Each step first applies the step computed at the previous iterate, then evaluates the
+    residual and its tangent at the new iterate in one forward-mode pass and solves for the
+    next step, which it keeps in the state.  The iterates and the stopping rule are those
+    of `optimistix.Newton` (Cauchy termination: ``|step| < atol + rtol |y|`` and
+    ``|R| < atol``, in `norm`); the value returned is the last iterate *before* its step
+    is applied, so ``solution.state`` holds the tangent ``tangent``, residual ``f`` and
+    step ``diff`` at ``solution.value`` (``value - diff`` is `optimistix.Newton`'s answer).
+
+    Attributes:
+        rtol, atol: tolerances of the Cauchy termination.
+        norm: the norm of the criterion (default `optimistix.max_norm`).
+    """
+
+    rtol: float
+    atol: float
+    norm: Callable = eqx.field(static=True, default=optx.max_norm)
+
+    def init(self, fn, y, args, options: dict[str, Any], f_struct, aux_struct, tags) -> _DenseNewtonState:
+        del fn, args, options, aux_struct, tags
+        if y.ndim != 1 or f_struct.shape != y.shape:
+            raise ValueError(f"DenseNewton solves R: (n,) -> (n,); got y {y.shape} and R {f_struct.shape}")
+        n = y.shape[0]
+        return _DenseNewtonState(y=y, tangent=jnp.zeros((n, n), y.dtype),
+                                 f=jnp.full(f_struct.shape, jnp.inf, y.dtype), diff=jnp.zeros_like(y))
+
+    def step(self, fn, y, args, options, state: _DenseNewtonState, tags):
+        del options, tags
+        y = y - state.diff
+
+        def value(v):
+            out, aux = fn(v, args)
+            return out, (out, aux)
+
+        K, (f, aux) = jax.jacfwd(value, has_aux=True)(y)
+        return y, _DenseNewtonState(y=y, tangent=K, f=f, diff=jnp.linalg.solve(K, f)), aux
+
+    def terminate(self, fn, y, args, options, state: _DenseNewtonState, tags):
+        del fn, y, args, options, tags
+        # optimistix's Cauchy test: the step against the scale of the iterate it was computed
+        # at (optimistix passes the previous iterate here: ours is in the state), the
+        # residual against atol
+        y_small = self.norm(jnp.abs(state.diff) / (self.atol + self.rtol * jnp.abs(state.y))) < 1
+        f_small = self.norm(jnp.abs(state.f) / self.atol) < 1
+        # a non-finite step (a NaN residual where J <= 0, a singular tangent) stops the
+        # solve at once, as lineax's check of the solution stops optimistix.Newton
+        finite = jnp.all(jnp.isfinite(state.diff))
+        result = optx.RESULTS.where(finite, optx.RESULTS.successful, optx.RESULTS.nonfinite)
+        return (y_small & f_small) | ~finite, result
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        del fn, args, options, state, tags, result
+        return y, aux, {}
+
+
+def newton_answer(sol: optx.Solution):
+    """`optimistix.Newton`'s answer from a `DenseNewton` solution: its last iterate with the
+    step kept in its state applied."""
+    return sol.value - sol.state.diff

@@ -1,0 +1,105 @@
+"""Stability along equilibria: the in-plane and out-of-plane blocks of the tangent, and the
+natural frequencies along a load path.
+
+The tangent of `planar_stability` is the one the arclength corrector keeps
+(`jacobian_at`), so it shares the corrector program a continuation of the rod compiled
+instead of a Jacobian program of its own.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._boundary import Boundary
+from ._continuation.rod import ROD_CONTINUATION, LoadPath, rod_residual, scaled_unknowns, load_residual_args
+from ._misc.validate import check_int_at_least
+from ._model.rod import Rod
+from ._solver.arclength import jacobian_at
+from ._static import default_scales
+from ._vibration import natural_frequencies
+
+
+@eqx.filter_jit
+def _path_omega2(rod, boundary, X, lam, n_modes):
+    return jax.vmap(lambda x, l: natural_frequencies(rod, boundary, x, l).omega2[:n_modes])(X, lam)
+
+
+def path_frequencies(rod: Rod, path: LoadPath, n_modes: int = 6) -> np.ndarray:
+    """Lowest generalized eigenvalues ``w^2`` of ``K v = w^2 M v`` at every state of a
+    `continue_load` path [1/s^2]: the tangent ``K`` (Hessian of the total potential) and the
+    mass operator ``M`` (147) on the free components (`natural_frequencies`).
+
+    ``M`` is positive definite, so by Sylvester's law of inertia a state has as many
+    negative ``w^2`` as its tangent has negative eigenvalues: the stability verdict is the
+    same, and ``sqrt(w^2)`` of a stable state is its lowest natural frequency [rad/s].
+
+    Returns:
+        (n_points, n_modes) ascending.
+    """
+    check_int_at_least("n_modes", n_modes, 1)
+    n = min(int(n_modes), path.boundary.n_free)
+    return np.asarray(_path_omega2(rod, path.boundary, jnp.asarray(path.X), jnp.asarray(path.lam), n))
+
+
+def scaled_tangent(rod: Rod, boundary: Boundary, X, lam) -> np.ndarray:
+    """The scaled tangent ``dR/du`` (m, m) on the free components at ``(X, lam)``: the
+    first m columns of the Jacobian the rod continuations' corrector keeps (`jacobian_at`
+    with `ROD_CONTINUATION`'s corrector settings), the program `continue_load` compiled."""
+    scales = default_scales(rod)
+    u = np.asarray(scaled_unknowns(boundary, scales, jnp.asarray(X, jnp.float64), lam))
+    J = jacobian_at(rod_residual, u, lam, load_residual_args(rod, boundary, scales), ROD_CONTINUATION)
+    return np.asarray(J)[:, : u.shape[0]]
+
+
+def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 0.0), n_eigs=3):
+    """Lowest eigenvalues of the scaled tangent, in-plane and out-of-plane counted apart.
+
+    For a state symmetric about the plane with unit normal `normal` (``e2`` for the
+    cantilever of Section 10), the tangent on the free dofs splits into an in-plane block
+    (``d0*, d1*`` in the plane, ``d2*`` along the normal) and an out-of-plane block (the
+    rest); each block's lowest eigenvalues and number of negative eigenvalues are returned.
+    The boundary's local frames must be the global axes and `normal` a coordinate axis.
+
+    Returns:
+        ``{"in_plane": [k lowest], "out_of_plane": [k lowest], "unstable_in_plane": int,
+        "unstable_out_of_plane": int, "coupling_in_plane": float, "coupling_out_of_plane":
+        float}`` (numbers, not arrays): per block its lowest `n_eigs` eigenvalues, its number
+        of negative eigenvalues and the largest entry of the tangent that couples it to the
+        other block (zero to round-off for a state symmetric about the plane).
+    """
+    nrm = np.asarray(normal, float)
+    axis = int(np.argmax(np.abs(nrm)))
+    if not np.allclose(np.abs(nrm), np.eye(3)[axis]):
+        raise ValueError(f"normal must be a coordinate axis, got {normal!r}")
+    frame = np.asarray(boundary.frame)
+    if not np.array_equal(frame, np.broadcast_to(np.eye(3), frame.shape)):
+        raise ValueError("planar_stability needs the global axes as the boundary's local frames")
+    K = scaled_tangent(rod, boundary, X, lam)
+    K = 0.5 * (K + K.T)
+    n = boundary.n_nodes
+    comp = np.broadcast_to(np.arange(3), (n, 3, 3))
+    director = np.broadcast_to(np.arange(3)[None, :, None], (n, 3, 3))
+    # out of plane: d0*, d1* along the normal; d2* (the normal director) in the plane
+    out = np.where(director == 2, comp != axis, comp == axis).reshape(-1)[np.asarray(boundary.free_index)]
+    res = {}
+    for name, sel in (("in_plane", ~out), ("out_of_plane", out)):
+        w = np.linalg.eigvalsh(K[np.ix_(sel, sel)]) if sel.any() else np.zeros(0)
+        coupling = np.abs(K[np.ix_(sel, ~sel)]).max() if sel.any() and (~sel).any() else 0.0
+        res[name] = [float(v) for v in w[:n_eigs]]
+        res[f"unstable_{name}"] = int(np.sum(w < 0))
+        res[f"coupling_{name}"] = float(coupling)
+    return res
+
+
+def path_planar_stability(rod: Rod, path: LoadPath, *, normal=(0.0, 1.0, 0.0)) -> dict:
+    """`planar_stability` at every state of a `continue_load` path.
+
+    Returns:
+        ``{"unstable_in_plane": (n,) int, "unstable_out_of_plane": (n,) int}``: the number
+        of negative eigenvalues of each block (a planar state is stable in the plane when
+        the first is 0, and in 3-D when both are).
+    """
+    counts = [planar_stability(rod, path.boundary, X, lam, normal=normal)
+              for X, lam in zip(path.X, path.lam)]
+    return {key: np.array([c[key] for c in counts]) for key in ("unstable_in_plane", "unstable_out_of_plane")}

@@ -1,0 +1,440 @@
+"""Static equilibrium: Newton with the exact tangent (``jax.jacfwd``), through optimistix.
+
+`solve_equilibrium` runs the stepping object's load path (`LoadStepping`, `DirectSolve`) in
+one jitted `lax.while_loop` (`step_load`): each increment is an `optimistix.root_find` with
+`DenseNewton` (or `optimistix.Newton` with the structured tangent) from a secant predictor;
+an increment whose Newton solve fails -- including one whose iterates reach ``J <= 0``, where
+the residual is NaN by construction -- is cut in half and retried.  The state reached carries
+the implicit-function derivative (`_at_equilibrium`), so `jax.grad` of anything computed
+from the solution differentiates the equilibrium, not the iterations.
+
+Inside the compiled solve the unknowns are all ``9 (N+1)`` components, the prescribed ones
+pinned by identity rows of `masked_residual` under a traced mask: which components a
+boundary prescribes is data, not the program's shape, so every boundary of a rod of N
+elements shares one compilation (the free components' Newton iterates, tangent
+eigenvalues and modes are those of the free-space `residual`).  `solve_equilibrium`
+also pads the rod to its bucket of sizes (`pad_problem`: N = 1..8, 9..16, ... share a
+program).
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import optimistix as optx
+from jaxtyping import Array, Bool, Float
+
+from .._boundary import Boundary
+from .._custom_types import Directors
+from .._misc.options import warn_shorthand
+from .._misc.validate import require_x64
+from .._model.rod import Rod
+from .._padding import pad_problem
+from .._potential import min_jacobian
+from .._solution import RESULTS, StaticSolution
+from .._solver.block_tridiagonal import BlockTridiagonal
+from .._solver.load_stepping import DirectSolve, LoadStepping, StepSettings, step_load
+from .._solver.newton import DenseNewton, newton_answer
+from .._solver.tangent_check import TangentCheck, tangent_eigen_check
+from .scaling import Scales, component_scale, default_scales, masked_residual, masked_state, masked_unknowns
+
+N_EIGEN = 6
+# Free unknowns above which the default solver assembles the tangent by coloured probes and
+# solves it block-tridiagonally (O(N)) instead of a dense jacfwd + LU (O(N^2) + O(N^3));
+# benchmarks/bench_newton.py measures where the two cross.
+STRUCTURED_THRESHOLD = 80
+# Free unknowns up to which the dense eigen-check of the tangent is on by default (its
+# O(n^3) cost stays below that of the solve it checks).
+EIGEN_THRESHOLD = 600
+
+
+def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tangent: str = "dense"):
+    """Newton's method with dimensionless tolerances suited to the scaled residual.
+
+    ``tangent="dense"``: `DenseNewton`, the exact tangent materialised by forward mode and
+    LU-factored, kept in its state for the stability check (same iterates as
+    `optimistix.Newton`).  ``tangent="structured"``: `optimistix.Newton` with the same exact tangent
+    recovered block by block from 27 coloured Jacobian-vector products and solved by block
+    Thomas elimination (`BlockTridiagonal`), O(N); needs the `boundary`.
+    """
+    if tangent == "dense":
+        return DenseNewton(rtol=rtol, atol=atol)
+    if tangent == "structured":
+        if boundary is None:
+            raise ValueError("tangent='structured' needs the boundary (its free components)")
+        return optx.Newton(rtol=rtol, atol=atol, linear_solver=BlockTridiagonal.for_boundary(boundary))
+    raise ValueError(f"tangent must be 'dense' or 'structured', got {tangent!r}")
+
+
+def choose_solver(boundary: Boundary, solver, tangent: str = "auto"):
+    """The given `solver`, or the default Newton with the tangent path `tangent` selects
+    (``"auto"``: structured above `STRUCTURED_THRESHOLD` free unknowns)."""
+    if tangent not in ("auto", "dense", "structured"):
+        raise ValueError(f"tangent must be 'auto', 'dense' or 'structured', got {tangent!r}")
+    if solver is not None:
+        if tangent != "auto":
+            raise ValueError(f"tangent={tangent!r} chooses the default solver; it cannot apply to the solver given")
+        return solver
+    if tangent == "auto":
+        tangent = "structured" if boundary.n_free > STRUCTURED_THRESHOLD else "dense"
+    return default_solver(boundary=boundary, tangent=tangent)
+
+
+def _linear_solver(solver):
+    """The root finder's own linear solver (optimistix's default where it carries none)."""
+    linear = getattr(solver, "linear_solver", None)
+    return lx.AutoLinearSolver(well_posed=None) if linear is None else linear
+
+
+def _is_none(x):
+    return x is None
+
+
+@eqx.filter_custom_jvp
+def _at_equilibrium(u, args, *, linear_solver):
+    """The identity on an equilibrium ``u`` of `masked_residual` at `args`, whose derivative is the
+    implicit function theorem's ``du = -K^{-1} (dR/dargs) dargs`` (``K`` the tangent).
+
+    The equilibrium does not depend on the Newton start, so ``u``'s own tangent is dropped.
+    Reverse mode transposes this rule: one solve with ``K^T`` (= ``K``, a Hessian).
+    """
+    del args, linear_solver
+    return u
+
+
+@_at_equilibrium.def_jvp
+def _at_equilibrium_jvp(primals, tangents, *, linear_solver):
+    u, args = primals
+    _, t_args = tangents
+    no_tangent = jax.tree_util.tree_map(_is_none, t_args, is_leaf=_is_none)
+    fixed, varied = eqx.partition(args, no_tangent, is_leaf=_is_none)
+    _, dr = jax.jvp(lambda a: masked_residual(u, eqx.combine(a, fixed)), (varied,), (t_args,))
+    K = lx.JacobianLinearOperator(masked_residual, u, args, tags=lx.symmetric_tag)
+    du = -lx.linear_solve(K, dr, linear_solver).value
+    return u, du
+
+
+def _full_space_solver(solver, all_free: Boundary):
+    """`solver` for `_solve`'s unknowns (every component): a `BlockTridiagonal` built for a
+    boundary's free components is rebuilt for `all_free` (`Boundary.all_free` of it)."""
+    linear = getattr(solver, "linear_solver", None)
+    if isinstance(linear, BlockTridiagonal) and linear.free_index.shape[0] != all_free.start.size:
+        full = BlockTridiagonal.for_boundary(all_free, probe_batch=linear.probe_batch)
+        solver = eqx.tree_at(lambda s: s.linear_solver, solver, full)
+    return solver
+
+
+class SolveSettings(eqx.Module):
+    """What `_solve` reads of the stepping and the check, as traced data: every stepping and
+    check share one compiled program (the Newton iteration cap, static, does not)."""
+
+    step: StepSettings
+    check: Bool[Array, ""]
+    singular_tol: Float[Array, ""]
+
+    @classmethod
+    def build(cls, stepping, check: TangentCheck | None) -> "SolveSettings":
+        tol = TangentCheck().singular_tol if check is None else check.singular_tol
+        return cls(stepping.settings(), jnp.asarray(check is not None), jnp.asarray(tol, jnp.float64))
+
+
+def solve_arguments(rod: Rod, boundary: Boundary, solver, X0=None, scales: Scales | None = None, *,
+                    stepping: LoadStepping | DirectSolve | None = None, check: TangentCheck | None = None):
+    """`_solve`'s arguments after the two loads: ``(boundary, free, X0, scales, solver,
+    max_newton, settings)``.  The boundary's prescribed components become the traced mask
+    ``free``, so every boundary of a rod of N elements shares one compiled program per
+    solver type (`solve_equilibrium` and `benchmarks/bench_compile.py` build them here)."""
+    stepping = LoadStepping() if stepping is None else stepping
+    X0 = rod.reference.nodes if X0 is None else X0
+    scales = default_scales(rod) if scales is None else scales
+    free = jnp.asarray(~boundary.fixed.reshape(-1))
+    b_all = boundary.all_free()
+    return (b_all, free, X0, scales, _full_space_solver(solver, b_all), stepping.max_newton,
+            SolveSettings.build(stepping, check))
+
+
+@eqx.filter_jit
+def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton, settings: SolveSettings):
+    step = settings.step
+    load = jnp.asarray(load, jnp.float64)
+    load_sg, load_start = jax.lax.stop_gradient((load, load_start))
+    # `continuation` is traced, so the direct solve (the paper's Newton from an elastica
+    # guess) and load stepping share one compiled program: without continuation the path
+    # starts at the target itself, and `step_load` makes exactly one attempt.
+    # The unknowns are every component, the prescribed ones pinned by `masked_residual`'s
+    # rows: the boundary's structure is data (`free`), not the program's shape.
+    lam0 = jnp.where(step.continuation, load_start, load_sg)
+    u0 = jax.lax.stop_gradient(masked_unknowns(boundary, scales, X0, lam0))
+
+    # The load path is not differentiated (only the final solve below is), so its inputs
+    # are cut from autodiff: this keeps jvp/vjp away from the iterations altogether.
+    rod_c, boundary_c, scales_c, free_c = jax.lax.stop_gradient((rod, boundary, scales, free))
+    # `DenseNewton` returns the tangent and residual at its last iterate: the check below
+    # reads them instead of compiling a second tangent
+    keeps_tangent = isinstance(solver, DenseNewton)
+
+    def attempt(u_pred, lam):
+        lam = jax.lax.stop_gradient(lam)
+        sol = optx.root_find(
+            masked_residual, solver, u_pred, (rod_c, boundary_c, lam, scales_c, free_c),
+            max_steps=max_newton, throw=False, adjoint=optx.RecursiveCheckpointAdjoint(),
+        )
+        X = masked_state(boundary_c, scales_c, free_c, sol.value, lam)
+        # The residual is NaN exactly where J <= 0 or det Fbar <= 0, which `min_jacobian`
+        # checks without a second residual evaluation in the compiled program.
+        ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
+        ok = ok & (min_jacobian(rod_c, X) > 0)
+        if keeps_tangent:
+            # the path goes on from optimistix.Newton's answer (the last step applied); the
+            # check works at the iterate the tangent belongs to
+            kept = (sol.state.tangent, sol.state.f, sol.value)
+            return newton_answer(sol), ok, sol.stats["num_steps"], kept
+        return sol.value, ok, sol.stats["num_steps"], ()
+
+    n_u = u0.shape[0]
+    # the tangent of an accepted state comes from its Newton solve: a path already at its
+    # load (load == load_start) still takes one (from X0, at the load)
+    kept0 = (jnp.zeros((n_u, n_u)), jnp.zeros(n_u), jnp.zeros(n_u)) if keeps_tangent else ()
+    path = step_load(attempt, u0, lam0, load_sg, step, kept0)
+    loop_ok = path.reached
+    # a failed direct solve reached no load at all
+    lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(jnp.where(step.continuation, path.lam, 0.0)))
+    u = jax.lax.stop_gradient(path.u)
+    args_c = (rod_c, boundary_c, jax.lax.stop_gradient(lam_f), scales_c, free_c)
+    n_modes = min(N_EIGEN, u.shape[0])
+
+    def checked(u):
+        # Tangent and residual from one forward-mode pass; its eigen-decomposition gives the
+        # stability report and a last Newton step with the pseudo-inverse (zero modes left
+        # out), which brings the residual to round-off also where Newton converged only
+        # linearly (a singular tangent, e.g. k = 0).
+        if keeps_tangent:  # at the iterate before Newton's last step
+            K, r0, base = path.kept
+        else:
+            K, r0 = jax.jacfwd(lambda v: (masked_residual(v, args_c),) * 2, has_aux=True)(u)
+            base = u
+        w, v, zero, scale, step_ = tangent_eigen_check(K, r0, free_c, settings.singular_tol)
+        # (only on a completed path: a failed one returns the start of its failed increment)
+        u = jnp.where(loop_ok & jnp.all(jnp.isfinite(step_)), base - step_, u)
+        R = boundary_c.frames_at(args_c[2])
+        s = component_scale(boundary_c, scales_c).reshape(boundary_c.start.shape)
+        modes = jax.vmap(lambda vec: jnp.einsum("njab,nja->njb", R, vec.reshape(s.shape) * s))(v[:, :n_modes].T)
+        w = w[:n_modes]
+        if keeps_tangent:  # a failed first increment accepted no state, so has no tangent
+            scale, w, modes = (jnp.where(path.steps > 0, a, jnp.nan) for a in (scale, w, modes))
+        return u, jnp.any(zero), scale, w, modes
+
+    def unchecked(u):
+        nan = jnp.full((n_modes,) + boundary.start.shape, jnp.nan)
+        return u, jnp.array(False), jnp.array(jnp.nan), jnp.full((n_modes,), jnp.nan), nan
+
+    # traced: a check is one program with the unchecked solve (the eigh compiles once)
+    u, singular, scale, min_eigs, modes = jax.lax.cond(settings.check, checked, unchecked, u)
+
+    # The state reached carries the implicit-function derivative: nothing of the load
+    # stepping is differentiated, and the primal program holds no second Newton solve.
+    args = (rod, boundary, lam_f, scales, free)
+    u_f = _at_equilibrium(u, args, linear_solver=_linear_solver(solver))
+    X = masked_state(boundary, scales, free, u_f, lam_f)
+    r = masked_residual(u_f, args)
+    res_norm = jnp.max(jnp.abs(r)) if r.size else jnp.array(0.0)
+    finite = jnp.all(jnp.isfinite(X)) & jnp.isfinite(res_norm)
+
+    converged = loop_ok & finite & ~singular
+    # The state's own defects explain the outcome only where the load path was completed;
+    # a failed path keeps its reason (its last state is the start of the failed increment,
+    # whose tangent may be meaningless: from a residual that is NaN, jacfwd gives zeros).
+    code = RESULTS.where(loop_ok & ~finite, RESULTS.nonfinite_state, path.code)
+    code = RESULTS.where(loop_ok & singular, RESULTS.singular_tangent, code)
+    return StaticSolution(
+        X=X,
+        load_factor=lam_f,
+        target=load,
+        converged=converged,
+        result=code,
+        iterations=path.iterations,
+        load_steps=path.steps,
+        residual=res_norm,
+        min_jacobian=jax.lax.stop_gradient(min_jacobian(rod, X)),
+        min_eigenvalues=min_eigs,
+        null_modes=modes,
+        tangent_scale=scale,
+    )
+
+
+def _on_bucket(rod: Rod, boundary: Boundary, X: Directors, scales: Scales | None, pad: bool):
+    """The problem padded to the rod's size bucket (`padded_elements`; unchanged without
+    `pad`), with the scales of the rod itself: ``(rod, boundary, X, scales)``."""
+    scales = default_scales(rod) if scales is None else scales
+    if pad:
+        rod, X, boundary = pad_problem(rod, X, boundary)
+    return rod, boundary, X, scales
+
+
+def attach_equilibrium(rod: Rod, boundary: Boundary, X: Directors, load=1.0, *,
+                       scales: Scales | None = None, tangent: str = "auto", pad: bool = True) -> Directors:
+    """An equilibrium ``X`` (N+1, 3, 3) of `rod` under `boundary` at load factor `load`,
+    returned as a differentiable function of the rod and the boundary.
+
+    The value is ``X`` itself (for instance `solve_equilibrium`'s converged state, solved
+    apart); its derivative is the implicit function theorem's, the same that
+    `solve_equilibrium` carries (`_at_equilibrium`: one solve with the tangent).  A
+    gradient program built on it holds no Newton solve and no load stepping -- `fit`'s
+    ``prepare`` hook solves the equilibria with the shared compiled solve, and the
+    observable attaches them here.  ``X`` must be converged: its derivative is otherwise
+    that of a non-equilibrium.  `scales`, `tangent`, `pad` as in `solve_equilibrium`.
+    """
+    boundary.check(rod.reference)
+    solver = choose_solver(boundary, None, tangent)
+    n = rod.n_elements
+    rod, boundary, X, scales = _on_bucket(rod, boundary, jnp.asarray(X, jnp.float64), scales, pad)
+    b_all, free, X, scales, solver, _, _ = solve_arguments(rod, boundary, solver, X, scales)
+    lam = jnp.asarray(load, jnp.float64)
+    u = jax.lax.stop_gradient(masked_unknowns(b_all, scales, X, lam))
+    u_f = _at_equilibrium(u, (rod, b_all, lam, scales, free), linear_solver=_linear_solver(solver))
+    return masked_state(b_all, scales, free, u_f, lam)[..., : n + 1, :, :]
+
+
+_STEPPING_SHORTHAND = {"load_steps": "steps", "adaptive": "adaptive", "max_increments": "max_increments",
+                       "min_increment": "min_increment", "max_newton": "max_newton"}
+_CHECK_SHORTHAND = ("check_tangent", "singular_tol")
+
+
+def _settings_from_shorthand(stepping, check, shorthand: dict):
+    """``(stepping, check, singular_tol)`` from the legacy keywords of `solve_equilibrium`
+    (``singular_tol``: the one for an ``"auto"`` check, None for the default)."""
+    unknown = sorted(set(shorthand) - set(_STEPPING_SHORTHAND) - set(_CHECK_SHORTHAND) - {"continuation"})
+    if unknown:
+        raise TypeError(f"solve_equilibrium() got unexpected keyword argument(s) {unknown}")
+    on_stepping = {k: v for k, v in shorthand.items() if k in _STEPPING_SHORTHAND or k == "continuation"}
+    on_check = {k: v for k, v in shorthand.items() if k in _CHECK_SHORTHAND}
+    tol = None
+    if on_stepping:
+        if stepping is not None:
+            raise TypeError(f"solve_equilibrium(): give {sorted(on_stepping)} as fields of stepping=, not beside it")
+        fields = {_STEPPING_SHORTHAND[k]: v for k, v in on_stepping.items() if k != "continuation"}
+        if on_stepping.get("continuation", True):
+            stepping = LoadStepping(**fields)
+        else:  # no load path: only the Newton iteration cap applies
+            stepping = DirectSolve(**{k: v for k, v in fields.items() if k == "max_newton"})
+    if on_check:
+        if not (isinstance(check, str) and check == "auto"):
+            raise TypeError(f"solve_equilibrium(): give {sorted(on_check)} through check=, not beside it")
+        tol = on_check.get("singular_tol")
+        flag = on_check.get("check_tangent")
+        if flag is not None:
+            check = TangentCheck(**({} if tol is None else {"singular_tol": tol})) if flag else None
+    if shorthand:
+        new = ([f"stepping={stepping!r}"] if on_stepping else []) + (
+            [f"check={check!r}" if not isinstance(check, str) else "check=TangentCheck(singular_tol=...)"]
+            if on_check else [])
+        warn_shorthand("solve_equilibrium", shorthand, ", ".join(new))
+    return stepping, check, tol
+
+
+def _resolve_check(check, n_free: int, singular_tol=None) -> TangentCheck | None:
+    """The eigen-check to run: `check` itself, or for ``"auto"`` a `TangentCheck` up to
+    `EIGEN_THRESHOLD` free unknowns and none above."""
+    if isinstance(check, str):
+        if check != "auto":
+            raise ValueError(f"check must be a TangentCheck, None or 'auto', got {check!r}")
+        if n_free > EIGEN_THRESHOLD:
+            return None
+        return TangentCheck() if singular_tol is None else TangentCheck(singular_tol=singular_tol)
+    if check is not None and not isinstance(check, TangentCheck):
+        raise TypeError(f"check must be a TangentCheck, None or 'auto', got {type(check).__name__}")
+    return check
+
+
+def solve_equilibrium(
+    rod: Rod,
+    boundary: Boundary,
+    *,
+    load=1.0,
+    X0: Directors | None = None,
+    load_start=0.0,
+    stepping: LoadStepping | DirectSolve | None = None,
+    solver: optx.AbstractRootFinder | None = None,
+    check: TangentCheck | None | str = "auto",
+    scales: Scales | None = None,
+    tangent: str = "auto",
+    pad: bool = True,
+    throw: bool = True,
+    **shorthand,
+) -> StaticSolution:
+    """Solve for static equilibrium at load factor `load`.
+
+    Arguments:
+        rod: the rod model.
+        boundary: boundary conditions and dead loads (`Boundary`), scaled by the load factor.
+            Its prescribed components enter the compiled solve as data: every boundary of
+            a rod of N elements shares one compilation.
+        load: target load factor (a JAX scalar is fine: one compilation serves all loads,
+            and `jax.vmap` over it batches load cases).
+        X0: initial state (N+1, 3, 3); defaults to the reference.  With `DirectSolve` it is
+            the Newton starting guess at the full load (the paper's procedure with an
+            elastica guess); with `LoadStepping` an equilibrium at `load_start`.
+        load_start: load factor at which the load path starts from `X0`; 0 by default.
+        stepping: how the load is reached: `LoadStepping()` (default: 10 nominal adaptive
+            increments, 25 Newton iterations each) or `DirectSolve()`.
+        solver: an optimistix root finder; default (`default_solver`, rtol = atol = 1e-10)
+            `DenseNewton`, or `optimistix.Newton` with `BlockTridiagonal`, as `tangent` chooses.
+        check: the eigen-check of the tangent at the state reached (`TangentCheck`: lowest
+            eigenvalues and modes, a singular tangent reported as
+            `RESULTS.singular_tangent` instead of returning an arbitrary state); ``None``
+            skips it; ``"auto"`` (default): `TangentCheck()` up to `EIGEN_THRESHOLD` free
+            unknowns (it is dense, O(n^3)).
+        scales: scales of unknowns and residual (default: rod length, ``E* V_rod``).
+        tangent: how the default solver forms and solves the exact tangent: ``"dense"``
+            (jacfwd + LU), ``"structured"`` (coloured probes + block-tridiagonal, O(N)), or
+            ``"auto"``: structured above `STRUCTURED_THRESHOLD` free unknowns.  Both give
+            the same Newton iterates to round-off.  Only with the default `solver`.
+        pad: solve the rod as one of `padded_elements(N)` elements (8, then multiples
+            of 8; the extra elements carry no energy, the extra nodes are held), so that
+            rods of N = 1..8, 9..16, ... share one compiled program (compiling takes
+            seconds, a solve milliseconds).  The solution is that of the rod itself, to
+            round-off; ``False`` compiles for N itself (faster runs of many solves of a
+            rod far below its bucket's size: a dense Newton iteration costs O(N^2)).
+        throw: raise if the solve did not converge; use ``throw=False`` under `vmap`.
+        **shorthand: the keywords of earlier releases (``load_steps``, ``adaptive``,
+            ``continuation``, ``max_newton``, ``max_increments``, ``min_increment``,
+            ``check_tangent``, ``singular_tol``), kept for one release
+            (`DeprecationWarning`).
+
+    Returns:
+        A `StaticSolution` (``X``, load factor reached, converged flag, result code,
+        iterations, residual, lowest eigenvalues and their modes).
+    """
+    require_x64()
+    boundary.check(rod.reference)
+    stepping, check, singular_tol = _settings_from_shorthand(stepping, check, shorthand)
+    stepping = LoadStepping() if stepping is None else stepping
+    if not isinstance(stepping, (LoadStepping, DirectSolve)):
+        raise TypeError(f"stepping must be a LoadStepping or a DirectSolve, got {type(stepping).__name__}")
+    if boundary.n_free == 0:
+        raise ValueError("the boundary prescribes every component: nothing to solve")
+    X0 = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
+    if X0.shape != rod.reference.nodes.shape:
+        raise ValueError(f"X0 must have shape {tuple(rod.reference.nodes.shape)}, got {tuple(X0.shape)}")
+    solver = choose_solver(boundary, solver, tangent)
+    check = _resolve_check(check, boundary.n_free, singular_tol)
+    n = rod.n_elements
+    rod, boundary, X0, scales = _on_bucket(rod, boundary, X0, scales, pad)
+    m = rod.n_elements
+    b_all, free, X0, scales, solver, max_newton, settings = solve_arguments(
+        rod, boundary, solver, X0, scales, stepping=stepping, check=check)
+    load = jnp.asarray(load, jnp.float64)  # an array, so new loads reuse the compilation
+    load_start = jnp.asarray(load_start, jnp.float64)
+    sol = _solve(rod, b_all, free, load, load_start, X0, scales, solver, max_newton, settings)
+    if m != n:  # the rod's own nodes
+        sol = eqx.tree_at(lambda s: (s.X, s.null_modes), sol,
+                          (sol.X[..., : n + 1, :, :], sol.null_modes[..., : n + 1, :, :]))
+    # the lowest eigenpairs are those of the free components (the tangent's order)
+    k = min(N_EIGEN, boundary.n_free)
+    if k < sol.min_eigenvalues.shape[-1]:
+        sol = eqx.tree_at(lambda s: (s.min_eigenvalues, s.null_modes), sol,
+                          (sol.min_eigenvalues[..., :k], sol.null_modes[..., :k, :, :, :]))
+    if throw:
+        X = sol.result.error_if(sol.X, ~sol.converged)
+        sol = eqx.tree_at(lambda s: s.X, sol, X)
+    return sol

@@ -1,0 +1,1 @@
+"""Adapters to other suites (optional extras; nothing in the library imports them)."""

@@ -1,0 +1,504 @@
+"""cosserat-jax as a solver of the cosseratbench suite (optional extra ``cosserat-jax[bench]``).
+
+Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-jax``, so
+``cosseratbench`` finds it without a fork.  How scenarios map onto the model:
+
+* each rod: a straight stress-free reference of the rod's rest length with a circular
+  section of its radius (`Section.circle`); material ``MooneyRivlin.from_moduli(E, G)``
+  (the suite's ``G = E/3`` is the incompressible limit: penalty bulk modulus
+  ``bulk_ratio G``, default 1000, Young's modulus ``1/(3 bulk_ratio + 1)`` low: 3.3e-4);
+  hour-glass control ``k = 0.1``;
+* the initial state: the scenario's nodes, nodal section vectors from its element
+  directors (``d1*`` their mean projected normal to the nodal tangent, ``d2* = t x d1*``);
+  for dynamics the section vectors are then relaxed to equilibrium at those centroids
+  (option ``relax_sections``), since the suite's initial shapes are equilibria of the centre
+  line (the hanging pendulum is stretched) that a section at rest size is not;
+* ends: ``pinned`` holds ``d0*``, ``clamped`` holds ``d0*, d1*, d2*`` (a full clamp: the
+  section, not a rigid end element); point loads are dead forces on ``d0*``; gravity
+  through (B.2);
+* driven ends: a motion whose displacement and rotation follow one common time profile
+  (``profile(t) * (D, Omega)``, e.g. the twist experiment's turning clamp) is the
+  boundary's motion factor; ``slides_along`` frees ``d0*`` along that axis;
+* ``quasi_static`` scenarios: the static solver (exact-tangent Newton).  Frame 0 is the
+  initial state; the others follow the load path from the straight stress-free shape
+  (ends moved to their initial places and loads applied together, the load factor
+  0 -> 1: equilibria at `PATH_POINTS` factors, interpolated between), and the last two
+  frames are the equilibrium at the full load.  With a driven end every frame is the
+  equilibrium at that time's end position (Newton from the previous frame).  Without a
+  clamp, one component of the first section is held to remove the free spin of an
+  isotropic rod about its centre line (a zero eigenvalue);
+* other scenarios: `simulate`, no damping added.  With fixed ends: symplectic Euler
+  (`diffrax.SemiImplicitEuler`, one force evaluation a step) at ``time_step_scale`` times
+  0.8 of its stability limit ``2 / omega_max``, ``omega_max`` the highest natural frequency
+  at the initial state.  The section's own modes set it (with the penalty bulk modulus,
+  ~2e6 rad/s for the pendulum's 2 mm cable), far above any mode that swings; an adaptive
+  explicit solver would be held at the same limit by its stability, at six force
+  evaluations a step.  With a driven end: Tsit5, adaptive;
+* output directors: each element's ``(d1*_I + d1*_{I+1})/2`` projected normal to the
+  element and normalized (the suite's ``d1``).
+
+Not modelled, raising `NotImplementedError` (reported "unsupported"): obstacles
+(cylinders, planes), friction, motions that do not follow one time profile.  Rod-rod and
+self-contact are not modelled either: rods are solved independently (capability
+``rod_contact`` is not claimed, so the suite does not run experiments that need it).
+A numerical breakdown raises the suite's `Diverged` with the time.
+"""
+
+import importlib.metadata
+import itertools
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..._boundary import Boundary
+from ..._dynamics import simulate
+from ..._misc.search import illinois
+from ..._model.geometry import ReferenceRod
+from ..._model.material import INCOMPRESSIBLE_BULK_RATIO, MooneyRivlin
+from ..._model.paper_values import HOURGLASS_CONTROL_K
+from ..._model.rod import make_rod
+from ..._model.section import Section
+from ..._solver.load_stepping import DirectSolve, LoadStepping
+from ..._solver.tangent_check import TangentCheck
+from ..._static import solve_equilibrium
+from ..._vibration import free_matrices, natural_frequencies
+
+try:
+    from cosseratbench.scenario import End, EndCondition
+    from cosseratbench.solver import Capability, Diverged
+    from cosseratbench.trajectory import Trajectory
+except ImportError as e:  # pragma: no cover - exercised only without the extra
+    raise ImportError("cosserat_jax.cosseratbench needs the suite: pip install 'cosserat-jax[bench]'") from e
+
+
+def _unit(v):
+    v = np.asarray(v, float)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def nodal_frames(nodes: np.ndarray, element_d1: np.ndarray) -> np.ndarray:
+    """Nodal directors (N+1, 3, 3) from node positions (N+1, 3) and element directors (N, 3).
+
+    ``d1*`` at a node is the mean of its elements' directors projected normal to the nodal
+    tangent (central difference; one-sided at the ends), ``d2* = t x d1*``.
+    """
+    t = np.empty_like(nodes)
+    t[1:-1] = nodes[2:] - nodes[:-2]
+    t[0], t[-1] = nodes[1] - nodes[0], nodes[-1] - nodes[-2]
+    t = _unit(t)
+    d1 = np.empty_like(nodes)
+    d1[1:-1] = element_d1[:-1] + element_d1[1:]
+    d1[0], d1[-1] = element_d1[0], element_d1[-1]
+    d1 = _unit(d1 - np.einsum("ni,ni->n", d1, t)[:, None] * t)
+    return np.stack([nodes, d1, np.cross(t, d1)], axis=1)
+
+
+def element_d1(X) -> np.ndarray:
+    """The suite's element directors (..., N, 3): the mean nodal ``d1*`` of each element,
+    projected normal to the element and normalized."""
+    X = np.asarray(X)
+    t = _unit(np.diff(X[..., 0, :], axis=-2))
+    d = 0.5 * (X[..., :-1, 1, :] + X[..., 1:, 1, :])
+    return _unit(d - np.einsum("...i,...i->...", d, t)[..., None] * t)
+
+
+def _profile(motion):
+    """``(profile (T,), D (3,), Omega (3,))`` with displacement(t_k) = profile_k D and
+    rotation(t_k) = profile_k Omega, profile scaled to a maximum of 1; else NotImplementedError."""
+    disp = np.asarray(motion.displacement, float)
+    rot = np.asarray(motion.rotation, float)
+    both = np.concatenate([disp, rot], axis=1)
+    k = int(np.argmax(np.linalg.norm(both, axis=1)))
+    peak = both[k]
+    if not np.linalg.norm(peak) > 0:
+        return np.zeros(len(disp)), np.zeros(3), np.zeros(3)
+    profile = both @ peak / (peak @ peak)
+    if not np.allclose(np.outer(profile, peak), both, rtol=1e-9, atol=1e-12 * np.linalg.norm(peak)):
+        raise NotImplementedError("cosserat-jax drives an end along one fixed displacement and rotation "
+                                  "with one time profile; this motion changes direction")
+    return profile, peak[:3], peak[3:]
+
+
+class _RodProblem:
+    """One scenario rod as a cosserat-jax rod, its initial state and its boundary."""
+
+    def __init__(self, spec, n_elements: int, gravity, k: float, bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO):
+        self.spec, self.n = spec, n_elements
+        nodes = spec.nodes(n_elements)
+        self.X0 = nodal_frames(nodes, spec.directors(n_elements))
+        # the straight stress-free shape, along the chord, with the start's section vectors
+        chord = _unit(nodes[-1] - nodes[0]) if np.linalg.norm(nodes[-1] - nodes[0]) > 1e-9 * spec.length \
+            else _unit(nodes[1] - nodes[0])
+        d1 = _unit(self.X0[0, 1] - (self.X0[0, 1] @ chord) * chord)
+        s = np.linspace(0.0, spec.length, n_elements + 1)
+        straight = np.stack([nodes[0] + s[:, None] * chord, np.broadcast_to(d1, (n_elements + 1, 3)),
+                             np.broadcast_to(np.cross(chord, d1), (n_elements + 1, 3))], axis=1)
+        ref = ReferenceRod(straight, section=Section.circle(spec.radius))
+        m = spec.material
+        material = MooneyRivlin.from_moduli(m.youngs_modulus, m.shear_modulus, bulk_ratio=bulk_ratio)
+        self.rod = make_rod(ref, material, k=k, density=m.density)
+        self.gravity = np.asarray(gravity, float)
+        self.drive = None  # (node, times, profile, D, Omega) of a driven end
+        for end, node in ((End.START, 0), (End.END, n_elements)):
+            motion = spec.motion(end)
+            if motion is not None:
+                if self.drive is not None:
+                    raise NotImplementedError("cosserat-jax drives one end of a rod at a time")
+                self.drive = (node, np.asarray(motion.times, float)) + _profile(motion)
+
+    def drive_predictor(self, X, df: float) -> np.ndarray:
+        """Newton's guess after the drive factor grows by ``df``: each node moved and its
+        section turned by its share ``s/L`` of the end's increment (``s`` from the other
+        end), the straight rod's uniform response.  From ``X`` alone, the sudden turn of the
+        driven end's element failed to converge for increments of 0.3 rad."""
+        node, _, _, D, Omega = self.drive
+        s = np.linspace(0.0, 1.0, self.n + 1)[:: 1 if node else -1][:, None]
+        X = _turned_sections(np.asarray(X), df * s * np.asarray(Omega))
+        X[:, 0] += df * s * np.asarray(D)
+        return X
+
+    def boundary(self, *, ramp: bool, drive=None) -> Boundary:
+        """The boundary: held values reached at load factor 1, from the stress-free shape
+        (``ramp``, statics) or held from the start (dynamics); ``drive``: the motion factor
+        of a driven end (statics, one frame; None: the motion factor is the load factor)."""
+        b = Boundary.free(self.rod.reference)
+        for end, node in ((End.START, 0), (End.END, self.n)):
+            b = self._end(b, end, node, ramp, drive)
+        if ramp:
+            b = self._held_spin(b)
+        for load in self.spec.loads:
+            b = b.load(0 if load.at is End.START else self.n, "d0", np.asarray(load.force, float))
+        return b.gravity(self.gravity)
+
+    def _held_spin(self, b):
+        """``b`` with the spin of the sections about the centre line held, if no clamp does.
+
+        Without a clamp, an isotropic rod's sections may all spin about the centre line at
+        no cost: a zero eigenvalue that leaves a static state undetermined.  Holding the
+        first section's d1* component along its reference d2* removes that spin and nothing
+        else (the reaction vanishes by the symmetry).
+        """
+        if EndCondition.CLAMPED in (self.spec.start, self.spec.end):
+            return b
+        D1, D2 = (np.asarray(self.rod.reference.nodes[0, j]) for j in (1, 2))
+        b = b.with_frame(0, "d1", np.stack([np.cross(D1, D2), D1, D2]))
+        return b.fix(0, "d1", [2], value=0.0, ramp=False)
+
+    def relaxed_sections(self) -> np.ndarray:
+        """The initial state with its section vectors in equilibrium.
+
+        The suite gives centre lines (for the pendulum: stretched, hanging in equilibrium)
+        and the direction of ``d1``; the model's sections also stretch and shear under the
+        axial force (the Poisson contraction ``nu eps``).  Left at their rest size, they
+        start out of equilibrium: the penalty bulk modulus then puts ~330 times the axial
+        stress on the section, and its ringing (and the axial force it carries) runs
+        through the whole undamped motion.  This solves for the section vectors (``d1*``,
+        ``d2*`` of every node) at the scenario's centroids, loads and gravity, a driven end
+        held where its motion starts.
+        """
+        b = self.boundary(ramp=False, drive=0.0)
+        frames = np.asarray(b.frames_at(0.0))[:, 0]  # d0*'s local basis (a sliding end's)
+        for node in range(self.n + 1):
+            b = b.fix(node, "d0", value=frames[node] @ self.X0[node, 0], ramp=False)
+        sol = CosseratJaxSolver._newton(self, self._held_spin(b), jnp.asarray(self.X0))
+        if not bool(sol.converged):
+            raise Diverged(f"cosserat-jax: relaxing the initial sections failed: {sol.reason}", 0.0)
+        return np.asarray(sol.X)
+
+    def _end(self, b, end, node, ramp, drive):
+        cond = self.spec.condition(end)
+        if cond is EndCondition.FREE:
+            return b
+        motion = self.spec.motion(end)
+        disp = rot = np.zeros(3)
+        if motion is not None:
+            disp, rot = self.drive[3], self.drive[4]
+        x = self.X0[node]
+        if motion is not None and motion.slides_along is not None:
+            a = motion.axis
+            e = np.eye(3)[int(np.argmin(np.abs(a)))]
+            b1 = _unit(e - (e @ a) * a)
+            axes = np.stack([b1, np.cross(a, b1), a])
+            b = b.with_frame(node, "d0", axes)
+            b = b.fix(node, "d0", [0, 1], value=axes[:2] @ (x[0] + (0 if drive is None else drive) * disp),
+                      ramp=ramp)
+        elif drive is not None:  # statics, one frame of a driven end
+            b = b.fix(node, "d0", value=x[0] + drive * disp, ramp=ramp)
+        elif motion is not None and np.any(disp):  # dynamics: from x0 towards x0 + D
+            b = _start_at(b.fix(node, "d0", value=x[0] + disp), node, 0, x[0])
+        else:
+            b = b.fix(node, "d0", value=x[0], ramp=ramp)
+        if cond is EndCondition.CLAMPED:
+            b = b.fix(node, "d1", value=x[1], ramp=ramp).fix(node, "d2", value=x[2], ramp=ramp)
+            if np.any(rot):
+                b = b.rotate(node, rot if drive is None else drive * rot)
+        return b
+
+
+def highest_frequency(rod, boundary: Boundary, X) -> float:
+    """The highest natural frequency [rad/s] of small motions about ``X`` (dense
+    generalized eigenproblem of the free tangent and mass; ``|omega^2|``, so a prestressed
+    initial state's negative eigenvalues do not hide a fast mode)."""
+    w2 = np.asarray(natural_frequencies(rod, boundary, X).omega2)
+    return float(np.sqrt(np.abs(w2).max()))
+
+
+def _start_at(b: Boundary, node: int, director: int, value) -> Boundary:
+    """``b`` with the load-factor-0 value of a held director set to ``value``."""
+    return eqx.tree_at(lambda q: q.start, b, b.start.at[node, director].set(jnp.asarray(value)))
+
+
+# A slack cable between pins swings about their line with a stiffness of order its weight
+# times its sag, far below the section's: 1e-11 of the largest eigenvalue (the default of
+# `TangentCheck`) would call that mode singular.
+_SOFT_CHECK = TangentCheck(singular_tol=1e-15)
+# equilibria solved along a quasi-static load path (the frames between are interpolated)
+PATH_POINTS = 10
+# fraction of symplectic Euler's stability limit 2 / omega_max taken as the step
+STABILITY_FRACTION = 0.8
+
+
+class CosseratJaxSolver:
+    """The cosseratbench `Solver` for cosserat-jax (see the module docstring).
+
+    Arguments:
+        time_step_scale: the suite's solver option; scales the symplectic step (fixed
+            ends) or the adaptive integrator's relative tolerance (driven ends).
+        k: hour-glass constant (default `HOURGLASS_CONTROL_K`).
+        rtol: relative tolerance of the adaptive dynamics at ``time_step_scale = 1``.
+        bulk_ratio: penalty bulk modulus over G where the suite's material is
+            incompressible (``G = E/3``); Young's modulus comes out ``1/(3 bulk_ratio + 1)``
+            low.  Lower values lower the section's highest frequency as
+            ``sqrt(bulk_ratio)`` and with it the symplectic step count (100: 3x fewer steps
+            for 0.33 % in E).
+        relax_sections: start the dynamics with the section vectors in equilibrium at the
+            scenario's centroids (`_RodProblem.relaxed_sections`); False starts them at
+            their rest size along the suite's directors.
+    """
+
+    name = "cosserat-jax"
+    capabilities = frozenset({Capability.STRETCH, Capability.SHEAR})
+
+    def __init__(self, time_step_scale: float = 1.0, *, k: float = HOURGLASS_CONTROL_K, rtol: float = 1e-6,
+                 bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO, relax_sections: bool = True):
+        for name, value in (("time_step_scale", time_step_scale), ("rtol", rtol), ("bulk_ratio", bulk_ratio)):
+            if not value > 0:
+                raise ValueError(f"{name} must be > 0, got {value!r}")
+        self.time_step_scale = float(time_step_scale)
+        self.k = float(k)
+        self.rtol = float(rtol) * self.time_step_scale
+        self.bulk_ratio = float(bulk_ratio)
+        if not isinstance(relax_sections, (bool, np.bool_)):
+            raise ValueError(f"relax_sections must be True or False, got {relax_sections!r}")
+        self.relax_sections = bool(relax_sections)
+
+    @property
+    def backend_version(self) -> str:
+        return f"cosserat-jax {importlib.metadata.version('cosserat-jax')}, jax {jax.__version__}"
+
+    def settings(self, scenario, *, n_elements: int, n_frames: int) -> dict:
+        driven = any(r.start_motion is not None or r.end_motion is not None for r in scenario.rods)
+        method = ("static Newton, exact tangent" if scenario.quasi_static else
+                  "Tsit5, PID" if driven else
+                  f"symplectic Euler, step {STABILITY_FRACTION * self.time_step_scale:g} x 2/omega_max")
+        return {"model": "Rubin Cosserat points, full clamp, circular section",
+                "hourglass_k": self.k,
+                "material": f"Mooney-Rivlin from (E, G), penalty bulk {self.bulk_ratio:g} G at G = E/3",
+                "bulk_ratio": self.bulk_ratio, "method": method,
+                "rtol": self.rtol if driven and not scenario.quasi_static else None,
+                "relax_sections": self.relax_sections and not scenario.quasi_static,
+                "self_contact": "not modelled"}
+
+    def run(self, scenario, *, n_elements: int, n_frames: int) -> Trajectory:
+        """Simulate ``scenario`` with ``n_elements`` elements per rod; ``n_frames`` frames
+        from t = 0 to ``scenario.duration``."""
+        if scenario.obstacles:
+            raise NotImplementedError("cosserat-jax does not model contact with obstacles (cylinders, planes)")
+        if any(r.friction > 0 for r in scenario.rods):
+            raise NotImplementedError("cosserat-jax does not model friction")
+        times = np.linspace(0.0, scenario.duration, n_frames)
+        states = [self._rod(_RodProblem(r, n_elements, scenario.gravity, self.k, self.bulk_ratio), scenario, times)
+                  for r in scenario.rods]
+        return Trajectory(times, tuple(X[:, :, 0] for X in states), tuple(element_d1(X) for X in states))
+
+    def _rod(self, p: _RodProblem, scenario, times) -> np.ndarray:
+        if scenario.quasi_static:
+            return self._static(p, times)
+        b = p.boundary(ramp=False)
+        X0 = jnp.asarray(p.relaxed_sections() if self.relax_sections else p.X0)
+        if p.drive is None:
+            dt = STABILITY_FRACTION * self.time_step_scale * 2.0 / highest_frequency(p.rod, b, X0)
+            steps = int(np.ceil(times[-1] / dt))
+            traj = simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(times), dt0=dt,
+                            solver=diffrax.SemiImplicitEuler(), max_steps=int(2 ** np.ceil(np.log2(steps + 16))),
+                            throw=False)
+        else:
+            _, mt, prof = p.drive[:3]
+            factor = lambda t: jnp.interp(t, jnp.asarray(mt), jnp.asarray(prof))
+            traj = simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(times), motion=factor,
+                            rtol=self.rtol, atol=1e-6 * self.rtol, throw=False)
+        if not bool(traj.completed):
+            raise Diverged(f"cosserat-jax: {traj.reason or 'the step budget was exhausted'}", float(traj.t_reached))
+        return np.asarray(traj.X)[: len(times)]  # (simulate appends the time reached)
+
+    def _static(self, p: _RodProblem, times) -> np.ndarray:
+        """Frame 0: the initial state.  Then the load path from the stress-free straight
+        shape (ends moved to their initial places, loads ramped), the last two frames at the
+        full load; with a driven end, the equilibria passed through as it moves (each by
+        Newton from the previous frame)."""
+        n = len(times)
+        frames = np.empty((n,) + p.X0.shape)
+        frames[0] = p.X0
+        X = p.rod.reference.nodes
+        if p.drive is None:
+            # equilibria at PATH_POINTS load factors; the frames between them are drawn by
+            # linear interpolation (the path is shown, not a result); the last two frames
+            # are the equilibrium at the full load
+            b = p.boundary(ramp=True)
+            lams = np.linspace(0.0, 1.0, min(PATH_POINTS, n - 1) + 1)
+            states = [np.asarray(X)]
+            for lam0, lam in itertools.pairwise(lams):
+                states.append(self._solve(p, b, float(lam), states[-1], float(lam0), times[-1] * lam))
+            states = np.stack(states)
+            ramp = np.minimum(1.0, np.arange(1, n) / max(n - 2, 1))
+            j = np.clip(np.searchsorted(lams, ramp) - 1, 0, len(lams) - 2)
+            w = ((ramp - lams[j]) / (lams[j + 1] - lams[j]))[:, None, None, None]
+            frames[1:] = (1 - w) * states[j] + w * states[j + 1]
+            frames[-2:] = states[-1]
+            return frames
+        _, mt, prof = p.drive[:3]
+        f_prev = float(np.interp(0.0, mt, prof))
+        X = self._solve(p, p.boundary(ramp=True, drive=f_prev), 1.0, X, 0.0, 0.0)
+        for i in range(1, n):
+            f = float(np.interp(times[i], mt, prof))
+            X = self._drive(p, X, f_prev, f, times[i])
+            frames[i] = X
+            f_prev = f
+        return frames
+
+    def _drive(self, p, X, f0, f1, t):
+        """The equilibrium at drive factor ``f1`` from the one at ``f0``: Newton from the
+        predictor, and where that fails, the same in 4, then 16 sub-increments (measured: the
+        twist experiment's rod at 1.04 of the critical twist, N = 50, failed a single 0.19 rad
+        increment at 30 % of its ramp that sub-increments pass)."""
+        for parts in (1, 4, 16):
+            Y, f, ok = X, f0, True
+            for g in np.linspace(f0, f1, parts + 1)[1:]:
+                sol = self._newton(p, p.boundary(ramp=True, drive=float(g)), p.drive_predictor(Y, g - f))
+                if not bool(sol.converged):
+                    ok = False
+                    break
+                Y, f = np.asarray(sol.X), g
+            if ok:
+                return Y
+        raise Diverged(f"cosserat-jax: the static solve did not converge: {sol.reason}", float(t))
+
+    @staticmethod
+    def _newton(p, b, X):
+        return solve_equilibrium(p.rod, b, load=1.0, X0=X, stepping=DirectSolve(max_newton=50), check=_SOFT_CHECK,
+                                 throw=False)
+
+    def _solve(self, p, b, lam, X, lam0, t):
+        """Equilibrium at ``lam`` continued from ``X`` at ``lam0``."""
+        sol = solve_equilibrium(p.rod, b, load=lam, X0=X, load_start=lam0, stepping=LoadStepping(steps=8),
+                                check=_SOFT_CHECK, throw=False)
+        if not bool(sol.converged):
+            raise Diverged(f"cosserat-jax: the static solve did not converge: {sol.reason}", float(t))
+        return np.asarray(sol.X)
+
+
+@eqx.filter_jit
+def _lowest_free(rod, boundary, X):
+    """Lowest eigenvalue of the tangent on ``boundary``'s free components at ``X``."""
+    return jnp.linalg.eigvalsh(free_matrices(rod, boundary, X)[0])[0]
+
+
+def _turned_sections(X, rotation_vectors):
+    """``X`` (n, 3, 3) with each node's d1*, d2* turned by its rotation vector (n, 3)."""
+    theta = np.linalg.norm(rotation_vectors, axis=1, keepdims=True)
+    a = rotation_vectors / np.where(theta > 0, theta, 1.0)
+    out = X.copy()
+    for j in (1, 2):  # Rodrigues
+        v = X[:, j]
+        out[:, j] = (v * np.cos(theta) + np.cross(a, v) * np.sin(theta)
+                     + a * np.sum(a * v, axis=1, keepdims=True) * (1 - np.cos(theta)))
+    return out
+
+
+def critical_drive(spec, n_elements: int, *, k: float = HOURGLASS_CONTROL_K,
+                   bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO, tol: float = 1e-9) -> dict:
+    """Where a driven rod of the suite loses stability, from the tangent's lowest eigenvalue.
+
+    The suite measures the twist experiment's critical twist from the damped growth of a
+    disturbance, which a static solver has none of.  This is the same quantity from the
+    static model: the rod's straight stress-free shape (no imperfection), its loads at full
+    value and the driven end at a fraction ``f`` of its motion's peak.  The straight
+    equilibrium at each ``f`` is found with the centroids held on the chord (their
+    reactions vanish by symmetry), and regula falsi on ``f`` brackets the sign change of
+    the lowest eigenvalue of the rod's tangent there, its centroids free.
+
+    Arguments:
+        spec: a cosseratbench `Rod` with one driven end.
+        n_elements: elements of the rod.
+        tol: width of the final bracket on ``f``.
+
+    Returns:
+        ``{"fraction": f_c, "converged": bool, "lowest_at_zero": lowest eigenvalue of the
+        untwisted rod}``; the critical motion is ``f_c`` times the motion's peak.
+    """
+    p = _RodProblem(spec, n_elements, np.zeros(3), k, bulk_ratio)
+    if p.drive is None:
+        raise ValueError("critical_drive needs a rod with a driven end")
+
+    def held_straight(b):
+        # the interior centroids held on the chord: the straight equilibrium (whose lateral
+        # reactions vanish by symmetry) without the near-null mode that, next to the
+        # bifurcation, lets Newton wander onto the nearby subcritical buckled branch
+        ref = np.asarray(p.rod.reference.nodes)
+        t = _unit(ref[-1, 0] - ref[0, 0])
+        axes = np.stack([ref[0, 1], ref[0, 2], t])
+        for node in range(1, n_elements):
+            b = b.with_frame(node, "d0", axes).fix(node, "d0", [0, 1], value=axes[:2] @ ref[node, 0], ramp=False)
+        return b
+
+    sol = solve_equilibrium(p.rod, held_straight(p.boundary(ramp=True, drive=0.0)), load=1.0,
+                            stepping=LoadStepping(steps=8), check=_SOFT_CHECK, throw=False)
+    if not bool(sol.converged):
+        raise RuntimeError(f"critical_drive: the loaded, untwisted rod did not converge: {sol.reason}")
+    known = [(0.0, sol.X, float(_lowest_free(p.rod, p.boundary(ramp=True, drive=0.0), sol.X)))]
+
+    def lowest(f):
+        # march from the nearest state found in steps of at most 0.05 of the motion
+        f0, X, w = min(known, key=lambda q: abs(q[0] - f))
+        steps = np.linspace(f0, f, int(np.ceil(abs(f - f0) / 0.05)) + 1)
+        for g0, g in itertools.pairwise(steps):
+            guess = p.drive_predictor(X, g - g0)
+            b = p.boundary(ramp=True, drive=float(g))
+            sol = CosseratJaxSolver._newton(p, held_straight(b), guess)
+            if not bool(sol.converged):
+                return float("nan")
+            X, w = sol.X, float(_lowest_free(p.rod, b, sol.X))
+            known.append((float(g), X, w))
+        return w
+
+    at_zero = known[0][2]
+    # bracket the sign change, then regula falsi (Illinois) on it, stopped on its width
+    lo, hi = 0.9, 1.1
+    flo, fhi = lowest(lo) / at_zero, lowest(hi) / at_zero
+    while not (flo > 0 > fhi):
+        if not np.isfinite(flo) or flo <= 0:
+            lo *= 0.9
+            flo = lowest(lo) / at_zero
+        if not np.isfinite(fhi) or fhi >= 0:
+            hi *= 1.1
+            fhi = lowest(hi) / at_zero
+        if hi > 4.0 or lo < 0.05:
+            return {"fraction": float("nan"), "converged": False, "lowest_at_zero": at_zero}
+    if hi - lo > tol:
+        lo, _, hi, _, _, _ = illinois(lambda f: (lowest(f) / at_zero, True), lo, flo, hi, fhi,
+                                      stop=lambda a, b, x, fx: abs(b - a) <= tol, max_iter=200)
+    f, ok = 0.5 * (lo + hi), hi - lo <= tol
+    return {"fraction": f, "converged": bool(ok), "lowest_at_zero": at_zero}

@@ -1,0 +1,54 @@
+"""Issue 4, item 5: the hour-glass control option (``k = HOURGLASS_CONTROL_K``) removes the
+spurious branch-I limit point and leaves the physical responses unchanged.
+
+The issue's acceptance threshold for the responses is 1e-3 relative;
+benchmarks/hourglass_study.py measured at most 1.7e-7 (docs/hourglass.md)."""
+
+import numpy as np
+import pytest
+
+import cosserat_jax as cj
+from cosserat_jax import paper as problems
+from cosserat_jax import continue_load
+
+KC = cj.HOURGLASS_CONTROL_K
+RESPONSE_RTOL = 1e-3  # the issue's requirement
+
+
+# N = 8 and 64 too in benchmarks/hourglass_study.py (no limit up to 0.05); left out here for time
+@pytest.mark.parametrize("n", [16, 32])
+def test_hourglass_control_has_no_limit_point_on_branch_one(n):
+    rod = problems.paper_rod(n, k=KC)
+    unit = problems.load_unit(rod)
+    b = problems.cantilever_boundary(rod.reference, unit, 90.0)
+    lp = continue_load(rod, b, lam_stop=0.05, lam_scale=0.05, solver=cj.PseudoArclength(ds=0.1, ds_max=0.5))
+    assert lp.path.completed and lp.lam[-1] == pytest.approx(0.05, rel=1e-12)
+    # no eigenvalue sign change on the way (no fold, no bifurcation), every state stable,
+    # and the load rises monotonically along the path
+    assert not lp.path.special
+    assert np.all(lp.stable)
+    assert np.all(np.diff(lp.lam) > 0)
+
+
+def _responses(k):
+    ring = problems.ring_element(4, 10.0, k=k)
+    tor = problems.torsion_element(4, 10.0, k=k)
+    _, _, uni = problems.uniaxial(16, 0.3, k=k)
+    # N = 16 cantilevers (one compilation): Timoshenko regime, a finite load below the
+    # paper-k limit of N = 16 (0.0079), and the thin rod (elastica regime)
+    small = problems.cantilever(16, 1e-6, 90.0, k=k, load_steps=1)
+    finite = problems.cantilever(16, 0.005, 90.0, k=k, load_steps=5)
+    rod = problems.paper_rod(16, 100.0, k=k)
+    load = 2.0 * float(cj.bending_stiffness(rod)) / problems.load_unit(rod)
+    thin = problems.cantilever(16, load, 90.0, slenderness=100.0, k=k, load_steps=5)
+    for s in (ring.solution, tor.solution, uni, small.solution, finite.solution, thin.solution):
+        assert bool(s.converged)
+    return {"ring": ring.normalized, "torsion": tor.normalized, "uniaxial": float(uni.X[-1, 0, 2]),
+            "small": small.tip, "finite": finite.tip, "thin": thin.tip}
+
+
+def test_hourglass_control_keeps_the_physical_responses():
+    paper, control = _responses(0.001), _responses(KC)
+    for name in paper:
+        a, b = np.atleast_1d(paper[name]), np.atleast_1d(control[name])
+        assert np.max(np.abs(b - a)) <= RESPONSE_RTOL * np.max(np.abs(a)), name

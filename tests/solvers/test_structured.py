@@ -1,0 +1,104 @@
+"""Issue 9: the structured O(N) exact tangent (the sharded sweep: test_batch_sharding.py)."""
+
+
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import pytest
+
+import cosserat_jax as cj
+from cosserat_jax import paper as problems
+from cosserat_jax._static import (
+    STRUCTURED_THRESHOLD,
+    choose_solver,
+    default_scales,
+    residual,
+    tangent,
+    to_unknowns,
+)
+
+N_BIG = 12  # 9 * 13 - 5 = 112 free unknowns: above STRUCTURED_THRESHOLD, so "auto" is structured
+P_BIG = 1.0e6  # P / (mu* A) = 0.01 on the paper's rod: a large deflection
+
+
+@jax.jit
+def _both_tangents(rod, b, X, lam):
+    sc = default_scales(rod)
+    args = (rod, b, lam, sc)
+    u = to_unknowns(b, sc, X, lam)
+    _, lin = jax.linearize(lambda v: residual(v, args), u)
+    return tangent(u, args), cj.tangent_blocks(lin, b.n_nodes, b.free_index, b.fixed).as_dense()
+
+
+def _blocks_vs_dense(rod, b, X, lam):
+    K, full = map(np.asarray, _both_tangents(rod, b, X, jnp.asarray(lam)))
+    free, fixed = np.asarray(b.free_index), np.flatnonzero(b.fixed.reshape(-1))
+    return K, full[np.ix_(free, free)], full[np.ix_(fixed, fixed)], full[np.ix_(fixed, free)]
+
+
+def _perturbed(rod, seed, size=0.02):
+    # any state will do: the tangent identity holds everywhere, not only at equilibria
+    rng = np.random.default_rng(seed)
+    return rod.reference.nodes + size * jnp.asarray(rng.normal(size=rod.reference.nodes.shape))
+
+
+def test_coloured_probes_recover_the_dense_tangent():
+    # the partial clamp: mixed free/prescribed components at node 0
+    rod = problems.paper_rod(4)
+    b = problems.cantilever_boundary(rod.reference, 1.0e5, 60.0)
+    K, Ks, fixed_block, coupling = _blocks_vs_dense(rod, b, _perturbed(rod, 0), 1.0)
+    # the same second derivatives by two association orders: round-off of the O(1) entries
+    np.testing.assert_allclose(Ks, K, rtol=0, atol=1e-13 * np.abs(K).max())
+    np.testing.assert_array_equal(fixed_block, np.eye(fixed_block.shape[0]))
+    np.testing.assert_array_equal(coupling, 0.0)
+
+
+def test_coloured_probes_with_rotated_end_frames():
+    # an end frame rotated by lam * omega, so the local components of the free d0* there
+    # are not the global ones; checked half-way through the rotation
+    rod = problems.paper_rod(4)
+    omega = jnp.array([0.0, 0.0, 0.3])
+    b = (cj.Boundary.free(rod.reference).clamp(0).fix(-1, "d0", [0, 1])
+         .rotate(-1, omega, directors=("d0", "d1", "d2")).fix(-1, "d1", [1, 2]).fix(-1, "d2", [0, 2]))
+    K, Ks, _, _ = _blocks_vs_dense(rod, b, _perturbed(rod, 1), 0.5)
+    np.testing.assert_allclose(Ks, K, rtol=0, atol=1e-13 * np.abs(K).max())
+
+
+def test_structured_newton_and_its_adjoint_equal_the_dense_ones():
+    rod = problems.paper_rod(N_BIG)
+    b = problems.cantilever_boundary(rod.reference, P_BIG, 90.0)
+    assert b.n_free > STRUCTURED_THRESHOLD
+
+    def tip(load, kind):
+        s = cj.solve_equilibrium(rod, b, load=load, stepping=cj.LoadStepping(steps=4), check=None, tangent=kind)
+        return s.X[-1, 0, 2], s
+
+    one = jnp.asarray(1.0)
+    (_, dense), g_dense = jax.value_and_grad(tip, has_aux=True)(one, "dense")
+    # the implicit adjoint solves the transposed tangent with BlockTridiagonal.transpose
+    (_, structured), g_struct = jax.value_and_grad(tip, has_aux=True)(one, "structured")
+    assert bool(dense.converged) and bool(structured.converged)
+    assert int(structured.iterations) == int(dense.iterations)
+    assert int(structured.load_steps) == int(dense.load_steps)
+    # Newton tolerance 1e-10 on the scaled unknowns; the two linear solves differ by
+    # round-off, which the last quadratic step squares away: agreement to ~1e-13 m
+    np.testing.assert_allclose(structured.X, dense.X, rtol=0, atol=1e-11)
+    # one linear solve each on the same converged state: round-off of a well-conditioned solve
+    np.testing.assert_allclose(float(g_struct), float(g_dense), rtol=1e-10)
+    # "auto" picks the structured path here, the dense one for a small rod
+    assert isinstance(choose_solver(b, None, "auto").linear_solver, cj.BlockTridiagonal)
+    small = problems.cantilever_boundary(problems.paper_rod(2).reference, P_BIG, 90.0)
+    assert isinstance(choose_solver(small, None, "auto"), cj.DenseNewton)
+
+
+def test_bad_tangent_choice_and_operator_size_are_reported():
+    rod = problems.paper_rod(2)
+    b = problems.cantilever_boundary(rod.reference, P_BIG, 90.0)
+    with pytest.raises(ValueError, match="tangent must be"):
+        cj.solve_equilibrium(rod, b, tangent="banded")
+    op = lx.MatrixLinearOperator(jnp.eye(3))
+    with pytest.raises(ValueError, match="free unknowns"):
+        cj.BlockTridiagonal.for_boundary(b).init(op, {})
+    with pytest.raises(ValueError, match="probe_batch"):
+        cj.tangent_blocks(lambda v: v, b.n_nodes, b.free_index, b.fixed, probe_batch=4)

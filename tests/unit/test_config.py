@@ -1,0 +1,62 @@
+"""The XLA:CPU compile-time flag added on import: when it is added, and that it changes no result."""
+
+import json
+import os
+import subprocess
+import sys
+
+import jaxlib
+import pytest
+
+from cosserat_jax._config import FAST_COMPILE_FLAGS, MEASURED_JAXLIB, OPT_OUT, _series, fast_compile_flags
+
+FLAG = FAST_COMPILE_FLAGS[0]
+NAME = FLAG.split("=")[0]
+MEASURED = _series(jaxlib.__version__) in MEASURED_JAXLIB
+
+
+def test_flag_is_added_only_for_measured_jaxlib_and_never_over_the_users():
+    assert fast_compile_flags({}, "0.10.2") == FAST_COMPILE_FLAGS
+    assert fast_compile_flags({"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false"}, "0.10.0") == FAST_COMPILE_FLAGS
+    # XLA aborts the process on a flag it does not know: other series keep the defaults
+    for version in ("0.4.35", "0.9.1", "0.11.0", "1.0.0", "dev"):
+        assert fast_compile_flags({}, version) == (), version
+    assert fast_compile_flags({"XLA_FLAGS": f"{NAME}=true"}, "0.10.2") == ()
+    assert fast_compile_flags({OPT_OUT: "1"}, "0.10.2") == ()
+
+
+_PROBE = """
+import json, os
+import cosserat_jax as cj, jax, jax.numpy as jnp
+rod = cj.make_rod(cj.straight_rod(2))
+X = rod.reference.nodes + 0.01 * jnp.sin(jnp.arange(27.0)).reshape(3, 3, 3)
+K = jax.jacfwd(cj.internal_forces, argnums=1)(rod, X)
+print(json.dumps({"flags": os.environ.get("XLA_FLAGS", ""), "f": cj.internal_forces(rod, X).ravel().tolist(),
+                  "K": K.ravel().tolist()}))
+"""
+
+
+def _probe(env_extra):
+    # (the test cache directory is inherited; XLA_FLAGS is part of JAX's cache key)
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", OPT_OUT)}
+    env.update(env_extra)
+    r = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.skipif(not MEASURED, reason=f"the flag is applied on jaxlib {MEASURED_JAXLIB} only")
+def test_import_adds_the_flag_and_results_equal_xla_defaults():
+    import numpy as np
+
+    fast = _probe({})
+    default = _probe({OPT_OUT: "1"})
+    assert FLAG in fast["flags"].split()
+    assert NAME not in default["flags"]
+    # Forces and exact tangent of a deformed 2-element rod: a different code generator may
+    # reorder floating-point operations, nothing more, so they agree to a few ulps of the
+    # largest entry (1e-12 relative leaves a factor of ~5000 over float64 round-off).
+    for key in ("f", "K"):
+        a, b = np.asarray(fast[key]), np.asarray(default[key])
+        assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b)), key
+        assert np.max(np.abs(b)) > 0
