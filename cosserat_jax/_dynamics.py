@@ -330,8 +330,7 @@ def implicit_solver(tol=1e-6):
     """`diffrax.Kvaerno5` (L-stable, implicit) for stiff runs, with its chord iteration
     converged to `tol` instead of the step controller's tolerances: with diffrax's default
     the iteration is asked for ~1e-10 absolute on states of O(1-10^2) in SI units, fails on
-    round-off, and the controller shrinks the step ~100x (measured: 166791 vs 1370 steps for
-    a thrown N = 2 rod over 2 ms)."""
+    round-off, and the controller shrinks the step by two orders of magnitude."""
     return diffrax.Kvaerno5(root_finder=diffrax.VeryChord(rtol=tol, atol=tol))
 
 

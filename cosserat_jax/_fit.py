@@ -150,7 +150,7 @@ def fit(
             For equilibria: `prepare` solves them (`solve_batch`, whose compiled solve
             every other solve of the rod size shares) and the observable re-attaches them
             to the parameters with `attach_equilibrium`, so that the gradient program holds
-            no Newton solve (the fitting figure's gradient: ~3x less to compile).
+            no Newton solve (much less to compile: benchmarks/bench_gradient.py).
     """
     if prepare is not None and optimizer is not None:
         raise ValueError("prepare needs the default optimizer (optimizer=None): its line search runs on "

@@ -4,8 +4,8 @@ The convention of every result type of the library (`StaticSolution`, `Path`, `L
 `Trajectory`, `FitResult`, the paper problems' results): an `eqx.Module` with a ``result``
 field -- an item of one of the enumerations below, whose messages are the human-readable
 reasons -- and a ``reason`` property (``""`` on success); the ones the CLI prints have a
-``to_json()`` that returns plain JSON values (``None`` where a number is undefined, never
-NaN).  A batched result's messages: `result_messages`.
+``to_json()`` that returns plain Python values.  A batched result's messages:
+`result_messages`.
 """
 
 import diffrax

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._boundary import Boundary
-from ._continuation.rod import ROD_CONTINUATION, LoadPath, rod_residual, scaled_unknowns, load_residual_args
+from ._continuation.rod import ROD_CONTINUATION, LoadPath, load_residual_args, rod_residual, scaled_unknowns
 from ._misc.validate import check_int_at_least
 from ._model.rod import Rod
 from ._solver.arclength import jacobian_at

@@ -14,11 +14,11 @@ import numpy as np
 
 from .. import paper
 from .._continuation import continue_load
-from .._solver.arclength import PseudoArclength
 from .._elastica import branch_curves, elastica_exact
 from .._model.material import MooneyRivlin
-from .._model.paper_values import DEFAULT_DENSITY, HOURGLASS_CONTROL_K, PAPER_K, PAPER_SLENDERNESS
+from .._model.paper_values import DEFAULT_DENSITY, HOURGLASS_CONTROL_K, PAPER_K, PAPER_LENGTH, PAPER_SLENDERNESS
 from .._postprocess import bending_stiffness
+from .._solver.arclength import PseudoArclength
 from .._stability import path_planar_stability
 
 
@@ -187,7 +187,7 @@ def figure8(options: FigureOptions, summary: dict, progress) -> None:
     for p in loads8:
         res = paper.cantilever(n8, p, 90.0, start="elastica")
         rod = res.rod
-        el = elastica_exact(p * paper.load_unit(rod), float(bending_stiffness(rod)), 1.0, 90.0)
+        el = elastica_exact(p * paper.load_unit(rod), float(bending_stiffness(rod)), PAPER_LENGTH, 90.0)
         states.append(res.solution.X)
         elas.append((np.asarray(el.x1), np.asarray(el.x3)))
         row = res.to_json()
@@ -244,7 +244,7 @@ def figure12(options: FigureOptions, summary: dict, progress) -> None:
         if r > 1:
             EI = float(bending_stiffness(res.rod))
             P = r * paper.euler_load(res.rod)
-            el = elastica_exact(P, EI, 1.0, 0.0, kappa0_guess=paper.compressed_elastica_kappa0(P / EI))
+            el = elastica_exact(P, EI, PAPER_LENGTH, 0.0, kappa0_guess=paper.compressed_elastica_kappa0(P / EI))
             curves.append((np.asarray(el.x3), np.asarray(el.x1), "-", f"elastica {r:g}"))
     plotting.figure_centerlines(curves, title=f"Fig. 12: compressive end force, N = {n12}",
                                 path=_path(options, "fig12_buckling.png"))

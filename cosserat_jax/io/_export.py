@@ -9,6 +9,12 @@ import pathlib
 
 import numpy as np
 
+__all__ = [
+    "save_npz",
+    "save_vtp",
+    "section_corners",
+]
+
 # corner order around a section: (+d1, +d2), (-d1, +d2), (-d1, -d2), (+d1, -d2)
 _SIGNS = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float)
 

@@ -39,10 +39,10 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
 Unknown keys are rejected, and every error names its key path (`ProblemFileError`).
 """
 
-import dataclasses
 import json
 import math
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -56,6 +56,15 @@ from .._model.section import Section
 from .._solution import StaticSolution
 from .._solver.load_stepping import LoadStepping
 from .._static import solve_equilibrium
+
+__all__ = [
+    "ENDS",
+    "Problem",
+    "ProblemFileError",
+    "load_problem",
+    "parse_problem",
+    "solve_problem",
+]
 
 ENDS = ("clamped", "pinned", "free")
 _TOP = {"geometry", "section", "material", "constants", "elements", "ends", "loads", "load_steps"}
@@ -109,8 +118,7 @@ def _integer(value, path, low):
     return int(value)
 
 
-@dataclasses.dataclass(frozen=True)
-class Problem:
+class Problem(eqx.Module):
     """A parsed problem file: the rod, its boundary (loads at load factor 1), the number of
     nominal load increments, and the parsed file itself (``spec``)."""
 

@@ -11,7 +11,6 @@ import numpy as np
 
 from .._batch import SMALL_BATCH, solve_batch
 from .._continuation import continue_between, continue_load
-from .._solver.arclength import PseudoArclength
 from .._elastica import (
     branch_curves,
     centreline,
@@ -25,7 +24,7 @@ from .._elastica import (
 from .._misc.arrays import pad_rows
 from .._model.paper_values import HOURGLASS_CONTROL_K, PAPER_K, PAPER_SLENDERNESS
 from .._postprocess import bending_stiffness, self_contact
-from .._solver.arclength import pseudo_arclength
+from .._solver.arclength import PseudoArclength, pseudo_arclength
 from .._solver.load_stepping import DirectSolve, LoadStepping
 from .._stability import planar_stability
 from .._static import solve_equilibrium

@@ -16,8 +16,6 @@ JSON-ready report.
   Saint-Venant value ``mu* J / L``; compared with Eq. (116).
 """
 
-import dataclasses
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -33,16 +31,31 @@ from .._model.geometry import straight_rod
 from .._model.paper_values import BEAM_FREE_FREE_K
 from .._model.psi import PaperPsi
 from .._model.rod import make_rod
+from .._solution import FIT_RESULTS
 from .._solver.load_stepping import LoadStepping
 from .._static import attach_equilibrium, solve_equilibrium
 from .._vibration import free_matrices
 from ._rod import cantilever_boundary, paper_rod
 
+__all__ = [
+    "COARSE_LOADS",
+    "FitReport",
+    "TRUE_CONSTANTS",
+    "calibrate_coarse",
+    "coarse_tip_error",
+    "constants_observable",
+    "fit_torsion_k3",
+    "fit_y44",
+    "gauss_newton",
+    "recover_constants",
+    "saint_venant_torsion_constant",
+    "torsional_stiffness",
+]
+
 TRUE_CONSTANTS = {"k1": 1.3, "k3": 0.8, "k4": 0.7}  # multipliers of the paper's k1, k3, k4
 
 
-@dataclasses.dataclass(frozen=True)
-class FitReport:
+class FitReport(eqx.Module):
     """Outcome of a worked fitting case.
 
     Attributes:
@@ -51,6 +64,7 @@ class FitReport:
         relative_error: ``|fitted / expected - 1|`` per key (max over entries).
         loss_history: the loss at every iteration.
         converged: the optimiser's verdict; message: why it stopped.
+        result: the fit's `FIT_RESULTS` code (`reason` is its message).
         extra: case-specific numbers (errors before and after, data...).
     """
 
@@ -60,10 +74,18 @@ class FitReport:
     loss_history: list
     converged: bool
     message: str
-    extra: dict = dataclasses.field(default_factory=dict)
+    result: FIT_RESULTS
+    extra: dict = eqx.field(default_factory=dict)
+
+    @property
+    def reason(self) -> str:
+        return FIT_RESULTS[self.result]
 
     def to_json(self) -> dict:
-        return dataclasses.asdict(self)
+        out = {k: getattr(self, k) for k in ("fitted", "expected", "relative_error", "loss_history", "converged",
+                                             "message", "extra")}
+        out["reason"] = self.reason
+        return out
 
 
 def _tolist(tree):
@@ -140,7 +162,7 @@ def recover_constants(noise: float = 0.0, *, seed: int = 0, start=1.0, steps: in
     gn = gauss_newton(constants_observable, true, target) if noise > 0 else dict(fitted)
     expected = {k: float(v) for k, v in true.items()}
     return FitReport(fitted, expected, _rel(fitted, expected), res.loss_history, res.converged, res.message,
-                     {"noise": noise, "gauss_newton": gn, "target": _tolist(target), "clean": _tolist(clean)})
+                     res.result, {"noise": noise, "gauss_newton": gn, "target": _tolist(target), "clean": _tolist(clean)})
 
 
 # ----------------------------------------------------------------------------- (b)
@@ -252,7 +274,7 @@ def calibrate_coarse(n_coarse: int = 4, n_fine: int = 64, loads=COARSE_LOADS, *,
     fitted = _tolist(res.params)
     expected = {"k1": [1.0] * n, "k2": [1.0] * n}  # the paper's values, for reference
     return FitReport(fitted, expected, _rel(fitted, expected), res.loss_history, res.converged, res.message,
-                     extra)
+                     res.result, extra)
 
 
 # ----------------------------------------------------------------------------- (c)
@@ -291,7 +313,8 @@ def fit_y44(*, height=0.1, width=0.07, length=1.0, steps: int = 100) -> FitRepor
     res = fit(observable, {"y44": jnp.asarray(H**2 * L**2 / 144 / scale)}, jnp.ones(1), steps=steps, tol=1e-24)
     fitted = {"y44": float(res.params["y44"]) * scale}
     expected = {"y44": (L / BEAM_FREE_FREE_K) ** 4}
-    return FitReport(fitted, expected, _rel(fitted, expected), res.loss_history, res.converged, res.message)
+    return FitReport(fitted, expected, _rel(fitted, expected), res.loss_history, res.converged, res.message,
+                     res.result)
 
 
 # ----------------------------------------------------------------------------- (d)
@@ -342,4 +365,4 @@ def fit_torsion_k3(n_elements: int = 2, *, slenderness: float = 10.0, steps: int
     fitted = {"k3": float(res.params["k3"]) * k3_scale}
     expected = {"k3": float(base.psi.k[0, 2])}  # (116)
     return FitReport(fitted, expected, _rel(fitted, expected), res.loss_history, res.converged, res.message,
-                     {"target_stiffness": target, "saint_venant_J": saint_venant_torsion_constant(H, W)})
+                     res.result, {"target_stiffness": target, "saint_venant_J": saint_venant_torsion_constant(H, W)})

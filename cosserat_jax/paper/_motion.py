@@ -4,8 +4,6 @@ free rod thrown with spin (the dynamics issue's worked cases; CLI ``vibrate`` an
 ``mu* = 10 GPa``, ``nu* = 0.25``, density 7800 kg/m^3).
 """
 
-import dataclasses
-
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -19,6 +17,22 @@ from .._model.rod import Rod
 from .._static import solve_equilibrium
 from .._vibration import natural_frequencies
 from ._rod import cantilever_boundary, load_unit, paper_rod
+
+__all__ = [
+    "CLAMPED_FREE_ROOTS",
+    "FREE_FREE_ROOTS",
+    "KINDS",
+    "ReleaseResult",
+    "beam_root",
+    "bernoulli_euler_hz",
+    "mode_kind",
+    "released_cantilever",
+    "rigid_velocity",
+    "signal_frequency",
+    "support_boundary",
+    "thrown_rod",
+    "vibration",
+]
 
 # Roots of the Bernoulli-Euler frequency equations: cos(b) cosh(b) = -1 (clamped-free)
 # and cos(b) cosh(b) = 1 (free-free); higher ones tend to (2n-1) pi/2 and (2n+1) pi/2.
@@ -138,9 +152,16 @@ def signal_frequency(ts, x) -> float:
     return float((len(tc) - 1) / (2 * (tc[-1] - tc[0])))
 
 
-@dataclasses.dataclass(frozen=True)
-class ReleaseResult:
-    """A cantilever released from its statically deflected state (SI units)."""
+class ReleaseResult(eqx.Module):
+    """A cantilever released from its statically deflected state (SI units).
+
+    Attributes:
+        rod, boundary: the problem (the deflecting force removed at ``t = 0``).
+        trajectory: the motion (`Trajectory`; its ``result`` is this result's).
+        eigen_frequency_hz: the first natural frequency about the reference [Hz].
+        frequency_hz: the frequency of the history's first-mode coordinate [Hz].
+        tip_frequency_hz: that of the tip's ``d0* . e1`` [Hz].
+    """
 
     rod: Rod
     boundary: Boundary
@@ -148,6 +169,14 @@ class ReleaseResult:
     eigen_frequency_hz: float
     frequency_hz: float
     tip_frequency_hz: float
+
+    @property
+    def result(self):
+        return self.trajectory.result
+
+    @property
+    def reason(self) -> str:
+        return self.trajectory.reason
 
     @property
     def tip(self):

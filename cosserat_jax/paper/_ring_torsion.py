@@ -10,10 +10,10 @@ from .._boundary import Boundary
 from .._misc.search import root_of_increasing
 from .._misc.validate import check_int_at_least
 from .._model.energy import internal_forces
+from .._model.geometry import straight_rod
 from .._model.kinematics import rod_kinematics
 from .._model.material import MooneyRivlin
 from .._model.paper_values import PAPER_K, PAPER_LENGTH
-from .._model.geometry import straight_rod
 from .._model.rod import Rod, make_rod
 from .._postprocess import section_couples, section_moments
 from .._solution import RESULTS, StaticSolution
@@ -65,6 +65,24 @@ def _single_element(slenderness, n_elements, length=PAPER_LENGTH, k=PAPER_K):
     return make_rod(ref, MooneyRivlin(), k=k)
 
 
+def _warm_solver(rod: Rod, boundary: Boundary, X0, steps: int):
+    """``(solve, state)``: ``solve(c)`` is the equilibrium at load factor ``c`` continued from
+    the last one it found (``state["X"]`` at ``state["lam"]``, from `X0` at 0), or None where
+    it did not converge; ``state["sol"]`` is the last equilibrium found."""
+    state = {"X": X0, "lam": 0.0, "sol": None}
+    stepping = LoadStepping(steps=steps)
+
+    def solve(c):
+        sol = solve_equilibrium(rod, boundary, load=c, X0=state["X"], load_start=state["lam"], stepping=stepping,
+                                throw=False)
+        if not bool(sol.converged):
+            return None
+        state.update(X=sol.X, lam=c, sol=sol)
+        return sol
+
+    return solve, state
+
+
 def mean_element_jacobian(rod: Rod, X) -> float:
     """Mean element ``J`` of a state (the element-wise constructions are uniform)."""
     padded, Xp = on_bucket(rod, X)
@@ -89,15 +107,12 @@ def ring_element(n_elements: int, slenderness: float, *, k=PAPER_K, length=PAPER
          .fix(0, "d1", [1]).fix(1, "d1", [1]).fix(0, "d2", [0, 2]).fix(1, "d2", [0, 2])
          .load(0, "d1", e3).load(1, "d1", -e3))
     target = 2 * np.pi / n_elements
-    state = {"X": ref.nodes, "lam": 0.0, "sol": None}
-    stepping = LoadStepping(steps=4)
+    solve, state = _warm_solver(rod, b, ref.nodes, 4)
 
     def beta_error(c):
-        sol = solve_equilibrium(rod, b, load=c, X0=state["X"], load_start=state["lam"], stepping=stepping,
-                                throw=False)
-        if not bool(sol.converged):
+        sol = solve(c)
+        if sol is None:
             return np.nan
-        state.update(X=sol.X, lam=c, sol=sol)
         d1 = np.asarray(sol.X[0, 1])
         return 2 * np.arctan2(d1[2], d1[0]) - target
 
@@ -158,15 +173,12 @@ def torsion_element(n_elements: int, slenderness: float, *, k=PAPER_K, length=PA
     mu = float(rod.material.mu)
     area, J_sv, L = float(ref.area), float(ref.section.J), float(ref.elements.length[0])
     scale = mu * area**2 / L  # torque scale [N m]
-    state = {"X": X0, "lam": 0.0, "sol": None}
-    stepping = LoadStepping(steps=1)
+    solve, state = _warm_solver(rod, b, X0, 1)
 
     def reaction(c):
-        sol = solve_equilibrium(rod, b, load=c, X0=state["X"], load_start=state["lam"], stepping=stepping,
-                                throw=False)
-        if not bool(sol.converged):
+        sol = solve(c)
+        if sol is None:
             return np.nan
-        state.update(X=sol.X, lam=c, sol=sol)
         f = np.asarray(internal_forces(rod, sol.X))[0, 1] - c * np.asarray(b.loads[0, 1])
         return float(A[1] @ f) / scale
 

@@ -5,13 +5,11 @@ The paper's examples are all planar; these two problems exercise torsion-bending
 3-D end conditions and curved references against closed forms (issue 7).
 """
 
-import dataclasses
-
+import equinox as eqx
 import numpy as np
 
 from .._boundary import Boundary
 from .._continuation import continue_load, switch_branch
-from .._solver.arclength import PseudoArclength
 from .._misc.search import root_of_increasing
 from .._misc.validate import check_int_at_least, check_positive
 from .._model.energy import strain_energy
@@ -20,8 +18,24 @@ from .._model.material import MooneyRivlin
 from .._model.paper_values import HOURGLASS_CONTROL_K, PAPER_MU, PAPER_NU
 from .._model.rod import Rod, make_rod
 from .._postprocess import bending_stiffness
+from .._solver.arclength import PseudoArclength
 from .._solver.load_stepping import LoadStepping
 from .._static import solve_equilibrium
+
+__all__ = [
+    "GREENHILL_CLAMPED",
+    "HelicalSpring",
+    "TwistedRod",
+    "critical_twist",
+    "helical_spring",
+    "helical_spring_compliance",
+    "lateral_deflection",
+    "section_stiffnesses",
+    "spring_response",
+    "spring_stiffness_ratio",
+    "twisted_postbuckling",
+    "twisted_rod",
+]
 
 # 2 x the first positive root of tan x = x: the clamped-clamped Greenhill constant,
 # T_cr = GREENHILL_CLAMPED E I / L (zero axial force, isotropic section).
@@ -34,8 +48,7 @@ def section_stiffnesses(rod: Rod):
     return float(bending_stiffness(rod)), float(rod.material.shear * rod.reference.section.J)
 
 
-@dataclasses.dataclass(frozen=True)
-class TwistedRod:
+class TwistedRod(eqx.Module):
     """A straight square rod along ``e3``, clamped at ``x3 = 0``; the far end is turned about
     ``e3`` by the load factor [rad] with its section directors held, its centroid held on
     the axis and free to slide along it (no axial force: Greenhill's case).
@@ -137,8 +150,7 @@ def lateral_deflection(X) -> np.ndarray:
     return np.max(np.linalg.norm(X[..., 0, :2], axis=-1), axis=-1)
 
 
-@dataclasses.dataclass(frozen=True)
-class HelicalSpring:
+class HelicalSpring(eqx.Module):
     """A helical spring about ``e3`` (`helix_rod`), clamped at its first node and loaded at
     the last by a force ``P e3`` whose line of action is the axis.
 

@@ -4,7 +4,7 @@ at the highest load against N)."""
 
 import numpy as np
 
-from .._model.paper_values import HOURGLASS_CONTROL_K, PAPER_K, PAPER_SLENDERNESS
+from .._model.paper_values import HOURGLASS_CONTROL_K, PAPER_K, PAPER_LENGTH, PAPER_SLENDERNESS
 from .._postprocess import bending_stiffness, hourglass_indicator
 from .._solver.load_stepping import DirectSolve
 from .._stability import planar_stability
@@ -23,7 +23,7 @@ def fig8_table(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, k=PAPER
     for p in loads:
         paper = cantilever(n_elements, p, 90.0, k=k, start="elastica")
         rod = paper.rod
-        el = elastica_start(p * load_unit(rod), float(bending_stiffness(rod)), 1.0, 90.0, 101)
+        el = elastica_start(p * load_unit(rod), float(bending_stiffness(rod)), PAPER_LENGTH, 90.0, 101)
         zero = states.get(p)
         rows.append({
             "load": p,

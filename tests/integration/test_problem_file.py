@@ -8,12 +8,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import REPO
 
 import cosserat_jax as cj
 from cosserat_jax import paper as calibration
 from cosserat_jax.cli import main
 from cosserat_jax.io import ProblemFileError, parse_problem, solve_problem
+from helpers import REPO
 
 EXAMPLE = REPO / "docs" / "examples" / "quarter_arc.json"
 SPEC = json.loads(EXAMPLE.read_text())

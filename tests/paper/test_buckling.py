@@ -4,10 +4,10 @@ import json
 
 import numpy as np
 import pytest
-from helpers import figure_summary
 
 from cosserat_jax import paper as problems
 from cosserat_jax.cli import main
+from helpers import figure_summary
 
 
 def test_discrete_critical_load_is_close_to_euler():

@@ -6,12 +6,9 @@ test_static.py without a table of their own, to keep the suite's compile time do
 
 import numpy as np
 import pytest
-from helpers import figure_summary
 
-from cosserat_jax import paper as problems
-from cosserat_jax import elastica
-from cosserat_jax import bending_stiffness
-from cosserat_jax import solve_equilibrium
+from cosserat_jax import bending_stiffness, elastica, paper as problems, solve_equilibrium
+from helpers import figure_summary
 
 
 def test_branch_one_limit_is_located_to_1e6():

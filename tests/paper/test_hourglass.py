@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 import cosserat_jax as cj
-from cosserat_jax import paper as problems
-from cosserat_jax import continue_load
+from cosserat_jax import continue_load, paper as problems
 
 KC = cj.HOURGLASS_CONTROL_K
 RESPONSE_RTOL = 1e-3  # the requirement

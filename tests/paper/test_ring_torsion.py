@@ -5,12 +5,12 @@ import json
 
 import numpy as np
 import pytest
-from helpers import figure_summary, run_notebook
 from scipy.optimize import brentq
 
 import cosserat_jax as cj
 from cosserat_jax import paper as problems
 from cosserat_jax.cli import main
+from helpers import figure_summary, run_notebook
 
 MAT = cj.MooneyRivlin()
 K, MU, E = float(MAT.bulk), float(MAT.mu), float(MAT.young)

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 import cosserat_jax as cj
-from cosserat_jax import paper as motion
-from cosserat_jax import paper as S
+from cosserat_jax import paper as S, paper as motion
 
 
 @pytest.fixture(scope="module")

@@ -7,14 +7,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import run_notebook
 
 import cosserat_jax as cj
-from cosserat_jax import paper as problems
-from cosserat_jax import continue_load, planar_stability, pseudo_arclength, solve_batch
-from cosserat_jax import self_contact
-from cosserat_jax import result_messages
+from cosserat_jax import (
+    continue_load,
+    paper as problems,
+    planar_stability,
+    pseudo_arclength,
+    result_messages,
+    self_contact,
+    solve_batch,
+)
 from cosserat_jax.cli import main
+from helpers import run_notebook
 
 # von Mises two-bar truss: bars from (+-a, 0) to the apex at height h - w, axial stiffness
 # EA; vertical load P.  P(w) = 2 EA y (1/L - 1/L0), y = h - w, L = sqrt(a^2 + y^2).

@@ -11,13 +11,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import figure_summary, run_notebook
 
 import cosserat_jax as cj
-from cosserat_jax import _dynamics as D
-from cosserat_jax import paper as motion
+from cosserat_jax import _dynamics as D, paper as motion
 from cosserat_jax.cli import main
 from cosserat_jax.paper import cantilever_boundary, paper_rod
+from helpers import figure_summary, run_notebook
 
 
 def _random_state(rod, seed, scale=0.05):

@@ -11,11 +11,10 @@ import jax
 import jax.numpy as jnp
 import optax
 import pytest
-from helpers import run_notebook
 
 import cosserat_jax as cj
-from cosserat_jax import paper as calibration, paper as problems
-from cosserat_jax import fit
+from cosserat_jax import fit, paper as calibration, paper as problems
+from helpers import run_notebook
 
 N = 2
 

@@ -10,13 +10,9 @@ import numpy as np
 import optimistix as optx
 import pytest
 from scipy.optimize import brentq
-from helpers import REPO, exact_vertical_elastica, figure_summary, run_notebook, uniaxial_closed_form
 
 import cosserat_jax as cj
-from cosserat_jax import paper as problems
-from cosserat_jax import Boundary
-from cosserat_jax import elastica
-from cosserat_jax import RESULTS
+from cosserat_jax import RESULTS, Boundary, elastica, paper as problems
 from cosserat_jax._static import (
     default_scales,
     residual,
@@ -25,6 +21,7 @@ from cosserat_jax._static import (
     to_unknowns,
 )
 from cosserat_jax.cli import main
+from helpers import REPO, exact_vertical_elastica, figure_summary, run_notebook, uniaxial_closed_form
 
 MAT = cj.MooneyRivlin()
 K, MU, E = float(MAT.bulk), float(MAT.mu), float(MAT.young)

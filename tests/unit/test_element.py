@@ -6,6 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from scipy.optimize import fsolve
+
+import cosserat_jax as cj
 from helpers import (
     element_directors_np,
     mooney_rivlin_kirchhoff,
@@ -16,10 +20,6 @@ from helpers import (
     run_notebook,
     uniaxial_closed_form,
 )
-from hypothesis import given, settings
-from scipy.optimize import fsolve
-
-import cosserat_jax as cj
 
 couples = eqx.filter_jit(cj.element_couples)
 energy = eqx.filter_jit(cj.strain_energy)

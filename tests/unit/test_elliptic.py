@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 from scipy import special
 
-from cosserat_jax._elastica import closed_form as ell
 from cosserat_jax import elastica
-
+from cosserat_jax._elastica import closed_form as ell
 from helpers import exact_vertical_elastica
 
 
