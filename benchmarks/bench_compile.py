@@ -32,7 +32,7 @@ from cosserat_jax import paper  # noqa: E402
 
 def measure(n):
     rod = paper.paper_rod(n)
-    b = paper.cantilever_boundary(rod.reference, 0.001 * paper.load_unit(rod), 90.0)
+    b = paper.cantilever_boundary(rod.reference, paper.load_unit(rod, 0.001), 90.0)
     solver = st.choose_solver(b, None, "auto")
     check = b.n_free <= st.EIGEN_THRESHOLD
     b_all, free, X0, scales, solver, max_newton, settings = st.solve.solve_arguments(

@@ -29,7 +29,7 @@ OUT = os.path.join(os.path.dirname(__file__), "results", "dynamics.json")
 
 def setup(n):
     rod = paper_rod(n, 10.0)
-    P = 0.001 * paper.load_unit(rod)
+    P = paper.load_unit(rod, 0.001)
     b = cantilever_boundary(rod.reference, P, 90.0)
     X0 = cj.solve_equilibrium(rod, b, load=1.0).X
     vib = paper._frequencies(rod, b, rod.reference.nodes, 0.0)

@@ -30,7 +30,7 @@ def run(N):
     EI = float(cj.bending_stiffness(rod))
     guesses, bounds = [], []
     for p in LOADS:
-        P = p * paper.load_unit(rod)
+        P = paper.load_unit(rod, p)
         el = cj.elastica(P, EI, 1.0, 90.0, n_points=N + 1)
         guesses.append(cj.elastica_directors(el))
         bounds.append(paper.cantilever_boundary(rod.reference, P, 90.0))

@@ -28,7 +28,7 @@ def _cantilever(args) -> int:
 
     if args.elastica:
         rod = paper.paper_rod(args.elements, args.slenderness, k=args.k)
-        P = args.load * paper.load_unit(rod)
+        P = paper.load_unit(rod, args.load)
         el = elastica(P, float(bending_stiffness(rod)), paper.PAPER_LENGTH, args.angle)
         out = {
             "tip": [float(v) for v in el.tip],

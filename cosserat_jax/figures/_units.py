@@ -187,7 +187,7 @@ def figure8(options: FigureOptions, summary: dict, progress) -> None:
     for p in loads8:
         res = paper.cantilever(n8, p, 90.0, start="elastica")
         rod = res.rod
-        el = elastica_exact(p * paper.load_unit(rod), float(bending_stiffness(rod)), PAPER_LENGTH, 90.0)
+        el = elastica_exact(paper.load_unit(rod, p), float(bending_stiffness(rod)), PAPER_LENGTH, 90.0)
         states.append(res.solution.X)
         elas.append((np.asarray(el.x1), np.asarray(el.x3)))
         row = res.to_json()

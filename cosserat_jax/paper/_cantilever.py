@@ -128,7 +128,7 @@ def cantilever(
     if start not in ("zero", "elastica"):
         raise ValueError(f"start must be 'zero' or 'elastica', got {start!r}")
     rod = paper_rod(n_elements, slenderness, k=k, length=length, mu=mu, nu=nu)
-    P = float(load) * load_unit(rod)
+    P = load_unit(rod, load)
     boundary = cantilever_boundary(rod.reference, P, angle_deg)
     if start == "zero":
         sol, limit_factor = continue_with_stability(rod, boundary, 1.0, load_steps)

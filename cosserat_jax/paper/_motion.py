@@ -210,7 +210,7 @@ def released_cantilever(n_elements=32, load=0.001, periods=5.0, *, slenderness=P
     check_positive("load", load)
     check_positive("periods", periods)
     rod = paper_rod(n_elements, slenderness, k=k, inertia=inertia, density=density)
-    P = float(load) * load_unit(rod)
+    P = load_unit(rod, load)
     b = cantilever_boundary(rod.reference, P, 90.0)
     static = solve_equilibrium(rod, b, load=1.0)
     vib = natural_frequencies(rod, b, rod.reference.nodes, 0.0)

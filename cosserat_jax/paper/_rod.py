@@ -42,9 +42,10 @@ def paper_rod(n_elements=32, slenderness=PAPER_SLENDERNESS, *, k=PAPER_K, length
     return make_rod(ref, MooneyRivlin(mu, nu), k=k, inertia=inertia, density=density)
 
 
-def load_unit(rod: Rod) -> float:
-    """``mu* A`` [N]: the end force of ``P / (mu* A) = 1``, the load unit of Section 10."""
-    return float(rod.material.mu) * float(rod.reference.area)
+def load_unit(rod: Rod, load=1.0) -> float:
+    """The end force ``P = load mu* A`` [N] of ``P / (mu* A) = load``; by default the load
+    unit of Section 10, ``mu* A``."""
+    return float(load) * float(rod.material.mu) * float(rod.reference.area)
 
 
 def cantilever_boundary(reference, P, alpha_deg, *, planar: bool = False) -> Boundary:

@@ -23,7 +23,7 @@ def fig8_table(n_elements=32, loads=(0.001, 0.005, 0.01, 0.02, 0.05), *, k=PAPER
     for p in loads:
         paper = cantilever(n_elements, p, 90.0, k=k, start="elastica")
         rod = paper.rod
-        el = elastica_start(p * load_unit(rod), float(bending_stiffness(rod)), PAPER_LENGTH, 90.0, 101)
+        el = elastica_start(load_unit(rod, p), float(bending_stiffness(rod)), PAPER_LENGTH, 90.0, 101)
         zero = states.get(p)
         rows.append({
             "load": p,
