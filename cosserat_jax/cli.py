@@ -13,7 +13,7 @@ import sys
 
 from ._config import enable_compilation_cache
 from ._model.paper_values import DEFAULT_DENSITY, PAPER_K, PAPER_SLENDERNESS
-from .figures import FIGURE_UNITS
+from .figures import FIGURE_UNITS, FigureOptions, run_figures
 
 
 def _fail(msg: str, code: int) -> int:
@@ -181,8 +181,6 @@ def _print(out: dict, as_json: bool) -> None:
 
 
 def _figures(args) -> int:
-    from .figures import FIGURE_UNITS, FigureOptions, run_figures
-
     if args.jobs < 1:
         return _fail(f"--jobs must be an integer >= 1, got {args.jobs}", 2)
     units = list(FIGURE_UNITS) if args.only is None else [u.strip() for u in args.only.split(",") if u.strip()]
