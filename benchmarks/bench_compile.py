@@ -34,10 +34,10 @@ def measure(n):
     rod = paper.paper_rod(n)
     b = paper.cantilever_boundary(rod.reference, paper.load_unit(rod, 0.001), 90.0)
     solver = st.choose_solver(b, None, "auto")
-    check = b.n_free <= st.EIGEN_THRESHOLD
-    b_all, free, X0, scales, solver, max_newton, settings = st.solve.solve_arguments(
-        rod, b, solver, check=cj.TangentCheck() if check else None)
-    args = (rod, b_all, free, jnp.asarray(1.0), jnp.asarray(0.0), X0, scales, solver, max_newton, settings)
+    # the eigen-check is on at every N (dense up to EIGEN_THRESHOLD free unknowns, O(N) above)
+    b_all, free, X0, scales, solver, max_newton, settings, method = st.solve.solve_arguments(
+        rod, b, solver, check=cj.TangentCheck())
+    args = (rod, b_all, free, jnp.asarray(1.0), jnp.asarray(0.0), X0, scales, solver, max_newton, settings, method)
     t = time.perf_counter()
     lowered = st.solve._solve.lower(*args)
     trace = time.perf_counter() - t
@@ -50,7 +50,7 @@ def measure(n):
     st.solve._solve(*args).X.block_until_ready()
     run = time.perf_counter() - t
     return {"elements": n, "free_unknowns": int(b.n_free), "tangent": "structured" if b.n_free > st.STRUCTURED_THRESHOLD
-            else "dense", "eigen_check": check, "trace_lower_s": trace, "xla_compile_s": comp,
+            else "dense", "eigen_check": method, "trace_lower_s": trace, "xla_compile_s": comp,
             "hlo_chars": len(lowered.as_text()), "run_s": run, "converged": bool(sol.converged)}
 
 

@@ -87,6 +87,9 @@ from ._postprocess import (
     nodal_stretches as nodal_stretches,
     section_angle as section_angle,
     section_couples as section_couples,
+    end_reactions as end_reactions,
+    nodal_reactions as nodal_reactions,
+    section_forces as section_forces,
     section_moments as section_moments,
     self_contact as self_contact,
     strains as strains,
@@ -115,6 +118,7 @@ from ._solver.block_tridiagonal import (
 )
 from ._solver.load_stepping import DirectSolve as DirectSolve, LoadStepping as LoadStepping
 from ._solver.newton import DenseNewton as DenseNewton
+from ._solver.spectrum import Spectrum as Spectrum, lowest_eigenpairs as lowest_eigenpairs
 from ._solver.tangent_check import TangentCheck as TangentCheck
 
 # ---------------------------------------------------------------- statics, dynamics, vibration, elastica
@@ -135,6 +139,8 @@ from ._elastica import (
 from ._static import (
     attach_equilibrium as attach_equilibrium,
     solve_equilibrium as solve_equilibrium,
+    tangent_blocks_at as tangent_blocks_at,
+    tangent_spectrum as tangent_spectrum,
 )
 from ._vibration import Vibration as Vibration, free_matrices as free_matrices, natural_frequencies as natural_frequencies
 

@@ -18,8 +18,14 @@ flag, and the persistent compilation cache.
   only in some XLA versions, so it is applied only for the jaxlib series in
   `MEASURED_JAXLIB`.  A flag of the same name already in ``XLA_FLAGS`` is left as the user
   set it, and ``COSSERAT_JAX_XLA_DEFAULTS=1`` keeps XLA's defaults altogether.
-* **Compilation cache** (`enable_compilation_cache`): the CLI keeps XLA's compiled programs
-  between runs in ``$XDG_CACHE_HOME/cosserat-jax/xla``.
+* **Compilation cache** (`enable_compilation_cache`): importing turns on JAX's persistent
+  compilation cache in ``$XDG_CACHE_HOME/cosserat-jax/xla`` (default
+  ``~/.cache/cosserat-jax/xla``), so that a new process -- a script, a notebook kernel, a
+  CLI command -- reuses the programs an earlier one compiled (the first solve of a rod size
+  compiles for seconds and then runs in milliseconds).  The key is the program and the
+  JAX/XLA version, so results do not depend on it.  ``COSSERAT_JAX_NO_CACHE=1`` turns it
+  off; a cache the user configured (``JAX_COMPILATION_CACHE_DIR``, or
+  ``jax_compilation_cache_dir`` set before the import) is left alone.
 """
 
 import os
@@ -96,11 +102,8 @@ def compilation_cache_dir(environ) -> str:
 
 
 def enable_compilation_cache() -> str | None:
-    """Keep XLA's compiled programs between runs in `compilation_cache_dir` (each CLI command
-    is a new process, and much of its time is compilation).  The key is the program and the
-    JAX/XLA version, so results do not depend on it.  Left alone when the user configured
-    JAX's cache (``JAX_COMPILATION_CACHE_DIR`` or ``jax_compilation_cache_dir``);
-    ``COSSERAT_JAX_NO_CACHE=1`` turns it off.  Returns the folder used, or None."""
+    """Keep XLA's compiled programs between processes in `compilation_cache_dir` (module
+    docstring).  Returns the folder used, or None where it is off or the user's own."""
     if os.environ.get("JAX_COMPILATION_CACHE_DIR") or _flag(os.environ, CACHE_OPT_OUT):
         return None
     import jax
@@ -116,6 +119,8 @@ def enable_compilation_cache() -> str | None:
 
 
 def configure() -> None:
-    """What importing `cosserat_jax` does: `enable_x64` and `apply_fast_compile_flags`."""
+    """What importing `cosserat_jax` does: `enable_x64`, `apply_fast_compile_flags` and
+    `enable_compilation_cache`."""
     enable_x64()
     apply_fast_compile_flags()
+    enable_compilation_cache()

@@ -8,10 +8,14 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+import numpy as np
+
+from ._boundary import Boundary
 from ._custom_types import Directors
-from ._model.energy import element_energy
+from ._model.energy import element_energy, strain_energy
 from ._model.kinematics import element_directors, rod_kinematics
 from ._model.rod import Rod
+from ._potential import external_work
 
 
 def _element_node_gradients(rod: Rod, X: Directors, g=None):
@@ -47,6 +51,44 @@ def section_couples(rod: Rod, X: Directors, body_force=None) -> Directors:
 def section_moments(X: Directors, couples: Directors) -> jax.Array:
     """Moments ``m*_I = d1*_I x m^{1*}_I + d2*_I x m^{2*}_I`` (144), (N+1, 3) [N m]."""
     return jnp.cross(X[:, 1], couples[:, 1]) + jnp.cross(X[:, 2], couples[:, 2])
+
+
+def nodal_reactions(rod: Rod, boundary: Boundary, X: Directors, lam=1.0) -> Directors:
+    """The forces and director couples the supports exert on the rod at an equilibrium
+    ``X`` under `boundary` at load factor `lam`: ``dE/dX - dW_ext/dX`` (N+1, 3, 3) [N for
+    ``d0*``, N m for ``d1*, d2*``], global components.
+
+    At free components it is the residual (zero to the solver's tolerance); at prescribed
+    ones it is the reaction.  Reactions and applied loads balance: the strain energy is
+    invariant under rigid motions, so its forces sum to zero and so do their moments.
+    """
+    return _nodal_reactions(rod, boundary, jnp.asarray(X, jnp.float64), jnp.asarray(lam, jnp.float64))
+
+
+@eqx.filter_jit
+def _nodal_reactions(rod, boundary, X, lam):
+    f_int = jax.grad(strain_energy, argnums=1)(rod, X)
+    f_ext = jax.grad(lambda Y: external_work(rod, boundary, Y, lam))(X)
+    return f_int - f_ext
+
+
+def end_reactions(rod: Rod, boundary: Boundary, X: Directors, lam=1.0) -> list:
+    """The reaction at every node with a prescribed component (the held ends): a list of
+    ``{"node", "force" [N], "moment" [N m]}`` in global components, the moment about the
+    section's centroid, ``d1* x r^1 + d2* x r^2`` of the reaction couples (144)."""
+    r = np.asarray(nodal_reactions(rod, boundary, jnp.asarray(X), lam))
+    Xn = np.asarray(X)
+    held = np.flatnonzero(boundary.fixed.reshape(boundary.n_nodes, -1).any(axis=1))
+    return [{"node": int(i), "force": r[i, 0].tolist(),
+             "moment": (np.cross(Xn[i, 1], r[i, 1]) + np.cross(Xn[i, 2], r[i, 2])).tolist()} for i in held]
+
+
+def section_forces(rod: Rod, X: Directors, body_force=None) -> dict:
+    """The resultant force ``m^{0*}`` (143) [N] and moment ``m*`` (144) [N m] on every
+    section (N+1), on the side whose outward normal makes an acute angle with ``d_3`` of
+    the element it bounds: ``{"force": (N+1, 3), "moment": (N+1, 3)}`` as lists."""
+    c = section_couples(rod, jnp.asarray(X), body_force)
+    return {"force": np.asarray(c[:, 0]).tolist(), "moment": np.asarray(section_moments(jnp.asarray(X), c)).tolist()}
 
 
 def bending_stiffness(rod: Rod):

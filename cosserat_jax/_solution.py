@@ -54,6 +54,8 @@ class StaticSolution(eqx.Module):
         null_modes: eigenvectors of `min_eigenvalues` as (k, N+1, 3, 3) displacements.
         tangent_scale: largest ``|eigenvalue|`` of the scaled tangent (NaN when not
             computed), the scale of `singular_tol` and of `zero_modes`.
+        negative_eigenvalues: the number of negative eigenvalues of the tangent on the free
+            dofs (its inertia; -1 when not computed): 0 for a stable equilibrium.
     """
 
     X: Float[Array, "nodes 3 3"]
@@ -68,6 +70,7 @@ class StaticSolution(eqx.Module):
     min_eigenvalues: Float[Array, " k"]
     null_modes: Float[Array, "k nodes 3 3"]
     tangent_scale: Float[Array, ""]
+    negative_eigenvalues: Int[Array, ""]
 
     @property
     def stable(self):

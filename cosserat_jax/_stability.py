@@ -16,7 +16,10 @@ from ._continuation.rod import ROD_CONTINUATION, LoadPath, load_residual_args, r
 from ._misc.validate import check_int_at_least
 from ._model.rod import Rod
 from ._solver.arclength import jacobian_at
-from ._static import default_scales
+from ._solver.block_tridiagonal import TangentBlocks
+from ._solver.spectrum import lowest_eigenpairs
+from ._static import EIGEN_THRESHOLD, default_scales
+from ._static.spectrum import tangent_blocks_at
 from ._vibration import natural_frequencies
 
 
@@ -52,7 +55,7 @@ def scaled_tangent(rod: Rod, boundary: Boundary, X, lam) -> np.ndarray:
     return np.asarray(J)[:, : u.shape[0]]
 
 
-def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 0.0), n_eigs=3):
+def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 0.0), n_eigs=3, method="auto"):
     """Lowest eigenvalues of the scaled tangent, in-plane and out-of-plane counted apart.
 
     For a state symmetric about the plane with unit normal `normal` (``e2`` for the
@@ -60,6 +63,9 @@ def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 
     (``d0*, d1*`` in the plane, ``d2*`` along the normal) and an out-of-plane block (the
     rest); each block's lowest eigenvalues and number of negative eigenvalues are returned.
     The boundary's local frames must be the global axes and `normal` a coordinate axis.
+    ``method``: ``"dense"`` (the tangent the continuation's corrector keeps), ``"structured"``
+    (the blocks of `tangent_blocks_at` split per node and `lowest_eigenpairs`, O(N)) or
+    ``"auto"``: dense up to `EIGEN_THRESHOLD` free unknowns.
 
     Returns:
         ``{"in_plane": [k lowest], "out_of_plane": [k lowest], "unstable_in_plane": int,
@@ -75,13 +81,17 @@ def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 
     frame = np.asarray(boundary.frame)
     if not np.array_equal(frame, np.broadcast_to(np.eye(3), frame.shape)):
         raise ValueError("planar_stability needs the global axes as the boundary's local frames")
+    if method not in ("auto", "dense", "structured"):
+        raise ValueError(f"method must be 'auto', 'dense' or 'structured', got {method!r}")
+    comp = np.broadcast_to(np.arange(3), (3, 3))
+    director = np.broadcast_to(np.arange(3)[:, None], (3, 3))
+    # out of plane: d0*, d1* along the normal; d2* (the normal director) in the plane
+    out_node = np.where(director == 2, comp != axis, comp == axis).reshape(-1)  # (9,) of one node
+    if method == "structured" or (method == "auto" and boundary.n_free > EIGEN_THRESHOLD):
+        return _planar_structured(rod, boundary, X, lam, out_node, n_eigs)
     K = scaled_tangent(rod, boundary, X, lam)
     K = 0.5 * (K + K.T)
-    n = boundary.n_nodes
-    comp = np.broadcast_to(np.arange(3), (n, 3, 3))
-    director = np.broadcast_to(np.arange(3)[None, :, None], (n, 3, 3))
-    # out of plane: d0*, d1* along the normal; d2* (the normal director) in the plane
-    out = np.where(director == 2, comp != axis, comp == axis).reshape(-1)[np.asarray(boundary.free_index)]
+    out = np.tile(out_node, boundary.n_nodes)[np.asarray(boundary.free_index)]
     res = {}
     for name, sel in (("in_plane", ~out), ("out_of_plane", out)):
         w = np.linalg.eigvalsh(K[np.ix_(sel, sel)]) if sel.any() else np.zeros(0)
@@ -90,6 +100,37 @@ def planar_stability(rod: Rod, boundary: Boundary, X, lam, *, normal=(0.0, 1.0, 
         res[f"unstable_{name}"] = int(np.sum(w < 0))
         res[f"coupling_{name}"] = float(coupling)
     return res
+
+
+def _planar_structured(rod, boundary, X, lam, out_node, n_eigs) -> dict:
+    """`planar_stability` in O(N): each block of the tangent split into its in-plane and
+    out-of-plane components (the same components at every node), each part's spectrum by
+    `lowest_eigenpairs`."""
+    blocks, free = tangent_blocks_at(rod, boundary, X, lam)
+    res = {}
+    for name, sel in (("in_plane", np.flatnonzero(~out_node)), ("out_of_plane", np.flatnonzero(out_node))):
+        other = np.setdiff1d(np.arange(9), sel)
+        part = TangentBlocks(diag=blocks.diag[:, sel][:, :, sel], upper=blocks.upper[:, sel][:, :, sel],
+                             lower=blocks.lower[:, sel][:, :, sel])
+        fr = free[:, sel]
+        n_part = int(np.sum(np.asarray(fr)))
+        k = min(n_eigs, n_part)
+        spec = _part_spectrum(part, fr, k)
+        # the largest entry coupling the part to the rest, over the free components
+        fo = np.asarray(free[:, other], float)
+        fs = np.asarray(fr, float)
+        c = [np.abs(np.asarray(blocks.diag)[:, sel][:, :, other]) * fs[:, :, None] * fo[:, None, :],
+             np.abs(np.asarray(blocks.upper)[:, sel][:, :, other]) * fs[:-1, :, None] * fo[1:, None, :],
+             np.abs(np.asarray(blocks.lower)[:, sel][:, :, other]) * fs[1:, :, None] * fo[:-1, None, :]]
+        res[name] = [float(v) for v in np.asarray(spec.values)[:k]]
+        res[f"unstable_{name}"] = int(spec.negative)
+        res[f"coupling_{name}"] = float(max(a.max() if a.size else 0.0 for a in c))
+    return res
+
+
+@eqx.filter_jit
+def _part_spectrum(blocks, free, k):
+    return lowest_eigenpairs(blocks, free, k)
 
 
 def path_planar_stability(rod: Rod, path: LoadPath, *, normal=(0.0, 1.0, 0.0)) -> dict:

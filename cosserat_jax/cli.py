@@ -15,6 +15,9 @@ from ._config import enable_compilation_cache
 from ._model.paper_values import DEFAULT_DENSITY, PAPER_K, PAPER_SLENDERNESS
 from .figures import FIGURE_UNITS, FigureOptions, run_figures
 
+# set to 1 for the Python traceback of an unexpected error (otherwise one line, exit 1)
+TRACEBACK_ENV = "COSSERAT_JAX_TRACEBACK"
+
 
 def _fail(msg: str, code: int) -> int:
     print(f"cosserat-jax: error: {msg}", file=sys.stderr)
@@ -172,9 +175,20 @@ def _solve(args) -> int:
     return 0
 
 
+def _finite(value):
+    """`value` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def _print(out: dict, as_json: bool) -> None:
     if as_json:
-        print(json.dumps(out))
+        print(json.dumps(_finite(out), allow_nan=False))
     else:
         for key, val in out.items():
             print(f"{key:>18}: {val}")
@@ -325,6 +339,13 @@ def main(argv=None) -> int:
         return args.func(args)
     except ValueError as exc:
         return _fail(str(exc), 2)
+    except Exception as exc:  # a request the model or the machine cannot meet: no traceback
+        if os.environ.get(TRACEBACK_ENV) == "1":
+            raise
+        message = f"{type(exc).__name__}: {(str(exc).strip().splitlines() or [''])[0]}"
+        if getattr(args, "json", False):
+            _print({"converged": False, "reason": message}, True)
+        return _fail(f"{message} (set {TRACEBACK_ENV}=1 for the traceback)", 1)
 
 
 if __name__ == "__main__":

@@ -12,19 +12,28 @@ import jax.numpy as jnp
 from .._misc.validate import check_positive
 
 
+CHECK_METHODS = ("auto", "dense", "structured")
+
+
 class TangentCheck(eqx.Module):
-    """The eigen-check of `solve_equilibrium` (on by default up to `EIGEN_THRESHOLD` free
-    unknowns; ``check=None`` turns it off).
+    """The eigen-check of `solve_equilibrium` (on by default; ``check=None`` turns it off).
 
     Attributes:
         singular_tol: an eigenvalue counts as zero when ``|w| <= singular_tol * scale``,
             ``scale`` the largest ``|w|`` of the free block (`StaticSolution.tangent_scale`).
+        method: ``"dense"`` (``eigh`` of the dense tangent, O(n^3)), ``"structured"`` (the
+            inertia and lowest eigenpairs of the block-tridiagonal tangent, O(N):
+            `lowest_eigenpairs`), or ``"auto"``: dense up to `EIGEN_THRESHOLD` free
+            unknowns, structured above.
     """
 
     singular_tol: float = 1e-11
+    method: str = eqx.field(static=True, default="auto")
 
     def __check_init__(self):
         check_positive("singular_tol", self.singular_tol)
+        if self.method not in CHECK_METHODS:
+            raise ValueError(f"TangentCheck method must be one of {CHECK_METHODS}, got {self.method!r}")
 
 
 def tangent_eigen_check(K, r0, free, singular_tol):
@@ -34,9 +43,10 @@ def tangent_eigen_check(K, r0, free, singular_tol):
     raised above the spectrum of the free block (Gershgorin), so the eigenvalues of the free
     block come first, in ascending order, exactly as the free-space tangent's.
 
-    Returns ``(w, v, zero, scale, step)``: eigenpairs, which of the free block's eigenvalues
-    count as zero (``|w| <= singular_tol * scale``, ``scale`` the largest
-    ``|w|`` of the free block), and the pseudo-inverse Newton step (zero modes left out).
+    Returns ``(w, v, zero, scale, step, negative)``: eigenpairs, which of the free block's
+    eigenvalues count as zero (``|w| <= singular_tol * scale``, ``scale`` the largest
+    ``|w|`` of the free block), the pseudo-inverse Newton step (zero modes left out) and the
+    number of negative eigenvalues of the free block.
     """
     Ks = 0.5 * (K + K.T)
     fixed = ~free
@@ -48,4 +58,4 @@ def tangent_eigen_check(K, r0, free, singular_tol):
     scale = jnp.maximum(jnp.abs(w[0]), jnp.abs(w[jnp.maximum(n_free - 1, 0)]))
     zero = in_block & (jnp.abs(w) <= singular_tol * scale)
     step = v @ (jnp.where(zero, 0.0, 1.0 / jnp.where(zero, 1.0, w)) * (v.T @ r0))
-    return w, v, zero, scale, step
+    return w, v, zero, scale, step, jnp.sum(in_block & (w < 0))

@@ -20,6 +20,7 @@ program).
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import lineax as lx
 import optimistix as optx
 from jaxtyping import Array, Bool, Float
@@ -32,9 +33,10 @@ from .._model.rod import Rod
 from .._padding import pad_problem
 from .._potential import min_jacobian
 from .._solution import RESULTS, StaticSolution
-from .._solver.block_tridiagonal import BlockTridiagonal
+from .._solver.block_tridiagonal import BlockTridiagonal, default_probe_batch, tangent_blocks
 from .._solver.load_stepping import DirectSolve, LoadStepping, StepSettings, step_load
 from .._solver.newton import DenseNewton, newton_answer
+from .._solver.spectrum import block_ldl, lowest_eigenpairs
 from .._solver.tangent_check import TangentCheck, tangent_eigen_check
 from .scaling import Scales, component_scale, default_scales, masked_residual, masked_state, masked_unknowns
 
@@ -43,8 +45,9 @@ N_EIGEN = 6
 # solves it block-tridiagonally (O(N)) instead of a dense jacfwd + LU (O(N^2) + O(N^3));
 # benchmarks/bench_newton.py measures where the two cross.
 STRUCTURED_THRESHOLD = 80
-# Free unknowns up to which the dense eigen-check of the tangent is on by default (its
-# O(n^3) cost stays below that of the solve it checks).
+# Free unknowns up to which the eigen-check of `TangentCheck(method="auto")` is dense (its
+# O(n^3) cost stays below that of the solve it checks); above, it is the O(N) spectrum of
+# the block-tridiagonal tangent (`_solver.spectrum`).
 EIGEN_THRESHOLD = 600
 
 
@@ -138,10 +141,19 @@ class SolveSettings(eqx.Module):
         return cls(stepping.settings(), jnp.asarray(check is not None), jnp.asarray(tol, jnp.float64))
 
 
+def check_method(check: TangentCheck | None, n_free: int) -> str:
+    """``"dense"`` or ``"structured"``: how `check` analyses the tangent of `n_free` free
+    unknowns (``"auto"``: dense up to `EIGEN_THRESHOLD`)."""
+    method = "auto" if check is None else check.method
+    if method == "auto":
+        return "dense" if n_free <= EIGEN_THRESHOLD else "structured"
+    return method
+
+
 def solve_arguments(rod: Rod, boundary: Boundary, solver, X0=None, scales: Scales | None = None, *,
                     stepping: LoadStepping | DirectSolve | None = None, check: TangentCheck | None = None):
     """`_solve`'s arguments after the two loads: ``(boundary, free, X0, scales, solver,
-    max_newton, settings)``.  The boundary's prescribed components become the traced mask
+    max_newton, settings, check_method)``.  The boundary's prescribed components become the traced mask
     ``free``, so every boundary of a rod of N elements shares one compiled program per
     solver type (`solve_equilibrium` and `benchmarks/bench_compile.py` build them here)."""
     stepping = LoadStepping() if stepping is None else stepping
@@ -150,11 +162,12 @@ def solve_arguments(rod: Rod, boundary: Boundary, solver, X0=None, scales: Scale
     free = jnp.asarray(~boundary.fixed.reshape(-1))
     b_all = boundary.all_free()
     return (b_all, free, X0, scales, _full_space_solver(solver, b_all), stepping.max_newton,
-            SolveSettings.build(stepping, check))
+            SolveSettings.build(stepping, check), check_method(check, boundary.n_free))
 
 
 @eqx.filter_jit
-def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton, settings: SolveSettings):
+def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton, settings: SolveSettings,
+           check_method: str = "dense"):
     step = settings.step
     load = jnp.asarray(load, jnp.float64)
     load_sg, load_start = jax.lax.stop_gradient((load, load_start))
@@ -213,23 +226,47 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         else:
             K, r0 = jax.jacfwd(lambda v: (masked_residual(v, args_c),) * 2, has_aux=True)(u)
             base = u
-        w, v, zero, scale, step_ = tangent_eigen_check(K, r0, free_c, settings.singular_tol)
+        w, v, zero, scale, step_, negative = tangent_eigen_check(K, r0, free_c, settings.singular_tol)
         # (only on a completed path: a failed one returns the start of its failed increment)
         u = jnp.where(loop_ok & jnp.all(jnp.isfinite(step_)), base - step_, u)
-        R = boundary_c.frames_at(args_c[2])
-        s = component_scale(boundary_c, scales_c).reshape(boundary_c.start.shape)
-        modes = jax.vmap(lambda vec: jnp.einsum("njab,nja->njb", R, vec.reshape(s.shape) * s))(v[:, :n_modes].T)
+        modes = _modes(v[:, :n_modes].T)
         w = w[:n_modes]
         if keeps_tangent:  # a failed first increment accepted no state, so has no tangent
             scale, w, modes = (jnp.where(path.steps > 0, a, jnp.nan) for a in (scale, w, modes))
-        return u, jnp.any(zero), scale, w, modes
+            negative = jnp.where(path.steps > 0, negative, -1)
+        return u, jnp.any(zero), scale, w, modes, negative
+
+    def _modes(vecs):
+        """Eigenvectors (k, 9 (N+1)) of the scaled tangent -> nodal increments (k, N+1, 3, 3)."""
+        R = boundary_c.frames_at(args_c[2])
+        s = component_scale(boundary_c, scales_c).reshape(boundary_c.start.shape)
+        return jax.vmap(lambda vec: jnp.einsum("njab,nja->njb", R, vec.reshape(s.shape) * s))(vecs)
+
+    def checked_structured(u):
+        # The O(N) check: the tangent's 9 x 9 blocks from 27 coloured probes, its inertia
+        # and lowest eigenpairs from block LDL^T factorisations (`lowest_eigenpairs`), and
+        # the last Newton step by the unshifted factorisation (none where a zero mode makes
+        # the tangent singular: the pseudo-inverse would need the whole null space).
+        n_nodes = boundary_c.start.shape[0]
+        jvp = lambda t: jax.jvp(lambda v: masked_residual(v, args_c), (u,), (t,))[1]
+        blocks = tangent_blocks(jvp, n_nodes, jnp.arange(u.shape[0]), np.zeros((n_nodes, 3, 3), bool),
+                                default_probe_batch())
+        free_nb = free_c.reshape(n_nodes, 9)
+        spec = lowest_eigenpairs(blocks, free_nb, n_modes)
+        zero = jnp.abs(spec.values) <= settings.singular_tol * spec.scale
+        r0 = masked_residual(u, args_c)
+        step_ = block_ldl(blocks, free_nb).solve(r0.reshape(n_nodes, 9, 1)).reshape(-1)
+        ok = loop_ok & jnp.all(jnp.isfinite(step_)) & ~jnp.any(zero)
+        u = jnp.where(ok, u - jnp.where(free_c, step_, 0.0), u)
+        return u, jnp.any(zero), spec.scale, spec.values, _modes(spec.vectors.reshape(n_modes, -1)), spec.negative
 
     def unchecked(u):
         nan = jnp.full((n_modes,) + boundary.start.shape, jnp.nan)
-        return u, jnp.array(False), jnp.array(jnp.nan), jnp.full((n_modes,), jnp.nan), nan
+        return u, jnp.array(False), jnp.array(jnp.nan), jnp.full((n_modes,), jnp.nan), nan, jnp.array(-1)
 
-    # traced: a check is one program with the unchecked solve (the eigh compiles once)
-    u, singular, scale, min_eigs, modes = jax.lax.cond(settings.check, checked, unchecked, u)
+    # traced: a check is one program with the unchecked solve (the eigen-analysis compiles once)
+    check_fn = checked_structured if check_method == "structured" else checked
+    u, singular, scale, min_eigs, modes, negative = jax.lax.cond(settings.check, check_fn, unchecked, u)
 
     # The state reached carries the implicit-function derivative: nothing of the load
     # stepping is differentiated, and the primal program holds no second Newton solve.
@@ -259,6 +296,7 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         min_eigenvalues=min_eigs,
         null_modes=modes,
         tangent_scale=scale,
+        negative_eigenvalues=negative,
     )
 
 
@@ -288,7 +326,7 @@ def attach_equilibrium(rod: Rod, boundary: Boundary, X: Directors, load=1.0, *,
     solver = choose_solver(boundary, None, tangent)
     n = rod.n_elements
     rod, boundary, X, scales = _on_bucket(rod, boundary, jnp.asarray(X, jnp.float64), scales, pad)
-    b_all, free, X, scales, solver, _, _ = solve_arguments(rod, boundary, solver, X, scales)
+    b_all, free, X, scales, solver, *_ = solve_arguments(rod, boundary, solver, X, scales)
     lam = jnp.asarray(load, jnp.float64)
     u = jax.lax.stop_gradient(masked_unknowns(b_all, scales, X, lam))
     u_f = _at_equilibrium(u, (rod, b_all, lam, scales, free), linear_solver=_linear_solver(solver))
@@ -333,13 +371,11 @@ def _settings_from_shorthand(stepping, check, shorthand: dict):
 
 
 def _resolve_check(check, n_free: int, singular_tol=None) -> TangentCheck | None:
-    """The eigen-check to run: `check` itself, or for ``"auto"`` a `TangentCheck` up to
-    `EIGEN_THRESHOLD` free unknowns and none above."""
+    """The eigen-check to run: `check` itself, or for ``"auto"`` the default `TangentCheck`
+    (dense or O(N) by the number of free unknowns: `check_method`)."""
     if isinstance(check, str):
         if check != "auto":
             raise ValueError(f"check must be a TangentCheck, None or 'auto', got {check!r}")
-        if n_free > EIGEN_THRESHOLD:
-            return None
         return TangentCheck() if singular_tol is None else TangentCheck(singular_tol=singular_tol)
     if check is not None and not isinstance(check, TangentCheck):
         raise TypeError(f"check must be a TangentCheck, None or 'auto', got {type(check).__name__}")
@@ -381,9 +417,9 @@ def solve_equilibrium(
             `DenseNewton`, or `optimistix.Newton` with `BlockTridiagonal`, as `tangent` chooses.
         check: the eigen-check of the tangent at the state reached (`TangentCheck`: lowest
             eigenvalues and modes, a singular tangent reported as
-            `RESULTS.singular_tangent` instead of returning an arbitrary state); ``None``
-            skips it; ``"auto"`` (default): `TangentCheck()` up to `EIGEN_THRESHOLD` free
-            unknowns (it is dense, O(n^3)).
+            `RESULTS.singular_tangent` instead of returning an arbitrary state, the number of
+            negative eigenvalues); ``None`` skips it; ``"auto"`` (default): `TangentCheck()`,
+            dense up to `EIGEN_THRESHOLD` free unknowns, O(N) above.
         scales: scales of unknowns and residual (default: rod length, ``E* V_rod``).
         tangent: how the default solver forms and solves the exact tangent: ``"dense"``
             (jacfwd + LU), ``"structured"`` (coloured probes + block-tridiagonal, O(N)), or
@@ -421,11 +457,11 @@ def solve_equilibrium(
     n = rod.n_elements
     rod, boundary, X0, scales = _on_bucket(rod, boundary, X0, scales, pad)
     m = rod.n_elements
-    b_all, free, X0, scales, solver, max_newton, settings = solve_arguments(
+    b_all, free, X0, scales, solver, max_newton, settings, method = solve_arguments(
         rod, boundary, solver, X0, scales, stepping=stepping, check=check)
     load = jnp.asarray(load, jnp.float64)  # an array, so new loads reuse the compilation
     load_start = jnp.asarray(load_start, jnp.float64)
-    sol = _solve(rod, b_all, free, load, load_start, X0, scales, solver, max_newton, settings)
+    sol = _solve(rod, b_all, free, load, load_start, X0, scales, solver, max_newton, settings, method)
     if m != n:  # the rod's own nodes
         sol = eqx.tree_at(lambda s: (s.X, s.null_modes), sol,
                           (sol.X[..., : n + 1, :, :], sol.null_modes[..., : n + 1, :, :]))

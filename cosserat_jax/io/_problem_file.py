@@ -53,6 +53,7 @@ from .._model.material import MooneyRivlin
 from .._model.paper_values import DEFAULT_DENSITY, PAPER_K
 from .._model.rod import Rod, make_rod
 from .._model.section import Section
+from .._postprocess import end_reactions, section_forces
 from .._solution import StaticSolution
 from .._solver.load_stepping import LoadStepping
 from .._static import solve_equilibrium
@@ -289,7 +290,9 @@ def solve_problem(problem: Problem) -> tuple[StaticSolution, dict]:
         ``(solution, report)`` with the report of the CLI contract: ``{"tip": d0* of the
         last node [m], "tip_directors": [d1*, d2*] there, "converged", "iterations",
         "energy": strain energy [J], "centerline": every d0* [m]}`` (plus ``reason``,
-        ``residual``, ``stable``).
+        ``residual``, ``stable``, ``negative_eigenvalues``, ``reactions``: the force [N]
+        and moment [N m] at each held node, and ``section_forces``: the resultant force and
+        moment on every section, (143), (144)).
     """
     sol = solve_equilibrium(problem.rod, problem.boundary, load=1.0, stepping=LoadStepping(steps=problem.load_steps),
                             throw=False)
@@ -306,5 +309,8 @@ def solve_problem(problem: Problem) -> tuple[StaticSolution, dict]:
         "residual": float(sol.residual),
         "stable": bool(np.asarray(sol.min_eigenvalues)[0] > 0)
         if np.isfinite(np.asarray(sol.min_eigenvalues)[0]) else None,
+        "negative_eigenvalues": int(sol.negative_eigenvalues) if int(sol.negative_eigenvalues) >= 0 else None,
+        "reactions": end_reactions(problem.rod, problem.boundary, X, 1.0),
+        "section_forces": section_forces(problem.rod, X, problem.boundary.body_force),
     }
     return sol, report

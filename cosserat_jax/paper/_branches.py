@@ -296,6 +296,22 @@ def _elastica_branch_shapes(loads, unit, EI, L):
     return out
 
 
+def curled_elastica_guess(q, branch: str):
+    """``kappa0 L0`` of the elastica on branch II or III at ``q = P L0^2 / E*I*`` (vertical
+    force), split at the fold of the first curled curve as `curled_sides` splits the
+    Cosserat path (II: the side that ends at ``kappa0 > 0`` at the top); None where the
+    branch does not exist at `q` (below its fold)."""
+    curves = branch_curves(float(q) * (1 + 1e-12), 90.0)
+    curled = next((c for c in curves["curled"] if c["folds"]), None)
+    if curled is None:
+        return None
+    tau_fold = curled["folds"][0]["tau"]
+    for j, k, k0 in mode_solutions(q, 90.0, max_mode=2):
+        if j in (1, 2) and ("II" if curve_position(j, k, 90.0) > tau_fold else "III") == branch:
+            return k0
+    return None
+
+
 def resample(X, n_elements):
     """Nodal directors interpolated (linearly in the reference arclength) to another N."""
     X = np.asarray(X)

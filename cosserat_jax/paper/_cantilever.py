@@ -16,16 +16,18 @@ from .._model.rod import Rod
 from .._postprocess import (
     bending_stiffness,
     clamp_curvature,
+    end_reactions,
     hourglass_indicator,
     nodal_stretches,
     section_angle,
+    section_forces,
     self_contact,
 )
 from .._solution import RESULTS, StaticSolution
 from .._solver.load_stepping import DirectSolve, LoadStepping
 from .._stability import planar_stability
 from .._static import solve_equilibrium
-from ._branches import branch_segment, solve_on_segment
+from ._branches import branch_segment, curled_elastica_guess, solve_on_segment
 from ._rod import cantilever_boundary, clamp_curvature_of, elastica_start, load_unit, paper_rod
 
 
@@ -69,9 +71,13 @@ class CantileverResult(eqx.Module):
         return np.asarray(self.solution.X[-1, 0])
 
     def to_json(self) -> dict:
+        """The CLI contract (README), JSON values only: ``None`` where a number is not
+        available (``min_eigenvalue`` and ``stable`` where the tangent was not analysed)."""
         sol = self.solution
         X = np.asarray(sol.X)  # indexed here in NumPy: no per-shape dispatch compiles
         eig = float(np.asarray(sol.min_eigenvalues)[0])
+        known = np.isfinite(eig)
+        load_factor = float(sol.load_factor)
         return {
             "tip": [float(v) for v in X[-1, 0]],
             "tip_angle": float(section_angle(X)[-1]),
@@ -80,13 +86,16 @@ class CantileverResult(eqx.Module):
             "converged": self.converged,
             "iterations": int(sol.iterations),
             "residual": float(sol.residual),
-            "stable": bool(eig > 0),
-            "min_eigenvalue": eig,
+            "stable": bool(eig > 0) if known else None,
+            "min_eigenvalue": eig if known else None,
+            "negative_eigenvalues": int(sol.negative_eigenvalues) if int(sol.negative_eigenvalues) >= 0 else None,
             "hourglass": float(hourglass_indicator(X)),
             "limit_load": self.limit_load,
             "reason": self.reason,
             "procedure": self.procedure,
             "load": self.load,
+            "reactions": end_reactions(self.rod, self.boundary, X, load_factor),
+            "section_forces": section_forces(self.rod, X),
         }
 
 
@@ -152,8 +161,7 @@ def _cantilever_on_branch(n_elements, load, angle_deg, branch, slenderness, k, l
     b = cantilever_boundary(rod.reference, load_unit(rod), angle_deg)
     lam_seg, X_seg, _ = branch_segment(n_elements, branch, float(load), slenderness=slenderness, k=k)
     if lam_seg.size == 0:
-        raise RuntimeError(f"branch {branch} could not be traced at N = {n_elements} (the end-moment "
-                           "protocol did not complete)")
+        return _branch_from_elastica(rod, b, float(load), branch)
     if not lam_seg[0] * (1 - 1e-12) <= load <= lam_seg[-1] * (1 + 1e-12):
         # below the fold the branch does not exist: report the fold state, not converged
         sol = solve_equilibrium(rod, b, load=float(lam_seg[0]), X0=X_seg[0], stepping=DirectSolve(), throw=False)
@@ -166,8 +174,31 @@ def _cantilever_on_branch(n_elements, load, angle_deg, branch, slenderness, k, l
     return CantileverResult(rod, b, sol, float(load), f"branch {branch} (fold at P/(mu* A) = {lam_seg[0]:.8g})")
 
 
+def _branch_from_elastica(rod, b, load, branch):
+    """The paper's procedure where the end-moment protocol does not complete (e.g. at the
+    paper's k, whose curled states are hour-glass modes): Newton at the load from the curled
+    elastica on that branch (`curled_elastica_guess`)."""
+    L, EI = float(rod.reference.total_length), float(bending_stiffness(rod))
+    P = load_unit(rod, load)
+    k0 = curled_elastica_guess(P * L**2 / EI, branch)
+    procedure = "Newton from the curled elastica (the end-moment protocol did not complete)"
+    if k0 is None:
+        # below the elastica's fold the curled branches do not exist: no start to offer
+        sol = solve_equilibrium(rod, b, load=load, stepping=DirectSolve(), throw=False)
+        return CantileverResult(rod, b, sol, load, f"branch {branch}: no curled elastica at this load (below its "
+                                "fold); the end-moment protocol did not complete", None, RESULTS.limit_point)
+    el = elastica_start(P, EI, L, 90.0, rod.n_elements + 1, kappa0_guess=k0 / L)
+    sol = solve_equilibrium(rod, b, load=load, X0=elastica_directors(el), stepping=DirectSolve(), throw=False)
+    return CantileverResult(rod, b, sol, load, procedure)
+
+
 def _stable(s: StaticSolution) -> bool:
-    return bool(s.converged) and float(s.min_eigenvalues[0]) > 0
+    """A converged state with a positive definite tangent; a converged state whose tangent
+    was not analysed is an error (its stability is unknown, not lost)."""
+    eig = float(s.min_eigenvalues[0])
+    if bool(s.converged) and not np.isfinite(eig):
+        raise RuntimeError("the stability of a converged state is unknown: the solve ran without its eigen-check")
+    return bool(s.converged) and eig > 0
 
 
 def continue_with_stability(rod, boundary, target=1.0, steps=20, *, rtol=1e-6):

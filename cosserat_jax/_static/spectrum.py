@@ -1,0 +1,53 @@
+"""The tangent of a rod at a state as 9 x 9 blocks, and its spectrum in O(N).
+
+`tangent_blocks_at` recovers the exact scaled tangent ``dR/du`` of `residual` at ``(X, lam)``
+from 27 coloured Jacobian-vector products (`tangent_blocks`), in the padded ordering of all
+``9 (N+1)`` components with identity rows at the prescribed ones; `tangent_spectrum` gives
+its inertia and lowest eigenpairs (`lowest_eigenpairs`), the O(N) counterpart of the dense
+eigen-analysis.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._boundary import Boundary
+from .._custom_types import Directors
+from .._model.rod import Rod
+from .._solver.block_tridiagonal import TangentBlocks, default_probe_batch, tangent_blocks
+from .._solver.spectrum import Spectrum, lowest_eigenpairs
+from .scaling import Scales, default_scales, masked_residual, masked_unknowns
+
+
+@eqx.filter_jit
+def tangent_blocks_at(rod: Rod, boundary: Boundary, X: Directors, lam=1.0, scales: Scales | None = None):
+    """The scaled tangent of `rod` under `boundary` at ``(X, lam)`` as `TangentBlocks` over
+    every component (identity rows and columns at the prescribed ones), and the mask of the
+    free components (N+1, 9).  The free block is the Hessian of ``Pi / (E* V_rod)`` in the
+    scaled unknowns (``d0*`` by the rod length), whose eigenvalues `planar_stability` and
+    the eigen-check report."""
+    scales = default_scales(rod) if scales is None else scales
+    lam = jnp.asarray(lam, jnp.float64)
+    n = boundary.n_nodes
+    free = jnp.asarray(~boundary.fixed.reshape(-1))
+    b_all = boundary.all_free()
+    args = (rod, b_all, lam, scales, free)
+    u = masked_unknowns(b_all, scales, jnp.asarray(X, jnp.float64), lam)
+    jvp = lambda t: jax.jvp(lambda v: masked_residual(v, args), (u,), (t,))[1]
+    blocks = tangent_blocks(jvp, n, jnp.arange(u.shape[0]), np.zeros((n, 3, 3), bool), default_probe_batch())
+    return blocks, free.reshape(n, 9)
+
+
+def tangent_spectrum(rod: Rod, boundary: Boundary, X: Directors, lam=1.0, k: int = 6,
+                     scales: Scales | None = None) -> Spectrum:
+    """The `k` lowest eigenpairs, the number of negative eigenvalues and the scale of the
+    scaled tangent at ``(X, lam)``, in O(N) (`lowest_eigenpairs` on `tangent_blocks_at`).
+    The eigenvectors are in the padded ordering of the scaled components (k, N+1, 9)."""
+    blocks, free = tangent_blocks_at(rod, boundary, X, lam, scales)
+    return _spectrum(blocks, free, k)
+
+
+@eqx.filter_jit
+def _spectrum(blocks: TangentBlocks, free, k):
+    return lowest_eigenpairs(blocks, free, k)
