@@ -439,6 +439,8 @@ def simulate(
         if symplectic:
             stepsize_controller = diffrax.ConstantStepSize()
         else:
+            check_positive("rtol", rtol)
+            check_positive("atol", atol)
             stepsize_controller = diffrax.PIDController(rtol=rtol, atol=atol)
     t0 = jnp.asarray(t0, jnp.float64)
     t1 = jnp.asarray(t1, jnp.float64)

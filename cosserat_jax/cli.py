@@ -213,8 +213,16 @@ def _usable_cores() -> int:
         return os.cpu_count() or 1
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a bad argument reported on one line (exit status 2), as every other
+    bad request is; the usage stays behind ``--help``."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="cosserat-jax", description=__doc__)
+    p = _Parser(prog="cosserat-jax", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
     c = sub.add_parser("cantilever", help="cantilever under an end force (Section 10)")

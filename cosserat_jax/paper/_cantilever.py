@@ -7,6 +7,7 @@ import math
 import equinox as eqx
 import jax
 import numpy as np
+import optimistix as optx
 
 from .._boundary import Boundary
 from .._elastica import elastica_directors
@@ -188,7 +189,16 @@ def _branch_from_elastica(rod, b, load, branch):
         return CantileverResult(rod, b, sol, load, f"branch {branch}: no curled elastica at this load (below its "
                                 "fold); the end-moment protocol did not complete", None, RESULTS.limit_point)
     el = elastica_start(P, EI, L, 90.0, rod.n_elements + 1, kappa0_guess=k0 / L)
-    sol = solve_equilibrium(rod, b, load=load, X0=elastica_directors(el), stepping=DirectSolve(), throw=False)
+    X0 = elastica_directors(el)
+    sol = solve_equilibrium(rod, b, load=load, X0=X0, stepping=DirectSolve(), throw=False)
+    if not bool(sol.converged):
+        # The paper used fsolve (MINPACK's trust-region dogleg): from the same start, a
+        # step that Newton takes out of the domain (J <= 0) is shortened instead.  Measured
+        # at N = 32, k = 0.001, P/(mu* A) = 0.03: Newton fails on II and III, the dogleg
+        # converges on III in 33 iterations and not on II.
+        sol = solve_equilibrium(rod, b, load=load, X0=X0, solver=optx.Dogleg(rtol=1e-10, atol=1e-10),
+                                stepping=DirectSolve(max_newton=300), throw=False)
+        procedure = procedure.replace("Newton", "the trust-region dogleg (as fsolve; Newton did not converge)")
     return CantileverResult(rod, b, sol, load, procedure)
 
 

@@ -209,6 +209,7 @@ def released_cantilever(n_elements=32, load=0.001, periods=5.0, *, slenderness=P
     """
     check_positive("load", load)
     check_positive("periods", periods)
+    check_int_at_least("samples_per_period", samples_per_period, 1)
     rod = paper_rod(n_elements, slenderness, k=k, inertia=inertia, density=density)
     P = load_unit(rod, load)
     b = cantilever_boundary(rod.reference, P, 90.0)

@@ -34,6 +34,17 @@ def test_solve_command_runs_the_issue_example(capsys, tmp_path):
     np.testing.assert_array_equal(out["centerline"][0], [0.0, 0.0, 0.0])
     # the out-of-plane force (1e5 N, ~8 times E*I*/R^2) lifts the tip far out of the plane
     assert out["tip"][2] > 1.0 and out["energy"] > 0
+    # issue 27: the clamp's reaction balances the end force and its moment about the clamp
+    # (statics of the free body; 1e-10 relative: Newton's residual and round-off)
+    F = np.asarray(SPEC["loads"]["end_force"])
+    (clamp,) = out["reactions"]
+    assert clamp["node"] == 0
+    np.testing.assert_allclose(clamp["force"], -F, rtol=0, atol=1e-10 * np.linalg.norm(F))
+    arm = np.asarray(out["tip"]) - np.asarray(out["centerline"][0])
+    np.testing.assert_allclose(clamp["moment"], -np.cross(arm, F), rtol=0,
+                               atol=1e-10 * np.linalg.norm(F) * np.linalg.norm(arm))
+    np.testing.assert_allclose(out["section_forces"]["force"][-1], F, rtol=0, atol=1e-10 * np.linalg.norm(F))
+    assert out["negative_eigenvalues"] == 0 and out["stable"] is True
 
 
 def test_problem_file_builds_the_same_problem_as_the_api():

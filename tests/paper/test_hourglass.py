@@ -51,3 +51,29 @@ def test_hourglass_control_keeps_the_physical_responses():
     for name in paper:
         a, b = np.atleast_1d(paper[name]), np.atleast_1d(control[name])
         assert np.max(np.abs(b - a)) <= RESPONSE_RTOL * np.max(np.abs(a)), name
+
+
+def test_curled_branch_at_the_papers_k_falls_back_to_the_papers_procedure():
+    # Issue 27 item 8: at the paper's k = 0.001 the end-moment protocol does not trace the
+    # curled branches; `--branch III` then solves from the curled elastica (the paper's
+    # procedure) and reports the state with its stability and hour-glass indicator.
+    import jax
+    from cosserat_jax._potential import total_potential
+    from cosserat_jax.paper._cantilever import _branch_from_elastica
+
+    rod = problems.paper_rod(16)
+    b = problems.cantilever_boundary(rod.reference, problems.load_unit(rod), 90.0)
+    res = _branch_from_elastica(rod, b, 0.03, "III")
+    out = res.to_json()
+    assert out["converged"] and out["residual"] < 1e-10 and "curled elastica" in out["procedure"]
+    assert out["kappa0"] < 0  # III curls back (README)
+    # the inertia of the reported state against an independent count: the unscaled
+    # Hessian of the potential on the free components (congruent to the solver's scaled
+    # tangent, so the same number of negative eigenvalues by Sylvester's law)
+    H = jax.hessian(lambda X: total_potential(rod, b, X, 1.0))(res.solution.X).reshape(17 * 9, -1)
+    free = np.flatnonzero(~b.fixed.reshape(-1))
+    ev = np.linalg.eigvalsh(np.asarray(H)[np.ix_(free, free)])
+    assert out["negative_eigenvalues"] == int(np.sum(ev < 0)) > 0 and out["stable"] is False
+    # the paper's k leaves an hour-glass mode in this state, which k = 0.1 suppresses
+    # (alternating section stretches of a few per mille, against 1e-7 on branch I)
+    assert out["hourglass"] > 1e-3

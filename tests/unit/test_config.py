@@ -60,3 +60,41 @@ def test_import_adds_the_flag_and_results_equal_xla_defaults():
         a, b = np.asarray(fast[key]), np.asarray(default[key])
         assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b)), key
         assert np.max(np.abs(b)) > 0
+
+
+_CACHE_PROBE = """
+import json
+import jax, jax.numpy as jnp
+import cosserat_jax as cj
+rod = cj.make_rod(cj.straight_rod(2))
+e = jax.jit(cj.strain_energy)(rod, rod.reference.nodes * 1.01)
+print(json.dumps({"dir": jax.config.jax_compilation_cache_dir, "e": float(e)}))
+"""
+
+
+def _cache_probe(tmp_path, extra):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_") and k != "COSSERAT_JAX_NO_CACHE"}
+    env.update({"XDG_CACHE_HOME": str(tmp_path), **extra})
+    r = subprocess.run([sys.executable, "-c", _CACHE_PROBE], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_library_import_turns_the_compile_cache_on_in_its_documented_place(tmp_path):
+    # issue 27 item 6: a script (not only the CLI) keeps its compiled programs between
+    # processes, in $XDG_CACHE_HOME/cosserat-jax/xla; COSSERAT_JAX_NO_CACHE=1 turns it off
+    # and a directory the user chose wins.
+    from cosserat_jax._config import CACHE_OPT_OUT
+
+    where = tmp_path / "cosserat-jax" / "xla"
+    on = _cache_probe(tmp_path, {})
+    assert on["dir"] == str(where) and any(where.iterdir())
+    again = _cache_probe(tmp_path, {})
+    assert again["e"] == on["e"]
+    off_home = tmp_path / "off"
+    off = _cache_probe(off_home, {CACHE_OPT_OUT: "1"})
+    assert off["dir"] in (None, "") and not (off_home / "cosserat-jax").exists()
+    mine = tmp_path / "mine"
+    user = _cache_probe(tmp_path / "user", {"JAX_COMPILATION_CACHE_DIR": str(mine),
+                                                 "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"})
+    assert user["dir"] == str(mine) and any(mine.iterdir())

@@ -1,0 +1,79 @@
+"""The exact tangent of `masked_residual` assembled from element Hessians (issue 27, item 4).
+
+The potential is a sum of element energies, each a function of its two nodes' 18
+components, plus the work of the loads, of which only the end moments (`moment_work`, a
+function of one node's ``d1*, d2*``) are nonlinear: the dead loads and the body force are
+linear in ``X``.  So the Hessian of ``Pi`` is block tridiagonal with
+
+    K[I, I]   = H_e(I)[:9, :9] + H_e(I-1)[9:, 9:] - lam H_moment(I)
+    K[I, I+1] = H_e(I)[:9, 9:]
+
+where ``H_e`` is the 18 x 18 Hessian of element ``e``'s energy (`jax.hessian`, vmapped
+over elements: forward over reverse on a scalar of 18 inputs).  The scaled unknowns enter
+through the per-node map ``X[n, j, :] = frames[n, j]^T (s u)[n, j]`` of `masked_state`
+(``s`` the component scale where free, 0 where prescribed), so the scaled tangent is
+``G_I K[I, J] G_J^T / E_scale`` plus identity rows and columns at the prescribed
+components: the tangent the 27 coloured probes recover from `masked_residual`, without the
+27 passes over the whole rod.
+"""
+
+import jax
+import jax.numpy as jnp
+
+from .._boundary import moment_work
+from .._model.energy import element_energy
+from .._model.kinematics import element_directors
+from .._solver.block_tridiagonal import TangentBlocks
+from .scaling import component_scale, masked_state
+
+
+def _element_hessians(rod, X):
+    """(N, 18, 18) Hessians of the element energies in their nodes' components
+    (``[node I (9), node I+1 (9)]``, each ``d0*, d1*, d2*`` in xyz) [J per unit^2]."""
+    el = rod.reference.elements
+
+    def energy(pair, length, eref, psi_e):
+        d = element_directors(pair.reshape(2, 3, 3), length[None])[0]
+        return element_energy(d, eref, rod.material, psi_e)
+
+    pairs = jnp.concatenate([X[:-1], X[1:]], axis=1).reshape(-1, 18)
+    return jax.vmap(jax.hessian(energy), in_axes=(0, 0, 0, 0))(pairs, el.length, el, rod.psi)
+
+
+def _moment_hessians(rod, boundary, X):
+    """(N+1, 9, 9) Hessians of the end moments' work at each node (zero where none)."""
+
+    def work(D, M, Xn):
+        return moment_work(D.reshape(1, 3, 3), M[None], Xn.reshape(1, 3, 3))
+
+    return jax.vmap(jax.hessian(work, argnums=2))(
+        rod.reference.nodes.reshape(-1, 9), boundary.moments, X.reshape(-1, 9))
+
+
+def masked_tangent_blocks(u, args) -> TangentBlocks:
+    """``d masked_residual / d u`` at ``u`` as `TangentBlocks` (every component, identity
+    rows and columns at the prescribed ones), from element Hessians.
+
+    Arguments:
+        u: (9 (N+1),) scaled unknowns of `masked_residual`.
+        args: ``(rod, all-free boundary, lam, scales, free)`` as for `masked_residual`.
+    """
+    rod, boundary, lam, scales, free = args
+    n = boundary.n_nodes
+    X = masked_state(boundary, scales, free, u, lam)
+    He = _element_hessians(rod, X)
+    Hm = _moment_hessians(rod, boundary, X)
+    diag = (jnp.zeros((n, 9, 9)).at[:-1].add(He[:, :9, :9]).at[1:].add(He[:, 9:, 9:])
+            - lam * Hm)
+    upper = He[:, :9, 9:]
+    # G[n, (j a), (j b)] = frames[n, j, a, b] s[n, j, a]: the per-node Jacobian dX/du
+    s = (component_scale(boundary, scales) * free).reshape(n, 3, 3)
+    F = boundary.frames_at(lam) * s[..., None]  # (n, j, a, b)
+    G = jnp.zeros((n, 3, 3, 3, 3)).at[:, jnp.arange(3), :, jnp.arange(3), :].set(
+        jnp.moveaxis(F, 1, 0)).reshape(n, 9, 9)
+    scale = 1.0 / scales.energy
+    diag = jnp.einsum("nab,nbc,ndc->nad", G, diag, G) * scale
+    upper = jnp.einsum("nab,nbc,ndc->nad", G[:-1], upper, G[1:]) * scale
+    fixed = 1.0 - free.reshape(n, 9).astype(diag.dtype)
+    diag = diag + jax.vmap(jnp.diag)(fixed)
+    return TangentBlocks(diag=diag, upper=upper, lower=jnp.swapaxes(upper, 1, 2))
