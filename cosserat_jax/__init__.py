@@ -117,7 +117,7 @@ from ._solver.block_tridiagonal import (
     tangent_blocks as tangent_blocks,
 )
 from ._solver.load_stepping import DirectSolve as DirectSolve, LoadStepping as LoadStepping
-from ._solver.newton import DenseNewton as DenseNewton
+from ._solver.newton import BlockNewton as BlockNewton, DenseNewton as DenseNewton
 from ._solver.spectrum import Spectrum as Spectrum, lowest_eigenpairs as lowest_eigenpairs
 from ._solver.tangent_check import TangentCheck as TangentCheck
 
@@ -146,6 +146,7 @@ from ._vibration import Vibration as Vibration, free_matrices as free_matrices, 
 
 # ---------------------------------------------------------------- continuation, batches, stability, fitting
 from ._batch import solve_batch as solve_batch
+from ._config import initialize_distributed as initialize_distributed
 from ._continuation import (
     LoadPath as LoadPath,
     continue_between as continue_between,

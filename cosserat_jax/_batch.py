@@ -36,8 +36,10 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
     With several devices the batch is sharded over them: each device solves its slice, and
     the results are global arrays with a `NamedSharding` on the 1-D mesh ``("batch",)``.
     The batch is padded to a multiple of the device count and trimmed after.
-    The same call runs on one CPU, several GPUs, or -- after `jax.distributed.initialize()`
-    on every host, each process calling with the same full batch -- several hosts.
+    The same call runs on one CPU, several GPUs, or -- after `initialize_distributed` on
+    every process, each calling with the same full batch -- several processes or hosts:
+    each solves its shard and every process receives the whole result (tested with two
+    CPU processes on one machine: ``tests/solvers/test_distributed.py``).
 
     Arguments:
         rod: one `Rod`, or with ``batched_rod=True`` a batch of rods (every leaf with a
@@ -105,7 +107,34 @@ def solve_batch(rod: Rod, boundary: Boundary, load, *, X0=None, load_start=0.0,
     boundary = pad_tree(boundary) if batched_boundary else boundary
     out = _sharded_solve(rod, boundary, padded(load), padded(X0), padded(load_start),
                          batched, settings, devices)
+    if jax.process_count() > 1:  # every process gets the whole batch (on its host)
+        out = _gather(out)
     return jax.tree_util.tree_map(lambda a: a[:B], out) if pad else out
+
+
+def _gather(tree):
+    """Global arrays spread over processes -> the whole arrays on every process (NumPy)."""
+    import contextlib
+    import os
+    import sys
+
+    from jax.experimental import multihost_utils
+
+    @contextlib.contextmanager
+    def stdout_to_stderr():
+        # gloo's collectives print to the C-level stdout, which carries the CLI's JSON
+        sys.stdout.flush()
+        saved = os.dup(1)
+        os.dup2(2, 1)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+
+    with stdout_to_stderr():
+        out = multihost_utils.process_allgather(tree, tiled=True)
+    return jax.tree_util.tree_map(jnp.asarray, out)
 
 
 def _solve_one_by_one(rod, boundary, load, X0, load_start, batched, solve_kwargs):

@@ -124,3 +124,26 @@ def configure() -> None:
     enable_x64()
     apply_fast_compile_flags()
     enable_compilation_cache()
+
+
+def initialize_distributed(coordinator_address: str | None = None, num_processes: int | None = None,
+                           process_id: int | None = None) -> None:
+    """Join a multi-process JAX run (`jax.distributed.initialize`), so that `solve_batch`
+    and ``cosserat-jax sweep --distributed`` split their load cases over every process's
+    devices and gather the results on each (process 0 reports them).
+
+    Call it once per process, before any other JAX computation.  On CPU it selects the
+    gloo collectives (JAX's CPU backend has none by default).  With no arguments JAX reads
+    the cluster from its environment -- under SLURM ``srun`` sets everything (one task per
+    process) -- otherwise give all three, e.g. ``("10.0.0.1:4321", 2, 0)`` and
+    ``("10.0.0.1:4321", 2, 1)``; the coordinator is process 0's host and a free port.
+    """
+    import jax
+
+    if num_processes is not None and num_processes < 1:
+        raise ValueError(f"num_processes must be >= 1, got {num_processes}")
+    if process_id is not None and num_processes is not None and not 0 <= process_id < num_processes:
+        raise ValueError(f"process_id must be in [0, {num_processes - 1}], got {process_id}")
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(coordinator_address=coordinator_address, num_processes=num_processes,
+                               process_id=process_id)

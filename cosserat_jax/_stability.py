@@ -25,7 +25,8 @@ from ._vibration import natural_frequencies
 
 @eqx.filter_jit
 def _path_omega2(rod, boundary, X, lam, n_modes):
-    return jax.vmap(lambda x, l: natural_frequencies(rod, boundary, x, l).omega2[:n_modes])(X, lam)
+    # (the lowest n_modes only: O(N) each above EIGEN_THRESHOLD free unknowns)
+    return jax.vmap(lambda x, l: natural_frequencies(rod, boundary, x, l, modes=n_modes).omega2)(X, lam)
 
 
 def path_frequencies(rod: Rod, path: LoadPath, n_modes: int = 6) -> np.ndarray:

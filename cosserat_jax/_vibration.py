@@ -1,8 +1,11 @@
 """Linear vibration about an equilibrium: the generalized eigenproblem ``K v = w^2 M v``.
 
 ``K`` is the Hessian of the total potential and ``M`` the mass operator (147), both on the
-free (local) components of a `Boundary`.  Dense, for modest N (the eigen-analysis of an
-n-dof system is O(n^3) anyway); the mass is assembled from its banded form.
+free (local) components of a `Boundary`.  All pairs: dense (O(n^3)), the mass assembled
+from its banded form.  The lowest few (``modes=k``) above `EIGEN_THRESHOLD` free unknowns:
+both matrices as 9 x 9 blocks (element Hessians, the banded mass in the local frames) and
+shift-invert subspace iteration on their block factorisations
+(`lowest_generalized_eigenpairs`), O(N).
 """
 
 import equinox as eqx
@@ -18,6 +21,11 @@ from ._misc.linalg import generalized_eigh
 from ._model.rod import Rod
 from ._padding import pad_problem
 from ._potential import total_potential
+from ._solver.block_tridiagonal import TangentBlocks
+from ._solver.spectrum import lowest_generalized_eigenpairs
+from ._static.hessian import masked_tangent_blocks
+from ._static.scaling import Scales, masked_unknowns
+from ._static.solve import EIGEN_THRESHOLD
 
 
 class Vibration(eqx.Module):
@@ -56,7 +64,35 @@ def _bucket_matrices(rod: Rod, all_free: Boundary, X, lam):
     return K, M, all_free.frames_at(jnp.asarray(lam, jnp.float64))
 
 
-def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0) -> Vibration:
+def _local_blocks(a, frames):
+    """A family operator (n, 3, 3) acting alike on x, y, z as 9 x 9 blocks in the local
+    components of node pairs: ``F_I (a kron I_3) F_J^T`` (`frames` (n_rows, 3, 3, 3) and
+    (n_cols, ...) given as a pair)."""
+    Fi, Fj = frames
+    # K_loc[(i a), (j c)] = sum_b Fi[i, a, b] a[i, j] Fj[j, c, b]
+    return jnp.einsum("niab,nij,njcb->niajc", Fi, a, Fj).reshape(a.shape[0], 9, 9)
+
+
+@eqx.filter_jit
+def _lowest_modes(rod: Rod, all_free: Boundary, free, X, lam, k: int):
+    """The `k` lowest pairs of ``K v = w2 M v`` by `lowest_generalized_eigenpairs`, and the
+    modes as global nodal increments (k, N+1, 3, 3)."""
+    lam = jnp.asarray(lam, jnp.float64)
+    unit = Scales(length=jnp.asarray(1.0), energy=jnp.asarray(1.0))
+    u = masked_unknowns(all_free, unit, X, lam)
+    K = masked_tangent_blocks(u, (rod, all_free, lam, unit, free))  # [J per unit^2], identity where held
+    mop = mass_operator(rod)
+    F = all_free.frames_at(lam)  # (n, 3, 3, 3): [node, director, local, xyz]
+    keep = free.reshape(-1, 9).astype(F.dtype)
+    diag = _local_blocks(mop.diag, (F, F)) * keep[:, :, None] * keep[:, None, :]
+    upper = _local_blocks(mop.upper, (F[:-1], F[1:])) * keep[:-1, :, None] * keep[1:, None, :]
+    M = TangentBlocks(diag=diag, upper=upper, lower=jnp.swapaxes(upper, 1, 2))
+    spec = lowest_generalized_eigenpairs(K, M, free.reshape(-1, 9), k)
+    local = spec.vectors.reshape((k,) + all_free.start.shape)
+    return spec.values, jnp.einsum("njab,mnja->mnjb", F, local), spec.residual
+
+
+def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0, *, modes: int | None = None) -> Vibration:
     """Natural frequencies and modes about the equilibrium ``X`` at load factor ``lam``.
 
     Arguments:
@@ -64,12 +100,27 @@ def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0) -> Vibration:
         boundary: constraints; only free components vibrate.
         X: equilibrium nodal directors (N+1, 3, 3).
         lam: load factor of the equilibrium (loads enter ``K`` through the potential).
+        modes: how many of the lowest pairs to return (default all).  Above
+            `EIGEN_THRESHOLD` free unknowns they come from the O(N) shift-invert
+            iteration on the block factorisations, to a relative residual 1e-10; below,
+            from the dense problem.
 
     Called with concrete arrays, the matrices come from one compiled program per size
     bucket (the rod padded with inert elements as in `solve_equilibrium`: a rod of 4
     elements and one of 8 share it) and the eigen-analysis runs in NumPy; under a JAX
     transformation (`jit`, `vmap`) everything is traced.
     """
+    if modes is not None:
+        if int(modes) < 1 or int(modes) > boundary.n_free:
+            raise ValueError(f"modes must be between 1 and the {boundary.n_free} free unknowns, got {modes}")
+        if boundary.n_free > EIGEN_THRESHOLD:
+            rod_p, X_p, b_p = pad_problem(rod, X, boundary)
+            free = jnp.asarray(~b_p.fixed.reshape(-1))
+            w2, shapes, _ = _lowest_modes(rod_p, b_p.all_free(), free, X_p, lam, int(modes))
+            return Vibration(omega2=w2, frequencies_hz=jnp.sqrt(jnp.maximum(w2, 0.0)) / (2 * jnp.pi),
+                             modes=shapes[:, : boundary.n_nodes])
+        full = natural_frequencies(rod, boundary, X, lam)
+        return jax.tree_util.tree_map(lambda a: a[: int(modes)], full)
     if traced(rod, boundary, X, lam):
         K, M = free_matrices(rod, boundary, X, lam)
         w2, vecs = generalized_eigh(K, M, jnp)

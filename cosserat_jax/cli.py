@@ -137,6 +137,15 @@ def _release(args) -> int:
 
 
 def _sweep(args) -> int:
+    if args.distributed:
+        from ._config import initialize_distributed
+
+        if args.num_processes is not None and args.num_processes < 1:
+            return _fail(f"--num-processes must be >= 1, got {args.num_processes}", 2)
+        if (args.process_id is not None and args.num_processes is not None
+                and not 0 <= args.process_id < args.num_processes):
+            return _fail(f"--process-id must be in [0, {args.num_processes - 1}], got {args.process_id}", 2)
+        initialize_distributed(args.coordinator, args.num_processes, args.process_id)
     from . import paper
 
     try:
@@ -151,7 +160,10 @@ def _sweep(args) -> int:
     loads = np.linspace(start, stop, count) if count > 1 else np.array([start])
     out = paper.cantilever_sweep(args.elements, loads, args.angle, branch=args.branch,
                                     slenderness=args.slenderness, k=args.k)
-    _print(out, args.json)
+    import jax
+
+    if jax.process_index() == 0:  # (every process holds the gathered results)
+        _print(out, args.json)
     return 0
 
 
@@ -275,6 +287,12 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--slenderness", type=float, default=PAPER_SLENDERNESS)
     sw.add_argument("--k", type=float, default=PAPER_K)
     sw.add_argument("--json", action="store_true")
+    sw.add_argument("--distributed", action="store_true",
+                    help="split the load cases over the processes of a jax.distributed run "
+                         "(run it in every process; process 0 prints)")
+    sw.add_argument("--coordinator", default=None, help="HOST:PORT of process 0 (default: from SLURM)")
+    sw.add_argument("--num-processes", type=int, default=None)
+    sw.add_argument("--process-id", type=int, default=None)
     sw.set_defaults(func=_sweep)
 
     vb = sub.add_parser("vibrate", help="natural frequencies and mode kinds (eigen-analysis)")

@@ -5,6 +5,10 @@ Each is `pseudo_arclength` on the rod's scaled residual (`_static.residual`) alo
 path parameter; the load continuation and `continue_between` share one residual
 (`rod_residual`), so they share their compiled corrector per rod size.  Their result is a
 `LoadPath`: the `Path` with the states and per-point observables.
+
+Above `STRUCTURED_THRESHOLD` free unknowns each passes its residual's tangent as element-
+Hessian blocks (the ``*_blocks`` functions beside the residuals), so the corrector, the
+path's tangent and the stability of every point are O(N) (`correct_bordered`).
 """
 
 from collections.abc import Callable
@@ -20,8 +24,9 @@ from .._misc.buckets import power_of_two_bucket
 from .._model.rod import Rod
 from .._postprocess import clamp_curvature, hourglass_indicator
 from .._solution import CONTINUATION_RESULTS
+from .._solver.spectrum import lowest_eigenpairs
 from .._solver.arclength import Path, PseudoArclength, SpecialPoint, arclength_settings, pseudo_arclength
-from .._static import default_scales, residual, to_state, to_unknowns
+from .._static import STRUCTURED_THRESHOLD, default_scales, residual, residual_blocks, to_state, to_unknowns
 
 # the step control of the rod continuations: shorter steps than `pseudo_arclength`'s
 ROD_CONTINUATION = PseudoArclength(ds=0.02, ds_max=0.1)
@@ -34,6 +39,17 @@ def rod_residual(u, t, args):
     ``(1, 0)``.  One residual for both, so they share their compiled steps per rod size."""
     rod, b0, b1, lam0, dlam, scales = args
     return residual(u, (rod, _blend(b0, b1, t), lam0 + t * dlam, scales))
+
+
+def rod_residual_blocks(u, t, args):
+    """``d rod_residual / d u`` as padded blocks and the free mask (`residual_blocks`)."""
+    rod, b0, b1, lam0, dlam, scales = args
+    return residual_blocks(u, (rod, _blend(b0, b1, t), lam0 + t * dlam, scales))
+
+
+def _blocks_for(boundary: Boundary, blocks_fn):
+    """`blocks_fn` where the O(N) corrector pays (above `STRUCTURED_THRESHOLD` free unknowns)."""
+    return blocks_fn if boundary.n_free > STRUCTURED_THRESHOLD else None
 
 
 def load_residual_args(rod, boundary, scales):
@@ -110,7 +126,8 @@ def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, 
     u0 = scaled_unknowns(boundary, scales, X0, lam0)
     path = pseudo_arclength(rod_residual, u0, lam0, load_residual_args(rod, boundary, scales), lam_stop=lam_stop,
                             solver=s, lam_scale=lam_scale or 1.0, direction=direction,
-                            stop_at_first_fold=stop_at_first_fold)
+                            stop_at_first_fold=stop_at_first_fold,
+                            tangent_blocks=_blocks_for(boundary, rod_residual_blocks))
     return _load_path(rod, boundary, scales, path, None)
 
 
@@ -140,14 +157,35 @@ def switch_branch(rod: Rod, boundary: Boundary, point: SpecialPoint, *, lam_stop
     s = arclength_settings(solver, ROD_CONTINUATION, shorthand, "switch_branch")
     scales = default_scales(rod)
     u0 = jnp.asarray(point.u, jnp.float64)
-    J = jax.jacfwd(rod_residual)(u0, jnp.asarray(point.lam, jnp.float64), load_residual_args(rod, boundary, scales))
-    w, V = jnp.linalg.eigh(0.5 * (J + J.T))
-    mode = V[:, int(jnp.argmin(jnp.abs(w)))]
+    mode = _null_mode(u0, jnp.asarray(point.lam, jnp.float64), load_residual_args(rod, boundary, scales),
+                      boundary.n_free > STRUCTURED_THRESHOLD)
     lam_scale = abs(float(lam_stop) - point.lam) if lam_scale is None else float(lam_scale)
     t0 = jnp.concatenate([float(np.sign(side) or 1.0) * mode, jnp.zeros(1)])
     path = pseudo_arclength(rod_residual, u0, point.lam, load_residual_args(rod, boundary, scales), lam_stop=lam_stop,
-                            solver=s, lam_scale=lam_scale or 1.0, tangent0=t0, stop_at_first_fold=stop_at_first_fold)
+                            solver=s, lam_scale=lam_scale or 1.0, tangent0=t0, stop_at_first_fold=stop_at_first_fold,
+                            tangent_blocks=_blocks_for(boundary, rod_residual_blocks))
     return _load_path(rod, boundary, scales, path, None)
+
+
+def _null_mode(u, lam, args, structured: bool):
+    """The eigenvector of the symmetric tangent with the eigenvalue nearest zero, (m,):
+    dense ``eigh`` or, `structured`, from the lowest eigenpairs of the element-Hessian
+    blocks (O(N))."""
+    if not structured:
+        J = jax.jacfwd(rod_residual)(u, lam, args)
+        w, V = jnp.linalg.eigh(0.5 * (J + J.T))
+        return V[:, int(jnp.argmin(jnp.abs(w)))]
+    spec = _lowest_of_blocks(u, lam, args)
+    free = np.asarray(spec[2]).reshape(-1)
+    vectors = np.asarray(spec[1]).reshape(spec[1].shape[0], -1)[:, free]
+    return jnp.asarray(vectors[int(np.argmin(np.abs(np.asarray(spec[0]))))])
+
+
+@eqx.filter_jit
+def _lowest_of_blocks(u, lam, args):
+    blocks, free = rod_residual_blocks(u, lam, args)
+    spec = lowest_eigenpairs(blocks, free, 4)
+    return spec.values, spec.vectors, free
 
 
 @eqx.filter_jit
@@ -204,13 +242,19 @@ def continue_between(rod: Rod, start: Boundary, end: Boundary, *, X0, s_stop=1.0
     u0 = scaled_unknowns(start, scales, X0, 1.0)
     args = (rod, start, end, jnp.asarray(1.0), jnp.asarray(0.0), scales)
     path = pseudo_arclength(rod_residual, u0, 0.0, args, lam_stop=s_stop, solver=s, lam_scale=1.0,
-                            direction=direction, stop_at_first_fold=stop_at_first_fold)
+                            direction=direction, stop_at_first_fold=stop_at_first_fold,
+                            tangent_blocks=_blocks_for(start, rod_residual_blocks))
     return _load_path(rod, start, scales, path, 1.0)
 
 
 def _parameter_residual(u, p, args):
     make_rod, boundary, lam, scales = args
     return residual(u, (make_rod(p), boundary, lam, scales))
+
+
+def _parameter_residual_blocks(u, p, args):
+    make_rod, boundary, lam, scales = args
+    return residual_blocks(u, (make_rod(p), boundary, lam, scales))
 
 
 def continue_parameter(make_rod: Callable, boundary: Boundary, *, p0, p_stop, X0, lam=1.0,
@@ -237,13 +281,19 @@ def continue_parameter(make_rod: Callable, boundary: Boundary, *, p0, p_stop, X0
     direction = float(np.sign(float(p_stop) - float(p0)) or 1.0) if direction is None else direction
     path = pseudo_arclength(_parameter_residual, u0, float(p0), (make_rod, boundary, jnp.asarray(lam, jnp.float64), scales),
                             lam_stop=p_stop, solver=s, lam_scale=scale or 1.0, direction=direction,
-                            stop_at_first_fold=stop_at_first_fold)
+                            stop_at_first_fold=stop_at_first_fold,
+                            tangent_blocks=_blocks_for(boundary, _parameter_residual_blocks))
     return _load_path(make_rod(p0), boundary, scales, path, lam)
 
 
 def _homotopy_residual(u, t, args):
     rod, boundary, lam, scales, r0 = args
     return residual(u, (rod, boundary, lam, scales)) - (1.0 - t) * r0
+
+
+def _homotopy_residual_blocks(u, t, args):
+    rod, boundary, lam, scales, _ = args  # (the homotopy's shift is constant in u)
+    return residual_blocks(u, (rod, boundary, lam, scales))
 
 
 # the step control of the Newton homotopy: longer steps (its parameter runs over [0, 1])
@@ -275,5 +325,5 @@ def continue_homotopy(rod: Rod, boundary: Boundary, X0, *, lam=1.0, solver: Pseu
     if not bool(jnp.all(jnp.isfinite(r0))):
         raise ValueError("continue_homotopy: the guess X0 has an element with J <= 0")
     path = pseudo_arclength(_homotopy_residual, u0, 0.0, (rod, boundary, lam, scales, r0), lam_stop=1.0,
-                            solver=s, lam_scale=1.0)
+                            solver=s, lam_scale=1.0, tangent_blocks=_blocks_for(boundary, _homotopy_residual_blocks))
     return _load_path(rod, boundary, scales, path, lam)

@@ -10,6 +10,12 @@ eigenvalues of the symmetric ``dR/du`` are compared; a sign change is a *fold* w
 load component of the tangent changes sign too, a *bifurcation* otherwise, and is located
 by regula falsi on the arclength (`illinois`) to the requested tolerance in ``lam``.
 
+Given ``tangent_blocks`` (``dR/du`` as 9 x 9 blocks of a rod), the corrector is O(N) instead:
+`correct_bordered` solves the bordered system ``[R_u, R_lam; t^T]`` by Keller's block
+elimination -- two block-tridiagonal solves (``R_u a = R_lam``, ``R_u b = R``) and the
+border's scalar equation -- and the eigenvalues come from `lowest_eigenpairs`: no dense
+Jacobian of the augmented system is ever formed.
+
 The settings are one `PseudoArclength` object.  The corrector is one jitted function whose
 program is keyed by the residual function (by identity: pass one function object for one
 problem family), the Newton iteration cap and the tolerance; the data travel as traced
@@ -30,7 +36,10 @@ from .._misc.options import with_shorthand
 from .._misc.search import illinois
 from .._misc.validate import check_int_at_least, check_positive, require_x64
 from .._solution import CONTINUATION_RESULTS
+from .._misc.linalg import block_tridiagonal_factor
+from .block_tridiagonal import BLOCK, TangentBlocks
 from .newton import DenseNewton, newton_answer
+from .spectrum import lowest_eigenpairs
 
 
 class PseudoArclength(eqx.Module):
@@ -156,6 +165,92 @@ def _correct_impl(fun, max_newton, tol, y_pred, y_c, t, ds, args, lam_scale):
 correct = eqx.filter_jit(_correct_impl)
 
 
+class BorderedJacobian(eqx.Module):
+    """``[R_u, R_lam lam_scale]`` of a rod residual in O(N) form: `correct_bordered`'s
+    counterpart of the dense (m, m + 1) Jacobian.
+
+    Attributes:
+        blocks: ``R_u`` as `TangentBlocks` in the padded nodal ordering (identity at the
+            components ``R`` does not carry).
+        free: (n, 9) the components that are ``u``'s, in ``u``'s order.
+        g: (m,) ``R_lam lam_scale``.
+    """
+
+    blocks: TangentBlocks
+    free: Array
+    g: Array
+
+    def solve(self, rhs: Float[Array, "m k"]) -> Float[Array, "m k"]:
+        """``R_u^{-1} rhs`` by block Thomas elimination (O(N))."""
+        n = self.free.shape[0]
+        idx = jnp.flatnonzero(self.free.reshape(-1), size=rhs.shape[0])
+        full = jnp.zeros((n * BLOCK, rhs.shape[1]), rhs.dtype).at[idx].set(rhs)
+        b = self.blocks
+        x = block_tridiagonal_factor(b.diag, b.upper, b.lower).solve(full.reshape(n, BLOCK, -1))
+        return x.reshape(n * BLOCK, -1)[idx]
+
+    def bordered_solve(self, t, rhs_u, rhs_c):
+        """``[R_u, g; t^T] (du, dl) = (rhs_u, rhs_c)`` by Keller's block elimination."""
+        ab = self.solve(jnp.stack([self.g, rhs_u], axis=1))
+        a, b = ab[:, 0], ab[:, 1]
+        m = a.shape[0]
+        dl = (rhs_c - jnp.dot(t[:m], b)) / (t[m] - jnp.dot(t[:m], a))
+        return jnp.concatenate([b - dl * a, dl[None]])
+
+
+def _correct_bordered_impl(fun, tangent_blocks, max_newton, tol, y_pred, y_c, t, ds, args, lam_scale):
+    """`_correct_impl` with the bordered Newton step by block elimination (`BorderedJacobian`):
+    the iterates and stopping rule of `DenseNewton` on the augmented system, O(N) per step.
+    ``tangent_blocks(u, lam, args) -> (TangentBlocks, free (n, 9))`` is ``R_u``."""
+    m = y_pred.shape[0] - 1
+
+    def F(y):
+        r = fun(y[:m], y[m] * lam_scale, args)
+        return jnp.concatenate([r, (jnp.dot(t, y - y_c) - ds)[None]])
+
+    def linearise(y):
+        f, g = jax.jvp(lambda l: F(jnp.concatenate([y[:m], l[None]]))[:m], (y[m],), (jnp.ones(()),))
+        blocks, free = tangent_blocks(y[:m], y[m] * lam_scale, args)
+        Jb = BorderedJacobian(blocks=blocks, free=free, g=g)
+        fy = F(y)
+        return fy, Jb, Jb.bordered_solve(t, fy[:m], fy[m])
+
+    def cond(c):
+        it, _, _, _, done = c
+        return (it < max_newton) & ~done
+
+    def body(c):
+        it, y, diff, _, _ = c
+        y = y - diff
+        f, Jb, diff = linearise(y)
+        y_small = jnp.max(jnp.abs(diff) / (tol + tol * jnp.abs(y))) < 1
+        f_small = jnp.max(jnp.abs(f) / tol) < 1
+        finite = jnp.all(jnp.isfinite(diff))
+        return it + 1, y, diff, Jb, (y_small & f_small) | ~finite
+
+    # the first step linearises at y_pred itself, as DenseNewton's does
+    zero = jnp.zeros_like(y_pred)
+    J_init = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(linearise, y_pred)[1])
+    its, y, diff, Jb, done = jax.lax.while_loop(cond, body, (jnp.array(0), y_pred, zero, J_init, jnp.array(False)))
+    y_new = y - diff
+    r = F(y_new)
+    ok = done & jnp.all(jnp.isfinite(diff)) & jnp.all(jnp.isfinite(r))
+    return y_new, ok, its, Jb
+
+
+correct_bordered = eqx.filter_jit(_correct_bordered_impl)
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _bordered_tangent_blocks(J: BorderedJacobian, t_prev, n_eigs):
+    """`_bordered_tangent` from a `BorderedJacobian`: ``t`` by block elimination, the
+    `n_eigs` lowest eigenvalues of ``R_u`` by `lowest_eigenpairs`."""
+    m = J.g.shape[0]
+    t = J.bordered_solve(t_prev, jnp.zeros(m), jnp.ones(()))
+    k = min(n_eigs, m)
+    return t / jnp.linalg.norm(t), lowest_eigenpairs(J.blocks, J.free, k).values
+
+
 @functools.partial(jax.jit, static_argnums=2)
 def _bordered_tangent(J, t_prev, n_eigs):
     """From ``J = [R_u, R_lam lam_scale]`` (m, m + 1): the unit tangent ``t`` of the
@@ -194,6 +289,7 @@ def pseudo_arclength(
     direction=1.0,
     stop_at_first_fold=False,
     tangent0=None,
+    tangent_blocks: Callable | None = None,
     **shorthand,
 ) -> Path:
     """Follow ``R(u, lam) = 0`` from the solution ``(u0, lam0)`` until ``lam`` reaches
@@ -214,6 +310,12 @@ def pseudo_arclength(
         tangent0: the first step's direction in ``(u, lam / lam_scale)`` (m + 1,), e.g. a
             null vector at a bifurcation to switch branches; default the curve's tangent
             with sign `direction`.
+        tangent_blocks: ``(u, lam, args) -> (TangentBlocks, free (n, 9))``, ``dR/du`` of a
+            rod as 9 x 9 blocks in the padded nodal ordering (identity at the components
+            ``u`` does not carry) and the mask of ``u``'s components: the corrector then
+            solves its bordered system by block elimination and the eigenvalues come from
+            `lowest_eigenpairs`, O(N) in all (`correct_bordered`); default the dense
+            Jacobian (`correct`).  Pass one function object per family, as for `fun`.
         **shorthand: the fields of `PseudoArclength` as keywords (``ds=...``), kept for one
             release.
 
@@ -228,11 +330,18 @@ def pseudo_arclength(
     f64 = lambda v: np.asarray(v, np.float64)
 
     def corrector(yp, yc, t, d):
-        y, ok, its, J = correct(fun, s.max_newton, s.tol, yp, yc, t, f64(d), args, f64(lam_scale))
+        if tangent_blocks is None:
+            y, ok, its, J = correct(fun, s.max_newton, s.tol, yp, yc, t, f64(d), args, f64(lam_scale))
+        else:
+            y, ok, its, J = correct_bordered(fun, tangent_blocks, s.max_newton, s.tol, f64(yp), f64(yc), f64(t),
+                                             f64(d), args, f64(lam_scale))
         return np.asarray(y), bool(ok), int(its), J
 
     def tangent_at(J, tp):
-        t, w = _bordered_tangent(J, tp, s.n_eigs)
+        if tangent_blocks is None:
+            t, w = _bordered_tangent(J, tp, s.n_eigs)
+        else:
+            t, w = _bordered_tangent_blocks(J, f64(tp), s.n_eigs)
         return np.asarray(t), np.asarray(w)
 
     u0 = np.asarray(u0, np.float64)
@@ -246,7 +355,7 @@ def pseudo_arclength(
     # is not finite (the bordered matrix is singular at a bifurcation point, where
     # `switch_branch` starts with its own `tangent0`).
     _, _, _, J = corrector(y, y, e_lam, 0.0)
-    if not np.all(np.isfinite(np.asarray(J))):
+    if not all(np.all(np.isfinite(np.asarray(a))) for a in jax.tree_util.tree_leaves(J)):
         raise ValueError("pseudo_arclength: the Jacobian of fun at (u0, lam0) is not finite")
     t, w0 = tangent_at(J, e_lam * float(np.sign(direction) or 1.0))
     if tangent0 is not None:

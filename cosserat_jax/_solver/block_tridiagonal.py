@@ -106,6 +106,15 @@ def tangent_blocks(matvec, n_nodes: int, free_index: Int[Array, " free"], fixed_
     return TangentBlocks(diag=diag, upper=block(1)[:-1], lower=block(-1)[1:])
 
 
+def negative_parity(blocks: TangentBlocks) -> Int[Array, ""]:
+    """The parity (0 or 1) of the number of negative eigenvalues of a symmetric
+    block-tridiagonal matrix: the sign of its determinant, the product of the signs of the
+    block elimination's pivot determinants, O(N)."""
+    factor = block_tridiagonal_factor(blocks.diag, blocks.upper, blocks.lower)
+    negative = jnp.sum(jnp.linalg.det(factor.pivot_inv) < 0)
+    return (negative % 2).astype(jnp.int32)
+
+
 class BlockTridiagonal(lx.AbstractLinearSolver):
     """Lineax solver for rod tangents: coloured probes + block Thomas elimination, O(N).
 

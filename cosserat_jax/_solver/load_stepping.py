@@ -24,11 +24,33 @@ def _check_settings(obj):
     check_int_at_least("max_newton", obj.max_newton, 1)
 
 
+# Error-controlled stepping (``LoadStepping(steps=None)``): the first increment tries the
+# whole path and is kept only if Newton needs at most EASY_ITERATIONS (a nearly linear
+# path: one solve); otherwise the path restarts from NOMINAL_STEPS increments.  Each later
+# increment is scaled by Crisfield's rule sqrt(TARGET_ITERATIONS / iterations) (clipped to
+# [0.5, 2]) and rejected (halved) when its Newton correction exceeds the secant
+# predictor's own step: the state found is then not the continuation of the path (a jump
+# past a fold), which a converged Newton solve alone does not tell; and rejected when the
+# parity of the tangent's negative eigenvalues (the sign of its determinant, which the
+# attempt reports from the factorisation Newton already has) differs from the last state's:
+# the increment crossed a fold or a bifurcation, a change of stability the path must not
+# step past.  The whole-path try must also end with an even count.
+EASY_ITERATIONS = 8
+NOMINAL_STEPS = 4
+TARGET_ITERATIONS = 8.0
+
+
 class LoadStepping(eqx.Module):
     """Adaptive load stepping from ``load_start`` to the target load factor.
 
     Attributes:
-        steps: nominal number of equal increments (also the largest increment).
+        steps: ``None`` (default): error-controlled increments -- the whole path first,
+            then increments as large as the path allows: grown or shrunk by the Newton
+            iterations they took, rejected where the Newton correction exceeds the
+            predictor's step (so the path never jumps past a fold to another branch: it
+            stops there, `RESULTS.load_step_failed`).  An integer: that nominal number of
+            equal increments (also the largest), grown by 1.5 after easy solves (the
+            rule of earlier releases).
         adaptive: cut an increment whose Newton solve fails in half and retry it
             (otherwise the solve fails at once).
         max_increments: increments attempted in all before giving up.
@@ -36,20 +58,23 @@ class LoadStepping(eqx.Module):
         max_newton: Newton iterations allowed per increment.
     """
 
-    steps: int = 10
+    steps: int | None = None
     adaptive: bool = True
     max_increments: int = 400
     min_increment: float = 1e-7
     max_newton: int = 25
 
     def __check_init__(self):
-        check_int_at_least("steps", self.steps, 1)
+        if self.steps is not None:
+            check_int_at_least("steps", self.steps, 1)
         check_int_at_least("max_increments", self.max_increments, 1)
         check_positive("min_increment", self.min_increment)
         _check_settings(self)
 
     def settings(self) -> "StepSettings":
-        return StepSettings.build(self.steps, self.adaptive, True, self.max_increments, self.min_increment)
+        control = self.steps is None
+        steps = NOMINAL_STEPS if control else self.steps
+        return StepSettings.build(steps, self.adaptive, True, self.max_increments, self.min_increment, control)
 
 
 class DirectSolve(eqx.Module):
@@ -77,11 +102,14 @@ class StepSettings(eqx.Module):
     continuation: Bool[Array, ""]
     max_increments: Int[Array, ""]
     min_increment: Float[Array, ""]
+    error_control: Bool[Array, ""]
 
     @classmethod
-    def build(cls, steps, adaptive, continuation, max_increments, min_increment) -> "StepSettings":
+    def build(cls, steps, adaptive, continuation, max_increments, min_increment,
+              error_control=False) -> "StepSettings":
         return cls(jnp.asarray(steps, jnp.float64), jnp.asarray(bool(adaptive)), jnp.asarray(bool(continuation)),
-                   jnp.asarray(max_increments), jnp.asarray(min_increment, jnp.float64))
+                   jnp.asarray(max_increments), jnp.asarray(min_increment, jnp.float64),
+                   jnp.asarray(bool(error_control)))
 
 
 class LoadState(eqx.Module):
@@ -96,6 +124,7 @@ class LoadState(eqx.Module):
         status: 0 running, 1 target reached, 2 failed.
         code: a `RESULTS` code.
         kept: what the attempt keeps of its last accepted solve (e.g. the tangent there).
+        parity: the parity of the negative eigenvalues of the tangent there (-1: unknown).
     """
 
     lam: Float[Array, ""]
@@ -109,6 +138,7 @@ class LoadState(eqx.Module):
     status: Int[Array, ""]
     code: RESULTS
     kept: object
+    parity: Int[Array, ""]
 
     @property
     def reached(self):
@@ -121,8 +151,9 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0) 
     `load` at once (without it: exactly one attempt, from `u0`).
 
     Arguments:
-        attempt: ``(u_pred, lam) -> (u, ok, newton_iterations, kept)``: a Newton solve at
-            ``lam`` from the predictor ``u_pred``.
+        attempt: ``(u_pred, lam) -> (u, ok, newton_iterations, kept, parity)``: a Newton
+            solve at ``lam`` from the predictor ``u_pred``; ``parity`` that of the number of
+            negative eigenvalues of the tangent at ``u`` (0 or 1; -1 where unknown).
         u0: the unknowns at `lam0` (an equilibrium there), or the guess of a direct solve.
         lam0: the start load factor; load: the target.
         kept0: `attempt`'s ``kept`` before any accepted solve (its structure).
@@ -132,15 +163,26 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0) 
     """
     s = settings
     dlam0 = (load - lam0) / s.steps
+    control = s.error_control & s.continuation
 
     def body(c: LoadState) -> LoadState:
         lam_try = jnp.where(jnp.abs(load - c.lam) <= jnp.abs(c.dlam), load, c.lam + c.dlam)
         slope = jnp.where(c.steps > 0, (c.u - c.u_prev) / jnp.where(c.steps > 0, c.lam - c.lam_prev, 1.0), 0.0)
         u_pred = c.u + (lam_try - c.lam) * slope
-        u_new, ok, n_it, kept = attempt(u_pred, lam_try)
+        u_new, solved, n_it, kept, parity = attempt(u_pred, lam_try)
         attempts = c.attempts + 1
-        grow = jnp.where(n_it <= 4, 1.5, 1.0)
-        dlam = jnp.where(ok, jnp.sign(dlam0) * jnp.minimum(jnp.abs(c.dlam * grow), jnp.abs(dlam0)), 0.5 * c.dlam)
+        # error control: the first (whole-path) try must be easy; later ones must continue the path
+        whole = control & (c.attempts == 0)
+        jumped = (c.steps > 0) & (jnp.max(jnp.abs(u_new - u_pred)) > jnp.max(jnp.abs(u_pred - c.u)))
+        crossed = (parity >= 0) & (c.parity >= 0) & (parity != c.parity)
+        ok = (solved & ~(whole & ((n_it > EASY_ITERATIONS) | (parity == 1)))
+              & ~(control & (jumped | crossed)))
+        grow_fixed = jnp.where(n_it <= 4, 1.5, 1.0)
+        fixed_next = jnp.sign(dlam0) * jnp.minimum(jnp.abs(c.dlam * grow_fixed), jnp.abs(dlam0))
+        crisfield = jnp.clip(jnp.sqrt(TARGET_ITERATIONS / jnp.maximum(n_it, 1)), 0.5, 2.0)
+        controlled_next = jnp.where(whole, dlam0, c.dlam * crisfield)
+        dlam = jnp.where(whole & ~ok, dlam0,
+                         jnp.where(ok, jnp.where(control, controlled_next, fixed_next), 0.5 * c.dlam))
         done = ok & (lam_try == load)
         # (<=: a path of zero length, load == lam0, cannot shrink its increment)
         too_small = (~ok) & (jnp.abs(dlam) <= s.min_increment * jnp.abs(load - lam0))
@@ -157,9 +199,12 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0) 
             u_prev=jnp.where(ok, c.u, c.u_prev), lam_prev=jnp.where(ok, c.lam, c.lam_prev),
             steps=c.steps + ok.astype(c.steps.dtype), iterations=c.iterations + n_it, attempts=attempts,
             status=status, code=code,
-            kept=jax.tree_util.tree_map(lambda new, old: jnp.where(ok, new, old), kept, c.kept))
+            kept=jax.tree_util.tree_map(lambda new, old: jnp.where(ok, new, old), kept, c.kept),
+            parity=jnp.where(ok, parity, c.parity))
 
     zero = jnp.array(0)
-    init = LoadState(lam=lam0, dlam=dlam0, u=u0, u_prev=u0, lam_prev=lam0, steps=zero, iterations=zero,
-                     attempts=zero, status=jnp.array(0), code=RESULTS.successful, kept=kept0)
+    # error control tries the whole path first
+    init = LoadState(lam=lam0, dlam=jnp.where(control, load - lam0, dlam0), u=u0, u_prev=u0, lam_prev=lam0, steps=zero, iterations=zero,
+                     attempts=zero, status=jnp.array(0), code=RESULTS.successful, kept=kept0,
+                     parity=jnp.array(-1))
     return jax.lax.while_loop(lambda c: c.status == 0, body, init)

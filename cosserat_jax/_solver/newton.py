@@ -20,6 +20,9 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Float
 
+from .._misc.linalg import block_tridiagonal_factor
+from .block_tridiagonal import BLOCK, TangentBlocks
+
 
 class _DenseNewtonState(eqx.Module):
     y: Float[Array, " n"]  # the current iterate
@@ -70,23 +73,84 @@ class DenseNewton(optx.AbstractRootFinder):
 
     def terminate(self, fn, y, args, options, state: _DenseNewtonState, tags):
         del fn, y, args, options, tags
-        # optimistix's Cauchy test: the step against the scale of the iterate it was computed
-        # at (optimistix passes the previous iterate here: ours is in the state), the
-        # residual against atol
-        y_small = self.norm(jnp.abs(state.diff) / (self.atol + self.rtol * jnp.abs(state.y))) < 1
-        f_small = self.norm(jnp.abs(state.f) / self.atol) < 1
-        # a non-finite step (a NaN residual where J <= 0, a singular tangent) stops the
-        # solve at once, as lineax's check of the solution stops optimistix.Newton
-        finite = jnp.all(jnp.isfinite(state.diff))
-        result = optx.RESULTS.where(finite, optx.RESULTS.successful, optx.RESULTS.nonfinite)
-        return (y_small & f_small) | ~finite, result
+        return _cauchy_terminate(self, state)
 
     def postprocess(self, fn, y, aux, args, options, state, tags, result):
         del fn, args, options, state, tags, result
         return y, aux, {}
 
 
+def _cauchy_terminate(solver, state):
+    """`optimistix.Newton`'s Cauchy test on a state that keeps its iterate ``y``, residual
+    ``f`` and step ``diff``: ``(done, result)``."""
+    # optimistix's Cauchy test: the step against the scale of the iterate it was computed
+    # at (optimistix passes the previous iterate here: ours is in the state), the
+    # residual against atol
+    y_small = solver.norm(jnp.abs(state.diff) / (solver.atol + solver.rtol * jnp.abs(state.y))) < 1
+    f_small = solver.norm(jnp.abs(state.f) / solver.atol) < 1
+    # a non-finite step (a NaN residual where J <= 0, a singular tangent) stops the
+    # solve at once, as lineax's check of the solution stops optimistix.Newton
+    finite = jnp.all(jnp.isfinite(state.diff))
+    result = optx.RESULTS.where(finite, optx.RESULTS.successful, optx.RESULTS.nonfinite)
+    return (y_small & f_small) | ~finite, result
+
+
 def newton_answer(sol: optx.Solution):
-    """`optimistix.Newton`'s answer from a `DenseNewton` solution: its last iterate with the
+    """`optimistix.Newton`'s answer from a `DenseNewton` or `BlockNewton` solution: its last iterate with the
     step kept in its state applied."""
     return sol.value - sol.state.diff
+
+
+class _BlockNewtonState(eqx.Module):
+    y: Float[Array, " n"]
+    blocks: TangentBlocks  # dR/dy at y, 9 x 9 blocks
+    f: Float[Array, " n"]
+    diff: Float[Array, " n"]
+
+
+class BlockNewton(optx.AbstractRootFinder):
+    """Newton's method with the exact block-tridiagonal tangent of a rod, O(N) per step; an
+    `optimistix` root finder for ``fn: (9 (N+1),) -> (9 (N+1),)``.
+
+    The tangent comes from ``blocks(y, args)`` (`TangentBlocks`, e.g. the element Hessians of
+    `masked_tangent_blocks`) and is solved by block Thomas elimination.  Like `DenseNewton`
+    it applies the step computed at the previous iterate at the start of each step, so the
+    value returned is the iterate its state's tangent ``blocks``, residual ``f`` and step
+    ``diff`` belong to (``value - diff`` is `optimistix.Newton`'s answer); iterates and
+    stopping rule are `optimistix.Newton`'s.
+
+    Attributes:
+        rtol, atol: tolerances of the Cauchy termination.
+        blocks: ``(y, args) -> TangentBlocks``, the exact tangent of ``fn`` at ``y`` (static).
+        norm: the norm of the criterion (default `optimistix.max_norm`).
+    """
+
+    rtol: float
+    atol: float
+    blocks: Callable = eqx.field(static=True)
+    norm: Callable = eqx.field(static=True, default=optx.max_norm)
+
+    def init(self, fn, y, args, options: dict[str, Any], f_struct, aux_struct, tags) -> _BlockNewtonState:
+        del fn, options, aux_struct, tags
+        if y.ndim != 1 or f_struct.shape != y.shape or y.shape[0] % BLOCK:
+            raise ValueError(f"BlockNewton solves R: (9 n,) -> (9 n,); got y {y.shape} and R {f_struct.shape}")
+        blocks = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(self.blocks, y, args))
+        return _BlockNewtonState(y=y, blocks=blocks, f=jnp.full(f_struct.shape, jnp.inf, y.dtype),
+                                 diff=jnp.zeros_like(y))
+
+    def step(self, fn, y, args, options, state: _BlockNewtonState, tags):
+        del options, tags
+        y = y - state.diff
+        f, aux = fn(y, args)
+        K = self.blocks(y, args)
+        n = K.diag.shape[0]
+        diff = block_tridiagonal_factor(K.diag, K.upper, K.lower).solve(f.reshape(n, BLOCK, 1)).reshape(-1)
+        return y, _BlockNewtonState(y=y, blocks=K, f=f, diff=diff), aux
+
+    def terminate(self, fn, y, args, options, state: _BlockNewtonState, tags):
+        del fn, y, args, options, tags
+        return _cauchy_terminate(self, state)
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        del fn, args, options, state, tags, result
+        return y, aux, {}

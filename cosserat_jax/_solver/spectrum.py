@@ -206,7 +206,7 @@ class Spectrum(eqx.Module):
     iterations: Int[Array, ""]
 
 
-def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *, extra: int = 4,
+def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *, extra: int = 12,
                       iterations: int = 300, tol: float = 1e-11, bisections: int = 32) -> Spectrum:
     """The `k` lowest eigenpairs of the symmetric block-tridiagonal `blocks` on its free
     components, in O(N) time and memory.
@@ -222,6 +222,11 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
        pair's residual ``|K v - lambda v|`` is below ``tol`` times the scale (at most
        `iterations` steps; `Spectrum.residual` says what was reached).
 
+    Where no eigenvalue is negative (a stable state: the common case), steps 2-3 reduce to
+    the shift ``s = -1e-12 G`` just below zero, which makes ``K - s I`` positive definite
+    without the bisections (64 factorisations); the ``extra`` vectors set the subspace
+    iteration's rate, ``lambda_k / lambda_{k+extra+1}``.
+
     The number of negative eigenvalues is the count at ``-pivmin`` (a zero eigenvalue left
     out).  Everything is traced (one compiled program per shape).
     """
@@ -233,11 +238,16 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
     mask = free[:, :, None].astype(blocks.diag.dtype)
     negative = count(-2.0 * pivmin)
     scale = jnp.maximum(_largest_magnitude(blocks, mask), jnp.finfo(G.dtype).tiny)
-    x1_lo, x1_hi = _bisect(count, -1.0, 1.0, 1, bisections, G)
-    xk_lo, xk_hi = _bisect(count, x1_lo, 1.0, jnp.minimum(k, n_free), bisections, G)
-    lo1, hi_k = _sigma(x1_lo, G), _sigma(xk_hi, G)
-    # below lambda_1 (count(lo1) = 0) by half the width of the wanted eigenvalues
-    shift = lo1 - jnp.maximum(0.5 * (hi_k - lo1), 1e-14 * G)
+
+    def bracketed_shift(_):
+        x1_lo, x1_hi = _bisect(count, -1.0, 1.0, 1, bisections, G)
+        xk_lo, xk_hi = _bisect(count, x1_lo, 1.0, jnp.minimum(k, n_free), bisections, G)
+        lo1, hi_k = _sigma(x1_lo, G), _sigma(xk_hi, G)
+        # below lambda_1 (count(lo1) = 0) by half the width of the wanted eigenvalues
+        return lo1 - jnp.maximum(0.5 * (hi_k - lo1), 1e-14 * G)
+
+    # positive semi-definite (zero eigenvalues are above -2 pivmin): just below zero
+    shift = jax.lax.cond(negative == 0, lambda _: -1e-12 * G, bracketed_shift, None)
     ldl = block_ldl(blocks, free, shift, pivmin)
     p = k + extra
     X = jax.random.normal(jax.random.PRNGKey(0), (n, b, p), blocks.diag.dtype) * mask
@@ -266,3 +276,91 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
     theta, V = theta[:k], V[:, :, :k]
     return Spectrum(values=theta, vectors=jnp.moveaxis(V, -1, 0), negative=negative, scale=scale, residual=res,
                     iterations=steps)
+
+
+class GeneralizedSpectrum(eqx.Module):
+    """The lowest eigenpairs of ``K v = w2 M v`` from `lowest_generalized_eigenpairs`.
+
+    Attributes:
+        values: (k,) the lowest ``w2``, ascending.
+        vectors: (k, n, b) their ``M``-orthonormal eigenvectors (zero at prescribed components).
+        residual: (k,) ``|K v - w2 M v| / (max(|w2|, 1e-5 rho) |M v|)`` per pair (``rho``
+            the scale of the spectrum: the largest ratio of the diagonals of ``K`` and ``M``).
+        below_shift: eigenvalues below the shift used (0 unless ``K`` is indefinite beyond
+            the shifts tried: then the pairs are not the lowest).
+        iterations: subspace iterations taken.
+    """
+
+    values: Float[Array, " k"]
+    vectors: Float[Array, "k n b"]
+    residual: Float[Array, " k"]
+    below_shift: Int[Array, ""]
+    iterations: Int[Array, ""]
+
+
+def _combine(K: TangentBlocks, M: TangentBlocks, sigma) -> TangentBlocks:
+    return TangentBlocks(diag=K.diag - sigma * M.diag, upper=K.upper - sigma * M.upper,
+                         lower=K.lower - sigma * M.lower)
+
+
+def lowest_generalized_eigenpairs(K: TangentBlocks, M: TangentBlocks, free: Bool[Array, "n b"], k: int, *,
+                                  extra: int = 12, iterations: int = 300, tol: float = 1e-10
+                                  ) -> GeneralizedSpectrum:
+    """The `k` lowest eigenpairs of ``K v = w2 M v`` on the free components (``K``
+    symmetric, ``M`` symmetric positive definite there; both block tridiagonal), O(N).
+
+    The shift ``sigma = -10^j rho`` (``rho`` the largest ratio of the diagonals of ``K`` and
+    ``M``, ``j = -10, -9, ..., 0``) is the first at which ``K - sigma M`` is positive
+    definite (Sylvester's law on its block ``LDL^T``: no negative pivot), so rigid modes
+    (``w2 = 0``) and mildly unstable states are inside the spectrum it brackets; then
+    subspace iteration with ``(K - sigma M)^{-1} M`` on ``k + extra`` vectors and a
+    Rayleigh-Ritz projection on ``(K, M)`` each step, until every pair's residual is
+    below `tol` (at most `iterations` steps).  Prescribed components must be zero rows and
+    columns of ``M`` and identity ones of ``K``.
+    """
+    n, b = free.shape
+    mask = free[:, :, None].astype(K.diag.dtype)
+    dK = jnp.where(free, jnp.abs(jnp.diagonal(K.diag, axis1=1, axis2=2)), 0.0)
+    dM = jnp.where(free, jnp.abs(jnp.diagonal(M.diag, axis1=1, axis2=2)), 1.0)
+    rho = jnp.maximum(jnp.max(dK / dM), jnp.finfo(K.diag.dtype).tiny)
+    sigmas = -rho * 10.0 ** jnp.arange(-10.0, 1.0)
+    pivmin = jnp.finfo(K.diag.dtype).eps * gershgorin_bound(K, free)
+    below = jax.vmap(lambda s: block_ldl(_combine(K, M, s), free, 0.0, pivmin).negative())(sigmas)
+    j = jnp.argmax(below == 0)  # the first shift below the spectrum (the last one tried otherwise)
+    j = jnp.where(jnp.any(below == 0), j, sigmas.shape[0] - 1)
+    ldl = block_ldl(_combine(K, M, sigmas[j]), free, 0.0, pivmin)
+    p = k + extra
+    X = jax.random.normal(jax.random.PRNGKey(0), (n, b, p), K.diag.dtype) * mask
+
+    def rayleigh_ritz(Y):
+        Q, _ = jnp.linalg.qr(Y.reshape(n * b, p))
+        Q = Q.reshape(n, b, p) * mask
+        KQ, MQ = matvec(K, Q) * mask, matvec(M, Q) * mask
+        Kp = jnp.einsum("nbi,nbj->ij", Q, KQ)
+        Mp = jnp.einsum("nbi,nbj->ij", Q, MQ)
+        # the small generalized problem by Cholesky of the projected mass
+        C = jnp.linalg.cholesky(0.5 * (Mp + Mp.T))
+        Ci = jax.scipy.linalg.solve_triangular(C, jnp.eye(p, dtype=C.dtype), lower=True)
+        theta, W = jnp.linalg.eigh(Ci @ (0.5 * (Kp + Kp.T)) @ Ci.T)
+        W = Ci.T @ W
+        V = jnp.einsum("nbi,ij->nbj", Q, W)
+        KV, MV = jnp.einsum("nbi,ij->nbj", KQ, W), jnp.einsum("nbi,ij->nbj", MQ, W)
+        R = jnp.linalg.norm((KV - MV * theta).reshape(n * b, p), axis=0)
+        # relative to the eigenvalue, floored at 1e-5 rho: a rigid mode's residual is
+        # round-off of K's scale (eps rho |M v|), which the floor keeps below tol
+        ref = jnp.maximum(jnp.abs(theta), 1e-5 * rho) * jnp.linalg.norm(MV.reshape(n * b, p), axis=0)
+        return theta, V, (R / ref)[:k]
+
+    def cond(c):
+        it, _, res = c
+        return (it < iterations) & (jnp.max(res) > tol)
+
+    def body(c):
+        it, X, _ = c
+        _, V, res = rayleigh_ritz(ldl.solve(matvec(M, X) * mask) * mask)
+        return it + 1, V, res
+
+    steps, X, _ = jax.lax.while_loop(cond, body, (0, X, jnp.full((k,), jnp.inf, X.dtype)))
+    theta, V, res = rayleigh_ritz(X)
+    return GeneralizedSpectrum(values=theta[:k], vectors=jnp.moveaxis(V[:, :, :k], -1, 0), residual=res,
+                               below_shift=below[j], iterations=steps)

@@ -21,6 +21,9 @@ class TangentCheck(eqx.Module):
     Attributes:
         singular_tol: an eigenvalue counts as zero when ``|w| <= singular_tol * scale``,
             ``scale`` the largest ``|w|`` of the free block (`StaticSolution.tangent_scale`).
+            Above 64 elements the solve uses ``singular_tol * (64 / N)^2``: a rod's lowest
+            physical eigenvalue falls like ``1/N^2`` relative to the largest, its zero
+            modes stay at round-off (`SINGULAR_TOL_N`).
         method: ``"dense"`` (``eigh`` of the dense tangent, O(n^3)), ``"structured"`` (the
             inertia and lowest eigenpairs of the block-tridiagonal tangent, O(N):
             `lowest_eigenpairs`), or ``"auto"``: dense up to `EIGEN_THRESHOLD` free

@@ -24,7 +24,7 @@ from .._boundary import moment_work
 from .._model.energy import element_energy
 from .._model.kinematics import element_directors
 from .._solver.block_tridiagonal import TangentBlocks
-from .scaling import component_scale, masked_state
+from .scaling import component_scale, masked_state, masked_unknowns, to_state
 
 
 def _element_hessians(rod, X):
@@ -77,3 +77,20 @@ def masked_tangent_blocks(u, args) -> TangentBlocks:
     fixed = 1.0 - free.reshape(n, 9).astype(diag.dtype)
     diag = diag + jax.vmap(jnp.diag)(fixed)
     return TangentBlocks(diag=diag, upper=upper, lower=jnp.swapaxes(upper, 1, 2))
+
+
+def residual_blocks(u, args):
+    """``d residual / d u`` of the free-space `residual` at ``u`` as padded `TangentBlocks`
+    (identity rows and columns at the prescribed components) and the mask (N+1, 9) of the
+    free components, from element Hessians: the O(N) tangent of the continuations.
+
+    Arguments:
+        u: (free,) scaled free unknowns.
+        args: ``(rod, boundary, lam, scales)`` as for `residual`.
+    """
+    rod, boundary, lam, scales = args
+    X = to_state(boundary, scales, u, lam)
+    b_all = boundary.all_free()
+    free = jnp.asarray(~boundary.fixed.reshape(-1))
+    u_full = masked_unknowns(b_all, scales, X, lam)
+    return masked_tangent_blocks(u_full, (rod, b_all, lam, scales, free)), free.reshape(boundary.n_nodes, 9)

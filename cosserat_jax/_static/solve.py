@@ -33,22 +33,32 @@ from .._model.rod import Rod
 from .._padding import pad_problem
 from .._potential import min_jacobian
 from .._solution import RESULTS, StaticSolution
-from .._solver.block_tridiagonal import BlockTridiagonal, default_probe_batch, tangent_blocks
+from .._solver.block_tridiagonal import BlockTridiagonal, default_probe_batch, negative_parity, tangent_blocks
 from .._solver.load_stepping import DirectSolve, LoadStepping, StepSettings, step_load
-from .._solver.newton import DenseNewton, newton_answer
+from .._solver.newton import BlockNewton, DenseNewton, newton_answer
 from .._solver.spectrum import block_ldl, lowest_eigenpairs
 from .._solver.tangent_check import TangentCheck, tangent_eigen_check
+from .hessian import masked_tangent_blocks
 from .scaling import Scales, component_scale, default_scales, masked_residual, masked_state, masked_unknowns
 
 N_EIGEN = 6
-# Free unknowns above which the default solver assembles the tangent by coloured probes and
-# solves it block-tridiagonally (O(N)) instead of a dense jacfwd + LU (O(N^2) + O(N^3));
-# benchmarks/bench_newton.py measures where the two cross.
+# Free unknowns above which the default solver assembles the tangent from element Hessians
+# and solves it block-tridiagonally (O(N)) instead of a dense jacfwd + LU (O(N^2) + O(N^3));
+# benchmarks/bench_newton.py and bench_scale.py measure where they cross.
 STRUCTURED_THRESHOLD = 80
+TANGENTS = ("dense", "structured", "hessian")
+# The singular-tangent test compares |lambda_min| with singular_tol * |lambda_max|.  The ratio
+# of a rod's physical lowest eigenvalue to its largest falls like 1/N^2 (the largest, a
+# section mode of one element, grows like N in the scaled unknowns; the lowest, bending of
+# the whole rod, falls like 1/N), while the zero modes of a singular tangent stay at
+# round-off (measured 1e-17 ... 1.3e-14 relative at k = 0).  At N = 4096 the cantilever's
+# lowest is 8.6e-12 relative -- below the default 1e-11 -- so the tolerance is scaled by
+# (SINGULAR_TOL_N / N)^2 above SINGULAR_TOL_N elements.
+SINGULAR_TOL_N = 64
 # Free unknowns up to which the eigen-check of `TangentCheck(method="auto")` is dense (its
 # O(n^3) cost stays below that of the solve it checks); above, it is the O(N) spectrum of
 # the block-tridiagonal tangent (`_solver.spectrum`).
-EIGEN_THRESHOLD = 600
+EIGEN_THRESHOLD = 200
 
 
 def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tangent: str = "dense"):
@@ -56,35 +66,42 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
 
     ``tangent="dense"``: `DenseNewton`, the exact tangent materialised by forward mode and
     LU-factored, kept in its state for the stability check (same iterates as
-    `optimistix.Newton`).  ``tangent="structured"``: `optimistix.Newton` with the same exact tangent
-    recovered block by block from 27 coloured Jacobian-vector products and solved by block
-    Thomas elimination (`BlockTridiagonal`), O(N); needs the `boundary`.
+    `optimistix.Newton`).  ``tangent="hessian"``: `BlockNewton`, the same exact tangent
+    assembled from the element Hessians (`masked_tangent_blocks`) straight into 9 x 9 blocks
+    and solved by block Thomas elimination, O(N), kept for the check.
+    ``tangent="structured"``: `optimistix.Newton` with the tangent recovered block by block
+    from 27 coloured Jacobian-vector products (`BlockTridiagonal`), O(N); needs the `boundary`.
     """
     if tangent == "dense":
         return DenseNewton(rtol=rtol, atol=atol)
+    if tangent == "hessian":
+        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_tangent_blocks)
     if tangent == "structured":
         if boundary is None:
             raise ValueError("tangent='structured' needs the boundary (its free components)")
         return optx.Newton(rtol=rtol, atol=atol, linear_solver=BlockTridiagonal.for_boundary(boundary))
-    raise ValueError(f"tangent must be 'dense' or 'structured', got {tangent!r}")
+    raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
 
 
 def choose_solver(boundary: Boundary, solver, tangent: str = "auto"):
     """The given `solver`, or the default Newton with the tangent path `tangent` selects
-    (``"auto"``: structured above `STRUCTURED_THRESHOLD` free unknowns)."""
-    if tangent not in ("auto", "dense", "structured"):
-        raise ValueError(f"tangent must be 'auto', 'dense' or 'structured', got {tangent!r}")
+    (``"auto"``: element Hessians above `STRUCTURED_THRESHOLD` free unknowns, dense below)."""
+    if tangent not in ("auto",) + TANGENTS:
+        raise ValueError(f"tangent must be one of {('auto',) + TANGENTS}, got {tangent!r}")
     if solver is not None:
         if tangent != "auto":
             raise ValueError(f"tangent={tangent!r} chooses the default solver; it cannot apply to the solver given")
         return solver
     if tangent == "auto":
-        tangent = "structured" if boundary.n_free > STRUCTURED_THRESHOLD else "dense"
+        tangent = "hessian" if boundary.n_free > STRUCTURED_THRESHOLD else "dense"
     return default_solver(boundary=boundary, tangent=tangent)
 
 
-def _linear_solver(solver):
-    """The root finder's own linear solver (optimistix's default where it carries none)."""
+def _linear_solver(solver, boundary: Boundary):
+    """The root finder's own linear solver (the block-tridiagonal one for `BlockNewton`,
+    optimistix's default where it carries none), for the implicit derivative."""
+    if isinstance(solver, BlockNewton):
+        return BlockTridiagonal.for_boundary(boundary)
     linear = getattr(solver, "linear_solver", None)
     return lx.AutoLinearSolver(well_posed=None) if linear is None else linear
 
@@ -185,6 +202,7 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     # `DenseNewton` returns the tangent and residual at its last iterate: the check below
     # reads them instead of compiling a second tangent
     keeps_tangent = isinstance(solver, DenseNewton)
+    keeps_blocks = isinstance(solver, BlockNewton)
 
     def attempt(u_pred, lam):
         lam = jax.lax.stop_gradient(lam)
@@ -197,17 +215,29 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         # checks without a second residual evaluation in the compiled program.
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
         ok = ok & (min_jacobian(rod_c, X) > 0)
+        n_it = sol.stats["num_steps"]
         if keeps_tangent:
             # the path goes on from optimistix.Newton's answer (the last step applied); the
             # check works at the iterate the tangent belongs to
             kept = (sol.state.tangent, sol.state.f, sol.value)
-            return newton_answer(sol), ok, sol.stats["num_steps"], kept
-        return sol.value, ok, sol.stats["num_steps"], ()
+            # (the sign of det K = (-1)^(negative eigenvalues): stepping's stability guard)
+            parity = (jnp.linalg.slogdet(sol.state.tangent)[0] < 0).astype(jnp.int32)
+            return newton_answer(sol), ok, n_it, kept, parity
+        if keeps_blocks:
+            kept = (sol.state.blocks, sol.state.f, sol.value)
+            return newton_answer(sol), ok, n_it, kept, negative_parity(sol.state.blocks)
+        return sol.value, ok, n_it, (), jnp.array(-1, jnp.int32)
 
     n_u = u0.shape[0]
     # the tangent of an accepted state comes from its Newton solve: a path already at its
     # load (load == load_start) still takes one (from X0, at the load)
-    kept0 = (jnp.zeros((n_u, n_u)), jnp.zeros(n_u), jnp.zeros(n_u)) if keeps_tangent else ()
+    if keeps_tangent:
+        kept0 = (jnp.zeros((n_u, n_u)), jnp.zeros(n_u), jnp.zeros(n_u))
+    elif keeps_blocks:
+        shapes = jax.eval_shape(masked_tangent_blocks, u0, (rod_c, boundary_c, lam0, scales_c, free_c))
+        kept0 = (jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes), jnp.zeros(n_u), u0)
+    else:
+        kept0 = ()
     path = step_load(attempt, u0, lam0, load_sg, step, kept0)
     loop_ok = path.reached
     # a failed direct solve reached no load at all
@@ -215,6 +245,8 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     u = jax.lax.stop_gradient(path.u)
     args_c = (rod_c, boundary_c, jax.lax.stop_gradient(lam_f), scales_c, free_c)
     n_modes = min(N_EIGEN, u.shape[0])
+    n_elements = boundary.start.shape[0] - 1
+    singular_tol = settings.singular_tol * min(1.0, (SINGULAR_TOL_N / max(n_elements, 1)) ** 2)
 
     def checked(u):
         # Tangent and residual from one forward-mode pass; its eigen-decomposition gives the
@@ -226,7 +258,7 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         else:
             K, r0 = jax.jacfwd(lambda v: (masked_residual(v, args_c),) * 2, has_aux=True)(u)
             base = u
-        w, v, zero, scale, step_, negative = tangent_eigen_check(K, r0, free_c, settings.singular_tol)
+        w, v, zero, scale, step_, negative = tangent_eigen_check(K, r0, free_c, singular_tol)
         # (only on a completed path: a failed one returns the start of its failed increment)
         u = jnp.where(loop_ok & jnp.all(jnp.isfinite(step_)), base - step_, u)
         modes = _modes(v[:, :n_modes].T)
@@ -248,16 +280,19 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         # the last Newton step by the unshifted factorisation (none where a zero mode makes
         # the tangent singular: the pseudo-inverse would need the whole null space).
         n_nodes = boundary_c.start.shape[0]
-        jvp = lambda t: jax.jvp(lambda v: masked_residual(v, args_c), (u,), (t,))[1]
-        blocks = tangent_blocks(jvp, n_nodes, jnp.arange(u.shape[0]), np.zeros((n_nodes, 3, 3), bool),
-                                default_probe_batch())
+        if keeps_blocks:  # BlockNewton's tangent at the iterate before its last step
+            blocks, r0, base = path.kept
+        else:
+            jvp = lambda t: jax.jvp(lambda v: masked_residual(v, args_c), (u,), (t,))[1]
+            blocks = tangent_blocks(jvp, n_nodes, jnp.arange(u.shape[0]), np.zeros((n_nodes, 3, 3), bool),
+                                    default_probe_batch())
+            r0, base = masked_residual(u, args_c), u
         free_nb = free_c.reshape(n_nodes, 9)
         spec = lowest_eigenpairs(blocks, free_nb, n_modes)
-        zero = jnp.abs(spec.values) <= settings.singular_tol * spec.scale
-        r0 = masked_residual(u, args_c)
+        zero = jnp.abs(spec.values) <= singular_tol * spec.scale
         step_ = block_ldl(blocks, free_nb).solve(r0.reshape(n_nodes, 9, 1)).reshape(-1)
         ok = loop_ok & jnp.all(jnp.isfinite(step_)) & ~jnp.any(zero)
-        u = jnp.where(ok, u - jnp.where(free_c, step_, 0.0), u)
+        u = jnp.where(ok, base - jnp.where(free_c, step_, 0.0), u)
         return u, jnp.any(zero), spec.scale, spec.values, _modes(spec.vectors.reshape(n_modes, -1)), spec.negative
 
     def unchecked(u):
@@ -271,7 +306,7 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     # The state reached carries the implicit-function derivative: nothing of the load
     # stepping is differentiated, and the primal program holds no second Newton solve.
     args = (rod, boundary, lam_f, scales, free)
-    u_f = _at_equilibrium(u, args, linear_solver=_linear_solver(solver))
+    u_f = _at_equilibrium(u, args, linear_solver=_linear_solver(solver, boundary))
     X = masked_state(boundary, scales, free, u_f, lam_f)
     r = masked_residual(u_f, args)
     res_norm = jnp.max(jnp.abs(r)) if r.size else jnp.array(0.0)
@@ -329,7 +364,7 @@ def attach_equilibrium(rod: Rod, boundary: Boundary, X: Directors, load=1.0, *,
     b_all, free, X, scales, solver, *_ = solve_arguments(rod, boundary, solver, X, scales)
     lam = jnp.asarray(load, jnp.float64)
     u = jax.lax.stop_gradient(masked_unknowns(b_all, scales, X, lam))
-    u_f = _at_equilibrium(u, (rod, b_all, lam, scales, free), linear_solver=_linear_solver(solver))
+    u_f = _at_equilibrium(u, (rod, b_all, lam, scales, free), linear_solver=_linear_solver(solver, b_all))
     return masked_state(b_all, scales, free, u_f, lam)[..., : n + 1, :, :]
 
 
@@ -422,9 +457,12 @@ def solve_equilibrium(
             dense up to `EIGEN_THRESHOLD` free unknowns, O(N) above.
         scales: scales of unknowns and residual (default: rod length, ``E* V_rod``).
         tangent: how the default solver forms and solves the exact tangent: ``"dense"``
-            (jacfwd + LU), ``"structured"`` (coloured probes + block-tridiagonal, O(N)), or
-            ``"auto"``: structured above `STRUCTURED_THRESHOLD` free unknowns.  Both give
-            the same Newton iterates to round-off.  Only with the default `solver`.
+            (jacfwd + LU), ``"hessian"`` (element Hessians + block-tridiagonal, O(N):
+            `BlockNewton`), ``"structured"`` (coloured probes + block-tridiagonal, O(N)), or
+            ``"auto"``: element Hessians above `STRUCTURED_THRESHOLD` free unknowns, dense
+            below (a singular tangent, e.g. at k = 0, needs the dense pseudo-inverse
+            step).  All give the same Newton iterates to round-off.  Only with the
+            default `solver`.
         pad: solve the rod as one of `padded_elements(N)` elements (8, then multiples
             of 8; the extra elements carry no energy, the extra nodes are held), so that
             rods of N = 1..8, 9..16, ... share one compiled program (compiling takes

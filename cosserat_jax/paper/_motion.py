@@ -116,7 +116,10 @@ def vibration(n_elements=32, slenderness=PAPER_SLENDERNESS, *, support="cantilev
     check_int_at_least("modes", modes, 1)
     rod = paper_rod(n_elements, slenderness, k=k, inertia=inertia, density=density)
     b = support_boundary(rod, support)
-    vib = natural_frequencies(rod, b, rod.reference.nodes, 0.0)
+    # the lowest pairs only (O(N) above EIGEN_THRESHOLD free unknowns): the wanted modes,
+    # a free rod's six rigid ones and two to spare
+    wanted = min(modes + (6 if support == "free" else 0) + 2, b.n_free)
+    vib = natural_frequencies(rod, b, rod.reference.nodes, 0.0, modes=wanted)
     f = np.asarray(vib.frequencies_hz)
     w2 = np.asarray(vib.omega2)
     floor = 1e-4 * bernoulli_euler_hz(rod, support, 1)

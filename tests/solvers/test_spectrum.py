@@ -12,6 +12,7 @@ import cosserat_jax as cj
 from cosserat_jax import paper
 from cosserat_jax._solver.block_tridiagonal import TangentBlocks
 from cosserat_jax._solver.spectrum import count_below, lowest_eigenpairs
+from cosserat_jax._static import EIGEN_THRESHOLD
 from cosserat_jax._static.spectrum import tangent_blocks_at
 
 count_jit = jax.jit(count_below)
@@ -144,3 +145,36 @@ def test_structured_check_in_the_solve_equals_the_dense_check():
     F = np.asarray(fast.null_modes).reshape(6, -1)[:4]
     Q, _ = np.linalg.qr(D.T)
     np.testing.assert_allclose(np.linalg.norm(Q.T @ F.T, axis=0) / np.linalg.norm(F, axis=1), 1.0, atol=1e-6)
+
+
+def _subspace_gap(A, B):
+    """Largest principal-angle sine between the column spaces of A and B (orthonormalised)."""
+    qa, _ = np.linalg.qr(A)
+    qb, _ = np.linalg.qr(B)
+    return np.linalg.norm(qa @ qa.T - qb @ qb.T, 2)
+
+
+@pytest.mark.parametrize("support, n", [("cantilever", 32), ("free", 24)])
+def test_lowest_vibration_modes_by_shift_invert_equal_the_dense_ones(support, n):
+    # issue 27 item 3: above EIGEN_THRESHOLD free unknowns `modes=k` takes the O(N) path;
+    # the oracle is the dense generalized eigh of the same K and M.  The free rod has six
+    # rigid modes (w2 = 0 to round-off) below its flexible ones.
+    from cosserat_jax.paper import _motion as motion
+
+    rod = paper.paper_rod(n, 10.0)
+    b = motion.support_boundary(rod, support)
+    assert b.n_free > EIGEN_THRESHOLD
+    k = 10
+    fast = cj.natural_frequencies(rod, b, rod.reference.nodes, 0.0, modes=k)
+    dense = cj.natural_frequencies(rod, b, rod.reference.nodes, 0.0)
+    w2, w2_ref = np.asarray(fast.omega2), np.asarray(dense.omega2)
+    scale = np.abs(w2_ref).max()
+    # the acceptance: to 1e-8 of the largest eigenvalue's magnitude (measured ~1e-17)
+    np.testing.assert_allclose(w2, w2_ref[:k], rtol=0, atol=1e-8 * scale)
+    # the modes span the same subspaces: compare the first k modes where w2 has a gap
+    gaps = np.flatnonzero(np.diff(w2_ref[: k + 1]) > 1e-3 * np.abs(w2_ref[: k + 1]).max()) + 1
+    cut = int(gaps[-1]) if gaps.size else k
+    A = np.asarray(fast.modes[:cut]).reshape(cut, -1).T
+    B = np.asarray(dense.modes[:cut]).reshape(cut, -1).T
+    # subspace iteration to a relative residual 1e-10 over a relative gap >= 1e-3
+    assert _subspace_gap(A, B) < 1e-6

@@ -78,16 +78,19 @@ def test_structured_newton_and_its_adjoint_equal_the_dense_ones():
     (_, dense), g_dense = jax.value_and_grad(tip, has_aux=True)(one, "dense")
     # the implicit adjoint solves the transposed tangent with BlockTridiagonal.transpose
     (_, structured), g_struct = jax.value_and_grad(tip, has_aux=True)(one, "structured")
-    assert bool(dense.converged) and bool(structured.converged)
-    assert int(structured.iterations) == int(dense.iterations)
-    assert int(structured.load_steps) == int(dense.load_steps)
-    # Newton tolerance 1e-10 on the scaled unknowns; the two linear solves differ by
-    # round-off, which the last quadratic step squares away: agreement to ~1e-13 m
-    np.testing.assert_allclose(structured.X, dense.X, rtol=0, atol=1e-11)
-    # one linear solve each on the same converged state: round-off of a well-conditioned solve
-    np.testing.assert_allclose(float(g_struct), float(g_dense), rtol=1e-10)
-    # "auto" picks the structured path here, the dense one for a small rod
-    assert isinstance(choose_solver(b, None, "auto").linear_solver, cj.BlockTridiagonal)
+    # BlockNewton: the element-Hessian tangent, its implicit adjoint by BlockTridiagonal
+    (_, hessian), g_hess = jax.value_and_grad(tip, has_aux=True)(one, "hessian")
+    assert bool(dense.converged) and bool(structured.converged) and bool(hessian.converged)
+    for other, g in ((structured, g_struct), (hessian, g_hess)):
+        assert int(other.iterations) == int(dense.iterations)
+        assert int(other.load_steps) == int(dense.load_steps)
+        # Newton tolerance 1e-10 on the scaled unknowns; the linear solves differ by
+        # round-off, which the last quadratic step squares away: agreement to ~1e-13 m
+        np.testing.assert_allclose(other.X, dense.X, rtol=0, atol=1e-11)
+        # one linear solve each on the same converged state: round-off of a well-conditioned solve
+        np.testing.assert_allclose(float(g), float(g_dense), rtol=1e-10)
+    # "auto" picks the element-Hessian path here, the dense one for a small rod
+    assert isinstance(choose_solver(b, None, "auto"), cj.BlockNewton)
     small = problems.cantilever_boundary(problems.paper_rod(2).reference, P_BIG, 90.0)
     assert isinstance(choose_solver(small, None, "auto"), cj.DenseNewton)
 
@@ -102,3 +105,25 @@ def test_bad_tangent_choice_and_operator_size_are_reported():
         cj.BlockTridiagonal.for_boundary(b).init(op, {})
     with pytest.raises(ValueError, match="probe_batch"):
         cj.tangent_blocks(lambda v: v, b.n_nodes, b.free_index, b.fixed, probe_batch=4)
+
+
+def test_element_hessian_blocks_equal_the_coloured_probes():
+    # issue 27 item 4: the element Hessians plus the end moment's work, transformed to the
+    # scaled unknowns through rotated end frames, against the 27 probes of the residual
+    from cosserat_jax._static.hessian import masked_tangent_blocks
+    from cosserat_jax._static.scaling import masked_unknowns
+
+    rod = problems.paper_rod(4)
+    omega = jnp.array([0.0, 0.0, 0.3])
+    b = (cj.Boundary.free(rod.reference).clamp(0).rotate(-1, omega, directors=("d0", "d1", "d2"))
+         .fix(-1, "d1", [1, 2]).moment(-1, jnp.array([0.0, 2.0e3, 1.0e3])).load(2, "d0", jnp.array([1e4, 0, 0])))
+    X, lam = _perturbed(rod, 2), jnp.asarray(0.7)
+    probes, free = cj.tangent_blocks_at(rod, b, X, lam)
+    sc = default_scales(rod)
+    b_all = b.all_free()
+    free_flat = free.reshape(-1)
+    u = masked_unknowns(b_all, sc, X, lam)
+    hess = jax.jit(masked_tangent_blocks)(u, (rod, b_all, lam, sc, free_flat))
+    K = np.asarray(probes.as_dense())
+    # the same second derivatives by two association orders: round-off of the O(1) entries
+    np.testing.assert_allclose(np.asarray(hess.as_dense()), K, rtol=0, atol=1e-12 * np.abs(K).max())
