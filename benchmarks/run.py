@@ -37,6 +37,9 @@ SUITE = {
     "spatial": (["spatial_study.py"], ["spatial_study.py", "--quick"]),
     "compile": (["bench_compile.py"], ["bench_compile.py", "--sizes", "4,8"]),
     "figures_fast": (["bench_figures.py"], ["bench_figures.py"]),
+    "scale": (["bench_scale.py"], ["bench_scale.py", "--quick"]),
+    "pyelastica": (["bench_pyelastica.py"], ["bench_pyelastica.py", "--repeat", "3"]),
+    "latency": (["bench_latency.py", "--big"], ["bench_latency.py"]),
 }
 
 
@@ -79,6 +82,16 @@ def headline() -> list[tuple[str, str]]:
         if "default_jobs" in r:
             rows.append(("figures_fast", f"figures --fast (default --jobs), empty cache: "
                                          f"{r['default_jobs']['wall_s']:.0f} s"))
+    if (r := _load("scale")) is not None:
+        fits = ", ".join(f"{k} {v:.2f}" for k, v in r["exponents"].items() if v is not None)
+        rows.append(("scale", f"fitted exponents (N >= 1024): {fits}"))
+    if (r := _load("pyelastica")) is not None:
+        for x in r["rows"]:
+            if x["ratio"] is not None:
+                rows.append(("pyelastica", f"P/(mu* A) = {x['ours']['load']}: PyElastica / ours = {x['ratio']:.1f}"))
+    if (r := _load("latency")) is not None:
+        for name, x in r["rows"].items():
+            rows.append(("latency", f"{name}: {x['empty']['wall_s']:.1f} s empty cache, {x['warm']['wall_s']:.1f} s warm"))
     if (r := _load("gradient")) is not None:
         for x in r["rows"]:
             rows.append(("gradient", f"N = {x['N']}: gradient / forward = {x['ratio']:.2f}"))

@@ -24,8 +24,9 @@ def _check_settings(obj):
     check_int_at_least("max_newton", obj.max_newton, 1)
 
 
-# Error-controlled stepping (``LoadStepping(steps=None)``): the first increment tries the
-# whole path and is kept only if Newton needs at most EASY_ITERATIONS (a nearly linear
+# Error-controlled stepping (``LoadStepping(steps=None)``): a Newton solve at the start
+# itself first (one iteration from an equilibrium) gives the parity of its tangent and the
+# tangent predictor ``du/dlam``; the first increment then tries the whole path and is kept only if Newton needs at most EASY_ITERATIONS (a nearly linear
 # path: one solve); otherwise the path restarts from NOMINAL_STEPS increments.  Each later
 # increment is scaled by Crisfield's rule sqrt(TARGET_ITERATIONS / iterations) (clipped to
 # [0.5, 2]) and rejected (halved) when its Newton correction exceeds the secant
@@ -36,8 +37,8 @@ def _check_settings(obj):
 # the increment crossed a fold or a bifurcation, a change of stability the path must not
 # step past.  The whole-path try must also end with an even count.
 EASY_ITERATIONS = 8
-NOMINAL_STEPS = 4
-TARGET_ITERATIONS = 8.0
+NOMINAL_STEPS = 3
+TARGET_ITERATIONS = 10.0
 
 
 class LoadStepping(eqx.Module):
@@ -146,7 +147,8 @@ class LoadState(eqx.Module):
         return self.status == 1
 
 
-def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0) -> LoadState:
+def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0,
+              rate: Callable | None = None) -> LoadState:
     """Step the load factor from `lam0` to `load` (`settings.continuation`) or solve at
     `load` at once (without it: exactly one attempt, from `u0`).
 
@@ -157,6 +159,9 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0) 
         u0: the unknowns at `lam0` (an equilibrium there), or the guess of a direct solve.
         lam0: the start load factor; load: the target.
         kept0: `attempt`'s ``kept`` before any accepted solve (its structure).
+        rate: ``(kept, u, lam) -> du/dlam`` at an accepted state (the tangent predictor's
+            direction, from the tangent the attempt kept); under error control it replaces
+            the secant predictor after the first accepted increment.
 
     Returns:
         The final `LoadState`.
@@ -166,27 +171,34 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0) 
     control = s.error_control & s.continuation
 
     def body(c: LoadState) -> LoadState:
+        # error control: attempt 0 solves at the start itself (an equilibrium there: one
+        # Newton iteration) for the parity of its tangent and the tangent predictor;
+        # attempt 1 tries the whole path, which must be easy; later ones must continue the path
+        probe = control & (c.attempts == 0)
+        whole = control & (c.attempts == 1)
         lam_try = jnp.where(jnp.abs(load - c.lam) <= jnp.abs(c.dlam), load, c.lam + c.dlam)
+        lam_try = jnp.where(probe, c.lam, lam_try)
         slope = jnp.where(c.steps > 0, (c.u - c.u_prev) / jnp.where(c.steps > 0, c.lam - c.lam_prev, 1.0), 0.0)
+        if rate is not None:
+            slope = jnp.where(control & ((c.steps > 0) | (c.parity >= 0)), rate(c.kept, c.u, c.lam), slope)
         u_pred = c.u + (lam_try - c.lam) * slope
         u_new, solved, n_it, kept, parity = attempt(u_pred, lam_try)
         attempts = c.attempts + 1
-        # error control: the first (whole-path) try must be easy; later ones must continue the path
-        whole = control & (c.attempts == 0)
         jumped = (c.steps > 0) & (jnp.max(jnp.abs(u_new - u_pred)) > jnp.max(jnp.abs(u_pred - c.u)))
         crossed = (parity >= 0) & (c.parity >= 0) & (parity != c.parity)
         ok = (solved & ~(whole & ((n_it > EASY_ITERATIONS) | (parity == 1)))
-              & ~(control & (jumped | crossed)))
+              & ~(control & (jumped | crossed)) & ~probe)
         grow_fixed = jnp.where(n_it <= 4, 1.5, 1.0)
         fixed_next = jnp.sign(dlam0) * jnp.minimum(jnp.abs(c.dlam * grow_fixed), jnp.abs(dlam0))
         crisfield = jnp.clip(jnp.sqrt(TARGET_ITERATIONS / jnp.maximum(n_it, 1)), 0.5, 2.0)
         controlled_next = jnp.where(whole, dlam0, c.dlam * crisfield)
-        dlam = jnp.where(whole & ~ok, dlam0,
-                         jnp.where(ok, jnp.where(control, controlled_next, fixed_next), 0.5 * c.dlam))
-        done = ok & (lam_try == load)
+        dlam = jnp.where(probe, c.dlam, jnp.where(whole & ~ok, dlam0,
+                         jnp.where(ok, jnp.where(control, controlled_next, fixed_next), 0.5 * c.dlam)))
+        # a path of zero length is done by the probe
+        done = (ok | (probe & solved)) & (lam_try == load)
         # (<=: a path of zero length, load == lam0, cannot shrink its increment)
-        too_small = (~ok) & (jnp.abs(dlam) <= s.min_increment * jnp.abs(load - lam0))
-        fail_now = (~ok) & ~(s.adaptive & s.continuation)
+        too_small = (~ok) & ~probe & (jnp.abs(dlam) <= s.min_increment * jnp.abs(load - lam0))
+        fail_now = (~ok) & ~probe & ~(s.adaptive & s.continuation)
         out_of_steps = attempts >= s.max_increments
         status = jnp.where(done, 1, jnp.where(fail_now | too_small | out_of_steps, 2, 0))
         code = RESULTS.where(
@@ -194,17 +206,19 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0) 
             RESULTS.where(fail_now, RESULTS.not_adaptive,
                           RESULTS.where(too_small, RESULTS.load_step_failed,
                                         RESULTS.where(out_of_steps, RESULTS.max_load_steps, c.code))))
+        # the probe's solve polishes the start and gives its tangent, but is not an increment
+        keep = ok | (probe & solved)
         return LoadState(
-            lam=jnp.where(ok, lam_try, c.lam), dlam=dlam, u=jnp.where(ok, u_new, c.u),
+            lam=jnp.where(ok, lam_try, c.lam), dlam=dlam, u=jnp.where(keep, u_new, c.u),
             u_prev=jnp.where(ok, c.u, c.u_prev), lam_prev=jnp.where(ok, c.lam, c.lam_prev),
-            steps=c.steps + ok.astype(c.steps.dtype), iterations=c.iterations + n_it, attempts=attempts,
+            steps=c.steps + (ok | done).astype(c.steps.dtype), iterations=c.iterations + n_it, attempts=attempts,
             status=status, code=code,
-            kept=jax.tree_util.tree_map(lambda new, old: jnp.where(ok, new, old), kept, c.kept),
-            parity=jnp.where(ok, parity, c.parity))
+            kept=jax.tree_util.tree_map(lambda new, old: jnp.where(keep, new, old), kept, c.kept),
+            parity=jnp.where(keep, parity, c.parity))
 
     zero = jnp.array(0)
-    # error control tries the whole path first
-    init = LoadState(lam=lam0, dlam=jnp.where(control, load - lam0, dlam0), u=u0, u_prev=u0, lam_prev=lam0, steps=zero, iterations=zero,
-                     attempts=zero, status=jnp.array(0), code=RESULTS.successful, kept=kept0,
+    # error control tries the whole path first (after the probe of the start)
+    init = LoadState(lam=lam0, dlam=jnp.where(control, load - lam0, dlam0), u=u0, u_prev=u0, lam_prev=lam0,
+                     steps=zero, iterations=zero, attempts=zero, status=jnp.array(0), code=RESULTS.successful, kept=kept0,
                      parity=jnp.array(-1))
     return jax.lax.while_loop(lambda c: c.status == 0, body, init)

@@ -28,6 +28,7 @@ from jaxtyping import Array, Bool, Float
 from .._boundary import Boundary
 from .._custom_types import Directors
 from .._misc.options import warn_shorthand
+from .._misc.linalg import block_tridiagonal_factor
 from .._misc.validate import require_x64
 from .._model.rod import Rod
 from .._padding import pad_problem
@@ -238,7 +239,18 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         kept0 = (jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes), jnp.zeros(n_u), u0)
     else:
         kept0 = ()
-    path = step_load(attempt, u0, lam0, load_sg, step, kept0)
+    def rate(kept, u, lam):
+        # du/dlam = -K^{-1} dR/dlam with the tangent the last accepted Newton solve kept
+        # (at its last iterate, as good as at u): the tangent predictor of the next increment
+        _, dr = jax.jvp(lambda l: masked_residual(u, (rod_c, boundary_c, l, scales_c, free_c)), (lam,),
+                        (jnp.ones_like(lam),))
+        if keeps_tangent:
+            return -jnp.linalg.solve(kept[0], dr)
+        K = kept[0]
+        n = K.diag.shape[0]
+        return -block_tridiagonal_factor(K.diag, K.upper, K.lower).solve(dr.reshape(n, 9, 1)).reshape(-1)
+
+    path = step_load(attempt, u0, lam0, load_sg, step, kept0, rate if (keeps_tangent or keeps_blocks) else None)
     loop_ok = path.reached
     # a failed direct solve reached no load at all
     lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(jnp.where(step.continuation, path.lam, 0.0)))

@@ -23,6 +23,7 @@ def test_bordered_corrector_by_block_elimination_takes_the_dense_steps():
                               tangent_blocks=blocks) for blocks in (None, rod_residual_blocks)]
     dense, bordered = paths
     assert dense.u.shape == bordered.u.shape and dense.u.shape[0] >= 4
+    assert len(dense.folds) == 1  # the path reached branch I's fold (lam ~ 0.026 here)
     # Newton to tol 1e-10 from the same predictors: the two linear solves differ by
     # round-off, which each converged step carries at the 1e-12 level
     np.testing.assert_allclose(bordered.u, dense.u, rtol=0, atol=1e-10)

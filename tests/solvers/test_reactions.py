@@ -21,8 +21,9 @@ TOL = 1e-10
 
 
 def _cantilever():
+    # below the N = 8 rod's fold at 0.0027 (paper's k): a stable state of large rotation
     rod = paper.paper_rod(8)
-    P = paper.load_unit(rod, 0.01)
+    P = paper.load_unit(rod, 0.002)
     return rod, paper.cantilever_boundary(rod.reference, P, 60.0)
 
 
