@@ -34,8 +34,6 @@ import sys
 import tempfile
 import time
 
-import numpy as np
-
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results")
 PEER_ENV = os.path.join(os.path.expanduser("~"), ".cache", "cosserat-jax", "peers", "pyelastica")

@@ -24,9 +24,22 @@ from .._misc.buckets import power_of_two_bucket
 from .._model.rod import Rod
 from .._postprocess import clamp_curvature, hourglass_indicator
 from .._solution import CONTINUATION_RESULTS
+from .._solver.arclength import (
+    Path,
+    PseudoArclength,
+    SpecialPoint,
+    arclength_settings,
+    pseudo_arclength,
+)
 from .._solver.spectrum import lowest_eigenpairs
-from .._solver.arclength import Path, PseudoArclength, SpecialPoint, arclength_settings, pseudo_arclength
-from .._static import STRUCTURED_THRESHOLD, default_scales, residual, residual_blocks, to_state, to_unknowns
+from .._static import (
+    STRUCTURED_THRESHOLD,
+    default_scales,
+    residual,
+    residual_blocks,
+    to_state,
+    to_unknowns,
+)
 
 # the step control of the rod continuations: shorter steps than `pseudo_arclength`'s
 ROD_CONTINUATION = PseudoArclength(ds=0.02, ds_max=0.1)

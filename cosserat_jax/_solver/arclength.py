@@ -32,11 +32,11 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
+from .._misc.linalg import block_tridiagonal_factor
 from .._misc.options import with_shorthand
 from .._misc.search import illinois
 from .._misc.validate import check_int_at_least, check_positive, require_x64
 from .._solution import CONTINUATION_RESULTS
-from .._misc.linalg import block_tridiagonal_factor
 from .block_tridiagonal import BLOCK, TangentBlocks
 from .newton import DenseNewton, newton_answer
 from .spectrum import lowest_eigenpairs
@@ -209,10 +209,11 @@ def _correct_bordered_impl(fun, tangent_blocks, max_newton, tol, y_pred, y_c, t,
         return jnp.concatenate([r, (jnp.dot(t, y - y_c) - ds)[None]])
 
     def linearise(y):
-        f, g = jax.jvp(lambda l: F(jnp.concatenate([y[:m], l[None]]))[:m], (y[m],), (jnp.ones(()),))
+        # R and R_lam lam_scale in one forward pass; R_u as blocks
+        r, g = jax.jvp(lambda l: fun(y[:m], l * lam_scale, args), (y[m],), (jnp.ones_like(y[m]),))
         blocks, free = tangent_blocks(y[:m], y[m] * lam_scale, args)
         Jb = BorderedJacobian(blocks=blocks, free=free, g=g)
-        fy = F(y)
+        fy = jnp.concatenate([r, (jnp.dot(t, y - y_c) - ds)[None]])
         return fy, Jb, Jb.bordered_solve(t, fy[:m], fy[m])
 
     def cond(c):

@@ -26,11 +26,11 @@ def _check_settings(obj):
 
 # Error-controlled stepping (``LoadStepping(steps=None)``): a Newton solve at the start
 # itself first (one iteration from an equilibrium) gives the parity of its tangent and the
-# tangent predictor ``du/dlam``; the first increment then tries the whole path and is kept only if Newton needs at most EASY_ITERATIONS (a nearly linear
-# path: one solve); otherwise the path restarts from NOMINAL_STEPS increments.  Each later
-# increment is scaled by Crisfield's rule sqrt(TARGET_ITERATIONS / iterations) (clipped to
-# [0.5, 2]) and rejected (halved) when its Newton correction exceeds the secant
-# predictor's own step: the state found is then not the continuation of the path (a jump
+# tangent predictor ``du/dlam``; the first increment then tries the whole path and is kept
+# only if Newton needs at most EASY_ITERATIONS (a nearly linear path: one solve); otherwise
+# the path restarts from NOMINAL_STEPS increments.  Each later increment is scaled by
+# Crisfield's rule sqrt(TARGET_ITERATIONS / iterations) (clipped to [0.5, 2]) and rejected
+# (halved) when its Newton correction exceeds the predictor's own step: the state found is then not the continuation of the path (a jump
 # past a fold), which a converged Newton solve alone does not tell; and rejected when the
 # parity of the tangent's negative eigenvalues (the sign of its determinant, which the
 # attempt reports from the factorisation Newton already has) differs from the last state's:
@@ -45,11 +45,12 @@ class LoadStepping(eqx.Module):
     """Adaptive load stepping from ``load_start`` to the target load factor.
 
     Attributes:
-        steps: ``None`` (default): error-controlled increments -- the whole path first,
-            then increments as large as the path allows: grown or shrunk by the Newton
-            iterations they took, rejected where the Newton correction exceeds the
-            predictor's step (so the path never jumps past a fold to another branch: it
-            stops there, `RESULTS.load_step_failed`).  An integer: that nominal number of
+        steps: ``None`` (default): error-controlled increments -- the whole path first
+            (from the tangent predictor), then increments as large as the path allows:
+            grown or shrunk by the Newton iterations they took, rejected where the Newton
+            correction exceeds the predictor's step or the sign of the tangent's
+            determinant changes (so the path never steps past a fold or a bifurcation to
+            another branch: it stops there, `RESULTS.load_step_failed`).  An integer: that nominal number of
             equal increments (also the largest), grown by 1.5 after easy solves (the
             rule of earlier releases).
         adaptive: cut an increment whose Newton solve fails in half and retry it

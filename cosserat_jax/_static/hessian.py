@@ -19,12 +19,13 @@ components: the tangent the 27 coloured probes recover from `masked_residual`, w
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._boundary import moment_work
 from .._model.energy import element_energy
 from .._model.kinematics import element_directors
-from .._solver.block_tridiagonal import TangentBlocks
-from .scaling import component_scale, masked_state, masked_unknowns, to_state
+from .._solver.block_tridiagonal import TangentBlocks, default_probe_batch, tangent_blocks
+from .scaling import component_scale, masked_residual, masked_state, masked_unknowns, to_state
 
 
 def _element_hessians(rod, X):
@@ -77,6 +78,15 @@ def masked_tangent_blocks(u, args) -> TangentBlocks:
     fixed = 1.0 - free.reshape(n, 9).astype(diag.dtype)
     diag = diag + jax.vmap(jnp.diag)(fixed)
     return TangentBlocks(diag=diag, upper=upper, lower=jnp.swapaxes(upper, 1, 2))
+
+
+def masked_probe_blocks(u, args) -> TangentBlocks:
+    """`masked_tangent_blocks` recovered from 27 coloured Jacobian-vector products of
+    `masked_residual` instead of element Hessians (the same blocks to round-off; compiles
+    faster, runs alike: benchmarks/bench_scale.py)."""
+    n = args[1].n_nodes
+    jvp = lambda t: jax.jvp(lambda v: masked_residual(v, args), (u,), (t,))[1]
+    return tangent_blocks(jvp, n, jnp.arange(u.shape[0]), np.zeros((n, 3, 3), bool), default_probe_batch())
 
 
 def residual_blocks(u, args):

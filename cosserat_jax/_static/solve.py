@@ -27,8 +27,8 @@ from jaxtyping import Array, Bool, Float
 
 from .._boundary import Boundary
 from .._custom_types import Directors
-from .._misc.options import warn_shorthand
 from .._misc.linalg import block_tridiagonal_factor
+from .._misc.options import warn_shorthand
 from .._misc.validate import require_x64
 from .._model.rod import Rod
 from .._padding import pad_problem
@@ -39,7 +39,7 @@ from .._solver.load_stepping import DirectSolve, LoadStepping, StepSettings, ste
 from .._solver.newton import BlockNewton, DenseNewton, newton_answer
 from .._solver.spectrum import block_ldl, lowest_eigenpairs
 from .._solver.tangent_check import TangentCheck, tangent_eigen_check
-from .hessian import masked_tangent_blocks
+from .hessian import masked_probe_blocks, masked_tangent_blocks
 from .scaling import Scales, component_scale, default_scales, masked_residual, masked_state, masked_unknowns
 
 N_EIGEN = 6
@@ -47,7 +47,7 @@ N_EIGEN = 6
 # and solves it block-tridiagonally (O(N)) instead of a dense jacfwd + LU (O(N^2) + O(N^3));
 # benchmarks/bench_newton.py and bench_scale.py measure where they cross.
 STRUCTURED_THRESHOLD = 80
-TANGENTS = ("dense", "structured", "hessian")
+TANGENTS = ("dense", "structured", "hessian", "probes")
 # The singular-tangent test compares |lambda_min| with singular_tol * |lambda_max|.  The ratio
 # of a rod's physical lowest eigenvalue to its largest falls like 1/N^2 (the largest, a
 # section mode of one element, grows like N in the scaled unknowns; the lowest, bending of
@@ -69,7 +69,8 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
     LU-factored, kept in its state for the stability check (same iterates as
     `optimistix.Newton`).  ``tangent="hessian"``: `BlockNewton`, the same exact tangent
     assembled from the element Hessians (`masked_tangent_blocks`) straight into 9 x 9 blocks
-    and solved by block Thomas elimination, O(N), kept for the check.
+    and solved by block Thomas elimination, O(N), kept for the check; ``tangent="probes"``:
+    `BlockNewton` with the blocks from 27 coloured probes (`masked_probe_blocks`).
     ``tangent="structured"``: `optimistix.Newton` with the tangent recovered block by block
     from 27 coloured Jacobian-vector products (`BlockTridiagonal`), O(N); needs the `boundary`.
     """
@@ -77,6 +78,8 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
         return DenseNewton(rtol=rtol, atol=atol)
     if tangent == "hessian":
         return BlockNewton(rtol=rtol, atol=atol, blocks=masked_tangent_blocks)
+    if tangent == "probes":
+        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_probe_blocks)
     if tangent == "structured":
         if boundary is None:
             raise ValueError("tangent='structured' needs the boundary (its free components)")
@@ -293,7 +296,7 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         # the tangent singular: the pseudo-inverse would need the whole null space).
         n_nodes = boundary_c.start.shape[0]
         if keeps_blocks:  # BlockNewton's tangent at the iterate before its last step
-            blocks, r0, base = path.kept
+            blocks = path.kept[0]
         else:
             jvp = lambda t: jax.jvp(lambda v: masked_residual(v, args_c), (u,), (t,))[1]
             blocks = tangent_blocks(jvp, n_nodes, jnp.arange(u.shape[0]), np.zeros((n_nodes, 3, 3), bool),
@@ -302,9 +305,11 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         free_nb = free_c.reshape(n_nodes, 9)
         spec = lowest_eigenpairs(blocks, free_nb, n_modes)
         zero = jnp.abs(spec.values) <= singular_tol * spec.scale
-        step_ = block_ldl(blocks, free_nb).solve(r0.reshape(n_nodes, 9, 1)).reshape(-1)
-        ok = loop_ok & jnp.all(jnp.isfinite(step_)) & ~jnp.any(zero)
-        u = jnp.where(ok, base - jnp.where(free_c, step_, 0.0), u)
+        if not keeps_blocks:
+            step_ = block_ldl(blocks, free_nb).solve(r0.reshape(n_nodes, 9, 1)).reshape(-1)
+            ok = loop_ok & jnp.all(jnp.isfinite(step_)) & ~jnp.any(zero)
+            u = jnp.where(ok, base - jnp.where(free_c, step_, 0.0), u)
+        # (BlockNewton's answer is already that step from its kept tangent: u = base - diff)
         return u, jnp.any(zero), spec.scale, spec.values, _modes(spec.vectors.reshape(n_modes, -1)), spec.negative
 
     def unchecked(u):
@@ -458,8 +463,9 @@ def solve_equilibrium(
             the Newton starting guess at the full load (the paper's procedure with an
             elastica guess); with `LoadStepping` an equilibrium at `load_start`.
         load_start: load factor at which the load path starts from `X0`; 0 by default.
-        stepping: how the load is reached: `LoadStepping()` (default: 10 nominal adaptive
-            increments, 25 Newton iterations each) or `DirectSolve()`.
+        stepping: how the load is reached: `LoadStepping()` (default: error-controlled
+            increments, 25 Newton iterations each; it stops at a fold or bifurcation
+            instead of stepping past it) or `DirectSolve()`.
         solver: an optimistix root finder; default (`default_solver`, rtol = atol = 1e-10)
             `DenseNewton`, or `optimistix.Newton` with `BlockTridiagonal`, as `tangent` chooses.
         check: the eigen-check of the tangent at the state reached (`TangentCheck`: lowest
@@ -470,7 +476,8 @@ def solve_equilibrium(
         scales: scales of unknowns and residual (default: rod length, ``E* V_rod``).
         tangent: how the default solver forms and solves the exact tangent: ``"dense"``
             (jacfwd + LU), ``"hessian"`` (element Hessians + block-tridiagonal, O(N):
-            `BlockNewton`), ``"structured"`` (coloured probes + block-tridiagonal, O(N)), or
+            `BlockNewton`), ``"probes"`` (`BlockNewton` with the blocks from coloured
+            probes), ``"structured"`` (coloured probes + block-tridiagonal, O(N)), or
             ``"auto"``: element Hessians above `STRUCTURED_THRESHOLD` free unknowns, dense
             below (a singular tangent, e.g. at k = 0, needs the dense pseudo-inverse
             step).  All give the same Newton iterates to round-off.  Only with the

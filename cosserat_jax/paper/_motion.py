@@ -123,10 +123,19 @@ def vibration(n_elements=32, slenderness=PAPER_SLENDERNESS, *, support="cantilev
     f = np.asarray(vib.frequencies_hz)
     w2 = np.asarray(vib.omega2)
     floor = 1e-4 * bernoulli_euler_hz(rod, support, 1)
-    keep = [i for i in range(len(f)) if f[i] > floor and w2[i] > 0][:modes]
+    elastic = [i for i in range(len(f)) if f[i] > floor and w2[i] > 0][: modes + 2]
+    kind_of = {i: mode_kind(rod, vib.modes[i]) for i in elastic}
+    # a square section's bending pairs are degenerate (equal frequencies to round-off):
+    # within such a cluster the order of the eigensolver is arbitrary, so the modes are
+    # listed by their label, the same whichever solver found them
+    cluster, c = {}, 0
+    for j, i in enumerate(elastic):
+        c += int(j > 0 and f[i] > f[elastic[j - 1]] * (1.0 + 1e-6))
+        cluster[i] = c
+    keep = sorted(elastic, key=lambda i: (cluster[i], kind_of[i]))[:modes]
     kinds, be, counts = [], [], {1: 0, 2: 0}
     for i in keep:
-        kind = mode_kind(rod, vib.modes[i])
+        kind = kind_of[i]
         kinds.append(kind)
         if kind.startswith("bending"):
             plane = int(kind[-1])

@@ -1,11 +1,15 @@
 """Issue 27 item 2: the O(N) pseudo-arclength corrector (Keller's block elimination of the
 bordered system) against the dense one."""
 
-import jax.numpy as jnp
 import numpy as np
 
 from cosserat_jax import paper as problems
-from cosserat_jax._continuation.rod import load_residual_args, rod_residual, rod_residual_blocks, scaled_unknowns
+from cosserat_jax._continuation.rod import (
+    load_residual_args,
+    rod_residual,
+    rod_residual_blocks,
+    scaled_unknowns,
+)
 from cosserat_jax._solver.arclength import PseudoArclength, pseudo_arclength
 from cosserat_jax._static import default_scales
 
