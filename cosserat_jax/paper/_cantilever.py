@@ -214,7 +214,8 @@ def _stable(s: StaticSolution) -> bool:
 def continue_with_stability(rod, boundary, target=1.0, steps=20, *, rtol=1e-6):
     """Natural continuation from zero load that stops where the path loses stability.
 
-    The load factor is stepped in `steps` equal increments (each an adaptive
+    First one error-controlled solve to `target` (`LoadStepping()`); where it ends on a
+    stable state that is the answer.  Otherwise the load factor is stepped in `steps` equal increments (each an adaptive
     `solve_equilibrium` from the previous state, one compilation for all).  When the lowest
     tangent eigenvalue changes sign between two accepted states -- a limit point or a
     bifurcation of the path -- the crossing is bracketed and bisected (`bisect_predicate`)
@@ -227,6 +228,15 @@ def continue_with_stability(rod, boundary, target=1.0, steps=20, *, rtol=1e-6):
         factor of the loss of stability.  A path that fails at its first increment returns
         that failed solution and ``None``.
     """
+    # The error-controlled stepping never steps past a fold or bifurcation (an odd change
+    # of the tangent's inertia): where it reaches the target on a stable state, that state
+    # is the path's, in one solve with one eigen-check instead of `steps` of each.  Its
+    # smallest increment is coarse: a fold below the target fails it quickly, and the
+    # protocol below then locates the loss of stability.
+    fast = solve_equilibrium(rod, boundary, load=target, stepping=LoadStepping(min_increment=1e-3, max_increments=40),
+                             throw=False)
+    if _stable(fast):
+        return fast, None
     stepping = LoadStepping(steps=1)
 
     def solve(lam, X, lam0):
