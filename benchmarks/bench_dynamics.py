@@ -32,7 +32,7 @@ def setup(n):
     P = paper.load_unit(rod, 0.001)
     b = cantilever_boundary(rod.reference, P, 90.0)
     X0 = cj.solve_equilibrium(rod, b, load=1.0).X
-    vib = paper._frequencies(rod, b, rod.reference.nodes, 0.0)
+    vib = cj.natural_frequencies(rod, b, rod.reference.nodes, 0.0)
     w = np.sqrt(np.maximum(np.asarray(vib.omega2), 0.0))
     return rod, b, X0, float(vib.frequencies_hz[0]), float(w.max())
 

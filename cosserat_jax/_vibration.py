@@ -116,7 +116,11 @@ def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0, *, modes: int 
         if boundary.n_free > EIGEN_THRESHOLD:
             rod_p, X_p, b_p = pad_problem(rod, X, boundary)
             free = jnp.asarray(~b_p.fixed.reshape(-1))
-            w2, shapes, _ = _lowest_modes(rod_p, b_p.all_free(), free, X_p, lam, int(modes))
+            w2, shapes, residual = _lowest_modes(rod_p, b_p.all_free(), free, X_p, lam, int(modes))
+            # (converged pairs reach 1e-10; a stalled iteration is an error, not an answer)
+            w2 = eqx.error_if(w2, jnp.max(residual) > 1e-6,
+                              "natural_frequencies: the shift-invert iteration did not converge "
+                              "(relative residual above 1e-6)")
             return Vibration(omega2=w2, frequencies_hz=jnp.sqrt(jnp.maximum(w2, 0.0)) / (2 * jnp.pi),
                              modes=shapes[:, : boundary.n_nodes])
         full = natural_frequencies(rod, boundary, X, lam)

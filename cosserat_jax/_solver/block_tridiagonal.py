@@ -20,7 +20,7 @@ import lineax as lx
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from .._misc.linalg import block_tridiagonal_factor
+from .._misc.linalg import BlockTridiagonalFactor, block_tridiagonal_factor
 
 BLOCK = 9  # (d0*, d1*, d2*) x 3 components per node
 COLOURS = 3  # nodes I and I + 3 never share a row of the tangent
@@ -106,11 +106,10 @@ def tangent_blocks(matvec, n_nodes: int, free_index: Int[Array, " free"], fixed_
     return TangentBlocks(diag=diag, upper=block(1)[:-1], lower=block(-1)[1:])
 
 
-def negative_parity(blocks: TangentBlocks) -> Int[Array, ""]:
+def negative_parity(factor: BlockTridiagonalFactor) -> Int[Array, ""]:
     """The parity (0 or 1) of the number of negative eigenvalues of a symmetric
-    block-tridiagonal matrix: the sign of its determinant, the product of the signs of the
-    block elimination's pivot determinants, O(N)."""
-    factor = block_tridiagonal_factor(blocks.diag, blocks.upper, blocks.lower)
+    block-tridiagonal matrix from its block elimination (`block_tridiagonal_factor`): the
+    sign of its determinant, the product of the signs of the pivot blocks' determinants."""
     negative = jnp.sum(jnp.linalg.det(factor.pivot_inv) < 0)
     return (negative % 2).astype(jnp.int32)
 

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Float
 
-from .._misc.linalg import block_tridiagonal_factor
+from .._misc.linalg import BlockTridiagonalFactor, block_tridiagonal_factor
 from .block_tridiagonal import BLOCK, TangentBlocks
 
 
@@ -104,6 +104,7 @@ def newton_answer(sol: optx.Solution):
 class _BlockNewtonState(eqx.Module):
     y: Float[Array, " n"]
     blocks: TangentBlocks  # dR/dy at y, 9 x 9 blocks
+    factor: BlockTridiagonalFactor  # its block elimination (for further solves with it)
     f: Float[Array, " n"]
     diff: Float[Array, " n"]
 
@@ -115,8 +116,8 @@ class BlockNewton(optx.AbstractRootFinder):
     The tangent comes from ``blocks(y, args)`` (`TangentBlocks`, e.g. the element Hessians of
     `masked_tangent_blocks`) and is solved by block Thomas elimination.  Like `DenseNewton`
     it applies the step computed at the previous iterate at the start of each step, so the
-    value returned is the iterate its state's tangent ``blocks``, residual ``f`` and step
-    ``diff`` belong to (``value - diff`` is `optimistix.Newton`'s answer); iterates and
+    value returned is the iterate its state's tangent ``blocks`` (and their elimination
+    ``factor``), residual ``f`` and step ``diff`` belong to (``value - diff`` is `optimistix.Newton`'s answer); iterates and
     stopping rule are `optimistix.Newton`'s.
 
     Attributes:
@@ -135,7 +136,9 @@ class BlockNewton(optx.AbstractRootFinder):
         if y.ndim != 1 or f_struct.shape != y.shape or y.shape[0] % BLOCK:
             raise ValueError(f"BlockNewton solves R: (9 n,) -> (9 n,); got y {y.shape} and R {f_struct.shape}")
         blocks = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(self.blocks, y, args))
-        return _BlockNewtonState(y=y, blocks=blocks, f=jnp.full(f_struct.shape, jnp.inf, y.dtype),
+        factor = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(
+            lambda b: block_tridiagonal_factor(b.diag, b.upper, b.lower), blocks))
+        return _BlockNewtonState(y=y, blocks=blocks, factor=factor, f=jnp.full(f_struct.shape, jnp.inf, y.dtype),
                                  diff=jnp.zeros_like(y))
 
     def step(self, fn, y, args, options, state: _BlockNewtonState, tags):
@@ -144,8 +147,9 @@ class BlockNewton(optx.AbstractRootFinder):
         f, aux = fn(y, args)
         K = self.blocks(y, args)
         n = K.diag.shape[0]
-        diff = block_tridiagonal_factor(K.diag, K.upper, K.lower).solve(f.reshape(n, BLOCK, 1)).reshape(-1)
-        return y, _BlockNewtonState(y=y, blocks=K, f=f, diff=diff), aux
+        factor = block_tridiagonal_factor(K.diag, K.upper, K.lower)
+        diff = factor.solve(f.reshape(n, BLOCK, 1)).reshape(-1)
+        return y, _BlockNewtonState(y=y, blocks=K, factor=factor, f=f, diff=diff), aux
 
     def terminate(self, fn, y, args, options, state: _BlockNewtonState, tags):
         del fn, y, args, options, tags

@@ -222,10 +222,11 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
        pair's residual ``|K v - lambda v|`` is below ``tol`` times the scale (at most
        `iterations` steps; `Spectrum.residual` says what was reached).
 
-    Where no eigenvalue is negative (a stable state: the common case), steps 2-3 reduce to
-    the shift ``s = -1e-12 G`` just below zero, which makes ``K - s I`` positive definite
-    without the bisections (64 factorisations); the ``extra`` vectors set the subspace
-    iteration's rate, ``lambda_k / lambda_{k+extra+1}``.
+    Where no eigenvalue lies below ``-1e-12 G`` (a stable state: the common case), steps 2-3
+    reduce to the shift ``s = -1e-12 G``, which makes ``K - s I`` positive definite without
+    the bisections (64 factorisations), and the count is 0 (an eigenvalue between
+    ``-1e-12 G`` and 0 is a zero mode to the eigen-check); the ``extra`` vectors set the
+    subspace iteration's rate, ``lambda_k / lambda_{k+extra+1}``.
 
     The number of negative eigenvalues is the count at ``-pivmin`` (a zero eigenvalue left
     out).  Everything is traced (one compiled program per shape).
@@ -236,19 +237,22 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
     count = lambda s: count_below(blocks, free, s, pivmin)
     n_free = jnp.sum(free)
     mask = free[:, :, None].astype(blocks.diag.dtype)
-    negative = count(-2.0 * pivmin)
     scale = jnp.maximum(_largest_magnitude(blocks, mask), jnp.finfo(G.dtype).tiny)
+    # The common case first: no eigenvalue below -1e-12 G (a stable state; |lambda| below
+    # that is a zero mode to the eigen-check), where this factorisation is positive
+    # definite, the one to iterate with, and there is no negative eigenvalue to count.
+    ldl_pd = block_ldl(blocks, free, -1e-12 * G, pivmin)
 
-    def bracketed_shift(_):
+    def bracketed(_):
         x1_lo, x1_hi = _bisect(count, -1.0, 1.0, 1, bisections, G)
         xk_lo, xk_hi = _bisect(count, x1_lo, 1.0, jnp.minimum(k, n_free), bisections, G)
         lo1, hi_k = _sigma(x1_lo, G), _sigma(xk_hi, G)
         # below lambda_1 (count(lo1) = 0) by half the width of the wanted eigenvalues
-        return lo1 - jnp.maximum(0.5 * (hi_k - lo1), 1e-14 * G)
+        shift = lo1 - jnp.maximum(0.5 * (hi_k - lo1), 1e-14 * G)
+        return count(-2.0 * pivmin), block_ldl(blocks, free, shift, pivmin)
 
-    # positive semi-definite (zero eigenvalues are above -2 pivmin): just below zero
-    shift = jax.lax.cond(negative == 0, lambda _: -1e-12 * G, bracketed_shift, None)
-    ldl = block_ldl(blocks, free, shift, pivmin)
+    below = ldl_pd.negative()
+    negative, ldl = jax.lax.cond(below == 0, lambda _: (jnp.zeros_like(below), ldl_pd), bracketed, None)
     p = k + extra
     X = jax.random.normal(jax.random.PRNGKey(0), (n, b, p), blocks.diag.dtype) * mask
 

@@ -228,8 +228,8 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
             parity = (jnp.linalg.slogdet(sol.state.tangent)[0] < 0).astype(jnp.int32)
             return newton_answer(sol), ok, n_it, kept, parity
         if keeps_blocks:
-            kept = (sol.state.blocks, sol.state.f, sol.value)
-            return newton_answer(sol), ok, n_it, kept, negative_parity(sol.state.blocks)
+            kept = (sol.state.blocks, sol.state.factor)
+            return newton_answer(sol), ok, n_it, kept, negative_parity(sol.state.factor)
         return sol.value, ok, n_it, (), jnp.array(-1, jnp.int32)
 
     n_u = u0.shape[0]
@@ -238,8 +238,9 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     if keeps_tangent:
         kept0 = (jnp.zeros((n_u, n_u)), jnp.zeros(n_u), jnp.zeros(n_u))
     elif keeps_blocks:
-        shapes = jax.eval_shape(masked_tangent_blocks, u0, (rod_c, boundary_c, lam0, scales_c, free_c))
-        kept0 = (jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes), jnp.zeros(n_u), u0)
+        blocks0 = jax.eval_shape(masked_tangent_blocks, u0, (rod_c, boundary_c, lam0, scales_c, free_c))
+        factor0 = jax.eval_shape(lambda b: block_tridiagonal_factor(b.diag, b.upper, b.lower), blocks0)
+        kept0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), (blocks0, factor0))
     else:
         kept0 = ()
     def rate(kept, u, lam):
@@ -249,9 +250,8 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
                         (jnp.ones_like(lam),))
         if keeps_tangent:
             return -jnp.linalg.solve(kept[0], dr)
-        K = kept[0]
-        n = K.diag.shape[0]
-        return -block_tridiagonal_factor(K.diag, K.upper, K.lower).solve(dr.reshape(n, 9, 1)).reshape(-1)
+        factor = kept[1]
+        return -factor.solve(dr.reshape(factor.c.shape[0], 9, 1)).reshape(-1)
 
     path = step_load(attempt, u0, lam0, load_sg, step, kept0, rate if (keeps_tangent or keeps_blocks) else None)
     loop_ok = path.reached

@@ -110,7 +110,7 @@ def test_bad_tangent_choice_and_operator_size_are_reported():
 def test_element_hessian_blocks_equal_the_coloured_probes():
     # issue 27 item 4: the element Hessians plus the end moment's work, transformed to the
     # scaled unknowns through rotated end frames, against the 27 probes of the residual
-    from cosserat_jax._static.hessian import masked_tangent_blocks
+    from cosserat_jax._static.hessian import masked_probe_blocks, masked_tangent_blocks
     from cosserat_jax._static.scaling import masked_unknowns
 
     rod = problems.paper_rod(4)
@@ -127,3 +127,7 @@ def test_element_hessian_blocks_equal_the_coloured_probes():
     K = np.asarray(probes.as_dense())
     # the same second derivatives by two association orders: round-off of the O(1) entries
     np.testing.assert_allclose(np.asarray(hess.as_dense()), K, rtol=0, atol=1e-12 * np.abs(K).max())
+    # tangent="probes" hands BlockNewton the probes' blocks of the masked residual
+    probe_blocks = jax.jit(masked_probe_blocks)(u, (rod, b_all, lam, sc, free_flat))
+    np.testing.assert_allclose(np.asarray(probe_blocks.as_dense()), K, rtol=0, atol=1e-12 * np.abs(K).max())
+    assert isinstance(choose_solver(b, None, "probes"), cj.BlockNewton)
