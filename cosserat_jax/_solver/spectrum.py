@@ -228,8 +228,9 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
     ``-1e-12 G`` and 0 is a zero mode to the eigen-check); the ``extra`` vectors set the
     subspace iteration's rate, ``lambda_k / lambda_{k+extra+1}``.
 
-    The number of negative eigenvalues is the count at ``-pivmin`` (a zero eigenvalue left
-    out).  Everything is traced (one compiled program per shape).
+    The number of negative eigenvalues is the count at ``-2 pivmin`` (a zero eigenvalue left
+    out), or 0 where none lies below ``-1e-12 G``.  Everything is traced (one compiled
+    program per shape).
     """
     n, b = free.shape
     G = gershgorin_bound(blocks, free)
