@@ -127,7 +127,7 @@ def configure() -> None:
 
 
 def initialize_distributed(coordinator_address: str | None = None, num_processes: int | None = None,
-                           process_id: int | None = None) -> None:
+                           process_id: int | None = None, *, timeout_s: int = 300) -> None:
     """Join a multi-process JAX run (`jax.distributed.initialize`), so that `solve_batch`
     and ``cosserat-jax sweep --distributed`` split their load cases over every process's
     devices and gather the results on each (process 0 reports them).
@@ -137,6 +137,7 @@ def initialize_distributed(coordinator_address: str | None = None, num_processes
     the cluster from its environment -- under SLURM ``srun`` sets everything (one task per
     process) -- otherwise give all three, e.g. ``("10.0.0.1:4321", 2, 0)`` and
     ``("10.0.0.1:4321", 2, 1)``; the coordinator is process 0's host and a free port.
+    A process that cannot reach the coordinator within `timeout_s` seconds raises.
     """
     import jax
 
@@ -144,6 +145,31 @@ def initialize_distributed(coordinator_address: str | None = None, num_processes
         raise ValueError(f"num_processes must be >= 1, got {num_processes}")
     if process_id is not None and num_processes is not None and not 0 <= process_id < num_processes:
         raise ValueError(f"process_id must be in [0, {num_processes - 1}], got {process_id}")
+    if timeout_s < 1:
+        raise ValueError(f"timeout_s must be >= 1 s, got {timeout_s}")
+    if coordinator_address is not None and process_id not in (None, 0):
+        # JAX's client aborts the whole process when it cannot connect: find that out first
+        _wait_for_coordinator(coordinator_address, timeout_s)
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     jax.distributed.initialize(coordinator_address=coordinator_address, num_processes=num_processes,
-                               process_id=process_id)
+                               process_id=process_id, initialization_timeout=int(timeout_s))
+
+
+def _wait_for_coordinator(address: str, timeout_s: float) -> None:
+    """Return once ``HOST:PORT`` accepts a TCP connection; `ConnectionError` after
+    `timeout_s` seconds of trying."""
+    import socket
+    import time
+
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"coordinator_address must be HOST:PORT, got {address!r}")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=1.0):
+                return
+        except OSError as e:
+            if time.monotonic() >= deadline:
+                raise ConnectionError(f"no coordinator at {address} after {timeout_s} s ({e})") from None
+            time.sleep(0.2)

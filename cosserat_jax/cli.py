@@ -145,7 +145,17 @@ def _sweep(args) -> int:
         if (args.process_id is not None and args.num_processes is not None
                 and not 0 <= args.process_id < args.num_processes):
             return _fail(f"--process-id must be in [0, {args.num_processes - 1}], got {args.process_id}", 2)
-        initialize_distributed(args.coordinator, args.num_processes, args.process_id)
+        host, _, port = (args.coordinator or "").rpartition(":")
+        if args.coordinator is not None and not (host and port.isdigit()):
+            return _fail(f"--coordinator must be HOST:PORT, got {args.coordinator!r}", 2)
+        if args.init_timeout < 1:
+            return _fail(f"--init-timeout must be >= 1 s, got {args.init_timeout}", 2)
+        try:
+            initialize_distributed(args.coordinator, args.num_processes, args.process_id,
+                                   timeout_s=args.init_timeout)
+        except Exception as e:  # unreachable coordinator, a cluster JAX cannot detect, ...
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            return _fail(f"--distributed: could not join the run ({first})", 1)
     from . import paper
 
     try:
@@ -293,6 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--coordinator", default=None, help="HOST:PORT of process 0 (default: from SLURM)")
     sw.add_argument("--num-processes", type=int, default=None)
     sw.add_argument("--process-id", type=int, default=None)
+    sw.add_argument("--init-timeout", type=int, default=120,
+                    help="seconds to wait for the other processes to join (default 120)")
     sw.set_defaults(func=_sweep)
 
     vb = sub.add_parser("vibrate", help="natural frequencies and mode kinds (eigen-analysis)")

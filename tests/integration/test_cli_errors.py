@@ -43,6 +43,10 @@ BAD = [  # (argv, the field the message must name)
      "--num-processes"),
     (["sweep", "--loads", "0.001:0.01:2", "--elements", "4", "--distributed", "--num-processes", "2",
       "--process-id", "2"], "--process-id"),
+    (["sweep", "--loads", "0.001:0.01:2", "--elements", "4", "--distributed", "--coordinator", "nohost"],
+     "--coordinator"),
+    (["sweep", "--loads", "0.001:0.01:2", "--elements", "4", "--distributed", "--init-timeout", "0"],
+     "--init-timeout"),
     (["vibrate", "--elements", "4", "--slenderness", "-1"], "--slenderness"),
     (["vibrate", "--elements", "4", "--modes", "0"], "--modes"),
     (["release", "--elements", "4", "--load", "0.001", "--periods", "0"], "--periods"),
@@ -83,6 +87,16 @@ def test_infeasible_requests_say_why_in_valid_json(capsys, tmp_path):
     res = _strict_json(out)
     assert code == 1 and res["converged"] is False and res["reason"]
     assert len(err) == 1
+
+
+def test_a_distributed_sweep_without_its_coordinator_exits_1_with_one_line(capsys):
+    # nothing listens on port 1: the process gives up after --init-timeout, before JAX's
+    # own client would abort the whole process
+    code, out, err = _run(["sweep", "--loads", "0.001:0.01:2", "--elements", "4", "--distributed",
+                           "--coordinator", "127.0.0.1:1", "--num-processes", "2", "--process-id", "1",
+                           "--init-timeout", "1", "--json"], capsys)
+    assert code == 1 and out == ""
+    assert len(err) == 1 and "coordinator" in err[0]
 
 
 def test_a_failure_inside_a_handler_is_one_line_and_json(capsys, monkeypatch):
