@@ -38,7 +38,7 @@ from .._misc.search import illinois
 from .._misc.validate import check_int_at_least, check_positive, require_x64
 from .._solution import CONTINUATION_RESULTS
 from .block_tridiagonal import BLOCK, TangentBlocks
-from .newton import DenseNewton, newton_answer
+from .newton import DenseNewton, KeptTangentNewton, newton_answer
 from .spectrum import lowest_eigenpairs
 
 
@@ -198,45 +198,64 @@ class BorderedJacobian(eqx.Module):
         return jnp.concatenate([b - dl * a, dl[None]])
 
 
+class _BorderedNewtonState(eqx.Module):
+    y: Array
+    jacobian: BorderedJacobian  # at y
+    f: Array
+    diff: Array
+
+
+class BorderedNewton(KeptTangentNewton):
+    """Newton on the augmented system of the corrector with the bordered step by block
+    elimination; the iterates and stopping rule of `DenseNewton` (`KeptTangentNewton`).
+
+    Attributes:
+        rtol, atol: tolerances of the Cauchy termination.
+        linearise: ``(y, args) -> (F, BorderedJacobian, step)`` at ``y`` (static).
+        norm: the norm of the criterion.
+    """
+
+    rtol: float
+    atol: float
+    linearise: Callable = eqx.field(static=True)
+    norm: Callable = eqx.field(static=True, default=optx.max_norm)
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags) -> _BorderedNewtonState:
+        del fn, options, aux_struct, tags
+        J = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(self.linearise, y, args)[1])
+        return _BorderedNewtonState(y=y, jacobian=J, f=jnp.full(f_struct.shape, jnp.inf, y.dtype),
+                                    diff=jnp.zeros_like(y))
+
+    def step(self, fn, y, args, options, state: _BorderedNewtonState, tags):
+        del fn, options, tags
+        y = y - state.diff
+        f, J, diff = self.linearise(y, args)
+        return y, _BorderedNewtonState(y=y, jacobian=J, f=f, diff=diff), None
+
+
 def _correct_bordered_impl(fun, tangent_blocks, max_newton, tol, y_pred, y_c, t, ds, args, lam_scale):
-    """`_correct_impl` with the bordered Newton step by block elimination (`BorderedJacobian`):
-    the iterates and stopping rule of `DenseNewton` on the augmented system, O(N) per step.
-    ``tangent_blocks(u, lam, args) -> (TangentBlocks, free (n, 9))`` is ``R_u``."""
+    """`_correct_impl` with the bordered Newton step by block elimination (`BorderedNewton`,
+    `BorderedJacobian`): O(N) per step.  ``tangent_blocks(u, lam, args) -> (TangentBlocks,
+    free (n, 9))`` is ``R_u``."""
     m = y_pred.shape[0] - 1
 
-    def F(y):
+    def F(y, _):
         r = fun(y[:m], y[m] * lam_scale, args)
         return jnp.concatenate([r, (jnp.dot(t, y - y_c) - ds)[None]])
 
-    def linearise(y):
+    def linearise(y, _):
         # R and R_lam lam_scale in one forward pass; R_u as blocks
         r, g = jax.jvp(lambda l: fun(y[:m], l * lam_scale, args), (y[m],), (jnp.ones_like(y[m]),))
         blocks, free = tangent_blocks(y[:m], y[m] * lam_scale, args)
-        Jb = BorderedJacobian(blocks=blocks, free=free, g=g)
-        fy = jnp.concatenate([r, (jnp.dot(t, y - y_c) - ds)[None]])
-        return fy, Jb, Jb.bordered_solve(t, fy[:m], fy[m])
+        J = BorderedJacobian(blocks=blocks, free=free, g=g)
+        f = jnp.concatenate([r, (jnp.dot(t, y - y_c) - ds)[None]])
+        return f, J, J.bordered_solve(t, f[:m], f[m])
 
-    def cond(c):
-        it, _, _, _, done = c
-        return (it < max_newton) & ~done
-
-    def body(c):
-        it, y, diff, _, _ = c
-        y = y - diff
-        f, Jb, diff = linearise(y)
-        y_small = jnp.max(jnp.abs(diff) / (tol + tol * jnp.abs(y))) < 1
-        f_small = jnp.max(jnp.abs(f) / tol) < 1
-        finite = jnp.all(jnp.isfinite(diff))
-        return it + 1, y, diff, Jb, (y_small & f_small) | ~finite
-
-    # the first step linearises at y_pred itself, as DenseNewton's does
-    zero = jnp.zeros_like(y_pred)
-    J_init = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(linearise, y_pred)[1])
-    its, y, diff, Jb, done = jax.lax.while_loop(cond, body, (jnp.array(0), y_pred, zero, J_init, jnp.array(False)))
-    y_new = y - diff
-    r = F(y_new)
-    ok = done & jnp.all(jnp.isfinite(diff)) & jnp.all(jnp.isfinite(r))
-    return y_new, ok, its, Jb
+    sol = optx.root_find(F, BorderedNewton(rtol=tol, atol=tol, linearise=linearise), y_pred, None,
+                         max_steps=max_newton, throw=False)
+    y = newton_answer(sol)  # the last step applied
+    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(F(y, None)))
+    return y, ok, sol.stats["num_steps"], sol.state.jacobian
 
 
 correct_bordered = eqx.filter_jit(_correct_bordered_impl)

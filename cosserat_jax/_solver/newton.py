@@ -31,7 +31,30 @@ class _DenseNewtonState(eqx.Module):
     diff: Float[Array, " n"]  # the Newton step from it, applied by the next step
 
 
-class DenseNewton(optx.AbstractRootFinder):
+class KeptTangentNewton(optx.AbstractRootFinder):
+    """The termination and answer of a Newton method whose state keeps its iterate ``y``,
+    residual ``f`` and step ``diff`` (`DenseNewton`, `BlockNewton`, the arclength's
+    `BorderedNewton`); subclasses have ``rtol``, ``atol`` and ``norm``."""
+
+    def terminate(self, fn, y, args, options, state, tags):
+        del fn, y, args, options, tags
+        # optimistix's Cauchy test: the step against the scale of the iterate it was
+        # computed at (optimistix passes the previous iterate here: ours is in the state),
+        # the residual against atol
+        y_small = self.norm(jnp.abs(state.diff) / (self.atol + self.rtol * jnp.abs(state.y))) < 1
+        f_small = self.norm(jnp.abs(state.f) / self.atol) < 1
+        # a non-finite step (a NaN residual where J <= 0, a singular tangent) stops the
+        # solve at once, as lineax's check of the solution stops optimistix.Newton
+        finite = jnp.all(jnp.isfinite(state.diff))
+        result = optx.RESULTS.where(finite, optx.RESULTS.successful, optx.RESULTS.nonfinite)
+        return (y_small & f_small) | ~finite, result
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        del fn, args, options, state, tags, result
+        return y, aux, {}
+
+
+class DenseNewton(KeptTangentNewton):
     """Newton's method with the dense exact tangent (`jax.jacfwd`, LU-solved) for a root of
     ``fn: (n,) -> (n,)``; an `optimistix` root finder (`optimistix.root_find`).
 
@@ -71,33 +94,11 @@ class DenseNewton(optx.AbstractRootFinder):
         K, (f, aux) = jax.jacfwd(value, has_aux=True)(y)
         return y, _DenseNewtonState(y=y, tangent=K, f=f, diff=jnp.linalg.solve(K, f)), aux
 
-    def terminate(self, fn, y, args, options, state: _DenseNewtonState, tags):
-        del fn, y, args, options, tags
-        return _cauchy_terminate(self, state)
-
-    def postprocess(self, fn, y, aux, args, options, state, tags, result):
-        del fn, args, options, state, tags, result
-        return y, aux, {}
-
-
-def _cauchy_terminate(solver, state):
-    """`optimistix.Newton`'s Cauchy test on a state that keeps its iterate ``y``, residual
-    ``f`` and step ``diff``: ``(done, result)``."""
-    # optimistix's Cauchy test: the step against the scale of the iterate it was computed
-    # at (optimistix passes the previous iterate here: ours is in the state), the
-    # residual against atol
-    y_small = solver.norm(jnp.abs(state.diff) / (solver.atol + solver.rtol * jnp.abs(state.y))) < 1
-    f_small = solver.norm(jnp.abs(state.f) / solver.atol) < 1
-    # a non-finite step (a NaN residual where J <= 0, a singular tangent) stops the
-    # solve at once, as lineax's check of the solution stops optimistix.Newton
-    finite = jnp.all(jnp.isfinite(state.diff))
-    result = optx.RESULTS.where(finite, optx.RESULTS.successful, optx.RESULTS.nonfinite)
-    return (y_small & f_small) | ~finite, result
 
 
 def newton_answer(sol: optx.Solution):
-    """`optimistix.Newton`'s answer from a `DenseNewton` or `BlockNewton` solution: its last iterate with the
-    step kept in its state applied."""
+    """`optimistix.Newton`'s answer from a `DenseNewton` or `BlockNewton` solution: its
+    last iterate with the step kept in its state applied."""
     return sol.value - sol.state.diff
 
 
@@ -109,7 +110,7 @@ class _BlockNewtonState(eqx.Module):
     diff: Float[Array, " n"]
 
 
-class BlockNewton(optx.AbstractRootFinder):
+class BlockNewton(KeptTangentNewton):
     """Newton's method with the exact block-tridiagonal tangent of a rod, O(N) per step; an
     `optimistix` root finder for ``fn: (9 (N+1),) -> (9 (N+1),)``.
 
@@ -117,8 +118,8 @@ class BlockNewton(optx.AbstractRootFinder):
     `masked_tangent_blocks`) and is solved by block Thomas elimination.  Like `DenseNewton`
     it applies the step computed at the previous iterate at the start of each step, so the
     value returned is the iterate its state's tangent ``blocks`` (and their elimination
-    ``factor``), residual ``f`` and step ``diff`` belong to (``value - diff`` is `optimistix.Newton`'s answer); iterates and
-    stopping rule are `optimistix.Newton`'s.
+    ``factor``), residual ``f`` and step ``diff`` belong to (``value - diff`` is
+    `optimistix.Newton`'s answer); iterates and stopping rule are `optimistix.Newton`'s.
 
     Attributes:
         rtol, atol: tolerances of the Cauchy termination.
@@ -151,10 +152,3 @@ class BlockNewton(optx.AbstractRootFinder):
         diff = factor.solve(f.reshape(n, BLOCK, 1)).reshape(-1)
         return y, _BlockNewtonState(y=y, blocks=K, factor=factor, f=f, diff=diff), aux
 
-    def terminate(self, fn, y, args, options, state: _BlockNewtonState, tags):
-        del fn, y, args, options, tags
-        return _cauchy_terminate(self, state)
-
-    def postprocess(self, fn, y, aux, args, options, state, tags, result):
-        del fn, args, options, state, tags, result
-        return y, aux, {}

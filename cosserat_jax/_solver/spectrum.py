@@ -186,6 +186,28 @@ def matvec(blocks: TangentBlocks, x: Float[Array, "n b k"]) -> Float[Array, "n b
     return out.at[1:].add(blocks.lower @ x[:-1])
 
 
+def _subspace_iteration(apply, rayleigh_ritz, mask, p, k, iterations, tol):
+    """Subspace iteration with the operator `apply` on `p` vectors (a fixed random start,
+    zero at prescribed components), a Rayleigh-Ritz projection each step, until the `k`
+    wanted pairs' residuals are below `tol` or after `iterations` steps:
+    ``(steps, theta (p,), V (n, b, p), residual (k,))``."""
+    n, b = mask.shape[:2]
+    X = jax.random.normal(jax.random.PRNGKey(0), (n, b, p), mask.dtype) * mask
+
+    def cond(c):
+        it, _, res = c
+        return (it < iterations) & (jnp.max(res) > tol)
+
+    def body(c):
+        it, X, _ = c
+        _, V, res = rayleigh_ritz(apply(X))
+        return it + 1, V, res
+
+    steps, X, _ = jax.lax.while_loop(cond, body, (0, X, jnp.full((k,), jnp.inf, X.dtype)))
+    theta, V, res = rayleigh_ritz(X)
+    return steps, theta, V, res
+
+
 class Spectrum(eqx.Module):
     """The low end of a tangent's spectrum, from `lowest_eigenpairs`.
 
@@ -255,7 +277,6 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
     below = ldl_pd.negative()
     negative, ldl = jax.lax.cond(below == 0, lambda _: (jnp.zeros_like(below), ldl_pd), bracketed, None)
     p = k + extra
-    X = jax.random.normal(jax.random.PRNGKey(0), (n, b, p), blocks.diag.dtype) * mask
 
     def rayleigh_ritz(Y):
         Q, _ = jnp.linalg.qr(Y.reshape(n * b, p))
@@ -267,17 +288,8 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
         R = jnp.einsum("nbi,ij->nbj", KQ, W) - V * theta
         return theta, V, jnp.linalg.norm(R.reshape(n * b, p), axis=0)[:k] / scale
 
-    def cond(c):
-        it, _, res = c
-        return (it < iterations) & (jnp.max(res) > tol)
-
-    def body(c):
-        it, X, _ = c
-        _, V, res = rayleigh_ritz(ldl.solve(X) * mask)
-        return it + 1, V, res
-
-    steps, X, _ = jax.lax.while_loop(cond, body, (0, X, jnp.full((k,), jnp.inf, X.dtype)))
-    theta, V, res = rayleigh_ritz(X)
+    steps, theta, V, res = _subspace_iteration(lambda X: ldl.solve(X) * mask, rayleigh_ritz, mask, p, k,
+                                               iterations, tol)
     theta, V = theta[:k], V[:, :, :k]
     return Spectrum(values=theta, vectors=jnp.moveaxis(V, -1, 0), negative=negative, scale=scale, residual=res,
                     iterations=steps)
@@ -335,7 +347,6 @@ def lowest_generalized_eigenpairs(K: TangentBlocks, M: TangentBlocks, free: Bool
     j = jnp.where(jnp.any(below == 0), j, sigmas.shape[0] - 1)
     ldl = block_ldl(_combine(K, M, sigmas[j]), free, 0.0, pivmin)
     p = k + extra
-    X = jax.random.normal(jax.random.PRNGKey(0), (n, b, p), K.diag.dtype) * mask
 
     def rayleigh_ritz(Y):
         Q, _ = jnp.linalg.qr(Y.reshape(n * b, p))
@@ -356,16 +367,7 @@ def lowest_generalized_eigenpairs(K: TangentBlocks, M: TangentBlocks, free: Bool
         ref = jnp.maximum(jnp.abs(theta), 1e-5 * rho) * jnp.linalg.norm(MV.reshape(n * b, p), axis=0)
         return theta, V, (R / ref)[:k]
 
-    def cond(c):
-        it, _, res = c
-        return (it < iterations) & (jnp.max(res) > tol)
-
-    def body(c):
-        it, X, _ = c
-        _, V, res = rayleigh_ritz(ldl.solve(matvec(M, X) * mask) * mask)
-        return it + 1, V, res
-
-    steps, X, _ = jax.lax.while_loop(cond, body, (0, X, jnp.full((k,), jnp.inf, X.dtype)))
-    theta, V, res = rayleigh_ritz(X)
+    steps, theta, V, res = _subspace_iteration(lambda X: ldl.solve(matvec(M, X) * mask) * mask, rayleigh_ritz,
+                                               mask, p, k, iterations, tol)
     return GeneralizedSpectrum(values=theta[:k], vectors=jnp.moveaxis(V[:, :, :k], -1, 0), residual=res,
                                below_shift=below[j], iterations=steps)

@@ -20,7 +20,6 @@ program).
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 import lineax as lx
 import optimistix as optx
 from jaxtyping import Array, Bool, Float
@@ -34,7 +33,7 @@ from .._model.rod import Rod
 from .._padding import pad_problem
 from .._potential import min_jacobian
 from .._solution import RESULTS, StaticSolution
-from .._solver.block_tridiagonal import BlockTridiagonal, default_probe_batch, negative_parity, tangent_blocks
+from .._solver.block_tridiagonal import BlockTridiagonal, negative_parity
 from .._solver.load_stepping import DirectSolve, LoadStepping, StepSettings, step_load
 from .._solver.newton import BlockNewton, DenseNewton, newton_answer
 from .._solver.spectrum import block_ldl, lowest_eigenpairs
@@ -238,11 +237,12 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     if keeps_tangent:
         kept0 = (jnp.zeros((n_u, n_u)), jnp.zeros(n_u), jnp.zeros(n_u))
     elif keeps_blocks:
-        blocks0 = jax.eval_shape(masked_tangent_blocks, u0, (rod_c, boundary_c, lam0, scales_c, free_c))
+        blocks0 = jax.eval_shape(solver.blocks, u0, (rod_c, boundary_c, lam0, scales_c, free_c))
         factor0 = jax.eval_shape(lambda b: block_tridiagonal_factor(b.diag, b.upper, b.lower), blocks0)
         kept0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), (blocks0, factor0))
     else:
         kept0 = ()
+
     def rate(kept, u, lam):
         # du/dlam = -K^{-1} dR/dlam with the tangent the last accepted Newton solve kept
         # (at its last iterate, as good as at u): the tangent predictor of the next increment
@@ -298,9 +298,7 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         if keeps_blocks:  # BlockNewton's tangent at the iterate before its last step
             blocks = path.kept[0]
         else:
-            jvp = lambda t: jax.jvp(lambda v: masked_residual(v, args_c), (u,), (t,))[1]
-            blocks = tangent_blocks(jvp, n_nodes, jnp.arange(u.shape[0]), np.zeros((n_nodes, 3, 3), bool),
-                                    default_probe_batch())
+            blocks = masked_probe_blocks(u, args_c)
             r0, base = masked_residual(u, args_c), u
         free_nb = free_c.reshape(n_nodes, 9)
         spec = lowest_eigenpairs(blocks, free_nb, n_modes)
@@ -467,7 +465,7 @@ def solve_equilibrium(
             increments, 25 Newton iterations each; it stops at a fold or bifurcation
             instead of stepping past it) or `DirectSolve()`.
         solver: an optimistix root finder; default (`default_solver`, rtol = atol = 1e-10)
-            `DenseNewton`, or `optimistix.Newton` with `BlockTridiagonal`, as `tangent` chooses.
+            `DenseNewton` or `BlockNewton`, as `tangent` chooses.
         check: the eigen-check of the tangent at the state reached (`TangentCheck`: lowest
             eigenvalues and modes, a singular tangent reported as
             `RESULTS.singular_tangent` instead of returning an arbitrary state, the number of

@@ -8,16 +8,15 @@ eigen-analysis.
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .._boundary import Boundary
 from .._custom_types import Directors
 from .._model.rod import Rod
-from .._solver.block_tridiagonal import TangentBlocks, default_probe_batch, tangent_blocks
+from .._solver.block_tridiagonal import TangentBlocks
 from .._solver.spectrum import Spectrum, lowest_eigenpairs
-from .scaling import Scales, default_scales, masked_residual, masked_unknowns
+from .hessian import masked_probe_blocks
+from .scaling import Scales, default_scales, masked_unknowns
 
 
 @eqx.filter_jit
@@ -34,9 +33,7 @@ def tangent_blocks_at(rod: Rod, boundary: Boundary, X: Directors, lam=1.0, scale
     b_all = boundary.all_free()
     args = (rod, b_all, lam, scales, free)
     u = masked_unknowns(b_all, scales, jnp.asarray(X, jnp.float64), lam)
-    jvp = lambda t: jax.jvp(lambda v: masked_residual(v, args), (u,), (t,))[1]
-    blocks = tangent_blocks(jvp, n, jnp.arange(u.shape[0]), np.zeros((n, 3, 3), bool), default_probe_batch())
-    return blocks, free.reshape(n, 9)
+    return masked_probe_blocks(u, args), free.reshape(n, 9)
 
 
 def tangent_spectrum(rod: Rod, boundary: Boundary, X: Directors, lam=1.0, k: int = 6,
