@@ -72,9 +72,11 @@ from ._model.section import SECTION_SHAPES as SECTION_SHAPES, Section as Section
 from ._boundary import Boundary as Boundary, moment_work as moment_work, rotation_matrix as rotation_matrix
 from ._damping import (
     Damping as Damping,
+    Rayleigh as Rayleigh,
     damping_forces as damping_forces,
     dissipation_rate as dissipation_rate,
     dissipative_couples as dissipative_couples,
+    rayleigh_forces as rayleigh_forces,
 )
 from ._mass import MassOperator as MassOperator, mass_operator as mass_operator
 from ._misc.buckets import PAD_MULTIPLE as PAD_MULTIPLE, padded_elements as padded_elements
@@ -123,7 +125,14 @@ from ._solver.tangent_check import TangentCheck as TangentCheck
 
 # ---------------------------------------------------------------- statics, dynamics, vibration, elastica
 from ._dynamics import (
+    METHODS as METHODS,
+    EnergyMomentum as EnergyMomentum,
+    GeneralizedAlpha as GeneralizedAlpha,
+    MechanicalTerm as MechanicalTerm,
+    NewtonStepHalving as NewtonStepHalving,
     Trajectory as Trajectory,
+    discrete_gradient as discrete_gradient,
+    solver_named as solver_named,
     angular_momentum as angular_momentum,
     implicit_solver as implicit_solver,
     kinetic_energy as kinetic_energy,

@@ -9,6 +9,7 @@ from jaxtyping import Array, Float
 from ._custom_types import Directors
 from ._misc.linalg import inv3
 from ._misc.validate import check_nonnegative, concrete
+from ._model.energy import strain_energy
 from ._model.kinematics import director_velocities, element_directors
 from ._model.rod import Rod
 
@@ -91,3 +92,44 @@ def damping_forces(rod: Rod, damping: Damping, X: Directors, Xdot: Directors) ->
     t = dissipative_couples(rod, damping, X, Xdot)
     _, pullback = jax.vjp(lambda Y: element_directors(Y, rod.reference.elements.length), X)
     return pullback(t)[0]
+
+
+class Rayleigh(eqx.Module):
+    """Rayleigh damping ``C = alpha M + beta K``, as structural codes use it.
+
+    The dissipative force is ``alpha M Xdot + beta K(X) Xdot`` with ``M`` the mass operator
+    (147) and ``K(X)`` the current tangent stiffness of the strain energy (one
+    Jacobian-vector product of the internal forces).  The mass-proportional part acts on
+    absolute velocities, so it damps rigid motions as well; the stiffness-proportional
+    part is the linearised (not objective) form, exact for small motions about an
+    unstressed or equilibrium state.  A mode of frequency ``w`` is damped with the ratio
+    ``zeta = alpha / (2 w) + beta w / 2``.
+
+    Attributes:
+        alpha: mass-proportional coefficient [1/s] (>= 0).
+        beta: stiffness-proportional coefficient [s] (>= 0).
+    """
+
+    alpha: Float[Array, ""] = 0.0
+    beta: Float[Array, ""] = 0.0
+
+    def __check_init__(self):
+        for name in ("alpha", "beta"):
+            check_nonnegative(name, getattr(self, name))
+
+    @property
+    def is_zero(self) -> bool:
+        """True when both coefficients are concretely zero."""
+        vals = [concrete(self.alpha), concrete(self.beta)]
+        return all(v is not None and np.all(v == 0) for v in vals)
+
+
+def rayleigh_forces(rod: Rod, rayleigh: Rayleigh, mass_mv, X: Directors, Xdot: Directors) -> Directors:
+    """Nodal Rayleigh forces ``alpha M Xdot + beta K(X) Xdot`` (N+1, 3, 3).
+
+    ``mass_mv`` applies the mass operator (`MassOperator.mv`); ``K(X) Xdot`` is the
+    directional derivative of the internal forces ``dE/dX`` (no tangent is formed).
+    """
+    grad = jax.grad(lambda Y: strain_energy(rod, Y))
+    _, kv = jax.jvp(grad, (X,), (Xdot,))
+    return rayleigh.alpha * mass_mv(Xdot) + rayleigh.beta * kv

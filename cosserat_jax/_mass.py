@@ -81,3 +81,26 @@ def mass_operator(rod: Rod) -> MassOperator:
     diag = jnp.zeros((n, 3, 3))
     diag = diag.at[:-1].add(Me[:, :3, :3]).at[1:].add(Me[:, 3:, 3:])
     return MassOperator(diag=diag, upper=Me[:, :3, 3:])
+
+
+def local_mass_blocks(mass: MassOperator, frames, keep):
+    """``M`` as 9 x 9 blocks in the local components of a boundary's frames, with the rows
+    and columns of the prescribed components zeroed.
+
+    Arguments:
+        mass: the `MassOperator`.
+        frames: (N+1, 3, 3, 3) local frames ``[node, director, local, xyz]``
+            (`Boundary.frames_at`).
+        keep: (N+1, 9) 1.0 at the free components, 0.0 at the prescribed ones.
+
+    Returns:
+        ``(diag, upper)``: (N+1, 9, 9) and (N, 9, 9) blocks [kg, kg m, ...];
+        ``M_loc[(j a), (l b)] = sum_c F[j, a, c] m[j, l] F[l, b, c]`` between node pairs.
+    """
+
+    def blocks(m, Fi, Fj):
+        return jnp.einsum("njac,njl,nlbc->njalb", Fi, m, Fj).reshape(m.shape[0], 9, 9)
+
+    diag = blocks(mass.diag, frames, frames) * keep[:, :, None] * keep[:, None, :]
+    upper = blocks(mass.upper, frames[:-1], frames[1:]) * keep[:-1, :, None] * keep[1:, None, :]
+    return diag, upper

@@ -111,6 +111,10 @@ class DYNAMICS_RESULTS(diffrax.RESULTS):  # pyright: ignore
         "An element's J or det(Fbar) fell to `jacobian_floor` (the rod is inverting, J <= 0)."
     )
     nonfinite_state = "The state became non-finite (the integration blew up)."
+    newton_failed = (
+        "The Newton iteration of an implicit step did not converge, even at the smallest step "
+        "(dt0 halved down to NewtonStepHalving.min_fraction)."
+    )
 
 
 class FIT_RESULTS(optx.RESULTS):  # pyright: ignore

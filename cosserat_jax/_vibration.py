@@ -15,7 +15,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._boundary import Boundary
-from ._mass import mass_operator
+from ._mass import local_mass_blocks, mass_operator
 from ._misc.arrays import to_jax, traced
 from ._misc.linalg import generalized_eigh
 from ._model.rod import Rod
@@ -64,15 +64,6 @@ def _bucket_matrices(rod: Rod, all_free: Boundary, X, lam):
     return K, M, all_free.frames_at(jnp.asarray(lam, jnp.float64))
 
 
-def _local_blocks(a, frames):
-    """A family operator (n, 3, 3) acting alike on x, y, z as 9 x 9 blocks in the local
-    components of node pairs: ``F_I (a kron I_3) F_J^T`` (`frames` (n_rows, 3, 3, 3) and
-    (n_cols, ...) given as a pair)."""
-    Fi, Fj = frames
-    # K_loc[(i a), (j c)] = sum_b Fi[i, a, b] a[i, j] Fj[j, c, b]
-    return jnp.einsum("niab,nij,njcb->niajc", Fi, a, Fj).reshape(a.shape[0], 9, 9)
-
-
 @eqx.filter_jit
 def _lowest_modes(rod: Rod, all_free: Boundary, free, X, lam, k: int):
     """The `k` lowest pairs of ``K v = w2 M v`` by `lowest_generalized_eigenpairs`, and the
@@ -84,8 +75,7 @@ def _lowest_modes(rod: Rod, all_free: Boundary, free, X, lam, k: int):
     mop = mass_operator(rod)
     F = all_free.frames_at(lam)  # (n, 3, 3, 3): [node, director, local, xyz]
     keep = free.reshape(-1, 9).astype(F.dtype)
-    diag = _local_blocks(mop.diag, (F, F)) * keep[:, :, None] * keep[:, None, :]
-    upper = _local_blocks(mop.upper, (F[:-1], F[1:])) * keep[:-1, :, None] * keep[1:, None, :]
+    diag, upper = local_mass_blocks(mop, F, keep)
     M = TangentBlocks(diag=diag, upper=upper, lower=jnp.swapaxes(upper, 1, 2))
     spec = lowest_generalized_eigenpairs(K, M, free.reshape(-1, 9), k)
     local = spec.vectors.reshape((k,) + all_free.start.shape)

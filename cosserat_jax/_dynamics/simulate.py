@@ -1,27 +1,13 @@
-"""Dynamics: the equations of motion (147)-(148) of the free nodal directors, through diffrax.
+"""Dynamics through diffrax: `simulate` and its `Trajectory`.
 
-The unknowns are the free local components ``u`` of a `Boundary` and their rates ``v``.  The
-nodal directors are ``X(u, t) = boundary.full(u, motion(t))`` -- affine in ``u``, so the
-prescribed components may move in time and the local frames may rotate.  Lagrange's
-equations of ``1/2 Xdot . M Xdot - Pi`` give
-
-    ``A^T M A  a = A^T (f_ext - f_int - f_damp - M c)``,   ``A = dX/du``,
-    ``c = d^2/ds^2 X(u + s v, t + s)`` at ``s = 0`` (the acceleration with ``a = 0``),
-
-with ``M`` the banded mass operator (147), ``f_int = dE/dX`` (forces by autodiff of the
-strain energy), ``f_ext`` the dead loads and the body force (B.2) at load factor
-``load(t)`` and ``f_damp`` the dissipative couples (40)-(41).  ``A^T M A`` is ``M`` in the
-local frames with the prescribed rows and columns removed; it is solved as a 9x9-block
-tridiagonal system (prescribed rows replaced by identity rows), factored once when the
-frames do not rotate in time.  Never a dense inverse.
-
-Time integration is `diffrax.diffeqsolve`: `diffrax.Tsit5` with a PID controller by
-default, `diffrax.SemiImplicitEuler` (symplectic, fixed step) for long undamped runs, or an
-implicit solver such as `diffrax.Kvaerno5` for stiff cases.  A diffrax `Event` stops the
-run when an element inverts (``J <= 0``) or the state stops being finite.
+The equations of motion are those of `problem` ((147)-(148) on the free local components).
+Time integration is `diffrax.diffeqsolve`: `diffrax.Tsit5` with a PID controller,
+`diffrax.SemiImplicitEuler` (symplectic, fixed step), any other diffrax solver, or the
+implicit second-order integrators `GeneralizedAlpha` and `EnergyMomentum` (`implicit`),
+whose steps are not bounded by the section modes.  The default (``solver="auto"``) picks
+from the estimated highest frequency and the time span.  A diffrax `Event` stops the run
+when an element inverts (``J <= 0``) or the state stops being finite.
 """
-
-from collections.abc import Callable
 
 import diffrax
 import equinox as eqx
@@ -30,171 +16,27 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from ._boundary import Boundary
-from ._custom_types import Directors
-from ._damping import Damping, damping_forces, dissipation_rate
-from ._mass import mass_operator
-from ._misc.linalg import block_tridiagonal_factor
-from ._misc.validate import check_positive, concrete, require_x64
-from ._model.energy import strain_energy
-from ._model.kinematics import director_velocities, element_directors
-from ._model.rod import Rod
-from ._potential import external_work, min_jacobian
-from ._solution import DYNAMICS_RESULTS
-
-
-def kinetic_energy(rod: Rod, Xdot: Directors) -> Float[Array, ""]:
-    """``sum_e 1/2 m y^{ij} w_i . w_j`` [J] (11a)."""
-    w = director_velocities(Xdot, rod.reference)
-    return 0.5 * jnp.einsum("n,nij,nia,nja->", rod.mass, rod.inertia, w, w)
-
-
-def linear_momentum(rod: Rod, Xdot: Directors) -> Float[Array, "3"]:
-    """``sum_e m y^{0j} w_j`` [kg m/s] (5b with i = 0)."""
-    w = director_velocities(Xdot, rod.reference)
-    return jnp.einsum("n,nj,nja->a", rod.mass, rod.inertia[:, 0, :], w)
-
-
-def angular_momentum(rod: Rod, X: Directors, Xdot: Directors) -> Float[Array, "3"]:
-    """``sum_e sum_ij d_i x m y^{ij} w_j`` about the origin [kg m^2/s] (7)."""
-    L = rod.reference.elements.length
-    d, w = element_directors(X, L), element_directors(Xdot, L)
-    mw = jnp.einsum("n,nij,nja->nia", rod.mass, rod.inertia, w)
-    return jnp.sum(jnp.cross(d, mw), axis=(0, 1))
-
-
-class _Constant(eqx.Module):
-    """A constant history ``t -> value`` (the value is traced: new values reuse the
-    compilation)."""
-
-    value: Float[Array, ""]
-
-    def __call__(self, t):
-        return self.value
-
-
-def _as_history(f, name) -> Callable:
-    if f is None:
-        return _Constant(jnp.asarray(1.0))
-    if callable(f):
-        return f  # a user function: keyed by identity, pass the same object to reuse
-    value = jnp.asarray(f, jnp.float64)
-    if value.shape != ():
-        raise ValueError(f"{name} must be a scalar or a callable t -> scalar, got shape {value.shape}")
-    return _Constant(value)
-
-
-class _Problem(eqx.Module):
-    rod: Rod
-    boundary: Boundary
-    damping: Damping
-    load: Callable
-    motion: Callable
-    moving: bool = eqx.field(static=True)  # prescribed components or frames move in time
-    damped: bool = eqx.field(static=True)
-    scalar_mass: bool = eqx.field(static=True)  # 9 decoupled tridiagonal systems (see below)
-
-    def X(self, u, t):
-        return self.boundary.full(u, self.motion(t))
-
-    def X_and_rate(self, u, v, t):
-        """``X``, ``Xdot`` and ``c`` (the acceleration of X when ``udot = 0``)."""
-        if not self.moving:
-            b = self.boundary
-            R = b.frames_at(self.motion(t))
-            rate = jnp.zeros(b.start.size).at[b.free_index].set(v).reshape(b.start.shape)
-            Xdot = jnp.einsum("njab,nja->njb", R, rate)
-            return self.X(u, t), Xdot, jnp.zeros_like(Xdot)
-
-        def rate(s):
-            return jax.jvp(lambda r: self.X(u + r * v, t + r), (s,), (jnp.ones_like(s),))[1]
-
-        zero = jnp.zeros_like(jnp.asarray(t, jnp.float64))
-        Xdot, c = jax.jvp(rate, (zero,), (jnp.ones_like(zero),))
-        return self.X(u, t), Xdot, c
-
-
-class _ScalarMass(eqx.Module):
-    """``A^T M A`` as 9 scalar tridiagonal systems, one per (director family, axis): valid
-    when the families decouple (``y^{ij}`` couples no two families, e.g. straight rods
-    with symmetric sections) and the local frames are the global axes."""
-
-    dl: Float[Array, "9 n"]
-    d: Float[Array, "9 n"]
-    du: Float[Array, "9 n"]
-
-    def solve(self, rhs):  # rhs (n, 9, 1) -> (n, 9, 1)
-        b = jnp.transpose(rhs, (1, 0, 2))
-        x = jax.lax.linalg.tridiagonal_solve(self.dl, self.d, self.du, b)
-        return jnp.transpose(x, (1, 0, 2))
-
-
-def _scalar_mass_factor(problem: _Problem):
-    b = problem.boundary
-    mass = mass_operator(problem.rod)
-    n = b.n_nodes
-    fam_d = jnp.repeat(jnp.diagonal(mass.diag, axis1=1, axis2=2), 3, axis=1).T  # (9, n)
-    fam_u = jnp.repeat(jnp.diagonal(mass.upper, axis1=1, axis2=2), 3, axis=1).T  # (9, n-1)
-    free = jnp.asarray(~b.fixed.reshape(n, 9), jnp.float64).T  # (9, n)
-    d = fam_d * free + (1.0 - free)
-    up = fam_u * free[:, :-1] * free[:, 1:]
-    zero = jnp.zeros((9, 1))
-    return _ScalarMass(dl=jnp.concatenate([zero, up], 1), d=d, du=jnp.concatenate([up, zero], 1))
-
-
-def _mass_structure_is_scalar(rod: Rod, boundary: Boundary) -> bool:
-    mass = mass_operator(rod)
-    vals = [concrete(a) for a in (mass.diag, mass.upper, boundary.frame, boundary.rotation)]
-    if any(v is None for v in vals):
-        return False
-    diag, upper, frame, rotation = vals
-    off = lambda a: a - np.einsum("nii->ni", a)[:, :, None] * np.eye(3)
-    scale = np.abs(diag).max()
-    return bool(np.abs(off(diag)).max() <= 1e-14 * scale and np.abs(off(upper)).max() <= 1e-14 * scale
-                and np.array_equal(frame, np.broadcast_to(np.eye(3), frame.shape))
-                and not np.any(rotation))
-
-
-def _local_mass_factor(problem: _Problem, t):
-    """Factor ``A^T M A`` as a 9x9-block tridiagonal matrix in the local frames."""
-    if problem.scalar_mass:
-        return _scalar_mass_factor(problem)
-    b = problem.boundary
-    mass = mass_operator(problem.rod)
-    R = b.frames_at(problem.motion(t))  # (n, 3, 3, 3) [node, director, local, xyz]
-    n = R.shape[0]
-    diag = jnp.einsum("njl,njac,nlbc->njalb", mass.diag, R, R).reshape(n, 9, 9)
-    upper = jnp.einsum("njl,njac,nlbc->njalb", mass.upper, R[:-1], R[1:]).reshape(n - 1, 9, 9)
-    free = jnp.asarray(~b.fixed.reshape(n, 9), jnp.float64)
-    diag = diag * free[:, :, None] * free[:, None, :] + jax.vmap(jnp.diag)(1.0 - free)
-    upper = upper * free[:-1, :, None] * free[1:, None, :]
-    return block_tridiagonal_factor(diag, upper)
-
-
-def _acceleration(problem: _Problem, factor, f_ext_unit, t, u, v):
-    """Free accelerations ``a`` and the dissipation rate at ``(t, u, v)``.
-
-    ``f_ext_unit`` is the nodal external force at load factor 1 (the work of dead loads and
-    the body force is linear in X).
-    """
-    rod, b = problem.rod, problem.boundary
-    X, Xdot, c = problem.X_and_rate(u, v, t)
-    energy, f_int = jax.value_and_grad(strain_energy, argnums=1)(rod, X)
-    # J <= 0 somewhere (energy +inf): NaN rates, so an adaptive step into it is rejected
-    f = jnp.where(jnp.isfinite(energy), problem.load(t) * f_ext_unit - f_int, jnp.nan)
-    if problem.damped:
-        f = f - damping_forces(rod, problem.damping, X, Xdot)
-        rate = dissipation_rate(rod, problem.damping, X, Xdot)
-    else:
-        rate = jnp.zeros(())
-    if problem.moving:
-        f = f - mass_operator(rod).mv(c)
-        factor = _local_mass_factor(problem, t)
-    R = b.frames_at(problem.motion(t))
-    f_loc = jnp.einsum("njab,njb->nja", R, f).reshape(-1)
-    f_loc = jnp.zeros_like(f_loc).at[b.free_index].set(f_loc[b.free_index])
-    a = factor.solve(f_loc.reshape(-1, 9, 1)).reshape(-1)
-    return a[b.free_index], rate
+from .._boundary import Boundary
+from .._custom_types import Directors
+from .._damping import Damping, Rayleigh
+from .._misc.validate import check_positive, concrete, require_x64
+from .._model.energy import strain_energy
+from .._model.rod import Rod
+from .._potential import external_work, min_jacobian
+from .._solution import DYNAMICS_RESULTS
+from .._vibration import natural_frequencies
+from .implicit import AbstractMechanicalSolver, EnergyMomentum, GeneralizedAlpha, MechanicalTerm, NewtonStepHalving
+from .problem import (
+    _acceleration,
+    _as_history,
+    _local_mass_factor,
+    _mass_structure_is_scalar,
+    _Problem,
+    angular_momentum,
+    kinetic_energy,
+    linear_momentum,
+    local_forces,
+)
 
 
 class Trajectory(eqx.Module):
@@ -220,6 +62,11 @@ class Trajectory(eqx.Module):
         steps: accepted time steps.
         result: a `RESULTS` code (`RESULTS[result]` or `reason` explains it).
         completed: True when ``t1`` was reached with a valid state.
+        newton_iterations: Newton iterations of the accepted steps (implicit solvers; 0
+            for the others).
+        dt: the step (the first step of an adaptive solver) [s].
+        method: the integrator used (``"generalized-alpha"``, ``"energy-conserving"``,
+            ``"symplectic-euler"``, ``"tsit5"`` or the diffrax solver's class name).
     """
 
     ts: Float[Array, " n"]
@@ -237,10 +84,19 @@ class Trajectory(eqx.Module):
     steps: Int[Array, ""]
     result: DYNAMICS_RESULTS
     completed: Bool[Array, ""]
+    newton_iterations: Int[Array, ""]
+    dt: Float[Array, ""]
+    method: str = eqx.field(static=True)
 
     @property
     def reason(self) -> str:
         return DYNAMICS_RESULTS[self.result]
+
+    @property
+    def numerical_dissipation(self) -> Float[Array, " n"]:
+        """``total[0] - total`` [J]: the energy the scheme has lost (or gained) beyond the
+        physical dissipation, for constant loads and no prescribed motion."""
+        return self.total[0] - self.total
 
 
 def _diagnostics(problem: _Problem, t, u, v, e):
@@ -256,10 +112,17 @@ def _diagnostics(problem: _Problem, t, u, v, e):
     )
 
 
+def _method_name(solver) -> str:
+    names = {GeneralizedAlpha: "generalized-alpha", EnergyMomentum: "energy-conserving",
+             diffrax.SemiImplicitEuler: "symplectic-euler", diffrax.Tsit5: "tsit5"}
+    return names.get(type(solver), type(solver).__name__)
+
+
 @eqx.filter_jit
 def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, progress,
               jacobian_floor, adjoint):
     symplectic = isinstance(solver, diffrax.SemiImplicitEuler)
+    implicit = isinstance(solver, AbstractMechanicalSolver)
     factor = _local_mass_factor(problem, t0)
     f_ext = jax.grad(lambda Y: external_work(problem.rod, problem.boundary, Y, 1.0))(
         problem.rod.reference.nodes)
@@ -271,6 +134,10 @@ def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, p
         )
         y0 = (u0, v0)
         unpack = lambda y: (y[0], y[1], jnp.zeros(()))
+    elif implicit:
+        terms = MechanicalTerm.of(problem, t0)
+        y0 = (u0, v0, jnp.zeros(()))
+        unpack = lambda y: y
     else:
 
         def vf(t, y, args):
@@ -290,7 +157,7 @@ def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, p
 
     sol = diffrax.diffeqsolve(
         terms, solver, t0, t1, dt0, y0,
-        saveat=diffrax.SaveAt(ts=ts, t1=True),
+        saveat=diffrax.SaveAt(ts=ts, t1=True, solver_state=implicit),
         stepsize_controller=controller,
         event=diffrax.Event(broken),
         max_steps=max_steps,
@@ -319,10 +186,17 @@ def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, p
         DYNAMICS_RESULTS.where(finite_last, DYNAMICS_RESULTS.element_inverted, DYNAMICS_RESULTS.nonfinite_state),
         DYNAMICS_RESULTS.promote(sol.result),
     )
+    if implicit:
+        code = DYNAMICS_RESULTS.where(sol.result == diffrax.RESULTS.dt_min_reached,
+                                      DYNAMICS_RESULTS.newton_failed, code)
+        iterations = sol.solver_state.iterations
+    else:
+        iterations = jnp.zeros((), jnp.int32)
     completed = (sol.result == diffrax.RESULTS.successful) & (t_reached == t1)
     return Trajectory(
         ts=sol.ts, saved=saved, t_reached=t_reached, steps=sol.stats["num_accepted_steps"],
-        result=code, completed=completed, **diag,
+        result=code, completed=completed, newton_iterations=iterations,
+        dt=jnp.asarray(jnp.nan if dt0 is None else dt0, jnp.float64), method=_method_name(solver), **diag,
     )
 
 
@@ -335,8 +209,60 @@ def implicit_solver(tol=1e-6):
 
 
 def default_dynamics_solver():
-    """`diffrax.Tsit5` (adaptive explicit, 5th order)."""
+    """`diffrax.Tsit5` (adaptive explicit, 5th order): what ``solver="auto"`` picks for
+    runs short against the highest period."""
     return diffrax.Tsit5()
+
+
+METHODS = ("auto", "generalized-alpha", "energy-conserving", "symplectic-euler", "tsit5")
+AUTO_EXPLICIT_STEPS = 20_000  # "auto" goes implicit when an explicit run would take more
+EXPLICIT_STABILITY = 3.0  # |w h| an explicit step stands (Tsit5 ~3.4, symplectic Euler 2)
+STEPS_PER_PERIOD = 40  # "auto"'s implicit step: T1 / 40 (period error ~ (w h)^2/12 = 2e-3)
+
+
+def solver_named(method: str, rho_inf: float = 0.8) -> diffrax.AbstractSolver:
+    """The solver of a method name (the CLI's and problem files' ``method``):
+    ``"generalized-alpha"`` (`GeneralizedAlpha` with `rho_inf`), ``"energy-conserving"``
+    (`EnergyMomentum`), ``"symplectic-euler"`` (`diffrax.SemiImplicitEuler`), ``"tsit5"``."""
+    table = {"generalized-alpha": lambda: GeneralizedAlpha(rho_inf=rho_inf), "energy-conserving": EnergyMomentum,
+             "symplectic-euler": diffrax.SemiImplicitEuler, "tsit5": diffrax.Tsit5}
+    if method not in table:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    return table[method]()
+
+
+@eqx.filter_jit
+def _omega_max(problem: _Problem, u, t, iterations: int = 40):
+    """A power-iteration estimate of the highest frequency ``sqrt(lambda_max(M^-1 K))``
+    [rad/s] of the free components at ``(u, t)`` (a lower bound, close after 40
+    iterations: the top of a rod's spectrum is a dense band of section modes)."""
+    factor = _local_mass_factor(problem, t)
+    zero = jnp.zeros_like(problem.rod.reference.nodes)
+    b = problem.boundary
+
+    def op(x):
+        kx = -jax.jvp(lambda w: local_forces(problem, zero, t, w, jnp.zeros_like(w))[0], (u,), (x,))[1]
+        return factor.solve(kx.reshape(-1, 9, 1)).reshape(-1)[b.free_index]
+
+    x0 = jnp.sin(1.0 + jnp.arange(u.shape[0], dtype=jnp.float64) * 0.7548776662)
+
+    def body(x, _):
+        y = op(x)
+        return y / jnp.linalg.norm(y), jnp.linalg.norm(y)
+
+    _, lam = jax.lax.scan(body, x0 / jnp.linalg.norm(x0), None, length=iterations)
+    return jnp.sqrt(lam[-1])
+
+
+def _auto_step(rod, boundary, X0, lam, span, save_dt, w_max):
+    """``min(save_dt, T1 / STEPS_PER_PERIOD)`` with ``T1`` the period of the lowest
+    non-rigid mode at ``X0`` (`natural_frequencies`)."""
+    k = min(boundary.n_free, 8)
+    w2 = np.asarray(natural_frequencies(rod, boundary, X0, lam, modes=k).omega2)
+    elastic = w2[w2 > 1e-8 * w_max**2]
+    if elastic.size == 0:
+        return save_dt
+    return min(save_dt, 2.0 * np.pi / np.sqrt(elastic[0]) / STEPS_PER_PERIOD)
 
 
 def simulate(
@@ -350,11 +276,12 @@ def simulate(
     ts=None,
     n_save: int = 201,
     dt0=None,
-    solver: diffrax.AbstractSolver | None = None,
+    solver: diffrax.AbstractSolver | str | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-12,
     stepsize_controller: diffrax.AbstractStepSizeController | None = None,
     damping: Damping | None = None,
+    rayleigh: Rayleigh | None = None,
     load=None,
     motion=None,
     max_steps: int = 1_000_000,
@@ -375,15 +302,26 @@ def simulate(
             the free components are used.
         t0: initial time [s].
         ts: times to save (increasing, in [t0, t1]); default `n_save` equally spaced.
-        dt0: initial (or, for fixed-step solvers, the) step [s]; required for
-            `diffrax.SemiImplicitEuler`.
-        solver: a diffrax solver: default `diffrax.Tsit5`; `diffrax.SemiImplicitEuler()`
+        dt0: the step of a fixed-step or implicit solver, the first step of an adaptive
+            one [s]; required for `diffrax.SemiImplicitEuler`.
+        solver: ``"auto"`` (default, also ``None``), a name of `METHODS`, or a diffrax
+            solver.  ``"auto"`` estimates the highest frequency ``w_max`` at ``X0``: if an
+            explicit run would take more than `AUTO_EXPLICIT_STEPS` steps
+            (``(t1 - t0) w_max / 3``) it takes `GeneralizedAlpha` (``rho_inf = 0.8``) with
+            `dt0`, or by default ``min(save interval, T1 / 40)`` (``T1`` the lowest elastic
+            period at ``X0``), else `diffrax.Tsit5`; under a JAX transformation (values
+            not concrete) it takes `GeneralizedAlpha` when `dt0` is given, else Tsit5.
+            `Trajectory.method` and `Trajectory.dt` say what was used.  The implicit
+            `GeneralizedAlpha` and `EnergyMomentum` (energy and momenta conserved; fixed
+            constraints) take steps far above ``2 / w_max``; `diffrax.SemiImplicitEuler()`
             is symplectic (undamped runs, no rotating frames); `implicit_solver()`
-            (Kvaerno5 with a suitable chord tolerance) for stiff cases.
+            (Kvaerno5 with a suitable chord tolerance) is diffrax's stiff solver.
         rtol, atol: tolerances of the default PID controller (atol in SI units).
         stepsize_controller: overrides the default (`diffrax.PIDController` for adaptive
-            solvers, `diffrax.ConstantStepSize` for fixed-step ones).
+            solvers, `diffrax.ConstantStepSize` for fixed-step ones, `NewtonStepHalving`
+            for the implicit ones: ``dt0`` steps, halved where Newton fails).
         damping: the dissipative couples of (41) (`Damping`); default none.
+        rayleigh: Rayleigh damping ``alpha M + beta K`` (`Rayleigh`); default none.
         load: load factor of the dead loads and body force: a scalar or a callable
             ``t -> scalar`` (default 1).
         motion: factor of the prescribed motion (`Boundary.full`'s load factor): a scalar
@@ -395,23 +333,26 @@ def simulate(
             towards the inversion with ever smaller steps.
         adjoint: how `jax.grad` differentiates the solve: diffrax's
             `RecursiveCheckpointAdjoint` (default, reverse mode), `ForwardMode` for `jax.jvp`
-            and `jax.jacfwd` (cheaper for few parameters), or `BacksolveAdjoint`.
+            and `jax.jacfwd` (cheaper for few parameters), or `BacksolveAdjoint`.  The
+            implicit solvers' Newton solves are differentiated by the implicit function
+            theorem.
         progress: show diffrax's text progress meter.
         throw: raise when the run did not reach ``t1`` (use ``throw=False`` under vmap).
 
     Returns:
-        A `Trajectory`: saved states, energies, momenta, the time reached and a result code.
+        A `Trajectory`: saved states, energies, momenta, the time reached, a result code,
+        the method and step used.
     """
     require_x64()
     boundary.check(rod.reference)
     damping = Damping() if damping is None else damping
+    rayleigh = Rayleigh() if rayleigh is None else rayleigh
     check_positive("density", rod.density)
     t0c, t1c = concrete(t0), concrete(t1)
     if t0c is not None and t1c is not None and not (np.isfinite(t1c) and t1c > t0c):
         raise ValueError(f"t1 must be finite and > t0 = {float(t0c)}, got {t1!r}")
     if dt0 is not None:
         check_positive("dt0", dt0)
-        dt0 = jnp.asarray(dt0, jnp.float64)  # traced, so a new step reuses the compilation
     if boundary.n_free == 0:
         raise ValueError("the boundary prescribes every component: nothing moves")
     shape = tuple(rod.reference.nodes.shape)
@@ -420,28 +361,15 @@ def simulate(
     for name, arr in (("X0", X0), ("V0", V0)):
         if tuple(arr.shape) != shape:
             raise ValueError(f"{name} must have shape {shape}, got {tuple(arr.shape)}")
-    solver = default_dynamics_solver() if solver is None else solver
-    symplectic = isinstance(solver, diffrax.SemiImplicitEuler)
+        c = concrete(arr)
+        if c is not None and not np.all(np.isfinite(c)):
+            raise ValueError(f"{name} must be finite")
     problem = _Problem(
-        rod=rod, boundary=boundary, damping=damping,
+        rod=rod, boundary=boundary, damping=damping, rayleigh=rayleigh,
         load=_as_history(load, "load"), motion=_as_history(motion, "motion"),
-        moving=callable(motion), damped=not damping.is_zero,
+        moving=callable(motion), damped=not damping.is_zero, rayleigh_damped=not rayleigh.is_zero,
         scalar_mass=_mass_structure_is_scalar(rod, boundary),
     )
-    if symplectic:
-        if problem.damped:
-            raise ValueError("SemiImplicitEuler integrates undamped runs only; set damping=None")
-        if problem.moving:
-            raise ValueError("SemiImplicitEuler integrates fixed constraints only; pass motion=None")
-        if dt0 is None:
-            raise ValueError("dt0 is required for the fixed-step SemiImplicitEuler")
-    if stepsize_controller is None:
-        if symplectic:
-            stepsize_controller = diffrax.ConstantStepSize()
-        else:
-            check_positive("rtol", rtol)
-            check_positive("atol", atol)
-            stepsize_controller = diffrax.PIDController(rtol=rtol, atol=atol)
     t0 = jnp.asarray(t0, jnp.float64)
     t1 = jnp.asarray(t1, jnp.float64)
     if ts is None:
@@ -458,6 +386,31 @@ def simulate(
     # rates of the free local components: v = A^T (Xdot - dX/dt at fixed u)
     _, Xt, _ = problem.X_and_rate(u0, jnp.zeros_like(u0), t0)
     v0 = jnp.einsum("njab,njb->nja", boundary.frames_at(lam0), V0 - Xt).reshape(-1)[boundary.free_index]
+    solver, dt0 = _choose_solver(solver, problem, u0, t0c, t1c, tsc, dt0, X0)
+    symplectic = isinstance(solver, diffrax.SemiImplicitEuler)
+    implicit = isinstance(solver, AbstractMechanicalSolver)
+    if symplectic or isinstance(solver, EnergyMomentum):
+        name = "SemiImplicitEuler" if symplectic else "EnergyMomentum"
+        if symplectic and problem.damped:
+            raise ValueError("SemiImplicitEuler integrates undamped runs only; set damping=None")
+        if problem.moving:
+            raise ValueError(f"{name} integrates fixed constraints only; pass motion=None "
+                             "(GeneralizedAlpha takes prescribed motion)")
+    if (symplectic or implicit) and dt0 is None:
+        raise ValueError(f"dt0 is required for the fixed-step {type(solver).__name__}")
+    if symplectic and problem.rayleigh_damped:
+        raise ValueError("SemiImplicitEuler integrates undamped runs only; set rayleigh=None")
+    if stepsize_controller is None:
+        if symplectic:
+            stepsize_controller = diffrax.ConstantStepSize()
+        elif implicit:
+            stepsize_controller = NewtonStepHalving()
+        else:
+            check_positive("rtol", rtol)
+            check_positive("atol", atol)
+            stepsize_controller = diffrax.PIDController(rtol=rtol, atol=atol)
+    if dt0 is not None:
+        dt0 = jnp.asarray(dt0, jnp.float64)  # traced, so a new step reuses the compilation
     traj = _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, stepsize_controller, max_steps, progress,
                      jnp.asarray(jacobian_floor, jnp.float64),
                      diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint)
@@ -467,3 +420,25 @@ def simulate(
             raise RuntimeError(f"simulate stopped at t = {float(tr):.6g} s of t1 = {float(t1):.6g} s: "
                                f"{traj.reason or 'the step budget or step size limit was reached'}")
     return traj
+
+
+def _choose_solver(solver, problem, u0, t0c, t1c, tsc, dt0, X0):
+    """The solver and step of `simulate`'s ``solver`` argument (see there for "auto")."""
+    if solver is None:
+        solver = "auto"
+    if not isinstance(solver, str):
+        return solver, dt0
+    if solver != "auto":
+        return solver_named(solver), dt0
+    X0c = concrete(X0)
+    if any(v is None for v in (t0c, t1c, tsc, X0c)) or concrete(problem.rod.material.young) is None:
+        return (default_dynamics_solver() if dt0 is None else GeneralizedAlpha()), dt0
+    w_max = float(_omega_max(problem, u0, jnp.asarray(t0c, jnp.float64)))
+    span = float(t1c - t0c)
+    if not np.isfinite(w_max) or span * w_max / EXPLICIT_STABILITY <= AUTO_EXPLICIT_STEPS:
+        return default_dynamics_solver(), dt0
+    if dt0 is None:
+        save_dt = float(np.min(np.diff(tsc))) if tsc.size > 1 else span
+        save_dt = span if save_dt <= 0 else save_dt
+        dt0 = _auto_step(problem.rod, problem.boundary, X0, problem.motion(t0c), span, save_dt, w_max)
+    return GeneralizedAlpha(), dt0

@@ -1,0 +1,447 @@
+"""Implicit second-order integrators of (147)-(148) as diffrax solvers (issue 26).
+
+Each step is a Newton solve on the free local components, padded to ``9 (N+1)`` (identity
+rows at the prescribed ones), whose tangent -- the effective tangent
+``c_M M + c_C C + c_K K`` of the scheme -- is block tridiagonal with 9 x 9 blocks: it is
+recovered exactly by 27 coloured Jacobian-vector products of the step's residual
+(`tangent_blocks`), which carry the stiffness, the linearised dissipation (40)-(41),
+Rayleigh's damping, the end moments and rotating frames alike, and factored by block
+elimination (`BlockNewton`), O(N).  Never dense.
+
+- `GeneralizedAlpha` (Chung and Hulbert 1993): second order, with the spectral radius at
+  infinity ``rho_inf`` in [0, 1]; ``rho_inf = 1`` is the trapezoidal rule (average
+  acceleration), smaller values damp the section and hour-glass modes far above ``1/h``
+  while the slow modes keep second-order accuracy.  The forces are evaluated at the
+  intermediate state ``u_{n+1-alpha_f}`` (the generalized-midpoint form).
+- `EnergyMomentum`: a midpoint step with a discrete gradient of the strain energy in the
+  space of the element metric ``G_ij = d_i . d_j`` (i, j = 1..5), in the manner of
+  Simo-Tarnow (1992) and Gonzalez (2000): the strain energy is rotation invariant, so it is
+  a function ``E(G)`` of the metric alone; its discrete gradient is the mean gradient
+  along the straight path from ``G_n`` to ``G_{n+1}`` (the mean-value discrete gradient), so
+  that ``E_{n+1} - E_n`` equals the work of the discrete forces, and the forces it gives
+  are combinations of the midpoint directors with a symmetric matrix, so they exert no net
+  force or moment.  Total energy is conserved to the Newton tolerance and the linear and
+  angular momenta of a free rod to round-off, at any step.  (Implicit midpoint does not
+  conserve a nonlinear energy.)
+
+Both are `diffrax.AbstractSolver`s for a `MechanicalTerm`: `diffrax.diffeqsolve` drives
+them, so `SaveAt`, the progress meter, events and adjoints work as with the explicit
+solvers.  The state ``y = (u, v, e)`` (``e`` the physical dissipation so far) is diffrax's;
+generalized-alpha's acceleration variable and the Newton count are the solver state.
+`NewtonStepHalving` is the step controller: a step whose Newton iteration fails is
+retried at half the step, and the step grows back to ``dt0`` after each success.
+Gradients: the Newton solve is `optimistix.root_find`, differentiated by the implicit
+function theorem with the same block-tridiagonal solver.
+"""
+
+from typing import ClassVar
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+import numpy as np
+import optimistix as optx
+from jaxtyping import Array, Float, Int
+
+from .._custom_types import Directors
+from .._mass import local_mass_blocks, mass_operator
+from .._misc.linalg import det3
+from .._misc.validate import check_positive
+from .._model.energy import element_energy
+from .._model.kinematics import element_directors
+from .._model.rod import Rod
+from .._potential import external_work
+from .._solver.block_tridiagonal import BLOCK, BlockTridiagonal, TangentBlocks, default_probe_batch, tangent_blocks
+from .._solver.newton import BlockNewton
+from .._solver.spectrum import matvec
+from .problem import _acceleration, _local_mass_factor, _Problem, dissipative_forces, local_forces, to_local
+
+
+class MechanicalTerm(diffrax.AbstractTerm):
+    """The equations of motion of a rod as a diffrax term, for the implicit solvers.
+
+    As a vector field it is the first-order form ``(u, v, e)' = (v, a, dissipation)``
+    (what `diffrax.diffeqsolve` asks of a term, e.g. for the initial step); the implicit
+    solvers use its parts instead: the forces (`local_forces`) and the mass blocks.
+
+    Attributes:
+        problem: the rod, boundary, damping, load and motion histories.
+        factor: the local mass's block factorisation at ``t0`` (the first-order field).
+        f_ext: nodal external force at load factor 1 (N+1, 3, 3).
+        scale: (9 (N+1),) component scale of the Newton unknowns (``d0*`` by the rod
+            length): the Newton tolerance is relative to it.
+    """
+
+    problem: _Problem
+    factor: eqx.Module
+    f_ext: Directors
+    scale: Float[Array, " dofs"]
+
+    @classmethod
+    def of(cls, problem: _Problem, t0=0.0) -> "MechanicalTerm":
+        """The term of a problem whose run starts at ``t0``."""
+        rod, b = problem.rod, problem.boundary
+        f_ext = jax.grad(lambda Y: external_work(rod, b, Y, 1.0))(rod.reference.nodes)
+        scale = jnp.ones(b.start.shape).at[:, 0, :].set(rod.reference.total_length).reshape(-1)
+        return cls(problem=problem, factor=_local_mass_factor(problem, t0), f_ext=f_ext, scale=scale)
+
+    def vf(self, t, y, args):
+        u, v, _ = y
+        a, rate = _acceleration(self.problem, self.factor, self.f_ext, t, u, v)
+        return v, a, rate
+
+    def contr(self, t0, t1, **kwargs):
+        return t1 - t0
+
+    def prod(self, vf, control):
+        return jtu.tree_map(lambda x: control * x, vf)
+
+    @property
+    def free(self):
+        return ~self.problem.boundary.fixed.reshape(-1)
+
+    def padded(self, x_free):
+        b = self.problem.boundary
+        return jnp.zeros(b.start.size, x_free.dtype).at[b.free_index].set(x_free)
+
+    def free_part(self, x_padded):
+        return x_padded[self.problem.boundary.free_index]
+
+    def mass(self, t) -> TangentBlocks:
+        """The local mass (prescribed rows and columns zero) at ``t``."""
+        b = self.problem.boundary
+        keep = jnp.asarray(self.free.reshape(b.n_nodes, BLOCK), jnp.float64)
+        diag, upper = local_mass_blocks(mass_operator(self.problem.rod), b.frames_at(self.problem.motion(t)), keep)
+        return TangentBlocks(diag=diag, upper=upper, lower=jnp.swapaxes(upper, 1, 2))
+
+    def mass_times(self, t, a):
+        n = self.problem.boundary.n_nodes
+        return matvec(self.mass(t), a.reshape(n, BLOCK, 1)).reshape(-1)
+
+
+class NewtonStepHalving(diffrax.AbstractStepSizeController):
+    """Steps of ``dt0``; a step whose Newton iteration failed (its error is ``inf``) is
+    retried at half the step, down to ``dt0 * min_fraction``, and the step doubles back
+    towards ``dt0`` after each accepted one.  Below the smallest step the run stops with
+    `diffrax.RESULTS.dt_min_reached` (reported as a Newton failure by `simulate`).
+
+    Step ends are kept on the grid ``t0 + k dt`` of the current step (no drift from
+    repeated addition), and a step ending within ``1e-9 dt0`` of ``t1`` ends at ``t1``.
+
+    Attributes:
+        min_fraction: the smallest step as a fraction of ``dt0`` (default 2**-10).
+    """
+
+    min_fraction: float = 2.0**-10
+
+    def wrap(self, direction):
+        return self
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        del terms, y0, args, func, error_order
+        if dt0 is None:
+            raise ValueError("dt0 is required for the implicit integrators (the step, or the first step)")
+        dt0 = jnp.asarray(dt0, jnp.float64)
+        return jnp.minimum(t0 + dt0, t1), (jnp.asarray(t0, jnp.float64), dt0, dt0, jnp.asarray(t1, jnp.float64))
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
+        del y0, y1_candidate, args, error_order
+        t_start, nominal, _, t_end = controller_state
+        failed = jnp.any(jnp.stack([jnp.any(~jnp.isfinite(e)) for e in jtu.tree_leaves(y_error)]))
+        h = t1 - t0
+        new = jnp.where(failed, 0.5 * h, jnp.minimum(2.0 * h, nominal))
+        # a step cut short at t1 (the last one) must not shrink the next run's step
+        new = jnp.where(failed | (new >= h), new, nominal)
+        too_small = failed & (new < nominal * self.min_fraction)
+        next_t0 = jnp.where(failed, t0, t1)
+        k = jnp.round((next_t0 + new - t_start) / new)
+        next_t1 = t_start + k * new
+        next_t1 = jnp.where(t_end - next_t1 < 1e-9 * nominal, t_end, next_t1)
+        result = diffrax.RESULTS.where(too_small, diffrax.RESULTS.dt_min_reached, diffrax.RESULTS.successful)
+        return ~failed, next_t0, next_t1, False, (t_start, nominal, new, t_end), result
+
+
+class _StepNewton(BlockNewton):
+    """`BlockNewton` that stops on the size of the correction alone (the residual of a
+    time step is a force, whose scale ``(w h)^2`` varies over the modes by many orders):
+    ``|dx| < atol + rtol |x|`` in the max norm, ``x`` the scaled unknowns."""
+
+    def terminate(self, fn, y, args, options, state, tags):
+        del fn, y, args, options, tags
+        small = self.norm(jnp.abs(state.diff) / (self.atol + self.rtol * jnp.abs(state.y))) < 1
+        started = ~jnp.any(jnp.isinf(state.f))  # the state's residual is inf until the first step
+        finite = jnp.all(jnp.isfinite(state.diff))
+        return (small & started) | ~finite, optx.RESULTS.where(finite, optx.RESULTS.successful, optx.RESULTS.nonfinite)
+
+
+def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes):
+    """Solve ``residual(x, args) = 0`` (``(9 n,) -> (9 n,)``, with aux) by `_StepNewton`
+    on its exact block tangent; returns ``(x, aux at x, iterations, converged)``."""
+
+    def blocks(x, a):
+        jvp = lambda t: jax.jvp(lambda z: residual(z, a)[0], (x,), (t,))[1]
+        return tangent_blocks(jvp, n_nodes, np.arange(x.shape[0]), np.zeros((n_nodes, 3, 3), bool),
+                              default_probe_batch())
+
+    solver = _StepNewton(rtol=tol, atol=tol, blocks=blocks)
+    linear = BlockTridiagonal(free_index=jnp.arange(x0.shape[0]), mask=(False,) * x0.shape[0], n_nodes=n_nodes)
+    sol = optx.root_find(residual, solver, x0, args=args, has_aux=True, max_steps=max_iterations, throw=False,
+                         adjoint=optx.ImplicitAdjoint(linear_solver=linear))
+    x = sol.value - sol.state.diff
+    r, aux = residual(x, args)
+    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(r))
+    return x, aux, sol.stats["num_steps"], ok
+
+
+def _mechanical(terms) -> MechanicalTerm:
+    """The `MechanicalTerm` inside diffrax's wrappers (`diffrax.diffeqsolve` wraps terms to
+    integrate in the direction of ``t1 - t0``; our runs go forwards)."""
+    while not isinstance(terms, MechanicalTerm):
+        terms = terms.term
+    return terms
+
+
+class _ImplicitState(eqx.Module):
+    a: Float[Array, " free"]  # generalized-alpha's acceleration variable (zeros otherwise)
+    iterations: Int[Array, ""]  # Newton iterations of the accepted steps so far
+
+
+class AbstractMechanicalSolver(diffrax.AbstractSolver):
+    """An implicit integrator of a `MechanicalTerm`: `GeneralizedAlpha`, `EnergyMomentum`.
+
+    Subclasses define `_step`; the Newton tolerance `tol` is on the correction of the
+    scaled unknowns (``d0*`` over the rod length), `max_iterations` bounds each solve.
+    """
+
+    term_structure: ClassVar = MechanicalTerm
+    interpolation_cls: ClassVar = diffrax.ThirdOrderHermitePolynomialInterpolation
+    tol: eqx.AbstractVar[float]
+    max_iterations: eqx.AbstractVar[int]
+
+    def order(self, terms):
+        return 2
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+    def init(self, terms, t0, t1, y0, args):
+        u, v, _ = y0
+        return _ImplicitState(a=jnp.zeros_like(u), iterations=jnp.zeros((), jnp.int32))
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del args, made_jump
+        h = t1 - t0
+        (u1, v1, e1), a1, its, ok = self._step(_mechanical(terms), t0, h, y0, solver_state)
+        y1 = (u1, v1, e1)
+        u0, v0, e0 = y0
+        # Hermite in u (its rate v is known at both ends), linear in v and e
+        k0 = (h * v0, v1 - v0, e1 - e0)
+        k1 = (h * v1, v1 - v0, e1 - e0)
+        dense = dict(y0=y0, y1=y1, k0=k0, k1=k1)
+        # a failed solve: an infinite error makes `NewtonStepHalving` retry at half the step
+        y_error = jtu.tree_map(lambda x: jnp.where(ok, jnp.zeros_like(x), jnp.inf), y1)
+        state = _ImplicitState(a=a1, iterations=solver_state.iterations + its)
+        result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful, diffrax.RESULTS.nonlinear_divergence)
+        return y1, y_error, dense, state, result
+
+
+class GeneralizedAlpha(AbstractMechanicalSolver):
+    """The generalized-alpha method (Chung and Hulbert 1993), second order, implicit.
+
+    With ``a_m = (2 rho - 1) / (rho + 1)``, ``a_f = rho / (rho + 1)``,
+    ``gamma = 1/2 - a_m + a_f`` and ``beta = (1 - a_m + a_f)^2 / 4``, each step solves
+
+        ``M [(1 - a_m) a_{n+1} + a_m a_n] = F(t_{n+1-a_f}, u_{n+1-a_f}, v_{n+1-a_f})``
+
+    with Newmark's updates of ``u`` and ``v``; the effective tangent is
+    ``(1 - a_m) / (beta h^2) M + (1 - a_f) (gamma / (beta h) C + K)``.  The amplification of
+    a mode of frequency ``w`` tends to ``rho_inf`` as ``w h`` grows; ``rho_inf = 1`` is the
+    trapezoidal rule (no numerical dissipation on a linear problem).
+
+    Attributes:
+        rho_inf: spectral radius at infinite ``w h``, in [0, 1] (default 0.8).
+        tol: Newton tolerance on the scaled correction (default 1e-10).
+        max_iterations: Newton iterations per step before the step is halved (default 12).
+    """
+
+    rho_inf: float = 0.8
+    tol: float = 1e-10
+    max_iterations: int = eqx.field(static=True, default=12)
+
+    def __check_init__(self):
+        r = self.rho_inf
+        if not (0.0 <= float(r) <= 1.0):
+            raise ValueError(f"rho_inf must be in [0, 1], got {r!r}")
+        check_positive("tol", self.tol)
+
+    @property
+    def coefficients(self):
+        """``(alpha_m, alpha_f, beta, gamma)``."""
+        r = self.rho_inf
+        am, af = (2.0 * r - 1.0) / (r + 1.0), r / (r + 1.0)
+        return am, af, 0.25 * (1.0 - am + af) ** 2, 0.5 - am + af
+
+    def init(self, terms, t0, t1, y0, args):
+        terms = _mechanical(terms)
+        u, v, _ = y0
+        # the acceleration that satisfies the equations of motion at t0 (second order)
+        a, _ = _acceleration(terms.problem, terms.factor, terms.f_ext, t0, u, v)
+        return _ImplicitState(a=a, iterations=jnp.zeros((), jnp.int32))
+
+    def _step(self, terms: MechanicalTerm, t0, h, y0, state):
+        am, af, beta, gamma = self.coefficients
+        u, v, e = (terms.padded(y0[0]), terms.padded(y0[1]), y0[2])
+        a = terms.padded(state.a)
+        uhat = u + h * v + h * h * (0.5 - beta) * a
+        vhat = v + h * (1.0 - gamma) * a
+        ta = t0 + (1.0 - af) * h
+        cm = (1.0 - am) / (beta * h * h)
+        mdiag = jnp.einsum("nii->ni", terms.mass(ta).diag).reshape(-1)
+        row = jnp.where(terms.free, cm * mdiag * terms.scale, 1.0)
+
+        args = (terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row))
+        x0 = jnp.where(terms.free, (uhat + beta * h * h * a) / terms.scale, 0.0)  # a_{n+1} = a_n
+        x, (a1, v1, rate), its, ok = _newton_solve(_alpha_residual, x0, args, self.tol, self.max_iterations,
+                                                    terms.problem.boundary.n_nodes)
+        u1 = terms.free_part(x * terms.scale)
+        return (u1, terms.free_part(v1), e + h * rate), terms.free_part(a1), its, ok
+
+def _alpha_residual(x, args):
+    # everything traced comes through args: optimistix differentiates the root through
+    # them (a closure over a traced value would be baked into its jaxpr)
+    terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row) = args
+    u1 = x * terms.scale
+    a1 = (u1 - uhat) / (beta * h * h)
+    v1 = vhat + gamma * h * a1
+    ua, va = (1.0 - af) * u1 + af * u, (1.0 - af) * v1 + af * v
+    f, rate = local_forces(terms.problem, terms.f_ext, ta, terms.free_part(ua), terms.free_part(va))
+    r = (terms.mass_times(ta, (1.0 - am) * a1 + am * a) - f) / row
+    return jnp.where(terms.free, r, x), (a1, v1, rate)
+
+
+def _cholesky3(G):
+    """Lower ``L`` with ``L L^T = G`` for a symmetric positive definite 3x3 ``G``,
+    written out (cheap to differentiate)."""
+    l11 = jnp.sqrt(G[0, 0])
+    l21, l31 = G[1, 0] / l11, G[2, 0] / l11
+    l22 = jnp.sqrt(G[1, 1] - l21 * l21)
+    l32 = (G[2, 1] - l31 * l21) / l22
+    l33 = jnp.sqrt(G[2, 2] - l31 * l31 - l32 * l32)
+    z = jnp.zeros_like(l11)
+    return jnp.array([[l11, z, z], [l21, l22, z], [l31, l32, l33]])
+
+
+def _directors_of_metric(G):
+    """Element directors (6, 3) whose metric ``d_i . d_j`` (i, j = 1..5) is ``G`` (5, 5), up to
+    a rotation: ``d_1..d_3`` the columns of ``L^T`` (Cholesky of the 3x3 block, so the
+    triple ``J > 0``), ``d_4, d_5`` from ``d_i . d_alpha = G_{i alpha}``; ``d_0 = 0`` (the
+    energy does not depend on it)."""
+    L = _cholesky3(G[:3, :3])
+    d123 = L.T  # column i is d_i
+    y = G[:3, 3:]  # (3, 2): rhs of L d_alpha = G[:3, alpha]
+    y0 = y[0] / L[0, 0]
+    y1 = (y[1] - L[1, 0] * y0) / L[1, 1]
+    y2 = (y[2] - L[2, 0] * y0 - L[2, 1] * y1) / L[2, 2]
+    d45 = jnp.stack([y0, y1, y2])  # (3, 2)
+    return jnp.concatenate([jnp.zeros((1, 3)), d123.T, d45.T], axis=0)
+
+
+# Gauss-Legendre rule on [0, 1] for the mean of the metric gradient along G_a -> G_b
+_GAUSS_S = (0.5 - 0.5 * 0.6**0.5, 0.5, 0.5 + 0.5 * 0.6**0.5)
+_GAUSS_W = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
+
+
+def _element_discrete_couples(d_a, d_b, eref, material, psi_e):
+    """The discrete director couples (6, 3) of one element between its directors ``d_a``
+    and ``d_b`` (6, 3) at the two ends of a step.
+
+    ``t_i = 2 sum_j Sbar_ij dm_j`` (i = 1..5, ``t_0 = 0``) with ``dm`` the midpoint directors
+    and ``Sbar = int_0^1 dE/dG (G_a + s (G_b - G_a)) ds`` the mean gradient of ``E(G)`` along
+    the straight path between the two metrics (symmetric).  ``G`` is quadratic in ``d``,
+    so ``G_b - G_a = dm^T dd + dd^T dm`` and ``sum_i t_i . (d_b - d_a)_i = E(G_b) - E(G_a)``
+    exactly when the mean is; and ``sum_i d_i x t_i = 0`` on the midpoint directors.
+
+    The mean is a three-point Gauss rule: its error in the energy is of order
+    ``|G_b - G_a|^7`` times the seventh derivative of the energy in the metric -- the metric
+    changes with the strain only (rigid motions leave it alone), so below round-off for
+    any step of an elastic rod.  (Gonzalez's midpoint formula, exact for any change,
+    divides the cubic remainder ``E_b - E_a - S_m : dG`` by ``|dG|^2``: for the small
+    strain increments of a time step that is round-off over round-off, and Newton's
+    tangent through it is noise.)  An element with ``J <= 0`` at either end gets NaN.
+    """
+    Da, Db = d_a[1:].T, d_b[1:].T  # (3, 5), columns d_1..d_5
+    Ga, Gb = Da.T @ Da, Db.T @ Db
+    dG = Gb - Ga
+    grad = jax.grad(lambda G: element_energy(_directors_of_metric(G), eref, material, psi_e))
+    S = sum(w * grad(Ga + s * dG) for s, w in zip(_GAUSS_S, _GAUSS_W))
+    S = 0.5 * (S + S.T)
+    t = 2.0 * S @ (0.5 * (Da + Db)).T  # (5, 3)
+    valid = (det3(Da[:, :3]) > 0) & (det3(Db[:, :3]) > 0)
+    t = jnp.where(valid & jnp.all(jnp.isfinite(t)), t, jnp.nan)
+    return jnp.concatenate([jnp.zeros((1, 3)), t], axis=0)
+
+
+def discrete_gradient(rod: Rod, Xa: Directors, Xb: Directors) -> Directors:
+    """The energy-momentum discrete gradient of the strain energy between two states
+    (N+1, 3, 3): ``sum(g * (Xb - Xa)) = E(Xb) - E(Xa)`` (to the Gauss rule's error, far
+    below round-off for the strain increments of a step),
+    ``g`` exerts no net force or moment on the midpoint configuration, and ``g -> dE/dX``
+    as ``Xb -> Xa``.  NaN where an element has ``J <= 0`` at either state."""
+    el = rod.reference.elements
+    da, db = element_directors(Xa, el.length), element_directors(Xb, el.length)
+    t = jax.vmap(_element_discrete_couples, in_axes=(0, 0, 0, None, 0))(da, db, el, rod.material, rod.psi)
+    _, pullback = jax.vjp(lambda Y: element_directors(Y, el.length), Xa)
+    return pullback(t)[0]
+
+
+class EnergyMomentum(AbstractMechanicalSolver):
+    """The energy-momentum method: midpoint inertia with the discrete gradient of
+    `discrete_gradient` (after Simo and Tarnow 1992, Gonzalez 2000), second order, implicit.
+
+    Each step solves ``(2 / h^2) M (u_{n+1} - u_n - h v_n) = F_bar`` with ``F_bar`` the
+    external forces at ``t_{n+1/2}`` minus the discrete gradient minus the dissipative
+    forces at the midpoint state, and ``v_{n+1} = 2 (u_{n+1} - u_n) / h - v_n``.  Without
+    damping and with constant loads the total energy is conserved to the Newton tolerance
+    and a free rod's linear and angular momenta to round-off, at any step size; with
+    damping the mechanical energy falls by exactly the dissipation of the step.  Fixed
+    constraints only (the prescribed components and frames may not move in time).
+
+    Attributes:
+        tol: Newton tolerance on the scaled correction (default 1e-12).
+        max_iterations: Newton iterations per step before the step is halved (default 12).
+    """
+
+    tol: float = 1e-12
+    max_iterations: int = eqx.field(static=True, default=12)
+
+    def __check_init__(self):
+        check_positive("tol", self.tol)
+
+    def _step(self, terms: MechanicalTerm, t0, h, y0, state):
+        problem = terms.problem
+        u, v, e = (terms.padded(y0[0]), terms.padded(y0[1]), y0[2])
+        tm = t0 + 0.5 * h
+        mdiag = jnp.einsum("nii->ni", terms.mass(tm).diag).reshape(-1)
+        row = jnp.where(terms.free, 2.0 / (h * h) * mdiag * terms.scale, 1.0)
+        Xa = problem.X(y0[0], t0)
+        args = (terms, (u, v, Xa, t0, tm, h, row))
+        x0 = jnp.where(terms.free, (u + h * v) / terms.scale, 0.0)
+        x, (v1, rate), its, ok = _newton_solve(_energy_momentum_residual, x0, args, self.tol, self.max_iterations,
+                                               problem.boundary.n_nodes)
+        u1 = terms.free_part(x * terms.scale)
+        return (u1, terms.free_part(v1), e + h * rate), state.a, its, ok
+
+
+def _energy_momentum_residual(x, args):
+    terms, (u, v, Xa, t0, tm, h, row) = args
+    problem = terms.problem
+    u1 = x * terms.scale
+    um, vm = 0.5 * (u + u1), (u1 - u) / h
+    Xb = problem.X(terms.free_part(u1), t0)
+    _, Xdot, _ = problem.X_and_rate(terms.free_part(um), terms.free_part(vm), tm)
+    f_d, rate = dissipative_forces(problem, 0.5 * (Xa + Xb), Xdot)
+    f = problem.load(tm) * terms.f_ext - discrete_gradient(problem.rod, Xa, Xb) - f_d
+    r = (2.0 / (h * h) * terms.mass_times(tm, u1 - u - h * v) - to_local(problem, tm, f)) / row
+    return jnp.where(terms.free, r, x), (2.0 * vm - v, rate)

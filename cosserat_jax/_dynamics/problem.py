@@ -1,0 +1,217 @@
+"""The equations of motion (147)-(148) of the free nodal directors: the problem a time
+integrator sees.
+
+The unknowns are the free local components ``u`` of a `Boundary` and their rates ``v``.  The
+nodal directors are ``X(u, t) = boundary.full(u, motion(t))`` -- affine in ``u``, so the
+prescribed components may move in time and the local frames may rotate.  Lagrange's
+equations of ``1/2 Xdot . M Xdot - Pi`` give
+
+    ``A^T M A  a = A^T (f_ext - f_int - f_damp - M c)``,   ``A = dX/du``,
+    ``c = d^2/ds^2 X(u + s v, t + s)`` at ``s = 0`` (the acceleration with ``a = 0``),
+
+with ``M`` the banded mass operator (147), ``f_int = dE/dX`` (forces by autodiff of the
+strain energy), ``f_ext`` the dead loads and the body force (B.2) at load factor
+``load(t)`` and ``f_damp`` the dissipative couples (40)-(41) and Rayleigh's.  ``A^T M A`` is
+``M`` in the local frames with the prescribed rows and columns removed; it is solved as a
+9x9-block tridiagonal system (prescribed rows replaced by identity rows), factored once
+when the frames do not rotate in time.  Never a dense inverse.
+"""
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .._boundary import Boundary
+from .._custom_types import Directors
+from .._damping import Damping, Rayleigh, damping_forces, dissipation_rate, rayleigh_forces
+from .._mass import local_mass_blocks, mass_operator
+from .._misc.linalg import block_tridiagonal_factor
+from .._misc.validate import concrete
+from .._model.energy import strain_energy
+from .._model.kinematics import director_velocities, element_directors
+from .._model.rod import Rod
+
+
+def kinetic_energy(rod: Rod, Xdot: Directors) -> Float[Array, ""]:
+    """``sum_e 1/2 m y^{ij} w_i . w_j`` [J] (11a)."""
+    w = director_velocities(Xdot, rod.reference)
+    return 0.5 * jnp.einsum("n,nij,nia,nja->", rod.mass, rod.inertia, w, w)
+
+
+def linear_momentum(rod: Rod, Xdot: Directors) -> Float[Array, "3"]:
+    """``sum_e m y^{0j} w_j`` [kg m/s] (5b with i = 0)."""
+    w = director_velocities(Xdot, rod.reference)
+    return jnp.einsum("n,nj,nja->a", rod.mass, rod.inertia[:, 0, :], w)
+
+
+def angular_momentum(rod: Rod, X: Directors, Xdot: Directors) -> Float[Array, "3"]:
+    """``sum_e sum_ij d_i x m y^{ij} w_j`` about the origin [kg m^2/s] (7)."""
+    L = rod.reference.elements.length
+    d, w = element_directors(X, L), element_directors(Xdot, L)
+    mw = jnp.einsum("n,nij,nja->nia", rod.mass, rod.inertia, w)
+    return jnp.sum(jnp.cross(d, mw), axis=(0, 1))
+
+
+class _Constant(eqx.Module):
+    """A constant history ``t -> value`` (the value is traced: new values reuse the
+    compilation)."""
+
+    value: Float[Array, ""]
+
+    def __call__(self, t):
+        return self.value
+
+
+def _as_history(f, name) -> Callable:
+    if f is None:
+        return _Constant(jnp.asarray(1.0))
+    if callable(f):
+        return f  # a user function: keyed by identity, pass the same object to reuse
+    value = jnp.asarray(f, jnp.float64)
+    if value.shape != ():
+        raise ValueError(f"{name} must be a scalar or a callable t -> scalar, got shape {value.shape}")
+    return _Constant(value)
+
+
+class _Problem(eqx.Module):
+    rod: Rod
+    boundary: Boundary
+    damping: Damping
+    load: Callable
+    motion: Callable
+    moving: bool = eqx.field(static=True)  # prescribed components or frames move in time
+    damped: bool = eqx.field(static=True)  # the couples (41)
+    scalar_mass: bool = eqx.field(static=True)  # 9 decoupled tridiagonal systems (see below)
+    rayleigh: Rayleigh = eqx.field(default_factory=Rayleigh)
+    rayleigh_damped: bool = eqx.field(static=True, default=False)
+
+    def X(self, u, t):
+        return self.boundary.full(u, self.motion(t))
+
+    def X_and_rate(self, u, v, t):
+        """``X``, ``Xdot`` and ``c`` (the acceleration of X when ``udot = 0``)."""
+        if not self.moving:
+            b = self.boundary
+            R = b.frames_at(self.motion(t))
+            rate = jnp.zeros(b.start.size).at[b.free_index].set(v).reshape(b.start.shape)
+            Xdot = jnp.einsum("njab,nja->njb", R, rate)
+            return self.X(u, t), Xdot, jnp.zeros_like(Xdot)
+
+        def rate(s):
+            return jax.jvp(lambda r: self.X(u + r * v, t + r), (s,), (jnp.ones_like(s),))[1]
+
+        zero = jnp.zeros_like(jnp.asarray(t, jnp.float64))
+        Xdot, c = jax.jvp(rate, (zero,), (jnp.ones_like(zero),))
+        return self.X(u, t), Xdot, c
+
+
+class _ScalarMass(eqx.Module):
+    """``A^T M A`` as 9 scalar tridiagonal systems, one per (director family, axis): valid
+    when the families decouple (``y^{ij}`` couples no two families, e.g. straight rods
+    with symmetric sections) and the local frames are the global axes."""
+
+    dl: Float[Array, "9 n"]
+    d: Float[Array, "9 n"]
+    du: Float[Array, "9 n"]
+
+    def solve(self, rhs):  # rhs (n, 9, 1) -> (n, 9, 1)
+        b = jnp.transpose(rhs, (1, 0, 2))
+        x = jax.lax.linalg.tridiagonal_solve(self.dl, self.d, self.du, b)
+        return jnp.transpose(x, (1, 0, 2))
+
+
+def _scalar_mass_factor(problem: _Problem):
+    b = problem.boundary
+    mass = mass_operator(problem.rod)
+    n = b.n_nodes
+    fam_d = jnp.repeat(jnp.diagonal(mass.diag, axis1=1, axis2=2), 3, axis=1).T  # (9, n)
+    fam_u = jnp.repeat(jnp.diagonal(mass.upper, axis1=1, axis2=2), 3, axis=1).T  # (9, n-1)
+    free = jnp.asarray(~b.fixed.reshape(n, 9), jnp.float64).T  # (9, n)
+    d = fam_d * free + (1.0 - free)
+    up = fam_u * free[:, :-1] * free[:, 1:]
+    zero = jnp.zeros((9, 1))
+    return _ScalarMass(dl=jnp.concatenate([zero, up], 1), d=d, du=jnp.concatenate([up, zero], 1))
+
+
+def _mass_structure_is_scalar(rod: Rod, boundary: Boundary) -> bool:
+    mass = mass_operator(rod)
+    vals = [concrete(a) for a in (mass.diag, mass.upper, boundary.frame, boundary.rotation)]
+    if any(v is None for v in vals):
+        return False
+    diag, upper, frame, rotation = vals
+    off = lambda a: a - np.einsum("nii->ni", a)[:, :, None] * np.eye(3)
+    scale = np.abs(diag).max()
+    return bool(np.abs(off(diag)).max() <= 1e-14 * scale and np.abs(off(upper)).max() <= 1e-14 * scale
+                and np.array_equal(frame, np.broadcast_to(np.eye(3), frame.shape))
+                and not np.any(rotation))
+
+
+def _local_mass_factor(problem: _Problem, t):
+    """Factor ``A^T M A`` as a 9x9-block tridiagonal matrix in the local frames."""
+    if problem.scalar_mass:
+        return _scalar_mass_factor(problem)
+    b = problem.boundary
+    free = jnp.asarray(~b.fixed.reshape(b.n_nodes, 9), jnp.float64)
+    diag, upper = local_mass_blocks(mass_operator(problem.rod), b.frames_at(problem.motion(t)), free)
+    return block_tridiagonal_factor(diag + jax.vmap(jnp.diag)(1.0 - free), upper)
+
+
+def dissipative_forces(problem: _Problem, X: Directors, Xdot: Directors):
+    """Nodal dissipative forces (40)-(41) plus Rayleigh's (N+1, 3, 3) and their power [W]
+    (the rate of physical dissipation, (39) plus ``Xdot . f_Rayleigh``)."""
+    rod = problem.rod
+    f = jnp.zeros_like(X)
+    rate = jnp.zeros((), X.dtype)
+    if problem.damped:
+        f = damping_forces(rod, problem.damping, X, Xdot)
+        rate = dissipation_rate(rod, problem.damping, X, Xdot)
+    if problem.rayleigh_damped:
+        f_r = rayleigh_forces(rod, problem.rayleigh, mass_operator(rod).mv, X, Xdot)
+        f = f + f_r
+        rate = rate + jnp.sum(f_r * Xdot)
+    return f, rate
+
+
+def to_local(problem: _Problem, t, f: Directors):
+    """Nodal forces (N+1, 3, 3) -> their components in the local frames at ``t``, padded
+    to ``9 (N+1)`` with zeros at the prescribed components (``A^T f``)."""
+    b = problem.boundary
+    f_loc = jnp.einsum("njab,njb->nja", b.frames_at(problem.motion(t)), f).reshape(-1)
+    return jnp.zeros_like(f_loc).at[b.free_index].set(f_loc[b.free_index])
+
+
+def local_forces(problem: _Problem, f_ext_unit, t, u, v):
+    """The generalized forces on the free local components at ``(t, u, v)``, padded, and
+    the rate of physical dissipation.
+
+    ``A^T (f_ext - f_int - f_damp - M c)`` in the local frames at ``t``, on all
+    ``9 (N+1)`` components with zeros at the prescribed ones: the right-hand side of
+    ``A^T M A a = ...``.  ``f_ext_unit`` is the nodal external force at load factor 1 (the
+    work of dead loads and the body force is linear in X).  Where an element has
+    ``J <= 0`` (energy +inf) the forces are NaN, so a step into it is rejected.
+
+    Returns:
+        ``(f, rate)``: (9 (N+1),) [N, N m] and the dissipation (39) plus Rayleigh's [W].
+    """
+    rod = problem.rod
+    X, Xdot, c = problem.X_and_rate(u, v, t)
+    energy, f_int = jax.value_and_grad(strain_energy, argnums=1)(rod, X)
+    f = jnp.where(jnp.isfinite(energy), problem.load(t) * f_ext_unit - f_int, jnp.nan)
+    f_d, rate = dissipative_forces(problem, X, Xdot)
+    f = f - f_d
+    if problem.moving:
+        f = f - mass_operator(rod).mv(c)
+    return to_local(problem, t, f), rate
+
+
+def _acceleration(problem: _Problem, factor, f_ext_unit, t, u, v):
+    """Free accelerations ``a`` and the dissipation rate at ``(t, u, v)``."""
+    f_loc, rate = local_forces(problem, f_ext_unit, t, u, v)
+    if problem.moving:
+        factor = _local_mass_factor(problem, t)
+    a = factor.solve(f_loc.reshape(-1, 9, 1)).reshape(-1)
+    return a[problem.boundary.free_index], rate
