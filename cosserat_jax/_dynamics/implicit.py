@@ -34,6 +34,7 @@ Gradients: the Newton solve is `optimistix.root_find`, differentiated by the imp
 function theorem with the same block-tridiagonal solver.
 """
 
+from collections.abc import Callable
 from typing import ClassVar
 
 import diffrax
@@ -163,17 +164,52 @@ class NewtonStepHalving(diffrax.AbstractStepSizeController):
         return ~failed, next_t0, next_t1, False, (t_start, nominal, new, t_end), result
 
 
-class _StepNewton(BlockNewton):
-    """`BlockNewton` that stops on the size of the correction alone (the residual of a
-    time step is a force, whose scale ``(w h)^2`` varies over the modes by many orders):
-    ``|dx| < atol + rtol |x|`` in the max norm, ``x`` the scaled unknowns."""
+class _StepNewtonState(eqx.Module):
+    inner: eqx.Module  # BlockNewton's state: iterate, blocks, factor, residual, step
+    size: Float[Array, ""]  # the last correction over the tolerance (max norm)
+    previous: Float[Array, ""]  # the one before
+
+
+class _StepNewton(optx.AbstractRootFinder):
+    """`BlockNewton` that stops on the size of the correction alone: the residual of a time
+    step is a force, whose scale ``(w h)^2`` varies over the modes by many orders.  It has
+    converged when ``|dx| < atol + rtol |x|`` (max norm, ``x`` the scaled unknowns), or when
+    the correction is within 1e3 of that and no longer falls (it has reached the round-off
+    of the effective tangent, whose condition grows like ``(w_max h)^2``).
+
+    Attributes:
+        rtol, atol: tolerances on the correction.
+        blocks: ``(x, args) -> TangentBlocks`` of the residual (static).
+    """
+
+    rtol: float
+    atol: float
+    blocks: Callable = eqx.field(static=True)
+    norm: Callable = eqx.field(static=True, default=optx.max_norm)
+
+    @property
+    def _newton(self):
+        return BlockNewton(rtol=self.rtol, atol=self.atol, blocks=self.blocks, norm=self.norm)
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        inner = self._newton.init(fn, y, args, options, f_struct, aux_struct, tags)
+        inf = jnp.asarray(jnp.inf, y.dtype)
+        return _StepNewtonState(inner=inner, size=inf, previous=inf)
+
+    def step(self, fn, y, args, options, state, tags):
+        y, inner, aux = self._newton.step(fn, y, args, options, state.inner, tags)
+        size = self.norm(jnp.abs(inner.diff) / (self.atol + self.rtol * jnp.abs(inner.y)))
+        return y, _StepNewtonState(inner=inner, size=size, previous=state.size), aux
 
     def terminate(self, fn, y, args, options, state, tags):
         del fn, y, args, options, tags
-        small = self.norm(jnp.abs(state.diff) / (self.atol + self.rtol * jnp.abs(state.y))) < 1
-        started = ~jnp.any(jnp.isinf(state.f))  # the state's residual is inf until the first step
-        finite = jnp.all(jnp.isfinite(state.diff))
-        return (small & started) | ~finite, optx.RESULTS.where(finite, optx.RESULTS.successful, optx.RESULTS.nonfinite)
+        stalled = (state.size < 1e3) & (state.size > 0.5 * state.previous)
+        finite = jnp.all(jnp.isfinite(state.inner.diff))
+        return (state.size < 1) | stalled | ~finite, optx.RESULTS.where(
+            finite, optx.RESULTS.successful, optx.RESULTS.nonfinite)
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return y, aux, {}
 
 
 def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes):
@@ -189,7 +225,7 @@ def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes):
     linear = BlockTridiagonal(free_index=jnp.arange(x0.shape[0]), mask=(False,) * x0.shape[0], n_nodes=n_nodes)
     sol = optx.root_find(residual, solver, x0, args=args, has_aux=True, max_steps=max_iterations, throw=False,
                          adjoint=optx.ImplicitAdjoint(linear_solver=linear))
-    x = sol.value - sol.state.diff
+    x = sol.value - sol.state.inner.diff
     r, aux = residual(x, args)
     ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(r))
     return x, aux, sol.stats["num_steps"], ok
@@ -302,7 +338,10 @@ class GeneralizedAlpha(AbstractMechanicalSolver):
         row = jnp.where(terms.free, cm * mdiag * terms.scale, 1.0)
 
         args = (terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row))
-        x0 = jnp.where(terms.free, (uhat + beta * h * h * a) / terms.scale, 0.0)  # a_{n+1} = a_n
+        # predictor: constant velocity.  (Newmark's a_{n+1} = a_n would move each mode by
+        # (w h)^2 / 2 times its static response to the step's force: for the section modes
+        # at w h ~ 1e3 that inverts elements.)
+        x0 = jnp.where(terms.free, (u + h * v) / terms.scale, 0.0)
         x, (a1, v1, rate), its, ok = _newton_solve(_alpha_residual, x0, args, self.tol, self.max_iterations,
                                                     terms.problem.boundary.n_nodes)
         u1 = terms.free_part(x * terms.scale)

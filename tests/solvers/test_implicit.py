@@ -101,3 +101,214 @@ def test_generalized_alpha_amplifies_the_highest_mode_as_the_closed_form(rho):
     # Chung and Hulbert's design: the radius tends to rho_inf as w h grows
     far = np.max(np.abs(np.linalg.eigvals(_amplification_closed_form(1e5, rho))))
     assert abs(far - rho) < 1e-3
+
+
+def _mode_start(rod, b, mode, tip_amplitude):
+    """Nodal directors ``X0 = full(u_ref + c phi)`` with ``c`` giving the tip centroid a
+    displacement of `tip_amplitude` [m], and the mode's ``(w, phi)``."""
+    w2, Phi, _ = _free_modes(rod, b)
+    u_ref = b.reduce(rod.reference.nodes, 1.0)
+    phi = jnp.asarray(Phi[:, mode])
+    tip = b.full(u_ref + phi, 1.0)[-1, 0] - b.full(u_ref, 1.0)[-1, 0]
+    c = tip_amplitude / float(jnp.linalg.norm(tip))
+    return b.full(u_ref + c * phi, 1.0), np.sqrt(w2), Phi
+
+
+def _mean_period(ts, q):
+    """Mean period from the upward zero crossings of ``q(t)`` (linear interpolation: near a
+    crossing the signal is a sine through zero, whose curvature vanishes there)."""
+    i = np.nonzero((q[:-1] < 0) & (q[1:] >= 0))[0]
+    tc = ts[i] - q[i] * (ts[i + 1] - ts[i]) / (q[i + 1] - q[i])
+    return np.mean(np.diff(tc))
+
+
+@pytest.mark.parametrize("material", ["paper", "incompressible"])
+def test_released_cantilever_keeps_the_first_frequency_at_80_steps_per_period(material):
+    # The paper's rod (L0/H = 100, N = 16) and a nearly incompressible one (G = E/3, penalty
+    # bulk 1000 G), released from its first mode shape (tip 1e-3 L0: the nonlinear shift is
+    # ~1e-6), trapezoidal rule (rho_inf = 1) at h = T1/80: the period error of the
+    # trapezoidal rule is (w h)^2 / 12 = 5.1e-4, inside the 1e-3 asked; h is far above the
+    # explicit limit 2 / w_max.
+    rod = paper_rod(16, 100.0)
+    if material == "incompressible":
+        E = float(rod.material.young)
+        rod = cj.make_rod(rod.reference, cj.MooneyRivlin.from_moduli(E, E / 3.0))
+    b = cantilever_boundary(rod.reference, 0.0, 90.0)
+    L0 = float(rod.reference.total_length)
+    X0, w, _ = _mode_start(rod, b, 0, 1e-3 * L0)
+    w1, w_max = w[0], w[-1]
+    T1 = 2 * np.pi / w1
+    h = T1 / 80
+    assert h * w_max > 100.0  # far above the explicit limit 2
+    steps = 4 * 80
+    tr = cj.simulate(rod, b, t1=steps * h, X0=X0, dt0=h, solver=cj.GeneralizedAlpha(rho_inf=1.0),
+                     ts=jnp.arange(steps + 1) * h)
+    assert tr.method == "generalized-alpha" and int(tr.steps) == steps
+    q = np.asarray(tr.X[:, -1, 0, 0] - rod.reference.nodes[-1, 0, 0])
+    w_measured = 2 * np.pi / _mean_period(np.asarray(tr.ts), q)
+    assert abs(w_measured / w1 - 1.0) < 1e-3
+    # and the error is the trapezoidal rule's: its period is longer by (w h)^2 / 12
+    assert abs((w1 / w_measured - 1.0) - (w1 * h) ** 2 / 12) < 1e-4
+
+
+def test_generalized_alpha_is_second_order():
+    # Tip history of a released cantilever at h = T1/16, T1/32, T1/64 against h = T1/512;
+    # rho_inf = 0.8.  The fitted slope of log(error) against log(h) must be 1.8-2.2 (the
+    # issue's band for order 2).  Released from its first mode shape (tip 1e-3 L): the
+    # section and higher bending modes are excited only by the nonlinearity, ~1e-6 of
+    # the motion, whose h-dependent numerical damping (rho_inf < 1 at w h >> 1) would
+    # otherwise keep the error from converging until h resolves them.
+    rod, b = _cantilever()
+    X0, w, _ = _mode_start(rod, b, 0, 1e-3 * float(rod.reference.total_length))
+    T1 = 2 * np.pi / w[0]
+    t1 = T1 / 2
+    ts = jnp.linspace(0.0, t1, 9)
+    solver = cj.GeneralizedAlpha(rho_inf=0.8, tol=1e-12)
+    tips = {}
+    for m in (16, 32, 64, 512):
+        tr = cj.simulate(rod, b, t1=t1, X0=X0, dt0=T1 / m, solver=solver, ts=ts)
+        tips[m] = np.asarray(tr.X[:, -1, 0, :])
+    err = [np.max(np.abs(tips[m] - tips[512])) for m in (16, 32, 64)]
+    slope = np.polyfit(np.log([1 / 16, 1 / 32, 1 / 64]), np.log(err), 1)[0]
+    assert 1.8 <= slope <= 2.2, (err, slope)
+
+
+def _thrown_rod():
+    rod = paper_rod(4, 10.0)
+    b = cj.Boundary.free(rod.reference)
+    X = np.asarray(rod.reference.nodes)
+    centre = X[:, 0].mean(axis=0)
+    omega = np.array([3.0, -2.0, 5.0])  # rad/s, spin about a skew axis
+    V = np.zeros_like(X)
+    V[:, 0] = np.array([1.0, 0.5, -2.0]) + np.cross(omega, X[:, 0] - centre)
+    V[:, 1:] = np.cross(omega, X[:, 1:])
+    rng = np.random.default_rng(3)
+    V = V + 0.05 * rng.standard_normal(V.shape)  # and some deformation rate
+    return rod, b, jnp.asarray(V)
+
+
+def test_energy_momentum_conserves_energy_and_momenta_at_100x_the_explicit_step():
+    # Free rod thrown with spin: no loads, no damping.  The scheme conserves the total
+    # energy to the Newton tolerance (1e-13 on the scaled correction, quadratic
+    # convergence) and the momenta to round-off; the saved energies carry the strain
+    # energy's evaluation round-off (~1e-16 mu* V / E_kin ~ 1e-13 relative here).
+    rod, b, V0 = _thrown_rod()
+    w, _, _ = _free_modes(rod, b)
+    h = 100 * 2.0 / np.sqrt(w[-1])
+    tr = cj.simulate(rod, b, t1=30 * h, V0=V0, dt0=h, solver=cj.EnergyMomentum(tol=1e-13), n_save=31)
+    E = np.asarray(tr.total)
+    assert np.max(np.abs(E - E[0])) < 1e-10 * E[0]
+    P, Lm = np.asarray(tr.momentum), np.asarray(tr.angular_momentum)
+    assert np.max(np.abs(P - P[0])) < 1e-12 * np.linalg.norm(P[0])
+    assert np.max(np.abs(Lm - Lm[0])) < 1e-12 * np.linalg.norm(Lm[0])
+    assert float(np.max(tr.strain)) > 1e-6 * E[0]  # the rod does deform
+
+
+def test_damped_energy_momentum_dissipates_exactly_the_integral_of_39():
+    # Viscous couples (41) and Rayleigh damping on a cantilever released from its first
+    # mode: the mechanical energy never increases (to the strain energy's round-off,
+    # 1e-12 of E0), falls by exactly the reported dissipation (the scheme's energy balance,
+    # to the Newton tolerance) and that equals the integral of the rate (39) plus
+    # Rayleigh's along the history.
+    rod, b = _cantilever()
+    X0, w, _ = _mode_start(rod, b, 0, 0.01 * float(rod.reference.total_length))
+    T1 = 2 * np.pi / w[0]
+    h = T1 / 40
+    damping = cj.Damping(eta1=1e5, eta2=1e5, eta4=1e3, eta5=1e3)
+    rayleigh = cj.Rayleigh(alpha=2.0, beta=1e-6)
+    tr = cj.simulate(rod, b, t1=80 * h, X0=X0, dt0=h, solver=cj.EnergyMomentum(tol=1e-12), damping=damping,
+                     rayleigh=rayleigh, ts=jnp.arange(81) * h)
+    mech = np.asarray(tr.kinetic + tr.strain + tr.load_potential)
+    E0 = mech[0]
+    mech = mech[:81]  # the last row repeats t1
+    assert np.all(np.diff(mech) <= 1e-12 * E0)
+    assert mech[-1] < 0.9 * E0  # it does damp
+    np.testing.assert_allclose(E0 - mech, np.asarray(tr.dissipated)[:81], atol=1e-9 * E0)
+    # the rate at the midpoint states of the saved steps, ((X_n + X_n+1) / 2, (X_n+1 -
+    # X_n) / h), by the library's (39) and Rayleigh's power -- the midpoint rule of the
+    # integral, the scheme's own quadrature, so equal to its Newton tolerance.  (Not the
+    # saved end-of-step rates: the midpoint rule's velocities of the section modes at
+    # w h >> 1 alternate in sign from step to step, as for the trapezoidal rule.)
+    X = tr.X[:81]
+    Xm, Vm = 0.5 * (X[1:] + X[:-1]), (X[1:] - X[:-1]) / h
+    mass = cj.mass_operator(rod)
+    rate = jax.vmap(lambda x, v: cj.dissipation_rate(rod, damping, x, v)
+                    + jnp.sum(cj.rayleigh_forces(rod, rayleigh, mass.mv, x, v) * v))(Xm, Vm)
+    integral = np.concatenate([[0.0], np.cumsum(h * np.asarray(rate))])
+    np.testing.assert_allclose(np.asarray(tr.dissipated)[:81], integral, rtol=1e-9, atol=1e-10 * E0)
+
+
+def _tip_after(load, rod, b, h, steps):
+    tr = cj.simulate(rod, b, t1=steps * h, dt0=h, load=load, solver=cj.GeneralizedAlpha(rho_inf=0.8, tol=1e-12),
+                     n_save=2, throw=False)
+    return tr.X[-1, -1, 0, 0]
+
+
+def test_gradient_through_50_implicit_steps_equals_central_differences():
+    # d(tip x-displacement after 50 steps)/d(load factor) of a suddenly loaded cantilever
+    # (static tip deflection 1.5% of L; the dynamic response overshoots it),
+    # reverse mode through diffrax and the implicit function theorem at each Newton solve,
+    # against central differences with a relative step 1e-3 (truncation ~1e-6 * f''' /
+    # f', the Newton tolerance 1e-12 / 1e-3 = 1e-9): 1e-6 relative.
+    rod = paper_rod(4, 10.0)
+    b = cantilever_boundary(rod.reference, 1e4, 90.0)
+    _, w, _ = _mode_start(rod, b, 0, 1.0)
+    h = 2 * np.pi / w[0] / 40
+    f = jax.jit(lambda lam: _tip_after(lam, rod, b, h, 50))
+    g = float(jax.grad(f)(1.0))
+    d = 1e-3
+    fd = (float(f(1.0 + d)) - float(f(1.0 - d))) / (2 * d)
+    assert g == pytest.approx(fd, rel=1e-6)
+    assert abs(g) > 0
+
+
+def test_vmap_over_initial_conditions_equals_separate_runs():
+    rod, b = _cantilever()
+    X0, w, _ = _mode_start(rod, b, 0, 0.01 * float(rod.reference.total_length))
+    h = 2 * np.pi / w[0] / 40
+    ref = rod.reference.nodes
+    run = lambda c: cj.simulate(rod, b, t1=10 * h, X0=ref + c * (X0 - ref), dt0=h, solver=cj.GeneralizedAlpha(),
+                                n_save=2, throw=False).X[-1]
+    cs = jnp.array([0.5, 1.0, 2.0])
+    batched = jax.vmap(run)(cs)
+    for i, c in enumerate(cs):
+        np.testing.assert_allclose(np.asarray(batched[i]), np.asarray(run(c)), rtol=0, atol=1e-12)
+
+
+def test_auto_picks_an_implicit_step_for_a_long_stiff_run():
+    # 1 s of the paper's rod: ~3e4 explicit steps at its highest frequency, so "auto" takes
+    # generalized-alpha at T1 / 40 and says so; a run of a few highest periods stays Tsit5.
+    rod, b = _cantilever()
+    X0, w, _ = _mode_start(rod, b, 0, 1e-3 * float(rod.reference.total_length))
+    tr = cj.simulate(rod, b, t1=1.0, X0=X0, n_save=3)
+    assert tr.method == "generalized-alpha" and bool(tr.completed)
+    # T1 from the tangent at X0 (deflected 1e-3 L: its frequencies differ by O(1e-3))
+    assert float(tr.dt) == pytest.approx(2 * np.pi / w[0] / 40, rel=1e-2)
+    short = cj.simulate(rod, b, t1=20 * 2 * np.pi / w[-1], X0=X0, n_save=3)
+    assert short.method == "tsit5"
+
+
+def test_bad_input_and_newton_failure():
+    rod, b = _cantilever()
+    with pytest.raises(ValueError, match="rho_inf"):
+        cj.GeneralizedAlpha(rho_inf=1.5)
+    with pytest.raises(ValueError, match="method"):
+        cj.simulate(rod, b, t1=1.0, dt0=1e-3, solver="rk4")
+    with pytest.raises(ValueError, match="dt0"):
+        cj.simulate(rod, b, t1=1.0, dt0=-1e-3, solver="generalized-alpha")
+    with pytest.raises(ValueError, match="dt0 is required"):
+        cj.simulate(rod, b, t1=1.0, solver=cj.GeneralizedAlpha())
+    with pytest.raises(ValueError, match="X0 must be finite"):
+        cj.simulate(rod, b, t1=1.0, dt0=1e-3, X0=rod.reference.nodes.at[1, 0, 0].set(jnp.nan),
+                    solver="generalized-alpha")
+    with pytest.raises(ValueError, match="fixed constraints"):
+        cj.simulate(rod, b, t1=1.0, dt0=1e-3, solver=cj.EnergyMomentum(), motion=lambda t: 1.0)
+    # one Newton iteration never meets the tolerance: every step fails, halves down to the
+    # smallest step and the run stops at t0 with its reason; nothing past it is reported
+    Xd = rod.reference.nodes.at[-1, 0, 0].add(0.01)
+    tr = cj.simulate(rod, b, t1=1e-2, dt0=1e-3, X0=Xd, solver=cj.GeneralizedAlpha(max_iterations=1), throw=False,
+                     n_save=5)
+    assert not bool(tr.completed) and tr.reason == cj.DYNAMICS_RESULTS[cj.DYNAMICS_RESULTS.newton_failed]
+    assert float(tr.t_reached) == 0.0 and not np.any(np.asarray(tr.saved)[1:-1])
+    with pytest.raises(RuntimeError, match="did not converge"):
+        cj.simulate(rod, b, t1=1e-2, dt0=1e-3, X0=Xd, solver=cj.GeneralizedAlpha(max_iterations=1), n_save=5)
