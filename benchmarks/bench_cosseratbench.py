@@ -27,9 +27,15 @@ EXPERIMENTS = ("cantilever", "catenary", "pendulum", "twist")
 
 
 def _option_value(text):
-    """A solver option's value from the command line: true/false, else a float."""
+    """A solver option's value from the command line: true/false, a float, else the text
+    (e.g. --option=integrator=symplectic)."""
     low = text.lower()
-    return low == "true" if low in ("true", "false") else float(text)
+    if low in ("true", "false"):
+        return low == "true"
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def main():

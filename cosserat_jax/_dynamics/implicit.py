@@ -298,12 +298,14 @@ class GeneralizedAlpha(AbstractMechanicalSolver):
 
     Attributes:
         rho_inf: spectral radius at infinite ``w h``, in [0, 1] (default 0.8).
-        tol: Newton tolerance on the scaled correction (default 1e-10).
+        tol: Newton tolerance on the scaled correction (default 1e-8: the iteration
+            converges quadratically, so the state it returns -- with that correction
+            applied -- is good to its square).
         max_iterations: Newton iterations per step before the step is halved (default 12).
     """
 
     rho_inf: float = 0.8
-    tol: float = 1e-10
+    tol: float = 1e-8
     max_iterations: int = eqx.field(static=True, default=12)
 
     def __check_init__(self):
@@ -448,11 +450,12 @@ class EnergyMomentum(AbstractMechanicalSolver):
     constraints only (the prescribed components and frames may not move in time).
 
     Attributes:
-        tol: Newton tolerance on the scaled correction (default 1e-12).
+        tol: Newton tolerance on the scaled correction (default 1e-10; the energy error of
+            a step is of the order of the residual left, the square of the last correction).
         max_iterations: Newton iterations per step before the step is halved (default 12).
     """
 
-    tol: float = 1e-12
+    tol: float = 1e-10
     max_iterations: int = eqx.field(static=True, default=12)
 
     def __check_init__(self):

@@ -137,6 +137,8 @@ def test_relaxed_sections_contract_as_uniaxial_stress():
     assert adapter.CosseratJaxSolver().relax_sections
     with pytest.raises(ValueError, match="relax_sections"):
         adapter.CosseratJaxSolver(relax_sections=1.0)
+    with pytest.raises(ValueError, match="integrator"):
+        adapter.CosseratJaxSolver(integrator="rk4")
 
 
 def test_quasi_static_driven_end_turns_the_section(solver):

@@ -27,13 +27,15 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
   equilibrium at that time's end position (Newton from the previous frame).  Without a
   clamp, one component of the first section is held to remove the free spin of an
   isotropic rod about its centre line (a zero eigenvalue);
-* other scenarios: `simulate`, no damping added.  With fixed ends: symplectic Euler
-  (`diffrax.SemiImplicitEuler`, one force evaluation a step) at ``time_step_scale`` times
-  0.8 of its stability limit ``2 / omega_max``, ``omega_max`` the highest natural frequency
-  at the initial state.  The section's own modes set it (with the penalty bulk modulus,
-  ~2e6 rad/s for the pendulum's 2 mm cable), far above any mode that swings; an adaptive
-  explicit solver would be held at the same limit by its stability, at six force
-  evaluations a step.  With a driven end: Tsit5, adaptive;
+* other scenarios: `simulate`, no damping added.  With fixed ends (option
+  ``integrator``): ``"implicit"`` (default) -- the trapezoidal rule (`GeneralizedAlpha`,
+  ``rho_inf = 1``: no numerical dissipation, period error ``(w h)^2 / 12``) at
+  ``STEPS_PER_PERIOD / time_step_scale`` steps per period of the lowest elastic mode at the
+  initial state (the pendulum's swing: period error ~5e-5); or ``"symplectic"`` --
+  symplectic Euler (`diffrax.SemiImplicitEuler`) at ``time_step_scale`` times 0.8 of its
+  stability limit ``2 / omega_max``, which the section's own modes set (with the penalty
+  bulk modulus ~2e6 rad/s for the pendulum's 2 mm cable), far above any mode that swings.
+  With a driven end: Tsit5, adaptive;
 * output directors: each element's ``(d1*_I + d1*_{I+1})/2`` projected normal to the
   element and normalized (the suite's ``d1``).
 
@@ -54,7 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..._boundary import Boundary
-from ..._dynamics import simulate
+from ..._dynamics import GeneralizedAlpha, simulate
 from ..._misc.search import illinois
 from ..._model.geometry import ReferenceRod
 from ..._model.material import INCOMPRESSIBLE_BULK_RATIO, MooneyRivlin
@@ -259,6 +261,19 @@ _SOFT_CHECK = TangentCheck(singular_tol=1e-15)
 PATH_POINTS = 10
 # fraction of symplectic Euler's stability limit 2 / omega_max taken as the step
 STABILITY_FRACTION = 0.8
+# implicit steps per period of the lowest elastic mode: the trapezoidal rule's period
+# error (w h)^2 / 12 is then 3.7e-5, under the suite's 5e-5 for the pendulum
+STEPS_PER_PERIOD = 300
+
+
+def lowest_elastic_frequency(rod, boundary: Boundary, X) -> float:
+    """The lowest natural frequency [rad/s] about ``X`` that is not a rigid motion
+    (``w^2`` above 1e-13 of the highest: a rigid mode's is round-off, ~1e-16 of it)."""
+    w2 = np.asarray(natural_frequencies(rod, boundary, X).omega2)
+    elastic = w2[w2 > 1e-13 * np.abs(w2).max()]
+    if elastic.size == 0:
+        raise RuntimeError("no elastic mode at the initial state")
+    return float(np.sqrt(elastic[0]))
 
 
 class CosseratJaxSolver:
@@ -277,13 +292,17 @@ class CosseratJaxSolver:
         relax_sections: start the dynamics with the section vectors in equilibrium at the
             scenario's centroids (`_RodProblem.relaxed_sections`); False starts them at
             their rest size along the suite's directors.
+        integrator: fixed-end dynamics by ``"implicit"`` (default: the trapezoidal rule at
+            `STEPS_PER_PERIOD` steps per lowest period) or ``"symplectic"`` (symplectic
+            Euler at 0.8 of its stability limit).
     """
 
     name = "cosserat-jax"
     capabilities = frozenset({Capability.STRETCH, Capability.SHEAR})
 
     def __init__(self, time_step_scale: float = 1.0, *, k: float = HOURGLASS_CONTROL_K, rtol: float = 1e-6,
-                 bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO, relax_sections: bool = True):
+                 bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO, relax_sections: bool = True,
+                 integrator: str = "implicit"):
         for name, value in (("time_step_scale", time_step_scale), ("rtol", rtol), ("bulk_ratio", bulk_ratio)):
             if not value > 0:
                 raise ValueError(f"{name} must be > 0, got {value!r}")
@@ -294,6 +313,9 @@ class CosseratJaxSolver:
         if not isinstance(relax_sections, (bool, np.bool_)):
             raise ValueError(f"relax_sections must be True or False, got {relax_sections!r}")
         self.relax_sections = bool(relax_sections)
+        if integrator not in ("implicit", "symplectic"):
+            raise ValueError(f"integrator must be 'implicit' or 'symplectic', got {integrator!r}")
+        self.integrator = integrator
 
     @property
     def backend_version(self) -> str:
@@ -303,6 +325,8 @@ class CosseratJaxSolver:
         driven = any(r.start_motion is not None or r.end_motion is not None for r in scenario.rods)
         method = ("static Newton, exact tangent" if scenario.quasi_static else
                   "Tsit5, PID" if driven else
+                  f"trapezoidal rule (generalized-alpha, rho_inf 1), {STEPS_PER_PERIOD / self.time_step_scale:g} "
+                  "steps per lowest period" if self.integrator == "implicit" else
                   f"symplectic Euler, step {STABILITY_FRACTION * self.time_step_scale:g} x 2/omega_max")
         return {"model": "Rubin Cosserat points, full clamp, circular section",
                 "hourglass_k": self.k,
@@ -329,7 +353,12 @@ class CosseratJaxSolver:
             return self._static(p, times)
         b = p.boundary(ramp=False)
         X0 = jnp.asarray(p.relaxed_sections() if self.relax_sections else p.X0)
-        if p.drive is None:
+        if p.drive is None and self.integrator == "implicit":
+            T = 2.0 * np.pi / lowest_elastic_frequency(p.rod, b, X0)
+            dt = min(T * self.time_step_scale / STEPS_PER_PERIOD, float(times[1] - times[0]))
+            traj = simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(times), dt0=dt,
+                            solver=GeneralizedAlpha(rho_inf=1.0), throw=False)
+        elif p.drive is None:
             dt = STABILITY_FRACTION * self.time_step_scale * 2.0 / highest_frequency(p.rod, b, X0)
             steps = int(np.ceil(times[-1] / dt))
             traj = simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(times), dt0=dt,
