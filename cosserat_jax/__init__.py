@@ -130,6 +130,7 @@ from ._dynamics import (
     GeneralizedAlpha as GeneralizedAlpha,
     MechanicalTerm as MechanicalTerm,
     NewtonStepHalving as NewtonStepHalving,
+    PiecewiseLinear as PiecewiseLinear,
     Trajectory as Trajectory,
     discrete_gradient as discrete_gradient,
     solver_named as solver_named,

@@ -197,6 +197,49 @@ def _solve(args) -> int:
     return 0
 
 
+def _simulate_file(args) -> int:
+    import numpy as np
+
+    from .io import ProblemFileError, load_problem, save_npz, save_vtp, simulate_problem
+    from .io._problem_file import _report_rows
+
+    try:
+        problem = load_problem(args.file)
+        if problem.dynamics is None:
+            raise ProblemFileError(f"problem file: {args.file}: dynamics: missing (simulate needs a dynamics block)")
+    except ProblemFileError as e:
+        return _fail(str(e), 2)
+    traj, out = simulate_problem(problem, progress=args.progress)
+    ref = problem.rod.reference
+    keep = _report_rows(traj, len(problem.dynamics["save_times"]))
+    X = np.asarray(traj.X)[keep]
+    if args.npz:  # the saved states up to the time reached, never past it
+        save_npz(args.npz, X, float(ref.height), float(ref.width), t=np.asarray(traj.ts)[keep],
+                 V=np.asarray(traj.V)[keep], kinetic=np.asarray(traj.kinetic)[keep],
+                 strain=np.asarray(traj.strain)[keep], total=np.asarray(traj.total)[keep])
+    if args.pvd:
+        _write_pvd(args.pvd, np.asarray(traj.ts)[keep], X, float(ref.height), float(ref.width), save_vtp)
+    _print(out, args.json)
+    if not out["completed"]:
+        return _fail(f"stopped at t = {out['t_reached']:.6g} s: {out['reason']}", 1)
+    return 0
+
+
+def _write_pvd(path, ts, X, height, width, save_vtp):
+    """A ParaView time series: one ``.vtp`` per saved time beside the ``.pvd`` collection."""
+    import pathlib
+
+    path = pathlib.Path(path)
+    stem = path.with_suffix("")
+    entries = []
+    for i, (t, x) in enumerate(zip(ts, X)):
+        piece = stem.parent / f"{stem.name}_{i:05d}.vtp"
+        save_vtp(piece, x, height, width)
+        entries.append(f'    <DataSet timestep="{float(t)!r}" part="0" file="{piece.name}"/>')
+    path.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
+                    + "\n".join(entries) + "\n  </Collection>\n</VTKFile>\n")
+
+
 def _finite(value):
     """`value` with every non-finite float replaced by None (JSON has no NaN)."""
     if isinstance(value, dict):
@@ -339,6 +382,14 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--npz", metavar="PATH", help="also write the deformed shape (.npz, see cosserat_jax.export)")
     so.add_argument("--vtp", metavar="PATH", help="also write it as VTK PolyData for ParaView (.vtp)")
     so.set_defaults(func=_solve)
+
+    si = sub.add_parser("simulate", help="run the dynamics block of a JSON problem file (README: problem files)")
+    si.add_argument("file", help="path of the JSON problem file (with a dynamics block)")
+    si.add_argument("--json", action="store_true")
+    si.add_argument("--npz", metavar="PATH", help="also write the saved states (.npz: t, centroids, directors, V, ...)")
+    si.add_argument("--pvd", metavar="PATH", help="also write a ParaView time series (.pvd and one .vtp per saved time)")
+    si.add_argument("--progress", action="store_true", help="diffrax's progress meter (on stderr)")
+    si.set_defaults(func=_simulate_file)
 
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG")
     f.add_argument("--out", default="figures_out")

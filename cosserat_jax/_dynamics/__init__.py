@@ -16,6 +16,7 @@ from .problem import (
     _local_mass_factor as _local_mass_factor,
     _mass_structure_is_scalar as _mass_structure_is_scalar,
     _Problem as _Problem,
+    PiecewiseLinear as PiecewiseLinear,
     angular_momentum as angular_momentum,
     kinetic_energy as kinetic_energy,
     linear_momentum as linear_momentum,

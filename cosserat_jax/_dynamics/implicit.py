@@ -123,43 +123,57 @@ class MechanicalTerm(diffrax.AbstractTerm):
 
 
 class NewtonStepHalving(diffrax.AbstractStepSizeController):
-    """Steps of ``dt0``; a step whose Newton iteration failed (its error is ``inf``) is
-    retried at half the step, down to ``dt0 * min_fraction``, and the step doubles back
+    """Steps of at most ``dt0``; a step whose Newton iteration failed (its error is ``inf``)
+    is retried at half the step, down to ``dt0 * min_fraction``, and the step doubles back
     towards ``dt0`` after each accepted one.  Below the smallest step the run stops with
     `diffrax.RESULTS.dt_min_reached` (reported as a Newton failure by `simulate`).
 
-    Step ends are kept on the grid ``t0 + k dt`` of the current step (no drift from
-    repeated addition), and a step ending within ``1e-9 dt0`` of ``t1`` ends at ``t1``.
+    With ``step_ts`` (`simulate` passes its save times) the steps end on those times: each
+    interval between them is cut into equal steps of at most the current step, so the saved
+    states are step ends, not interpolations (between steps a stiff section's strain
+    energy would be meaningless).  Without, steps end on the grid ``t0 + k dt``.  A step
+    ending within ``1e-9 dt0`` of ``t1`` ends at ``t1``.
 
     Attributes:
+        step_ts: increasing times the steps must end on, or None.
         min_fraction: the smallest step as a fraction of ``dt0`` (default 2**-10).
     """
 
+    step_ts: Float[Array, " n"] | None = None
     min_fraction: float = 2.0**-10
 
     def wrap(self, direction):
         return self
+
+    def _next_end(self, t_start, t0, step, nominal, t_end):
+        if self.step_ts is None:
+            k = jnp.round((t0 + step - t_start) / step)
+            t1 = t_start + k * step
+        else:
+            ahead = self.step_ts > t0 + 1e-9 * nominal
+            target = jnp.min(jnp.where(ahead, self.step_ts, t_end))
+            pieces = jnp.maximum(jnp.ceil((target - t0) / step - 1e-9), 1.0)
+            t1 = jnp.where(pieces == 1.0, target, t0 + (target - t0) / pieces)
+        t1 = jnp.minimum(t1, t_end)
+        return jnp.where(t_end - t1 < 1e-9 * nominal, t_end, t1)
 
     def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
         del terms, y0, args, func, error_order
         if dt0 is None:
             raise ValueError("dt0 is required for the implicit integrators (the step, or the first step)")
         dt0 = jnp.asarray(dt0, jnp.float64)
-        return jnp.minimum(t0 + dt0, t1), (jnp.asarray(t0, jnp.float64), dt0, dt0, jnp.asarray(t1, jnp.float64))
+        t0, t1 = jnp.asarray(t0, jnp.float64), jnp.asarray(t1, jnp.float64)
+        return self._next_end(t0, t0, dt0, dt0, t1), (t0, dt0, dt0, t1)
 
     def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
         del y0, y1_candidate, args, error_order
-        t_start, nominal, _, t_end = controller_state
+        t_start, nominal, current, t_end = controller_state
         failed = jnp.any(jnp.stack([jnp.any(~jnp.isfinite(e)) for e in jtu.tree_leaves(y_error)]))
-        h = t1 - t0
-        new = jnp.where(failed, 0.5 * h, jnp.minimum(2.0 * h, nominal))
-        # a step cut short at t1 (the last one) must not shrink the next run's step
-        new = jnp.where(failed | (new >= h), new, nominal)
+        # a step cut short (to a save time, or t1) does not shrink the next one
+        new = jnp.where(failed, 0.5 * jnp.minimum(current, t1 - t0), jnp.minimum(2.0 * current, nominal))
         too_small = failed & (new < nominal * self.min_fraction)
         next_t0 = jnp.where(failed, t0, t1)
-        k = jnp.round((next_t0 + new - t_start) / new)
-        next_t1 = t_start + k * new
-        next_t1 = jnp.where(t_end - next_t1 < 1e-9 * nominal, t_end, next_t1)
+        next_t1 = self._next_end(t_start, next_t0, new, nominal, t_end)
         result = diffrax.RESULTS.where(too_small, diffrax.RESULTS.dt_min_reached, diffrax.RESULTS.successful)
         return ~failed, next_t0, next_t1, False, (t_start, nominal, new, t_end), result
 
@@ -173,9 +187,11 @@ class _StepNewtonState(eqx.Module):
 class _StepNewton(optx.AbstractRootFinder):
     """`BlockNewton` that stops on the size of the correction alone: the residual of a time
     step is a force, whose scale ``(w h)^2`` varies over the modes by many orders.  It has
-    converged when ``|dx| < atol + rtol |x|`` (max norm, ``x`` the scaled unknowns), or when
-    the correction is within 1e3 of that and no longer falls (it has reached the round-off
-    of the effective tangent, whose condition grows like ``(w_max h)^2``).
+    converged when ``|dx| < atol + rtol |x|`` (max norm, ``x`` the scaled unknowns); when the
+    next correction that quadratic convergence predicts, ``|dx|^2 / |dx_prev|``, is (the
+    iterate returned has ``dx`` applied, so that is its error); or when the correction is
+    within 1e3 of the tolerance and no longer falls (it has reached the round-off of the
+    effective tangent, whose condition grows like ``(w_max h)^2``).
 
     Attributes:
         rtol, atol: tolerances on the correction.
@@ -203,9 +219,12 @@ class _StepNewton(optx.AbstractRootFinder):
 
     def terminate(self, fn, y, args, options, state, tags):
         del fn, y, args, options, tags
+        # the iterate returned has this correction applied: under quadratic convergence its
+        # error is about the next correction, size^2 / previous in units of the tolerance
+        predicted = jnp.isfinite(state.previous) & (state.size * state.size < state.previous)
         stalled = (state.size < 1e3) & (state.size > 0.5 * state.previous)
         finite = jnp.all(jnp.isfinite(state.inner.diff))
-        return (state.size < 1) | stalled | ~finite, optx.RESULTS.where(
+        return (state.size < 1) | predicted | stalled | ~finite, optx.RESULTS.where(
             finite, optx.RESULTS.successful, optx.RESULTS.nonfinite)
 
     def postprocess(self, fn, y, aux, args, options, state, tags, result):

@@ -66,11 +66,44 @@ class _Constant(eqx.Module):
         return self.value
 
 
+class PiecewiseLinear(eqx.Module):
+    """A history ``t -> value`` linear between the rows of a table and constant outside it
+    (the table is traced: new values reuse the compilation).
+
+    Attributes:
+        ts: (n,) strictly increasing times [s].
+        values: (n,) values at those times.
+    """
+
+    ts: Float[Array, " n"]
+    values: Float[Array, " n"]
+
+    def __check_init__(self):
+        ts = concrete(self.ts)
+        if ts is not None and (np.ndim(ts) != 1 or np.any(np.diff(ts) <= 0)):
+            raise ValueError("PiecewiseLinear: ts must be a strictly increasing 1-D table of times")
+
+    def __call__(self, t):
+        return jnp.interp(t, self.ts, self.values)
+
+
+class _UserHistory(eqx.Module):
+    """A user's function ``t -> scalar``, held as a static field (keyed by identity: pass the
+    same object to reuse the compilation), so that the problem stays a pytree of arrays."""
+
+    fn: Callable = eqx.field(static=True)
+
+    def __call__(self, t):
+        return self.fn(t)
+
+
 def _as_history(f, name) -> Callable:
     if f is None:
         return _Constant(jnp.asarray(1.0))
+    if isinstance(f, eqx.Module):
+        return f
     if callable(f):
-        return f  # a user function: keyed by identity, pass the same object to reuse
+        return _UserHistory(f)
     value = jnp.asarray(f, jnp.float64)
     if value.shape != ():
         raise ValueError(f"{name} must be a scalar or a callable t -> scalar, got shape {value.shape}")

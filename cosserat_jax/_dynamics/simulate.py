@@ -319,7 +319,8 @@ def simulate(
         rtol, atol: tolerances of the default PID controller (atol in SI units).
         stepsize_controller: overrides the default (`diffrax.PIDController` for adaptive
             solvers, `diffrax.ConstantStepSize` for fixed-step ones, `NewtonStepHalving`
-            for the implicit ones: ``dt0`` steps, halved where Newton fails).
+            for the implicit ones: steps of at most ``dt0`` ending on the save times, halved
+            where Newton fails).
         damping: the dissipative couples of (41) (`Damping`); default none.
         rayleigh: Rayleigh damping ``alpha M + beta K`` (`Rayleigh`); default none.
         load: load factor of the dead loads and body force: a scalar or a callable
@@ -404,7 +405,7 @@ def simulate(
         if symplectic:
             stepsize_controller = diffrax.ConstantStepSize()
         elif implicit:
-            stepsize_controller = NewtonStepHalving()
+            stepsize_controller = NewtonStepHalving(step_ts=ts)
         else:
             check_positive("rtol", rtol)
             check_positive("atol", atol)

@@ -8,5 +8,6 @@ from ._problem_file import (
     ProblemFileError as ProblemFileError,
     load_problem as load_problem,
     parse_problem as parse_problem,
+    simulate_problem as simulate_problem,
     solve_problem as solve_problem,
 )

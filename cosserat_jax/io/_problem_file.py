@@ -17,7 +17,19 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
      "ends": {"start": END, "end": END},        END: "clamped" | "pinned" | "free"
      ["loads": {["end_force": [fx, fy, fz]], ["end_moment": [mx, my, mz]],
                 ["gravity": [gx, gy, gz]]}],
-     ["load_steps": 10]}
+     ["load_steps": 10],
+     ["dynamics": DYNAMICS]}                    read by `simulate FILE` only
+
+    DYNAMICS = {"t1": T, "dt": h,                final time, the step (first step if adaptive) [s]
+                ["method": "auto"],              "auto" | "generalized-alpha" | "energy-conserving"
+                                                 | "symplectic-euler" | "tsit5"
+                ["rho_inf": 0.8],                generalized-alpha (and "auto") only
+                ["save_dt": s] | ["save_times": [t, ...]],   default 201 equally spaced times
+                ["initial_velocity": {"file": "v0.csv"}      N+1 rows "vx vy vz" (CSV or NPY)
+                                   | {"translation": [vx, vy, vz], "rotation": [wx, wy, wz]}],
+                ["load_history": [[t, factor], ...]],        linear between rows, constant after
+                ["damping": {"eta1", "eta2", "eta4", "eta5"}],
+                ["start": "reference" | "equilibrium"]}
 
 * ``straight``: along ``e3`` from the origin (`straight_rod`); ``arc``: starts at the
   origin with tangent along the plane's second axis and curves towards its first (for
@@ -36,17 +48,29 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
   ``gravity``: body force per unit mass [m/s^2]; all ramped with the load factor from 0 to 1
   in ``load_steps`` nominal (adaptive) increments.
 
+* ``dynamics`` (`simulate_problem`): the run starts at ``t = 0`` from the reference, or from
+  the equilibrium under the loads at the history's first factor (``start``).  A per-node
+  centroid velocity gives each section the rate of the rigid rotation that follows the centre
+  line (angular velocity ``t x dv/ds`` from the velocity's derivative along the rod, no twist
+  rate), so a smooth velocity field does not start the section modes ringing;
+  ``rotation`` is a rigid rotation about the first node.  Every load is scaled by the
+  history's factor (default 1).
+
 Unknown keys are rejected, and every error names its key path (`ProblemFileError`).
 """
 
 import json
 import math
+import os
+import time
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
 from .._boundary import Boundary
+from .._damping import Damping
+from .._dynamics import METHODS, GeneralizedAlpha, PiecewiseLinear, simulate, solver_named
 from .._model.energy import element_energies
 from .._model.geometry import arc_rod, helix_rod, sampled_rod, straight_rod
 from .._model.material import MooneyRivlin
@@ -64,11 +88,13 @@ __all__ = [
     "ProblemFileError",
     "load_problem",
     "parse_problem",
+    "simulate_problem",
     "solve_problem",
 ]
 
 ENDS = ("clamped", "pinned", "free")
-_TOP = {"geometry", "section", "material", "constants", "elements", "ends", "loads", "load_steps"}
+_TOP = {"geometry", "section", "material", "constants", "elements", "ends", "loads", "load_steps", "dynamics"}
+_DYNAMICS = {"method", "rho_inf", "save_dt", "save_times", "initial_velocity", "load_history", "damping", "start"}
 _REQUIRED_TOP = {"geometry", "section", "material", "elements", "ends"}
 _GEOMETRY = {"straight": ({"length"}, set()), "arc": ({"radius", "angle_deg"}, {"plane"}),
              "helix": ({"radius", "pitch", "turns"}, set()), "points": (set(), {"points", "d1", "file"})}
@@ -127,6 +153,7 @@ class Problem(eqx.Module):
     boundary: Boundary
     load_steps: int
     spec: dict
+    dynamics: dict | None = None  # the parsed ``dynamics`` block (`_dynamics_settings`)
 
 
 def _samples(geo, base):
@@ -266,7 +293,100 @@ def parse_problem(spec: dict, base=None) -> Problem:
     if "gravity" in loads:
         b = b.gravity(_vector(loads["gravity"], "loads.gravity"))
     steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
-    return Problem(rod=rod, boundary=b, load_steps=steps, spec=spec)
+    dyn = _dynamics_settings(spec["dynamics"], reference, base) if "dynamics" in spec else None
+    return Problem(rod=rod, boundary=b, load_steps=steps, spec=spec, dynamics=dyn)
+
+
+def _increasing(values, path, lo=None, hi=None):
+    if not isinstance(values, list) or not values:
+        _fail(path, "expected a non-empty list of times")
+    ts = [_number(t, f"{path}[{i}]") for i, t in enumerate(values)]
+    if any(b <= a for a, b in zip(ts, ts[1:])):
+        _fail(path, "times must be strictly increasing")
+    if (lo is not None and ts[0] < lo) or (hi is not None and ts[-1] > hi):
+        _fail(path, f"times must lie in [{lo}, {hi}]")
+    return ts
+
+
+def _dynamics_settings(dyn, reference, base) -> dict:
+    """The ``dynamics`` block, checked: t1, dt, method, rho_inf, save times, initial
+    velocity (N+1, 3, 3) or None, load history ``(ts, factors)`` or None, damping, start."""
+    _object(dyn, "dynamics", {"t1", "dt"}, _DYNAMICS)
+    t1 = _number(dyn["t1"], "dynamics.t1", positive=True)
+    dt = _number(dyn["dt"], "dynamics.dt", positive=True)
+    method = dyn.get("method", "auto")
+    if method not in METHODS:
+        _fail("dynamics.method", f"expected one of {list(METHODS)}, got {method!r}")
+    rho = _number(dyn.get("rho_inf", 0.8), "dynamics.rho_inf")
+    if not 0.0 <= rho <= 1.0:
+        _fail("dynamics.rho_inf", f"expected a number in [0, 1], got {rho!r}")
+    if "rho_inf" in dyn and method not in ("auto", "generalized-alpha"):
+        _fail("dynamics.rho_inf", f"applies to generalized-alpha only, not {method!r}")
+    if "save_dt" in dyn and "save_times" in dyn:
+        _fail("dynamics", "give save_dt or save_times, not both")
+    if "save_times" in dyn:
+        save = _increasing(dyn["save_times"], "dynamics.save_times", 0.0, t1)
+    elif "save_dt" in dyn:
+        s = _number(dyn["save_dt"], "dynamics.save_dt", positive=True)
+        save = list(np.arange(0.0, t1 * (1 + 1e-12), s)) + ([] if abs(t1 / s - round(t1 / s)) < 1e-9 else [t1])
+    else:
+        save = list(np.linspace(0.0, t1, 201))
+    history = None
+    if "load_history" in dyn:
+        rows = dyn["load_history"]
+        if not isinstance(rows, list) or not rows or any(not isinstance(r, list) or len(r) != 2 for r in rows):
+            _fail("dynamics.load_history", "expected a list of [t, factor] rows")
+        ts = _increasing([r[0] for r in rows], "dynamics.load_history (times)")
+        history = (ts, [_number(r[1], f"dynamics.load_history[{i}][1]") for i, r in enumerate(rows)])
+    damping = _object(dyn.get("damping", {}), "dynamics.damping", set(), {"eta1", "eta2", "eta4", "eta5"})
+    damping = {k: _number(v, f"dynamics.damping.{k}") for k, v in damping.items()}
+    for k, v in damping.items():
+        if v < 0:
+            _fail(f"dynamics.damping.{k}", f"expected a number >= 0 (42), got {v!r}")
+    start = dyn.get("start", "reference")
+    if start not in ("reference", "equilibrium"):
+        _fail("dynamics.start", f"expected 'reference' or 'equilibrium', got {start!r}")
+    velocity = None
+    if "initial_velocity" in dyn:
+        velocity = _initial_velocity(dyn["initial_velocity"], reference, base)
+    return dict(t1=t1, dt=dt, method=method, rho_inf=rho, save_times=save, history=history, damping=damping,
+                start=start, velocity=velocity)
+
+
+def _initial_velocity(iv, reference, base):
+    """Nodal director rates (N+1, 3, 3) of an ``initial_velocity`` entry."""
+    X = np.asarray(reference.nodes)
+    if not isinstance(iv, dict):
+        _fail("dynamics.initial_velocity", f"expected an object, got {type(iv).__name__}")
+    if "file" in iv:
+        _object(iv, "dynamics.initial_velocity", {"file"})
+        path = iv["file"]
+        full = path if os.path.isabs(path) or base is None else os.path.join(base, path)
+        try:
+            v = np.load(full) if full.endswith(".npy") else np.loadtxt(full, comments="#", delimiter=None,
+                                                                        ndmin=2)
+        except (OSError, ValueError) as e:
+            _fail("dynamics.initial_velocity.file", f"cannot read {path!r}: {e}")
+        if v.shape != (X.shape[0], 3) or not np.all(np.isfinite(v)):
+            _fail("dynamics.initial_velocity.file", f"expected {X.shape[0]} finite rows 'vx vy vz', got shape {v.shape}")
+        # the rigid rotation that follows the centre line: w = t x dv/ds (no twist rate)
+        x = X[:, 0]
+        t = np.gradient(x, axis=0)
+        ds = np.linalg.norm(t, axis=1, keepdims=True)
+        t = t / ds
+        dv = np.gradient(v, axis=0) / ds
+        w = np.cross(t, dv)
+        V = np.zeros_like(X)
+        V[:, 0] = v
+        V[:, 1:] = np.cross(w[:, None, :], X[:, 1:])
+        return V
+    _object(iv, "dynamics.initial_velocity", set(), {"translation", "rotation"})
+    vt = np.asarray(_vector(iv.get("translation", [0.0, 0.0, 0.0]), "dynamics.initial_velocity.translation"))
+    w = np.asarray(_vector(iv.get("rotation", [0.0, 0.0, 0.0]), "dynamics.initial_velocity.rotation"))
+    V = np.zeros_like(X)
+    V[:, 0] = vt + np.cross(w, X[:, 0] - X[0, 0])
+    V[:, 1:] = np.cross(w, X[:, 1:])
+    return V
 
 
 def load_problem(path) -> Problem:
@@ -278,8 +398,6 @@ def load_problem(path) -> Problem:
         raise ProblemFileError(f"problem file: {path}: not valid JSON: {e}") from None
     except OSError as e:
         raise ProblemFileError(f"problem file: {path}: {e.strerror}") from None
-    import os
-
     return parse_problem(spec, os.path.dirname(os.path.abspath(path)))
 
 
@@ -314,3 +432,64 @@ def solve_problem(problem: Problem) -> tuple[StaticSolution, dict]:
         "section_forces": section_forces(problem.rod, X, problem.boundary.body_force),
     }
     return sol, report
+
+
+def _report_rows(traj, n_save):
+    """Indices of the rows to report: the saved times reached, and the time reached when
+    the run stopped between them (`simulate` appends it as a last row)."""
+    saved = np.asarray(traj.saved)
+    rows = [i for i in range(n_save) if saved[i]]
+    last = len(saved) - 1
+    if saved[last] and (not rows or np.asarray(traj.ts)[last] > np.asarray(traj.ts)[rows[-1]]):
+        rows.append(last)
+    return np.asarray(rows, int)
+
+
+def simulate_problem(problem: Problem, *, progress: bool = False):
+    """Run the ``dynamics`` block of a `Problem` (`simulate`).
+
+    Returns:
+        ``(trajectory, report)`` with the report of the CLI contract: ``{"completed",
+        "t_reached", "reason", "steps", "newton_iterations", "method", "dt", "wall_s",
+        "tip_history": [[t, x1, x2, x3], ...], "energy": {"t", "kinetic", "strain",
+        "load_potential", "dissipated", "total"}}`` (saved rows up to the time reached).
+    """
+    d = problem.dynamics
+    if d is None:
+        raise ProblemFileError("problem file: dynamics: missing (simulate needs a dynamics block)")
+    rod, b = problem.rod, problem.boundary
+    if d["history"] is None:
+        load, first = None, 1.0
+    else:
+        hts, hfs = (jnp.asarray(a, jnp.float64) for a in d["history"])
+        load, first = PiecewiseLinear(ts=hts, values=hfs), float(d["history"][1][0])
+    X0 = None
+    if d["start"] == "equilibrium":
+        sol = solve_equilibrium(rod, b, load=first, stepping=LoadStepping(steps=problem.load_steps), throw=False)
+        if not bool(sol.converged):
+            raise RuntimeError(f"the starting equilibrium did not converge: {sol.reason}")
+        X0 = sol.X
+    if d["method"] == "auto":
+        solver = "auto"
+    elif d["method"] == "generalized-alpha":
+        solver = GeneralizedAlpha(rho_inf=d["rho_inf"])
+    else:
+        solver = solver_named(d["method"])
+    V0 = None if d["velocity"] is None else jnp.asarray(d["velocity"])
+    t = time.perf_counter()
+    traj = simulate(rod, b, t1=d["t1"], X0=X0, V0=V0, ts=jnp.asarray(d["save_times"]), dt0=d["dt"], solver=solver,
+                    damping=Damping(**d["damping"]), load=load, progress=progress, throw=False)
+    wall = time.perf_counter() - t
+    keep = _report_rows(traj, len(d["save_times"]))
+    ts = np.asarray(traj.ts)[keep]
+    tip = np.asarray(traj.X)[keep, -1, 0]
+    energy = {"t": ts.tolist()}
+    for key in ("kinetic", "strain", "load_potential", "dissipated", "total"):
+        energy[key] = np.asarray(getattr(traj, key))[keep].tolist()
+    report = {
+        "completed": bool(traj.completed), "t_reached": float(traj.t_reached), "reason": traj.reason,
+        "steps": int(traj.steps), "newton_iterations": int(traj.newton_iterations), "method": traj.method,
+        "dt": float(traj.dt), "wall_s": wall,
+        "tip_history": [[float(a), *map(float, x)] for a, x in zip(ts, tip)], "energy": energy,
+    }
+    return traj, report
