@@ -8,7 +8,6 @@ The rods are small (N = 4 to 16) and the runs short, and the problems share comp
 programs (the step is traced, so the three step sizes of the order test compile once).
 """
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -18,6 +17,8 @@ import pytest
 import cosserat_jax as cj
 from cosserat_jax import _dynamics as D
 from cosserat_jax.paper import cantilever_boundary, paper_rod
+from implicit_cases import cantilever as _cantilever, free_modes as _free_modes, mode_start as _mode_start
+from implicit_cases import problem as _problem
 
 
 def _amplification_closed_form(wh, rho):
@@ -33,27 +34,6 @@ def _amplification_closed_form(wh, rho):
     u1 = np.array([1.0, 1.0, 0.5 - b]) + b * z1
     v1 = np.array([0.0, 1.0, 1 - g]) + g * z1
     return np.stack([u1, v1, z1])
-
-
-def _cantilever(n=4, slenderness=10.0):
-    rod = paper_rod(n, slenderness)
-    return rod, cantilever_boundary(rod.reference, 0.0, 90.0)
-
-
-def _free_modes(rod, b):
-    """Dense ``K, M`` on the free local components at the reference, and the mass-normalized
-    eigenpairs ``(w2, Phi)`` of ``K phi = w2 M phi`` (NumPy)."""
-    K, M = (np.asarray(a) for a in cj.free_matrices(rod, b, rod.reference.nodes, 0.0))
-    L = np.linalg.cholesky(M)
-    Li = np.linalg.inv(L)
-    w2, Y = np.linalg.eigh(Li @ K @ Li.T)
-    return w2, Li.T @ Y, M
-
-
-def _problem(rod, b, **kw):
-    one = D._Constant(jnp.asarray(1.0))
-    return D._Problem(rod=rod, boundary=b, damping=kw.get("damping", cj.Damping()), load=one, motion=one,
-                      moving=False, damped=False, scalar_mass=False)
 
 
 @eqx.filter_jit
@@ -101,17 +81,6 @@ def test_generalized_alpha_amplifies_the_highest_mode_as_the_closed_form(rho):
     # Chung and Hulbert's design: the radius tends to rho_inf as w h grows
     far = np.max(np.abs(np.linalg.eigvals(_amplification_closed_form(1e5, rho))))
     assert abs(far - rho) < 1e-3
-
-
-def _mode_start(rod, b, mode, tip_amplitude):
-    """Nodal directors ``X0 = full(u_ref + c phi)`` with ``c`` giving the tip centroid a
-    displacement of `tip_amplitude` [m], and the mode's ``(w, phi)``."""
-    w2, Phi, _ = _free_modes(rod, b)
-    u_ref = b.reduce(rod.reference.nodes, 1.0)
-    phi = jnp.asarray(Phi[:, mode])
-    tip = b.full(u_ref + phi, 1.0)[-1, 0] - b.full(u_ref, 1.0)[-1, 0]
-    c = tip_amplitude / float(jnp.linalg.norm(tip))
-    return b.full(u_ref + c * phi, 1.0), np.sqrt(w2), Phi
 
 
 def _mean_period(ts, q):
@@ -171,71 +140,6 @@ def test_generalized_alpha_is_second_order():
     err = [np.max(np.abs(tips[m] - tips[512])) for m in (16, 32, 64)]
     slope = np.polyfit(np.log([1 / 16, 1 / 32, 1 / 64]), np.log(err), 1)[0]
     assert 1.8 <= slope <= 2.2, (err, slope)
-
-
-def _thrown_rod():
-    rod = paper_rod(4, 10.0)
-    b = cj.Boundary.free(rod.reference)
-    X = np.asarray(rod.reference.nodes)
-    centre = X[:, 0].mean(axis=0)
-    omega = np.array([3.0, -2.0, 5.0])  # rad/s, spin about a skew axis
-    V = np.zeros_like(X)
-    V[:, 0] = np.array([1.0, 0.5, -2.0]) + np.cross(omega, X[:, 0] - centre)
-    V[:, 1:] = np.cross(omega, X[:, 1:])
-    rng = np.random.default_rng(3)
-    V = V + 0.05 * rng.standard_normal(V.shape)  # and some deformation rate
-    return rod, b, jnp.asarray(V)
-
-
-def test_energy_momentum_conserves_energy_and_momenta_at_100x_the_explicit_step():
-    # Free rod thrown with spin: no loads, no damping.  The scheme conserves the total
-    # energy to the Newton tolerance (1e-13 on the scaled correction, quadratic
-    # convergence) and the momenta to round-off; the saved energies carry the strain
-    # energy's evaluation round-off (~1e-16 mu* V / E_kin ~ 1e-13 relative here).
-    rod, b, V0 = _thrown_rod()
-    w, _, _ = _free_modes(rod, b)
-    h = 100 * 2.0 / np.sqrt(w[-1])
-    tr = cj.simulate(rod, b, t1=30 * h, V0=V0, dt0=h, solver=cj.EnergyMomentum(tol=1e-13), n_save=31)
-    E = np.asarray(tr.total)
-    assert np.max(np.abs(E - E[0])) < 1e-10 * E[0]
-    P, Lm = np.asarray(tr.momentum), np.asarray(tr.angular_momentum)
-    assert np.max(np.abs(P - P[0])) < 1e-12 * np.linalg.norm(P[0])
-    assert np.max(np.abs(Lm - Lm[0])) < 1e-12 * np.linalg.norm(Lm[0])
-    assert float(np.max(tr.strain)) > 1e-6 * E[0]  # the rod does deform
-
-
-def test_damped_energy_momentum_dissipates_exactly_the_integral_of_39():
-    # Viscous couples (41) and Rayleigh damping on a cantilever released from its first
-    # mode: the mechanical energy never increases (to the strain energy's round-off,
-    # 1e-12 of E0), falls by exactly the reported dissipation (the scheme's energy balance,
-    # to the Newton tolerance) and that equals the integral of the rate (39) plus
-    # Rayleigh's along the history.
-    rod, b = _cantilever()
-    X0, w, _ = _mode_start(rod, b, 0, 0.01 * float(rod.reference.total_length))
-    T1 = 2 * np.pi / w[0]
-    h = T1 / 40
-    damping = cj.Damping(eta1=1e5, eta2=1e5, eta4=1e3, eta5=1e3)
-    rayleigh = cj.Rayleigh(alpha=2.0, beta=1e-6)
-    tr = cj.simulate(rod, b, t1=80 * h, X0=X0, dt0=h, solver=cj.EnergyMomentum(tol=1e-12), damping=damping,
-                     rayleigh=rayleigh, ts=jnp.arange(81) * h)
-    mech = np.asarray(tr.kinetic + tr.strain + tr.load_potential)
-    E0 = mech[0]
-    mech = mech[:81]  # the last row repeats t1
-    assert np.all(np.diff(mech) <= 1e-12 * E0)
-    assert mech[-1] < 0.9 * E0  # it does damp
-    np.testing.assert_allclose(E0 - mech, np.asarray(tr.dissipated)[:81], atol=1e-9 * E0)
-    # the rate at the midpoint states of the saved steps, ((X_n + X_n+1) / 2, (X_n+1 -
-    # X_n) / h), by the library's (39) and Rayleigh's power -- the midpoint rule of the
-    # integral, the scheme's own quadrature, so equal to its Newton tolerance.  (Not the
-    # saved end-of-step rates: the midpoint rule's velocities of the section modes at
-    # w h >> 1 alternate in sign from step to step, as for the trapezoidal rule.)
-    X = tr.X[:81]
-    Xm, Vm = 0.5 * (X[1:] + X[:-1]), (X[1:] - X[:-1]) / h
-    mass = cj.mass_operator(rod)
-    rate = jax.vmap(lambda x, v: cj.dissipation_rate(rod, damping, x, v)
-                    + jnp.sum(cj.rayleigh_forces(rod, rayleigh, mass.mv, x, v) * v))(Xm, Vm)
-    integral = np.concatenate([[0.0], np.cumsum(h * np.asarray(rate))])
-    np.testing.assert_allclose(np.asarray(tr.dissipated)[:81], integral, rtol=1e-9, atol=1e-10 * E0)
 
 
 def _tip_after(load, rod, b, h, steps):
