@@ -282,19 +282,18 @@ class AbstractMechanicalSolver(diffrax.AbstractSolver):
         return terms.vf(t0, y0, args)
 
     def init(self, terms, t0, t1, y0, args):
-        u, v, _ = y0
-        return _ImplicitState(a=jnp.zeros_like(u), iterations=jnp.zeros((), jnp.int32))
+        return _ImplicitState(a=jnp.zeros_like(y0[0]), iterations=jnp.zeros((), jnp.int32))
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del args, made_jump
         h = t1 - t0
         (u1, v1, e1), a1, its, ok = self._step(_mechanical(terms), t0, h, y0, solver_state)
         y1 = (u1, v1, e1)
-        u0, v0, e0 = y0
+        _, v0, e0 = y0
         # Hermite in u (its rate v is known at both ends), linear in v and e
         k0 = (h * v0, v1 - v0, e1 - e0)
         k1 = (h * v1, v1 - v0, e1 - e0)
-        dense = dict(y0=y0, y1=y1, k0=k0, k1=k1)
+        dense = {"y0": y0, "y1": y1, "k0": k0, "k1": k1}
         # a failed solve: an infinite error makes `NewtonStepHalving` retry at half the step
         y_error = jtu.tree_map(lambda x: jnp.where(ok, jnp.zeros_like(x), jnp.inf), y1)
         state = _ImplicitState(a=a1, iterations=solver_state.iterations + its)
