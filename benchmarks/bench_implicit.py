@@ -1,8 +1,8 @@
 """Issue 26: the implicit integrators -- cost per step against N, step size against accuracy,
 and a stiff steel wire.
 
-Usage: python benchmarks/bench_implicit.py [--quick]
-  Prints three tables and writes results/implicit.json.
+Usage: python benchmarks/bench_implicit.py [scaling] [accuracy] [steel_wire] [--quick]
+  Prints the tables asked for (default all three) and writes results/implicit.json.
 
 1. Time per implicit step (generalized-alpha, rho_inf = 0.8) of the paper's cantilever
    (L0/H = 100) released from its first mode at h = T1/80, N = 32 ... 4096: compile time
@@ -93,20 +93,24 @@ def accuracy():
     cases.append(("tsit5 (rtol 1e-8)", None, "tsit5"))
     rows = []
     for name, h, solver in cases:
-        ts = jnp.linspace(0.0, span, 641)
+        # the implicit runs save at their steps (they end on the save times), the explicit
+        # ones at 641 times (their steps are far finer)
+        implicit = not isinstance(solver, str)
+        n_save = round(span / h) + 1 if implicit else 641
+        ts = jnp.linspace(0.0, span, n_save)
         kw = dict(t1=span, X0=X0, dt0=h, solver=solver, ts=ts, max_steps=10_000_000)
         cj.simulate(rod, b, **kw)  # compile
         t = time.perf_counter()
         tr = cj.simulate(rod, b, **kw)
         wall = time.perf_counter() - t
-        q = np.asarray(tr.X[:641, -1, 0, 0] - rod.reference.nodes[-1, 0, 0])
-        w = 2 * np.pi / _period(np.asarray(tr.ts[:641]), q)
+        q = np.asarray(tr.X[:n_save, -1, 0, 0] - rod.reference.nodes[-1, 0, 0])
+        w = 2 * np.pi / _period(np.asarray(tr.ts[:n_save]), q)
         # energy change against the motion's energy (the peak kinetic energy): the total
         # itself carries the strain energy's round-off at the reference
-        E = np.asarray(tr.total[:641])
+        E = np.asarray(tr.total[:n_save])
         rows.append(dict(method=name, h=h, steps_per_period=None if h is None else T1 / h,
                          steps=int(tr.steps), frequency_error=w / w1 - 1,
-                         energy_error=float(np.max(np.abs(E - E[0])) / np.max(np.asarray(tr.kinetic[:641]))),
+                         energy_error=float(np.max(np.abs(E - E[0])) / np.max(np.asarray(tr.kinetic[:n_save]))),
                          wall_s=wall))
         r = rows[-1]
         spp = "adaptive" if h is None else f"{T1 / h:9.1f}"
@@ -139,9 +143,12 @@ def steel_wire():
 
 
 def main():
-    out = dict(quick=QUICK, scaling=scaling(), accuracy=accuracy(), steel_wire=steel_wire())
+    parts = [a for a in sys.argv[1:] if not a.startswith("--")] or ["scaling", "accuracy", "steel_wire"]
+    table = {"scaling": scaling, "accuracy": accuracy, "steel_wire": steel_wire}
+    out = dict(quick=QUICK, **{name: table[name]() for name in parts})
     path = HERE / "results" / "implicit.json"
-    path.write_text(json.dumps(out, indent=1))
+    old = json.loads(path.read_text()) if path.exists() else {}
+    path.write_text(json.dumps({**old, **out}, indent=1))
     print(f"wrote {path}")
 
 

@@ -31,6 +31,7 @@ SUITE = {
     "sweep_sharded": (["bench_sweep.py", "32", "256", "0.015", "--devices", "4"],
                       ["bench_sweep.py", "32", "64", "0.015", "--devices", "4"]),
     "dynamics": (["bench_dynamics.py"], ["bench_dynamics.py", "--quick"]),
+    "implicit": (["bench_implicit.py"], ["bench_implicit.py", "--quick"]),
     "gradient": (["bench_gradient.py", "32", "256"], ["bench_gradient.py", "32"]),
     "hourglass": (["hourglass_study.py"], ["hourglass_study.py", "--quick"]),
     "curved": (["bench_curved.py"], ["bench_curved.py", "8", "16"]),
