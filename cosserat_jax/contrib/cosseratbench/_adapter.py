@@ -31,7 +31,7 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
   ``integrator``): ``"implicit"`` (default) -- the trapezoidal rule (`GeneralizedAlpha`,
   ``rho_inf = 1``: no numerical dissipation, period error ``(w h)^2 / 12``) at
   ``STEPS_PER_PERIOD / time_step_scale`` steps per period of the lowest elastic mode at the
-  initial state (the pendulum's swing: period error ~5e-5); or ``"symplectic"`` --
+  initial state (the pendulum's swing: period error 1.6e-5 from the steps); or ``"symplectic"`` --
   symplectic Euler (`diffrax.SemiImplicitEuler`) at ``time_step_scale`` times 0.8 of its
   stability limit ``2 / omega_max``, which the section's own modes set (with the penalty
   bulk modulus ~2e6 rad/s for the pendulum's 2 mm cable), far above any mode that swings.
@@ -262,8 +262,9 @@ PATH_POINTS = 10
 # fraction of symplectic Euler's stability limit 2 / omega_max taken as the step
 STABILITY_FRACTION = 0.8
 # implicit steps per period of the lowest elastic mode: the trapezoidal rule's period
-# error (w h)^2 / 12 is then 3.7e-5, under the suite's 5e-5 for the pendulum
-STEPS_PER_PERIOD = 300
+# error (w h)^2 / 12 is then 1.6e-5, which with the suite's own nonlinear offset of the
+# pendulum (2.0e-5) stays under its 5e-5 (300 steps gave 6.1e-5 at N = 50)
+STEPS_PER_PERIOD = 450
 
 
 def lowest_elastic_frequency(rod, boundary: Boundary, X) -> float:
