@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._boundary import Boundary
-from .._dynamics import Trajectory, simulate
+from .._dynamics import Trajectory, default_dynamics_solver, simulate
 from .._mass import mass_operator
 from .._misc.validate import check_int_at_least, check_positive
 from .._model.paper_values import BEAM_FREE_FREE_K, DEFAULT_DENSITY, PAPER_K, PAPER_SLENDERNESS
@@ -217,7 +217,9 @@ def released_cantilever(n_elements=32, load=0.001, periods=5.0, *, slenderness=P
 
     ``frequency_hz`` is `signal_frequency` of the first-mode coordinate of the history,
     ``tip_frequency_hz`` that of the tip's ``d0* . e1``; the eigen-analysis about the
-    reference gives `eigen_frequency_hz` to compare with.
+    reference gives `eigen_frequency_hz` to compare with.  ``solver``: default
+    `diffrax.Tsit5` (the `release` command's contract: its tolerances are Tsit5's), or any
+    solver `simulate` takes (e.g. `GeneralizedAlpha()` with ``dt0``).
     """
     check_positive("load", load)
     check_positive("periods", periods)
@@ -230,6 +232,8 @@ def released_cantilever(n_elements=32, load=0.001, periods=5.0, *, slenderness=P
     f0 = float(vib.frequencies_hz[0])
     t1 = periods / f0
     n_save = int(np.ceil(periods * samples_per_period)) + 1
+    # Tsit5 unless asked: the `release` command's contract (its --rtol/--atol are Tsit5's)
+    solver = default_dynamics_solver() if solver is None else solver
     traj = simulate(rod, b, t1=t1, X0=static.X, load=0.0, n_save=n_save, solver=solver,
                     dt0=dt0, rtol=rtol, atol=atol, damping=damping, progress=progress)
     ok = np.asarray(traj.saved)
@@ -262,6 +266,7 @@ def thrown_rod(n_elements=4, slenderness=PAPER_SLENDERNESS, *, spin=(0.0, 50.0, 
     X0 = rod.reference.nodes
     centre = 0.5 * (X0[0, 0] + X0[-1, 0])
     V0 = rigid_velocity(X0, spin, velocity, centre)
+    solver = default_dynamics_solver() if solver is None else solver
     traj = simulate(rod, Boundary.free(rod.reference), t1=t1, X0=X0, V0=V0, solver=solver,
                     dt0=dt0, rtol=rtol, atol=atol, n_save=n_save)
     return rod, traj
