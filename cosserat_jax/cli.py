@@ -433,7 +433,9 @@ def main(argv=None) -> int:
             raise
         message = f"{type(exc).__name__}: {(str(exc).strip().splitlines() or [''])[0]}"
         if getattr(args, "json", False):
-            _print({"converged": False, "reason": message}, True)
+            # `simulate`'s contract reports `completed`, the solves' `converged`
+            key = "completed" if getattr(args, "func", None) is _simulate_file else "converged"
+            _print({key: False, "reason": message}, True)
         return _fail(f"{message} (set {TRACEBACK_ENV}=1 for the traceback)", 1)
 
 

@@ -121,3 +121,15 @@ def test_a_run_that_blows_up_exits_1_with_its_reason(tmp_path, capsys):
     assert all(row[0] <= out["t_reached"] for row in out["tip_history"])
     del spec["dynamics"]
     assert main(["simulate", str(_write(tmp_path, spec)), "--json"]) == 2
+
+
+def test_an_infeasible_start_exits_1_with_json_and_no_traceback(tmp_path, capsys):
+    # the starting equilibrium under an end force of 1e12 N (far past what the rod carries)
+    # does not converge: exit 1, one line on stderr, JSON with completed false and the reason
+    spec = copy.deepcopy(SPEC)
+    spec["loads"]["end_force"] = [1e12, 0.0, 0.0]
+    assert main(["simulate", str(_write(tmp_path, spec)), "--json"]) == 1
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert out["completed"] is False and "did not converge" in out["reason"]
+    assert "Traceback" not in captured.err and len(captured.err.strip().splitlines()) == 1
