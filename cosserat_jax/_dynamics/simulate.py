@@ -123,9 +123,10 @@ def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, p
               jacobian_floor, adjoint):
     symplectic = isinstance(solver, diffrax.SemiImplicitEuler)
     implicit = isinstance(solver, AbstractMechanicalSolver)
-    factor = _local_mass_factor(problem, t0)
-    f_ext = jax.grad(lambda Y: external_work(problem.rod, problem.boundary, Y, 1.0))(
-        problem.rod.reference.nodes)
+    # the mass factorisation and the unit external force, once (the implicit solvers' term
+    # carries them; the explicit vector fields use them)
+    term = MechanicalTerm.of(problem, t0)
+    factor, f_ext = term.factor, term.f_ext
 
     if symplectic:
         terms = (
@@ -135,7 +136,7 @@ def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, p
         y0 = (u0, v0)
         unpack = lambda y: (y[0], y[1], jnp.zeros(()))
     elif implicit:
-        terms = MechanicalTerm.of(problem, t0)
+        terms = term
         y0 = (u0, v0, jnp.zeros(()))
         unpack = lambda y: y
     else:
@@ -254,7 +255,7 @@ def _omega_max(problem: _Problem, u, t, iterations: int = 40):
     return jnp.sqrt(lam[-1])
 
 
-def _auto_step(rod, boundary, X0, lam, span, save_dt, w_max):
+def _auto_step(rod, boundary, X0, lam, save_dt, w_max):
     """``min(save_dt, T1 / STEPS_PER_PERIOD)`` with ``T1`` the period of the lowest
     non-rigid mode at ``X0`` (`natural_frequencies`)."""
     k = min(boundary.n_free, 8)
@@ -441,5 +442,5 @@ def _choose_solver(solver, problem, u0, t0c, t1c, tsc, dt0, X0):
     if dt0 is None:
         save_dt = float(np.min(np.diff(tsc))) if tsc.size > 1 else span
         save_dt = span if save_dt <= 0 else save_dt
-        dt0 = _auto_step(problem.rod, problem.boundary, X0, problem.motion(t0c), span, save_dt, w_max)
+        dt0 = _auto_step(problem.rod, problem.boundary, X0, problem.motion(t0c), save_dt, w_max)
     return GeneralizedAlpha(), dt0
