@@ -2,7 +2,7 @@
 
 Float64: importing this package enables JAX's 64-bit mode (``jax_enable_x64``), because
 every result of this library is meant to be float64 and JAX defaults to float32.  This
-is a process-wide JAX setting; it is documented in the README and checked by the tests.
+is a process-wide JAX setting; it is documented in docs/concepts.md and checked by the tests.
 Set the environment variable ``COSSERAT_JAX_NO_X64=1`` before import to opt out; the
 entry points then raise instead of computing silently in float32.
 

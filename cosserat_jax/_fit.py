@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from ._misc.progress import progress_bar
 from ._solution import FIT_RESULTS
 
 
@@ -128,6 +129,7 @@ def fit(
     divergence: float = 1e6,
     raise_on_failure: bool = False,
     prepare: Callable | None = None,
+    progress: bool = False,
 ) -> FitResult:
     """Minimise ``loss(observable(params)[0], target)`` over `params` with optax.
 
@@ -151,6 +153,7 @@ def fit(
             every other solve of the rod size shares) and the observable re-attaches them
             to the parameters with `attach_equilibrium`, so that the gradient program holds
             no Newton solve (much less to compile: benchmarks/bench_gradient.py).
+        progress: show a progress bar (`tqdm`, one tick per iteration, the loss beside it).
     """
     if prepare is not None and optimizer is not None:
         raise ValueError("prepare needs the default optimizer (optimizer=None): its line search runs on "
@@ -182,6 +185,7 @@ def fit(
     message, converged = f"reached the maximum of {steps} iterations", False
     result = FIT_RESULTS.max_iterations
     evaluated = None  # the line search's accepted point, already evaluated
+    bar = progress_bar(progress, total=steps, desc="fit", unit="it")
     for it in range(steps):
         if evaluated is not None:
             (val, ok), grad = evaluated
@@ -205,6 +209,8 @@ def fit(
             break
         history.append(val)
         best = min(best, val)
+        bar.update()
+        bar.set_postfix_str(f"loss = {val:.3e}")
         if val < tol:
             message, converged = f"loss {val:.3e} below tol {tol:.1e}", True
             result = FIT_RESULTS.loss_below_tol
@@ -228,6 +234,7 @@ def fit(
             message, converged = f"iteration {it}: the step vanished", True
             result = FIT_RESULTS.step_vanished
             break
+    bar.close()
     if raise_on_failure and result in (FIT_RESULTS.equilibrium_failed, FIT_RESULTS.diverged):
         raise FitError(message)
     return FitResult(params=params, loss_history=history, converged=converged, message=message,

@@ -1,5 +1,5 @@
 """Command-line interface ``cosserat-jax``: the parser and thin handlers (JSON contracts
-documented in the README).
+documented in docs/cli.md).
 
 Exit status: 0 success; 2 bad arguments; 1 a solve that did not converge; 3 a limit point
 met below the requested load (cantilever continuation).
@@ -376,14 +376,14 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--json", action="store_true")
     rl.set_defaults(func=_release)
 
-    so = sub.add_parser("solve", help="solve a JSON problem file (README: problem files)")
+    so = sub.add_parser("solve", help="solve a JSON problem file (docs/guides/problem_files.md)")
     so.add_argument("file", help="path of the JSON problem file")
     so.add_argument("--json", action="store_true")
     so.add_argument("--npz", metavar="PATH", help="also write the deformed shape (.npz, see cosserat_jax.export)")
     so.add_argument("--vtp", metavar="PATH", help="also write it as VTK PolyData for ParaView (.vtp)")
     so.set_defaults(func=_solve)
 
-    si = sub.add_parser("simulate", help="run the dynamics block of a JSON problem file (README: problem files)")
+    si = sub.add_parser("simulate", help="run the dynamics block of a JSON problem file (docs/guides/problem_files.md)")
     si.add_argument("file", help="path of the JSON problem file (with a dynamics block)")
     si.add_argument("--json", action="store_true")
     si.add_argument("--npz", metavar="PATH", help="also write the saved states (.npz: t, centroids, directors, V, ...)")

@@ -92,12 +92,15 @@ TESTS = REPO / "tests"
 NOTEBOOK_DIR = REPO / "notebooks"
 
 
-def run_notebook(name):
+def run_notebook(name, **parameters):
     """Run the code cells of ``notebooks/<name>.ipynb`` top to bottom in this process, in one
-    namespace (what a kernel does).  Each notebook runs at the end of the test module that
-    checks the same computations at the same shapes, so it reuses that module's traced and
+    namespace (what a kernel does), without touching the stored notebook.  The notebook's
+    parameter cell (the code cell tagged ``parameters``, papermill's convention) runs first;
+    then `parameters` replace its values (each must be one it defines), so the suite runs the
+    notebooks at small sizes.  Each notebook runs at the end of the test module that checks
+    the same computations at the same shapes, so it reuses that module's traced and
     compiled programs: a fresh kernel per notebook spent 40-170 s each compiling them again.
-    ``pytest --nbmake notebooks/`` runs them in real kernels."""
+    ``python notebooks/execute.py`` runs them at full size in real kernels."""
     import json
 
     import matplotlib
@@ -108,6 +111,7 @@ def run_notebook(name):
     path = NOTEBOOK_DIR / f"{name}.ipynb"
     cells = [c for c in json.loads(path.read_text())["cells"] if c["cell_type"] == "code"]
     assert cells, f"{path.name} has no code"
+    assert "parameters" in cells[0].get("metadata", {}).get("tags", []), f"{path.name}: no parameter cell first"
     namespace = {"__name__": "__main__"}
     try:
         for i, c in enumerate(cells):
@@ -115,6 +119,10 @@ def run_notebook(name):
                 exec(compile("".join(c["source"]), f"{path.name}[cell {i}]", "exec"), namespace)  # noqa: S102 (a kernel's job)
             except Exception as e:
                 raise AssertionError(f"{path.name}, code cell {i} failed: {type(e).__name__}: {e}") from e
+            if i == 0:
+                unknown = set(parameters) - set(namespace)
+                assert not unknown, f"{path.name} has no parameter(s) {sorted(unknown)}"
+                namespace.update(parameters)
     finally:
         plt.close("all")
     return namespace

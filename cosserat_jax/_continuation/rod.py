@@ -80,10 +80,15 @@ class LoadPath(eqx.Module):
 
     Attributes:
         path: the underlying `Path` (scaled unknowns).
-        X: (n, N+1, 3, 3) states; ``lam`` (n,) load factors; ``tip`` (n, 3) last-node ``d0*``;
-        kappa0 (n,) clamp curvature; ``hourglass`` (n,) `hourglass_indicator`;
-        eigenvalues (n, k) lowest eigenvalues of the scaled tangent; ``stable`` (n,).
-        boundary, scales: the problem's boundary and scales (`state` maps path unknowns).
+        X: (n, N+1, 3, 3) states.
+        lam: (n,) load factors.
+        tip: (n, 3) last-node ``d0*``.
+        kappa0: (n,) clamp curvature.
+        hourglass: (n,) `hourglass_indicator`.
+        eigenvalues: (n, k) lowest eigenvalues of the scaled tangent.
+        stable: (n,) whether each state is stable.
+        boundary: the problem's boundary.
+        scales: the problem's scales (`state` maps path unknowns).
     """
 
     path: Path

@@ -21,7 +21,7 @@ from .problem import (
     kinetic_energy as kinetic_energy,
     linear_momentum as linear_momentum,
 )
-from .simulate import (
+from .simulation import (
     METHODS as METHODS,
     Trajectory as Trajectory,
     default_dynamics_solver as default_dynamics_solver,

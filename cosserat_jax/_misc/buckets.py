@@ -8,6 +8,7 @@ iteration costs O(N^2) (benchmarks/README.md measures the trade).
 """
 
 PAD_MULTIPLE = 8
+"""Rods above 8 elements are padded to a multiple of this many elements (`padded_elements`)."""
 
 
 def padded_elements(n: int) -> int:

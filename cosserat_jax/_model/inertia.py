@@ -8,6 +8,7 @@ from .geometry import ReferenceRod
 from .paper_values import BEAM_FREE_FREE_K
 
 INERTIA_PRESETS = ("paper", "integrated", "diagonal")
+"""The names of the director-inertia presets of `director_inertia` and `make_rod`."""
 
 
 def director_inertia(reference: ReferenceRod, preset: str = "paper"):

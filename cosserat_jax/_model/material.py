@@ -21,6 +21,7 @@ from .paper_values import PAPER_MU, PAPER_NU
 
 # Penalty bulk modulus of the incompressible limit, as a multiple of mu* (`from_moduli`).
 INCOMPRESSIBLE_BULK_RATIO = 1.0e3
+"""The penalty bulk modulus of the incompressible limit ``G = E/3``, as a multiple of ``mu*`` (`from_moduli`)."""
 
 
 class AbstractMaterial(eqx.Module):

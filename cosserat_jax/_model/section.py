@@ -31,6 +31,7 @@ from .._misc.arrays import as_float, namespace, to_jax
 from .._misc.validate import check_positive, concrete
 
 SECTION_SHAPES = ("rectangle", "circle", "ellipse", "general")
+"""The shapes `Section` builds (`Section.rectangle`, `.circle`, `.ellipse`, `.general`)."""
 
 
 def torsion_function(eta, terms: int = 2000):

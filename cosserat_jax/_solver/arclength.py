@@ -37,6 +37,7 @@ from .._misc.options import with_shorthand
 from .._misc.search import illinois
 from .._misc.validate import check_int_at_least, check_positive, require_x64
 from .._solution import CONTINUATION_RESULTS
+from .._misc.progress import progress_bar
 from .block_tridiagonal import BLOCK, TangentBlocks
 from .newton import DenseNewton, KeptTangentNewton, newton_answer
 from .spectrum import lowest_eigenpairs
@@ -53,6 +54,8 @@ class PseudoArclength(eqx.Module):
         max_newton: Newton iterations of the corrector per step.
         tol: Newton tolerance of the corrector (the residual's own units).
         locate_tol: special points are located to ``locate_tol * max(|lam|, lam_scale)``.
+        progress: show a progress bar (`tqdm`, one tick per accepted point, the load
+            factor reached beside it), e.g. in a notebook.
     """
 
     ds: float = 0.05
@@ -63,6 +66,7 @@ class PseudoArclength(eqx.Module):
     max_newton: int = 12
     tol: float = 1e-10
     locate_tol: float = 1e-6
+    progress: bool = False
 
     def __check_init__(self):
         for name in ("ds", "ds_min", "ds_max", "tol", "locate_tol"):
@@ -388,6 +392,7 @@ def pseudo_arclength(
     stop = float(lam_stop) / lam_scale
     sense = np.sign(stop - y[m]) or 1.0
     ds = s.ds
+    bar = progress_bar(s.progress, total=s.max_points, desc="continuation", unit="point")
     while len(ys) < s.max_points:
         y_pred = y + ds * t
         y_new, ok, its, J = corrector(y_pred, y, t, ds)
@@ -424,6 +429,8 @@ def pseudo_arclength(
         ts.append(t_new)
         ws.append(w_new)
         y, t = y_new, t_new
+        bar.update()
+        bar.set_postfix_str(f"lam = {float(y[m]) * lam_scale:.6g}")
         if crossed_stop:
             result = CONTINUATION_RESULTS.successful
             break
@@ -431,6 +438,7 @@ def pseudo_arclength(
             result = CONTINUATION_RESULTS.stopped_at_fold
             break
         ds = min(ds * (1.5 if its <= 4 else 1.0), s.ds_max)
+    bar.close()
     Y = np.array(ys)
     return Path(u=Y[:, :m], lam=Y[:, m] * lam_scale, dlam_ds=np.array(ts)[:, m], eigenvalues=np.array(ws),
                 special=special, result=result)

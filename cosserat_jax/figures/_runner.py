@@ -15,6 +15,7 @@ from ._units import FIGURE_UNITS, SUMMARY_HEADER, FigureOptions
 # passes it on to the other worker, and ends with short units, so that a pool of workers
 # that takes the next unit when it is free ends at about the same time.
 UNIT_SCHEDULE = ("fig9_10_11c", "fig3_7", "fitting", "fig8", "fig11", "vibration", "fig4", "fig5", "fig12")
+"""The order in which `run_figures` runs the figure units (the longest first, for parallel jobs)."""
 
 
 class Progress:

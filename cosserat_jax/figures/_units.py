@@ -280,5 +280,6 @@ FIGURE_UNITS = {
     "vibration": figure_vibration,
     "fitting": figure_fitting,
 }
+"""The independent units of `cosserat-jax figures` (name -> ``unit(options, summary, progress)``), in the order of their keys in summary.json."""
 
 SUMMARY_HEADER = {"density_kg_m3": DEFAULT_DENSITY, "note": "density not given by the paper; 7800 used"}

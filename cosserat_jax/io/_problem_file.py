@@ -93,6 +93,7 @@ __all__ = [
 ]
 
 ENDS = ("clamped", "pinned", "free")
+"""The end conditions a problem file accepts for ``ends.start`` and ``ends.end``."""
 _TOP = {"geometry", "section", "material", "constants", "elements", "ends", "loads", "load_steps", "dynamics"}
 _DYNAMICS = {"method", "rho_inf", "save_dt", "save_times", "initial_velocity", "load_history", "damping", "start"}
 _REQUIRED_TOP = {"geometry", "section", "material", "elements", "ends"}

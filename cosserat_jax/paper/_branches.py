@@ -211,6 +211,7 @@ def cosserat_curled_branch(n_elements=32, top=0.05, kappa0_l=None, *, start="mom
 
 
 FIG9_LOADS = (0.02, 0.025, 0.03, 0.04, 0.05)
+"""The loads ``P / (mu* A)`` of Fig. 9."""
 
 
 def fig9_states(n_elements=32, loads=FIG9_LOADS, *, k=HOURGLASS_CONTROL_K, slenderness=PAPER_SLENDERNESS):

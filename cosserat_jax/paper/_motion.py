@@ -37,7 +37,9 @@ __all__ = [
 # Roots of the Bernoulli-Euler frequency equations: cos(b) cosh(b) = -1 (clamped-free)
 # and cos(b) cosh(b) = 1 (free-free); higher ones tend to (2n-1) pi/2 and (2n+1) pi/2.
 CLAMPED_FREE_ROOTS = (1.8751040687119611, 4.6940911329741745, 7.8547574382376126, 10.995540734875467)
+"""The first roots of ``cos b cosh b = -1`` (a clamped-free Bernoulli-Euler beam)."""
 FREE_FREE_ROOTS = (BEAM_FREE_FREE_K, 7.8532046240958376, 10.995607838001671, 14.137165491257464)
+"""The first roots of ``cos b cosh b = 1`` (a free-free Bernoulli-Euler beam)."""
 
 
 def beam_root(support: str, n: int) -> float:
@@ -61,6 +63,7 @@ def bernoulli_euler_hz(rod: Rod, support: str, n: int, plane: int = 1) -> float:
 
 
 KINDS = ("bending-1", "bending-2", "axial", "torsion", "section-shear", "section-extension")
+"""The mode kinds `mode_kind` tells apart."""
 
 
 # one program per rod size for the eager calls of `mode_kind` (not each small operation)

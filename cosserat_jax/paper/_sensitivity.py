@@ -18,6 +18,7 @@ from .._static import solve_equilibrium
 from ._rod import cantilever_boundary
 
 SENSITIVITY_PARAMETERS = ("load", "k", "k1", "k3", "mu", "nu", "height")
+"""The parameters `cantilever_sensitivity` differentiates with respect to."""
 
 
 def cantilever_observables(params, *, n_elements=8, angle_deg=90.0, length=PAPER_LENGTH, load_steps=10):

@@ -40,6 +40,7 @@ __all__ = [
 # 2 x the first positive root of tan x = x: the clamped-clamped Greenhill constant,
 # T_cr = GREENHILL_CLAMPED E I / L (zero axial force, isotropic section).
 GREENHILL_CLAMPED = 2 * 4.493409457909064
+"""Twice the first positive root of ``tan x = x``: Greenhill's clamped-clamped constant, ``T_cr = GREENHILL_CLAMPED E I / L`` (zero axial force, isotropic section)."""
 
 
 def section_stiffnesses(rod: Rod):

@@ -1,5 +1,5 @@
 """Issue 27 item 8: no traceback for a user.  Every command given a bad or infeasible
-request exits with its documented status (README: 0 success, 1 not converged, 2 bad
+request exits with its documented status (docs/cli.md: 0 success, 1 not converged, 2 bad
 arguments, 3 a limit point below the requested load) with one line on stderr, and with
 ``--json`` prints valid JSON (no NaN literals) carrying ``converged: false`` and a
 ``reason`` when it prints any.  The catalogue runs in-process (the handlers are the ones the

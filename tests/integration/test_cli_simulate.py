@@ -133,3 +133,10 @@ def test_an_infeasible_start_exits_1_with_json_and_no_traceback(tmp_path, capsys
     out = json.loads(captured.out)
     assert out["completed"] is False and "did not converge" in out["reason"]
     assert "Traceback" not in captured.err and len(captured.err.strip().splitlines()) == 1
+
+
+def test_notebook_problem_files_and_cli_runs():
+    from helpers import run_notebook
+
+    ns = run_notebook("problem_files_and_cli", N=4, T1=0.02)
+    assert ns["out"]["completed"] is True and ns["static"]["converged"] is True

@@ -77,3 +77,11 @@ def test_curled_branch_at_the_papers_k_falls_back_to_the_papers_procedure():
     # the paper's k leaves an hour-glass mode in this state, which k = 0.1 suppresses
     # (alternating section stretches of a few per mille, against 1e-7 on branch I)
     assert out["hourglass"] > 1e-3
+
+
+def test_notebook_hourglass_control_runs():
+    from helpers import run_notebook
+
+    ns = run_notebook("hourglass_control", N=16)
+    # the paper's k meets its spurious limit point below 0.05 (N = 16: 0.0079); control has none
+    assert len(ns["with_paper_k"].limit_points) == 1 and not ns["with_control"].path.special

@@ -123,3 +123,10 @@ def test_switch_branch_needs_a_bifurcation():
     fold = cj.SpecialPoint("fold", 1.0, 1e-6, 0, 0, np.zeros(tr.boundary.n_free))
     with pytest.raises(ValueError, match="must be a bifurcation"):
         cj.switch_branch(tr.rod, tr.boundary, fold, lam_stop=2.0)
+
+
+def test_notebook_spatial_and_export_runs():
+    from helpers import run_notebook
+
+    ns = run_notebook("spatial_and_export", N_ARC=8)
+    assert bool(ns["big"].converged) and (ns["out"] / "arc.vtp").exists()

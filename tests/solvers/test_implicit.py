@@ -192,6 +192,21 @@ def test_auto_picks_an_implicit_step_for_a_long_stiff_run():
     assert short.method == "tsit5"
 
 
+def test_auto_step_keeps_a_slender_rods_first_mode():
+    # L0/H = 100: the first bending mode's w^2 is 1e-8 of the highest (a section mode); the
+    # auto step is a fortieth of its period (dense eigen-analysis as the oracle), not of the
+    # second mode's, which an earlier rigid-mode threshold of 1e-8 took for the first
+    from cosserat_jax._dynamics import simulation
+
+    rod, b = _cantilever(4, 100.0)
+    w2, _, _ = _free_modes(rod, b)
+    assert w2[0] < 1e-8 * w2[-1]  # the case the test is about
+    dt = simulation._auto_step(rod, b, rod.reference.nodes, 0.0, 1.0, float(np.sqrt(w2[-1])))
+    # w2[0] is 1e-8 of the largest eigenvalue, so each eigensolver's round-off in it is
+    # ~eps / 1e-8 ~ 1e-8 relative (measured 2e-8 in dt); the bug it catches is a factor 6.5
+    assert dt == pytest.approx(2 * np.pi / np.sqrt(w2[0]) / simulation.STEPS_PER_PERIOD, rel=1e-6)
+
+
 def test_bad_input_and_newton_failure():
     rod, b = _cantilever()
     with pytest.raises(ValueError, match="rho_inf"):

@@ -453,3 +453,10 @@ def test_notebook_cantilever_convergence_buckling_runs():
     # last in this module: it reuses the programs compiled by the tests above (the
     # cantilever from the elastica, the N = 4, 8, 16 Timoshenko loop)
     run_notebook("cantilever_convergence_buckling")
+
+
+def test_notebook_first_rod_runs():
+    ns = run_notebook("first_rod", N=8)
+    # the notebook's own checks, at the suite's size: converged, the autodiff derivative of the
+    # tip equals its central difference (step 1e-4 of a smooth response: truncation ~1e-8)
+    assert bool(ns["sol"].converged) and abs(float(ns["g"]) - float(ns["fd"])) < 1e-6 * abs(float(ns["fd"]))

@@ -56,6 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..._boundary import Boundary
+from ..._dynamics.simulation import RIGID_MODE_RATIO
 from ..._dynamics import GeneralizedAlpha, simulate
 from ..._misc.search import illinois
 from ..._model.geometry import ReferenceRod
@@ -269,9 +270,9 @@ STEPS_PER_PERIOD = 450
 
 def lowest_elastic_frequency(rod, boundary: Boundary, X) -> float:
     """The lowest natural frequency [rad/s] about ``X`` that is not a rigid motion
-    (``w^2`` above 1e-13 of the highest: a rigid mode's is round-off, ~1e-16 of it)."""
+    (``w^2`` above `RIGID_MODE_RATIO` of the highest: a rigid mode's is round-off)."""
     w2 = np.asarray(natural_frequencies(rod, boundary, X).omega2)
-    elastic = w2[w2 > 1e-13 * np.abs(w2).max()]
+    elastic = w2[w2 > RIGID_MODE_RATIO * np.abs(w2).max()]
     if elastic.size == 0:
         raise RuntimeError("no elastic mode at the initial state")
     return float(np.sqrt(elastic[0]))

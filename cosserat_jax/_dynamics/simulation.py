@@ -118,6 +118,14 @@ def _method_name(solver) -> str:
     return names.get(type(solver), type(solver).__name__)
 
 
+def _progress_meter(progress) -> diffrax.AbstractProgressMeter:
+    if isinstance(progress, diffrax.AbstractProgressMeter):
+        return progress
+    if progress == "tqdm":
+        return diffrax.TqdmProgressMeter()
+    return diffrax.TextProgressMeter() if progress else diffrax.NoProgressMeter()
+
+
 @eqx.filter_jit
 def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, progress,
               jacobian_floor, adjoint):
@@ -164,7 +172,7 @@ def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, p
         max_steps=max_steps,
         throw=False,
         adjoint=adjoint,
-        progress_meter=diffrax.TextProgressMeter() if progress else diffrax.NoProgressMeter(),
+        progress_meter=_progress_meter(progress),
     )
     u, v, e = unpack(sol.ys)
     saved = jnp.isfinite(sol.ts) & jnp.all(jnp.isfinite(u), axis=1)
@@ -216,6 +224,7 @@ def default_dynamics_solver():
 
 
 METHODS = ("auto", "generalized-alpha", "energy-conserving", "symplectic-euler", "tsit5")
+"""The integrator names `simulate` and problem files accept (`solver_named`)."""
 AUTO_EXPLICIT_STEPS = 20_000  # "auto" goes implicit when an explicit run would take more
 EXPLICIT_STABILITY = 3.0  # |w h| an explicit step stands (Tsit5 ~3.4, symplectic Euler 2)
 STEPS_PER_PERIOD = 40  # "auto"'s implicit step: T1 / 40 (period error ~ (w h)^2/12 = 2e-3)
@@ -255,12 +264,20 @@ def _omega_max(problem: _Problem, u, t, iterations: int = 40):
     return jnp.sqrt(lam[-1])
 
 
+RIGID_MODE_RATIO = 1e-13
+"""A mode whose ``w^2`` is below this fraction of the highest is a rigid motion: a rigid
+mode's ``w^2`` is round-off (~1e-16 of the highest), while a slender rod's first bending
+mode sits far above it (L0/H = 100, N = 8: 8e-9)."""
+
+
 def _auto_step(rod, boundary, X0, lam, save_dt, w_max):
     """``min(save_dt, T1 / STEPS_PER_PERIOD)`` with ``T1`` the period of the lowest
     non-rigid mode at ``X0`` (`natural_frequencies`)."""
     k = min(boundary.n_free, 8)
     w2 = np.asarray(natural_frequencies(rod, boundary, X0, lam, modes=k).omega2)
-    elastic = w2[w2 > 1e-8 * w_max**2]
+    # (a threshold of 1e-8 took a slender rod's first bending mode for a rigid one, and
+    # so stepped at a fortieth of the second mode's period)
+    elastic = w2[w2 > RIGID_MODE_RATIO * w_max**2]
     if elastic.size == 0:
         return save_dt
     return min(save_dt, 2.0 * np.pi / np.sqrt(elastic[0]) / STEPS_PER_PERIOD)
@@ -288,7 +305,7 @@ def simulate(
     max_steps: int = 1_000_000,
     jacobian_floor: float = 0.01,
     adjoint: diffrax.AbstractAdjoint | None = None,
-    progress: bool = False,
+    progress: bool | str | diffrax.AbstractProgressMeter = False,
     throw: bool = True,
 ) -> Trajectory:
     """Integrate the equations of motion (147)-(148) from ``t0`` to ``t1``.
@@ -338,7 +355,8 @@ def simulate(
             and `jax.jacfwd` (cheaper for few parameters), or `BacksolveAdjoint`.  The
             implicit solvers' Newton solves are differentiated by the implicit function
             theorem.
-        progress: show diffrax's text progress meter.
+        progress: ``True`` shows diffrax's text progress meter, ``"tqdm"`` its tqdm bar (for a
+            notebook); any `diffrax.AbstractProgressMeter` is used as given.
         throw: raise when the run did not reach ``t1`` (use ``throw=False`` under vmap).
 
     Returns:
@@ -413,6 +431,8 @@ def simulate(
             stepsize_controller = diffrax.PIDController(rtol=rtol, atol=atol)
     if dt0 is not None:
         dt0 = jnp.asarray(dt0, jnp.float64)  # traced, so a new step reuses the compilation
+    if not isinstance(progress, (bool, diffrax.AbstractProgressMeter)) and progress != "tqdm":
+        raise ValueError(f"progress must be True, False, 'tqdm' or a diffrax progress meter, got {progress!r}")
     traj = _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, stepsize_controller, max_steps, progress,
                      jnp.asarray(jacobian_floor, jnp.float64),
                      diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint)
