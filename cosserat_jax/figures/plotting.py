@@ -1,10 +1,10 @@
-"""Matplotlib figures of the paper's results (a leaf module: the core never imports it)."""
+"""Matplotlib figures of the paper's results (a leaf module: the core never imports it).
 
-import matplotlib
+Importing it leaves matplotlib's backend alone, so a notebook keeps its inline plots; the
+figure units (`cosserat-jax figures`) draw with Agg (`_units._plotting`)."""
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 
 def _save(fig, path):

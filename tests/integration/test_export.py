@@ -85,3 +85,15 @@ def test_plot_rod_3d_draws_centerline_sections_and_frames(tmp_path, helix):
     out = tmp_path / "rod.png"
     plot_rod_3d(X, 0.02, 0.01, path=out)
     assert out.stat().st_size > 1000
+
+
+def test_importing_the_drawings_keeps_the_callers_backend():
+    # a notebook's inline backend must survive `from cosserat_jax.figures.plotting import ...`
+    # (it once forced Agg at import, and the 3-D tutorial's plots went missing)
+    import subprocess
+    import sys
+
+    code = ("import matplotlib; matplotlib.use('svg'); import cosserat_jax.figures.plotting; "
+            "print(matplotlib.get_backend())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "svg", out.stderr[-1000:]

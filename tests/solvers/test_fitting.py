@@ -75,4 +75,12 @@ def test_attached_equilibrium_carries_the_implicit_derivative():
 
 def test_notebook_fitting_runs():
     # last in this module: it reuses the programs compiled by the tests above
-    run_notebook("fitting")
+    ns = run_notebook("fitting")
+    # case (a) as the notebook writes it out: noise-free, the truth to 1e-6 (the loss reaches
+    # ~1e-26); with noise, the Gauss-Newton minimiser to 1e-8 (L-BFGS stops when its step
+    # vanishes, ~1e-10 from it) and O(noise) from the truth for the well-seen k1, k3
+    for k, v in ns["true"].items():
+        assert abs(float(ns["fit_clean"].params[k]) / v - 1) < 1e-6
+        assert abs(float(ns["fit_noisy"].params[k]) / ns["gn"][k] - 1) < 1e-8
+    for k in ("k1", "k3"):
+        assert 1e-6 < abs(float(ns["fit_noisy"].params[k]) / ns["true"][k] - 1) < 1e-2
