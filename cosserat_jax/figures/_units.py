@@ -37,10 +37,9 @@ def _path(options: FigureOptions, name: str) -> str:
 def _plotting():
     """The drawing module, imported by the units that draw (matplotlib is loaded only for a
     figures run, not by importing the runner), on the Agg backend: files, no window."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     from . import plotting
+
+    plotting.use_file_backend()
 
     return plotting
 

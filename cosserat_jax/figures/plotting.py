@@ -1,10 +1,15 @@
 """Matplotlib figures of the paper's results (a leaf module: the core never imports it).
 
 Importing it leaves matplotlib's backend alone, so a notebook keeps its inline plots; the
-figure units (`cosserat-jax figures`) draw with Agg (`_units._plotting`)."""
+figure units (`cosserat-jax figures`) draw with Agg (`use_file_backend`)."""
 
 import matplotlib.pyplot as plt
 import numpy as np
+
+
+def use_file_backend() -> None:
+    """Draw with matplotlib's Agg backend: files only, no window (the figure units call it)."""
+    plt.switch_backend("agg")
 
 
 def _save(fig, path):
