@@ -364,6 +364,8 @@ def simulate(
         the method and step used.
     """
     require_x64()
+    if not isinstance(progress, (bool, diffrax.AbstractProgressMeter)) and progress != "tqdm":
+        raise ValueError(f"progress must be True, False, 'tqdm' or a diffrax progress meter, got {progress!r}")
     boundary.check(rod.reference)
     damping = Damping() if damping is None else damping
     rayleigh = Rayleigh() if rayleigh is None else rayleigh
@@ -431,8 +433,6 @@ def simulate(
             stepsize_controller = diffrax.PIDController(rtol=rtol, atol=atol)
     if dt0 is not None:
         dt0 = jnp.asarray(dt0, jnp.float64)  # traced, so a new step reuses the compilation
-    if not isinstance(progress, (bool, diffrax.AbstractProgressMeter)) and progress != "tqdm":
-        raise ValueError(f"progress must be True, False, 'tqdm' or a diffrax progress meter, got {progress!r}")
     traj = _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, stepsize_controller, max_steps, progress,
                      jnp.asarray(jacobian_floor, jnp.float64),
                      diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint)

@@ -19,7 +19,6 @@ from .._misc.linalg import det3
 from .._misc.validate import check_open_interval, check_positive
 from .paper_values import PAPER_MU, PAPER_NU
 
-# Penalty bulk modulus of the incompressible limit, as a multiple of mu* (`from_moduli`).
 INCOMPRESSIBLE_BULK_RATIO = 1.0e3
 """The penalty bulk modulus of the incompressible limit ``G = E/3``, as a multiple of ``mu*`` (`from_moduli`)."""
 

@@ -270,7 +270,6 @@ def figure11(options: FigureOptions, summary: dict, progress) -> None:
                                 path=_path(options, "fig11_convergence.png"))
 
 
-# The independent units of `figures`, in the order of their keys in summary.json.
 FIGURE_UNITS = {
     "fig3_7": figure3_7,
     "fig8": figure8,

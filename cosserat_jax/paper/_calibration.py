@@ -52,7 +52,7 @@ __all__ = [
     "torsional_stiffness",
 ]
 
-TRUE_CONSTANTS = {"k1": 1.3, "k3": 0.8, "k4": 0.7}  # multipliers of the paper's k1, k3, k4
+TRUE_CONSTANTS = {"k1": 1.3, "k3": 0.8, "k4": 0.7}
 """The multipliers of the paper's ``k1, k3, k4`` that `recover_constants` recovers."""
 
 
@@ -168,7 +168,7 @@ def recover_constants(noise: float = 0.0, *, seed: int = 0, start=1.0, steps: in
 
 # ----------------------------------------------------------------------------- (b)
 
-COARSE_LOADS = (2e-4, 4e-4, 6e-4, 8e-4, 1e-3)  # P / (mu* A), below the N = 4 branch-I limit 0.0013
+COARSE_LOADS = (2e-4, 4e-4, 6e-4, 8e-4, 1e-3)
 """The loads ``P / (mu* A)`` of the coarse calibration, below the N = 4 branch-I limit 0.0013."""
 
 

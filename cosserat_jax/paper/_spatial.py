@@ -37,8 +37,6 @@ __all__ = [
     "twisted_rod",
 ]
 
-# 2 x the first positive root of tan x = x: the clamped-clamped Greenhill constant,
-# T_cr = GREENHILL_CLAMPED E I / L (zero axial force, isotropic section).
 GREENHILL_CLAMPED = 2 * 4.493409457909064
 """Twice the first positive root of ``tan x = x``: Greenhill's clamped-clamped constant, ``T_cr = GREENHILL_CLAMPED E I / L`` (zero axial force, isotropic section)."""
 

@@ -215,6 +215,8 @@ def test_bad_input_and_newton_failure():
         cj.simulate(rod, b, t1=1.0, dt0=1e-3, solver="rk4")
     with pytest.raises(ValueError, match="dt0"):
         cj.simulate(rod, b, t1=1.0, dt0=-1e-3, solver="generalized-alpha")
+    with pytest.raises(ValueError, match="progress must be"):
+        cj.simulate(rod, b, t1=1.0, dt0=1e-3, solver="generalized-alpha", progress="tdqm")
     with pytest.raises(ValueError, match="dt0 is required"):
         cj.simulate(rod, b, t1=1.0, solver=cj.GeneralizedAlpha())
     with pytest.raises(ValueError, match="X0 must be finite"):
