@@ -53,11 +53,11 @@ from .._misc.validate import check_positive
 from .._model.energy import element_energy
 from .._model.kinematics import element_directors
 from .._model.rod import Rod
-from .._potential import external_work
 from .._solver.block_tridiagonal import BLOCK, BlockTridiagonal, TangentBlocks, default_probe_batch, tangent_blocks
 from .._solver.newton import BlockNewton
 from .._solver.spectrum import matvec
-from .problem import _acceleration, _local_mass_factor, _Problem, dissipative_forces, local_forces, to_local
+from .problem import (_acceleration, _local_mass_factor, _Problem, dead_force_unit, dissipative_forces,
+                      local_forces, to_local)
 
 
 class MechanicalTerm(diffrax.AbstractTerm):
@@ -70,7 +70,8 @@ class MechanicalTerm(diffrax.AbstractTerm):
     Attributes:
         problem: the rod, boundary, damping, load and motion histories.
         factor: the local mass's block factorisation at ``t0`` (the first-order field).
-        f_ext: nodal external force at load factor 1 (N+1, 3, 3).
+        f_ext: nodal force of the linear loads at load factor 1 (N+1, 3, 3),
+            `dead_force_unit`.
         scale: (9 (N+1),) component scale of the Newton unknowns (``d0*`` by the rod
             length): the Newton tolerance is relative to it.
     """
@@ -84,7 +85,7 @@ class MechanicalTerm(diffrax.AbstractTerm):
     def of(cls, problem: _Problem, t0=0.0) -> "MechanicalTerm":
         """The term of a problem whose run starts at ``t0``."""
         rod, b = problem.rod, problem.boundary
-        f_ext = jax.grad(lambda Y: external_work(rod, b, Y, 1.0))(rod.reference.nodes)
+        f_ext = dead_force_unit(rod, b)
         scale = jnp.ones(b.start.shape).at[:, 0, :].set(rod.reference.total_length).reshape(-1)
         return cls(problem=problem, factor=_local_mass_factor(problem, t0), f_ext=f_ext, scale=scale)
 
@@ -465,7 +466,8 @@ class EnergyMomentum(AbstractMechanicalSolver):
     damping and with constant loads the total energy is conserved to the Newton tolerance
     and a free rod's linear and angular momenta to round-off, at any step size; with
     damping the mechanical energy falls by exactly the dissipation of the step.  Fixed
-    constraints only (the prescribed components and frames may not move in time).
+    constraints only (the prescribed components and frames may not move in time), and dead
+    loads only (an end moment's work is not a function of the element metric).
 
     Attributes:
         tol: Newton tolerance on the scaled correction (default 1e-10; the energy error of

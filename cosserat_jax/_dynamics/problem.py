@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._boundary import Boundary
+from .._boundary import Boundary, moment_work
 from .._custom_types import Directors
 from .._damping import Damping, Rayleigh, damping_forces, dissipation_rate, rayleigh_forces
 from .._mass import local_mass_blocks, mass_operator
@@ -34,6 +34,7 @@ from .._misc.validate import concrete
 from .._model.energy import strain_energy
 from .._model.kinematics import director_velocities, element_directors
 from .._model.rod import Rod
+from .._potential import gravity_work
 
 
 def kinetic_energy(rod: Rod, Xdot: Directors) -> Float[Array, ""]:
@@ -217,15 +218,26 @@ def to_local(problem: _Problem, t, f: Directors):
     return jnp.zeros_like(f_loc).at[b.free_index].set(f_loc[b.free_index])
 
 
+def dead_force_unit(rod: Rod, boundary: Boundary) -> Directors:
+    """The nodal force (N+1, 3, 3) of the loads that are linear in ``X`` -- dead forces on
+    the directors and the body force -- at load factor 1: a constant, formed once per run
+    (the end moments are not: `local_forces` adds their couples at each state)."""
+    def work(Y):
+        return jnp.sum(boundary.loads * Y) + gravity_work(rod, Y, boundary.body_force)
+
+    return jax.grad(work)(rod.reference.nodes)
+
+
 def local_forces(problem: _Problem, f_ext_unit, t, u, v):
     """The generalized forces on the free local components at ``(t, u, v)``, padded, and
     the rate of physical dissipation.
 
     ``A^T (f_ext - f_int - f_damp - M c)`` in the local frames at ``t``, on all
     ``9 (N+1)`` components with zeros at the prescribed ones: the right-hand side of
-    ``A^T M A a = ...``.  ``f_ext_unit`` is the nodal external force at load factor 1 (the
-    work of dead loads and the body force is linear in X).  Where an element has
-    ``J <= 0`` (energy +inf) the forces are NaN, so a step into it is rejected.
+    ``A^T M A a = ...``.  ``f_ext_unit`` is the nodal force of the linear loads at load
+    factor 1 (`dead_force_unit`); the end moments' couples are formed here at ``X``.
+    Where an element has ``J <= 0`` (energy +inf) the forces are NaN, so a step into it
+    is rejected.
 
     Returns:
         ``(f, rate)``: (9 (N+1),) [N, N m] and the dissipation (39) plus Rayleigh's [W].
@@ -233,7 +245,10 @@ def local_forces(problem: _Problem, f_ext_unit, t, u, v):
     rod = problem.rod
     X, Xdot, c = problem.X_and_rate(u, v, t)
     energy, f_int = jax.value_and_grad(strain_energy, argnums=1)(rod, X)
-    f = jnp.where(jnp.isfinite(energy), problem.load(t) * f_ext_unit - f_int, jnp.nan)
+    # the end moments' couples are the gradient of their work at the current X (it is
+    # nonlinear: the couples turn with the section); `f_ext_unit` holds the linear loads
+    f_moment = jax.grad(moment_work, argnums=2)(rod.reference.nodes, problem.boundary.moments, X)
+    f = jnp.where(jnp.isfinite(energy), problem.load(t) * (f_ext_unit + f_moment) - f_int, jnp.nan)
     f_d, rate = dissipative_forces(problem, X, Xdot)
     f = f - f_d
     if problem.moving:

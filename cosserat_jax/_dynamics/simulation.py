@@ -418,6 +418,11 @@ def simulate(
         if problem.moving:
             raise ValueError(f"{name} integrates fixed constraints only; pass motion=None "
                              "(GeneralizedAlpha takes prescribed motion)")
+        if isinstance(solver, EnergyMomentum) and np.any(np.asarray(boundary.moments) != 0):
+            # its discrete gradient is that of the strain energy (a function of the element
+            # metric); an end moment's work is not, so energy would not be conserved
+            raise ValueError("EnergyMomentum integrates dead loads only; the boundary has end moments "
+                             "(GeneralizedAlpha takes them)")
     if (symplectic or implicit) and dt0 is None:
         raise ValueError(f"dt0 is required for the fixed-step {type(solver).__name__}")
     if symplectic and problem.rayleigh_damped:

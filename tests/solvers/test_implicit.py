@@ -207,6 +207,23 @@ def test_auto_step_keeps_a_slender_rods_first_mode():
     assert dt == pytest.approx(2 * np.pi / np.sqrt(w2[0]) / simulation.STEPS_PER_PERIOD, rel=1e-6)
 
 
+def test_damped_run_under_an_end_moment_settles_on_the_static_equilibrium():
+    # An end moment's couples turn with the section (its work is nonlinear): the dynamics
+    # once applied them as dead couples at the reference orientation, and a damped run
+    # under M = 0.5 EI settled 9 % short of the static tip.  Mass-proportional damping
+    # (damping ratio ~0.5 of the first mode) leaves e^-50 of the start after 1 s, so the
+    # end state is the equilibrium to the Newton tolerances (1e-8 relative per step).
+    rod = paper_rod(4, 10.0, k=cj.HOURGLASS_CONTROL_K)
+    M = 0.5 * float(cj.bending_stiffness(rod))
+    b = cj.Boundary.free(rod.reference).clamp(0).moment(4, [0.0, M, 0.0])
+    static = cj.solve_equilibrium(rod, b, load=1.0)
+    tr = cj.simulate(rod, b, t1=1.0, n_save=2, solver=cj.GeneralizedAlpha(), dt0=5e-3,
+                     rayleigh=cj.Rayleigh(alpha=200.0, beta=0.0))
+    np.testing.assert_allclose(tr.X[-1], static.X, atol=1e-8)
+    with pytest.raises(ValueError, match="end moments"):
+        cj.simulate(rod, b, t1=1.0, solver=cj.EnergyMomentum(), dt0=5e-3)
+
+
 def test_bad_input_and_newton_failure():
     rod, b = _cantilever()
     with pytest.raises(ValueError, match="rho_inf"):
