@@ -56,6 +56,7 @@ from .._model.rod import Rod
 from .._solver.block_tridiagonal import BLOCK, BlockTridiagonal, TangentBlocks, default_probe_batch, tangent_blocks
 from .._solver.newton import BlockNewton
 from .._solver.spectrum import matvec
+from .._static.hessian import stiffness_blocks
 from .problem import (_acceleration, _local_mass_factor, _Problem, dead_force_unit, dissipative_forces,
                       local_forces, to_local)
 
@@ -232,14 +233,17 @@ class _StepNewton(optx.AbstractRootFinder):
         return y, aux, {}
 
 
-def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes):
+def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes, blocks=None):
     """Solve ``residual(x, args) = 0`` (``(9 n,) -> (9 n,)``, with aux) by `_StepNewton`
-    on its exact block tangent; returns ``(x, aux at x, iterations, converged)``."""
+    on its exact block tangent: ``blocks(x, args)`` when given, else 27 coloured JVPs of the
+    residual.  Returns ``(x, aux at x, iterations, converged)``."""
 
-    def blocks(x, a):
+    def probe_blocks(x, a):
         jvp = lambda t: jax.jvp(lambda z: residual(z, a)[0], (x,), (t,))[1]
         return tangent_blocks(jvp, n_nodes, np.arange(x.shape[0]), np.zeros((n_nodes, 3, 3), bool),
                               default_probe_batch())
+
+    blocks = probe_blocks if blocks is None else blocks
 
     solver = _StepNewton(rtol=tol, atol=tol, blocks=blocks)
     linear = BlockTridiagonal(free_index=jnp.arange(x0.shape[0]), mask=(False,) * x0.shape[0], n_nodes=n_nodes)
@@ -364,7 +368,8 @@ class GeneralizedAlpha(AbstractMechanicalSolver):
         # at w h ~ 1e3 that inverts elements.)
         x0 = jnp.where(terms.free, (u + h * v) / terms.scale, 0.0)
         x, (a1, v1, rate), its, ok = _newton_solve(_alpha_residual, x0, args, self.tol, self.max_iterations,
-                                                    terms.problem.boundary.n_nodes)
+                                                    terms.problem.boundary.n_nodes,
+                                                    blocks=_alpha_blocks if _hessian_tangent(terms.problem) else None)
         u1 = terms.free_part(x * terms.scale)
         return (u1, terms.free_part(v1), e + h * rate), terms.free_part(a1), its, ok
 
@@ -379,6 +384,42 @@ def _alpha_residual(x, args):
     f, rate = local_forces(terms.problem, terms.f_ext, ta, terms.free_part(ua), terms.free_part(va))
     r = (terms.mass_times(ta, (1.0 - am) * a1 + am * a) - f) / row
     return jnp.where(terms.free, r, x), (a1, v1, rate)
+
+
+def _hessian_tangent(problem: _Problem) -> bool:
+    """Whether `_alpha_blocks` gives the step's tangent: no dissipation (whose linearisation
+    in the rates the probes take) and no moving frames or components (whose inertia terms
+    depend on the state)."""
+    return not (problem.moving or problem.damped or problem.rayleigh_damped)
+
+
+def _alpha_blocks(x, args) -> TangentBlocks:
+    """``d _alpha_residual / d x`` from element Hessians and the mass blocks: the effective
+    tangent ``[(1 - am)/(beta h^2) M + (1 - af) K(u_a)] S / row`` in the local frames (``S``
+    the component scale), identity rows and columns at the prescribed components.  One
+    vmapped pass over the elements instead of 27 passes of the whole step residual, each of
+    which rebuilt the mass blocks and frames (for undamped runs with fixed frames,
+    `_hessian_tangent`)."""
+    terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row) = args
+    problem, b = terms.problem, terms.problem.boundary
+    n = b.n_nodes
+    ua = (1.0 - af) * x * terms.scale + af * u
+    X = problem.X(terms.free_part(ua), ta)
+    k_diag, k_upper = stiffness_blocks(problem.rod, b, X, problem.load(ta))
+    # to the local frames: G[n, (j a), (j b)] = R[n, j, a, b], X = G^T (local), f_loc = G f
+    R = b.frames_at(problem.motion(ta))
+    G = jnp.zeros((n, 3, 3, 3, 3)).at[:, jnp.arange(3), :, jnp.arange(3), :].set(
+        jnp.moveaxis(R, 1, 0)).reshape(n, 9, 9)
+    keep = terms.free.reshape(n, 9).astype(jnp.float64)
+    k_diag = jnp.einsum("nab,nbc,ndc->nad", G, k_diag, G) * keep[:, :, None] * keep[:, None, :]
+    k_upper = jnp.einsum("nab,nbc,ndc->nad", G[:-1], k_upper, G[1:]) * keep[:-1, :, None] * keep[1:, None, :]
+    m = terms.mass(ta)
+    cm, ck = (1.0 - am) / (beta * h * h), 1.0 - af
+    col, rinv = terms.scale.reshape(n, 9), (1.0 / row).reshape(n, 9)
+    diag = (cm * m.diag + ck * k_diag) * rinv[:, :, None] * col[:, None, :] + jax.vmap(jnp.diag)(1.0 - keep)
+    upper = (cm * m.upper + ck * k_upper) * rinv[:-1, :, None] * col[1:, None, :]
+    lower = (cm * m.lower + ck * jnp.swapaxes(k_upper, 1, 2)) * rinv[1:, :, None] * col[:-1, None, :]
+    return TangentBlocks(diag=diag, upper=upper, lower=lower)
 
 
 def _cholesky3(G):

@@ -51,6 +51,18 @@ def _moment_hessians(rod, boundary, X):
         rod.reference.nodes.reshape(-1, 9), boundary.moments, X.reshape(-1, 9))
 
 
+def stiffness_blocks(rod, boundary, X, lam):
+    """The Hessian of the potential ``Pi`` at ``(X, lam)`` in global components, every
+    component free: ``(diag (N+1, 9, 9), upper (N, 9, 9))`` [J per unit^2] (the lower
+    blocks are the transposes).  Element Hessians plus the end moments' work."""
+    n = boundary.n_nodes
+    He = _element_hessians(rod, X)
+    Hm = _moment_hessians(rod, boundary, X)
+    diag = (jnp.zeros((n, 9, 9)).at[:-1].add(He[:, :9, :9]).at[1:].add(He[:, 9:, 9:])
+            - lam * Hm)
+    return diag, He[:, :9, 9:]
+
+
 def masked_tangent_blocks(u, args) -> TangentBlocks:
     """``d masked_residual / d u`` at ``u`` as `TangentBlocks` (every component, identity
     rows and columns at the prescribed ones), from element Hessians.
@@ -62,11 +74,7 @@ def masked_tangent_blocks(u, args) -> TangentBlocks:
     rod, boundary, lam, scales, free = args
     n = boundary.n_nodes
     X = masked_state(boundary, scales, free, u, lam)
-    He = _element_hessians(rod, X)
-    Hm = _moment_hessians(rod, boundary, X)
-    diag = (jnp.zeros((n, 9, 9)).at[:-1].add(He[:, :9, :9]).at[1:].add(He[:, 9:, 9:])
-            - lam * Hm)
-    upper = He[:, :9, 9:]
+    diag, upper = stiffness_blocks(rod, boundary, X, lam)
     # G[n, (j a), (j b)] = frames[n, j, a, b] s[n, j, a]: the per-node Jacobian dX/du
     s = (component_scale(boundary, scales) * free).reshape(n, 3, 3)
     F = boundary.frames_at(lam) * s[..., None]  # (n, j, a, b)

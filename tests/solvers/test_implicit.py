@@ -224,6 +224,35 @@ def test_damped_run_under_an_end_moment_settles_on_the_static_equilibrium():
         cj.simulate(rod, b, t1=1.0, solver=cj.EnergyMomentum(), dt0=5e-3)
 
 
+def test_hessian_effective_tangent_equals_the_probes():
+    # The generalized-alpha step's tangent from element Hessians and the mass blocks
+    # (`_alpha_blocks`) against 27 coloured JVPs of the step residual, at a strained state
+    # with a partial clamp, a rotated local frame, a tip force and an end moment (whose work
+    # is nonlinear): equal to round-off of the effective tangent (1e-11 of its largest block).
+    from cosserat_jax._dynamics import implicit as I
+
+    rod = paper_rod(6, 10.0, k=cj.HOURGLASS_CONTROL_K)
+    M = 0.3 * float(cj.bending_stiffness(rod))
+    b = (cantilever_boundary(rod.reference, 1e6, 60.0).moment(6, [0.0, M, 0.2 * M])
+         .with_frame(3, "d1", np.asarray(cj.rotation_matrix(jnp.array([0.3, -0.2, 0.5])))))
+    terms = cj.MechanicalTerm.of(_problem(rod, b))
+    rng = np.random.default_rng(3)
+    u = terms.padded(b.reduce(rod.reference.nodes, 1.0)) + 1e-3 * jnp.asarray(rng.normal(size=b.start.size))
+    u, v, a = (jnp.where(terms.free, w, 0.0) for w in (u, 1e-2 * u, 1e2 * u))
+    am, af, beta, gamma = cj.GeneralizedAlpha(rho_inf=0.6).coefficients
+    h, ta = 1e-3, 0.4e-3
+    row = jnp.where(terms.free, (1 - am) / (beta * h * h) * 7800.0 * terms.scale, 1.0)
+    args = (terms, (am, af, beta, gamma), (u, v, a, u + h * v, v + h * a, ta, h, row))
+    x = jnp.where(terms.free, (u + 0.3 * h * v) / terms.scale, 0.0)
+    n = b.n_nodes
+    jvp = lambda t: jax.jvp(lambda z: I._alpha_residual(z, args)[0], (x,), (t,))[1]
+    probes = cj.tangent_blocks(jvp, n, np.arange(x.shape[0]), np.zeros((n, 3, 3), bool))
+    hess = I._alpha_blocks(x, args)
+    scale = float(jnp.max(jnp.abs(probes.diag)))
+    for name in ("diag", "upper", "lower"):
+        np.testing.assert_allclose(getattr(hess, name), getattr(probes, name), rtol=0, atol=1e-11 * scale)
+
+
 def test_bad_input_and_newton_failure():
     rod, b = _cantilever()
     with pytest.raises(ValueError, match="rho_inf"):
