@@ -6,7 +6,9 @@ rows at the prescribed ones), whose tangent -- the effective tangent
 recovered exactly by 27 coloured Jacobian-vector products of the step's residual
 (`tangent_blocks`), which carry the stiffness, the linearised dissipation (40)-(41),
 Rayleigh's damping, the end moments and rotating frames alike, and factored by block
-elimination (`BlockNewton`), O(N).  Never dense.
+elimination (`BlockNewton`), O(N).  Never dense.  For undamped generalized-alpha runs with
+fixed frames it is assembled instead from the element Hessians and the mass blocks
+(`_alpha_blocks`: one pass over the elements, 1.4-2.2x cheaper per step from N = 128).
 
 - `GeneralizedAlpha` (Chung and Hulbert 1993): second order, with the spectral radius at
   infinity ``rho_inf`` in [0, 1]; ``rho_inf = 1`` is the trapezoidal rule (average
