@@ -132,6 +132,7 @@ from ._dynamics import (
     NewtonStepHalving as NewtonStepHalving,
     PiecewiseLinear as PiecewiseLinear,
     Trajectory as Trajectory,
+    TripleJump as TripleJump,
     discrete_gradient as discrete_gradient,
     solver_named as solver_named,
     angular_momentum as angular_momentum,

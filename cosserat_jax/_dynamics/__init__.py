@@ -1,5 +1,5 @@
 """Dynamics: the equations of motion (147)-(148) (`problem`), the implicit integrators
-(`implicit`) and `simulate` through diffrax (`simulate`)."""
+(`implicit`) and `simulate` through diffrax (`simulation`)."""
 
 from .implicit import (
     AbstractMechanicalSolver as AbstractMechanicalSolver,
@@ -7,6 +7,7 @@ from .implicit import (
     GeneralizedAlpha as GeneralizedAlpha,
     MechanicalTerm as MechanicalTerm,
     NewtonStepHalving as NewtonStepHalving,
+    TripleJump as TripleJump,
     discrete_gradient as discrete_gradient,
 )
 from .problem import (

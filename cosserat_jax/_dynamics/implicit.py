@@ -347,33 +347,96 @@ class GeneralizedAlpha(AbstractMechanicalSolver):
         return am, af, 0.25 * (1.0 - am + af) ** 2, 0.5 - am + af
 
     def init(self, terms, t0, t1, y0, args):
-        terms = _mechanical(terms)
-        u, v, _ = y0
-        # the acceleration that satisfies the equations of motion at t0 (second order)
-        a, _ = _acceleration(terms.problem, terms.factor, terms.f_ext, t0, u, v)
-        return _ImplicitState(a=a, iterations=jnp.zeros((), jnp.int32))
+        return _consistent_state(_mechanical(terms), t0, y0)
 
     def _step(self, terms: MechanicalTerm, t0, h, y0, state):
-        am, af, beta, gamma = self.coefficients
-        u, v, e = (terms.padded(y0[0]), terms.padded(y0[1]), y0[2])
-        a = terms.padded(state.a)
-        uhat = u + h * v + h * h * (0.5 - beta) * a
-        vhat = v + h * (1.0 - gamma) * a
-        ta = t0 + (1.0 - af) * h
-        cm = (1.0 - am) / (beta * h * h)
-        mdiag = jnp.einsum("nii->ni", terms.mass(ta).diag).reshape(-1)
-        row = jnp.where(terms.free, cm * mdiag * terms.scale, 1.0)
+        return _newmark_step(terms, self.coefficients, self.tol, self.max_iterations, t0, h, y0, state)
 
-        args = (terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row))
-        # predictor: constant velocity.  (Newmark's a_{n+1} = a_n would move each mode by
-        # (w h)^2 / 2 times its static response to the step's force: for the section modes
-        # at w h ~ 1e3 that inverts elements.)
-        x0 = jnp.where(terms.free, (u + h * v) / terms.scale, 0.0)
-        x, (a1, v1, rate), its, ok = _newton_solve(_alpha_residual, x0, args, self.tol, self.max_iterations,
-                                                    terms.problem.boundary.n_nodes,
-                                                    blocks=_alpha_blocks if _hessian_tangent(terms.problem) else None)
-        u1 = terms.free_part(x * terms.scale)
-        return (u1, terms.free_part(v1), e + h * rate), terms.free_part(a1), its, ok
+
+def _consistent_state(terms: MechanicalTerm, t0, y0) -> "_ImplicitState":
+    """The acceleration that satisfies the equations of motion at ``t0`` (second order)."""
+    u, v, _ = y0
+    a, _ = _acceleration(terms.problem, terms.factor, terms.f_ext, t0, u, v)
+    return _ImplicitState(a=a, iterations=jnp.zeros((), jnp.int32))
+
+
+def _newmark_step(terms: MechanicalTerm, coefficients, tol, max_iterations, t0, h, y0, state):
+    """One step of the generalized-alpha family with ``coefficients = (am, af, beta,
+    gamma)``: ``((u1, v1, e1), a1, Newton iterations, converged)`` on the free components."""
+    am, af, beta, gamma = coefficients
+    u, v, e = (terms.padded(y0[0]), terms.padded(y0[1]), y0[2])
+    a = terms.padded(state.a)
+    uhat = u + h * v + h * h * (0.5 - beta) * a
+    vhat = v + h * (1.0 - gamma) * a
+    ta = t0 + (1.0 - af) * h
+    cm = (1.0 - am) / (beta * h * h)
+    mdiag = jnp.einsum("nii->ni", terms.mass(ta).diag).reshape(-1)
+    row = jnp.where(terms.free, cm * mdiag * terms.scale, 1.0)
+
+    args = (terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row))
+    # predictor: constant velocity.  (Newmark's a_{n+1} = a_n would move each mode by
+    # (w h)^2 / 2 times its static response to the step's force: for the section modes
+    # at w h ~ 1e3 that inverts elements.)
+    x0 = jnp.where(terms.free, (u + h * v) / terms.scale, 0.0)
+    x, (a1, v1, rate), its, ok = _newton_solve(_alpha_residual, x0, args, tol, max_iterations,
+                                                terms.problem.boundary.n_nodes,
+                                                blocks=_alpha_blocks if _hessian_tangent(terms.problem) else None)
+    u1 = terms.free_part(x * terms.scale)
+    return (u1, terms.free_part(v1), e + h * rate), terms.free_part(a1), its, ok
+
+
+class TripleJump(AbstractMechanicalSolver):
+    """A fourth-order implicit integrator: Yoshida's (1990) triple-jump composition of the
+    trapezoidal rule (Newmark's average acceleration), substeps of ``g1 h, g2 h, g1 h``
+    with ``g1 = 1 / (2 - 2^(1/3))`` and ``g2 = 1 - 2 g1`` (negative).
+
+    The trapezoidal (average-acceleration Newmark) step with the forces at the end of the
+    step, ``M a_{n+1} = F(u_{n+1})``, is a symmetric map of ``(u, v)`` -- stepping back by
+    ``-h`` returns to the start -- so the composition cancels its second-order error.  (Not
+    the generalized-midpoint form of ``rho_inf = 1``: it carries ``a`` as a state with a
+    parasitic mode of amplification -1, which the unequal substeps excite.)  The frequency
+    error of a slow mode falls like ``(w h)^4`` (measured ratios 12-18 per halving
+    of ``h``, `benchmarks/bench_implicit.py`), against the trapezoidal rule's
+    ``(w h)^2 / 12``.  Each step is three Newton solves; for a given accuracy it takes
+    several times fewer solves (a period error of 4e-5 at 40 steps per period, where the
+    trapezoidal rule needs about 180).  No numerical dissipation: the section modes are
+    kept, as with ``rho_inf = 1``.  Prescribed motion and damping work as with
+    `GeneralizedAlpha`; the dissipated energy is summed over the substeps (the negative one
+    counts negatively: a fourth-order quadrature of the dissipation rate).
+
+    Attributes:
+        tol: Newton tolerance of each substep (default 1e-8, as `GeneralizedAlpha`).
+        max_iterations: Newton iterations per substep before the step is halved (default 12).
+    """
+
+    tol: float = 1e-8
+    max_iterations: int = eqx.field(static=True, default=12)
+
+    def __check_init__(self):
+        check_positive("tol", self.tol)
+
+    def order(self, terms):
+        return 4
+
+    def init(self, terms, t0, t1, y0, args):
+        return _consistent_state(_mechanical(terms), t0, y0)
+
+    def _step(self, terms: MechanicalTerm, t0, h, y0, state):
+        g1 = 1.0 / (2.0 - 2.0 ** (1.0 / 3.0))
+
+        def substep(carry, g):
+            t, y, a, its, ok = carry
+            # Newmark's average acceleration: a_m = a_f = 0, beta = 1/4, gamma = 1/2
+            y, a, it, o = _newmark_step(terms, (0.0, 0.0, 0.25, 0.5), self.tol, self.max_iterations, t, g * h, y,
+                                        _ImplicitState(a=a, iterations=state.iterations))
+            return (t + g * h, y, a, its + it, ok & o), None
+
+        # a scan, not three unrolled solves: one Newton solve to compile
+        gs = jnp.array([g1, 1.0 - 2.0 * g1, g1])
+        carry = (t0, y0, state.a, jnp.zeros((), jnp.int32), jnp.asarray(True))
+        (_, y, a, its, ok), _ = jax.lax.scan(substep, carry, gs)
+        return y, a, its, ok
+
 
 def _alpha_residual(x, args):
     # everything traced comes through args: optimistix differentiates the root through

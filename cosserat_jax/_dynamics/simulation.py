@@ -25,7 +25,8 @@ from .._model.rod import Rod
 from .._potential import external_work, min_jacobian
 from .._solution import DYNAMICS_RESULTS
 from .._vibration import natural_frequencies
-from .implicit import AbstractMechanicalSolver, EnergyMomentum, GeneralizedAlpha, MechanicalTerm, NewtonStepHalving
+from .implicit import (AbstractMechanicalSolver, EnergyMomentum, GeneralizedAlpha, MechanicalTerm, NewtonStepHalving,
+                       TripleJump)
 from .problem import (
     _acceleration,
     _as_history,
@@ -113,7 +114,7 @@ def _diagnostics(problem: _Problem, t, u, v, e):
 
 
 def _method_name(solver) -> str:
-    names = {GeneralizedAlpha: "generalized-alpha", EnergyMomentum: "energy-conserving",
+    names = {GeneralizedAlpha: "generalized-alpha", EnergyMomentum: "energy-conserving", TripleJump: "triple-jump",
              diffrax.SemiImplicitEuler: "symplectic-euler", diffrax.Tsit5: "tsit5"}
     return names.get(type(solver), type(solver).__name__)
 
@@ -223,7 +224,7 @@ def default_dynamics_solver():
     return diffrax.Tsit5()
 
 
-METHODS = ("auto", "generalized-alpha", "energy-conserving", "symplectic-euler", "tsit5")
+METHODS = ("auto", "generalized-alpha", "energy-conserving", "symplectic-euler", "tsit5", "triple-jump")
 """The integrator names `simulate` and problem files accept (`solver_named`)."""
 AUTO_EXPLICIT_STEPS = 20_000  # "auto" goes implicit when an explicit run would take more
 EXPLICIT_STABILITY = 3.0  # |w h| an explicit step stands (Tsit5 ~3.4, symplectic Euler 2)
@@ -233,9 +234,10 @@ STEPS_PER_PERIOD = 40  # "auto"'s implicit step: T1 / 40 (period error ~ (w h)^2
 def solver_named(method: str, rho_inf: float = 0.8) -> diffrax.AbstractSolver:
     """The solver of a method name (the CLI's and problem files' ``method``):
     ``"generalized-alpha"`` (`GeneralizedAlpha` with `rho_inf`), ``"energy-conserving"``
-    (`EnergyMomentum`), ``"symplectic-euler"`` (`diffrax.SemiImplicitEuler`), ``"tsit5"``."""
+    (`EnergyMomentum`), ``"symplectic-euler"`` (`diffrax.SemiImplicitEuler`), ``"tsit5"``,
+    ``"triple-jump"`` (`TripleJump`, fourth order)."""
     table = {"generalized-alpha": lambda: GeneralizedAlpha(rho_inf=rho_inf), "energy-conserving": EnergyMomentum,
-             "symplectic-euler": diffrax.SemiImplicitEuler, "tsit5": diffrax.Tsit5}
+             "symplectic-euler": diffrax.SemiImplicitEuler, "tsit5": diffrax.Tsit5, "triple-jump": TripleJump}
     if method not in table:
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     return table[method]()

@@ -22,7 +22,7 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
 
     DYNAMICS = {"t1": T, "dt": h,                final time, the step (first step if adaptive) [s]
                 ["method": "auto"],              "auto" | "generalized-alpha" | "energy-conserving"
-                                                 | "symplectic-euler" | "tsit5"
+                                                 | "symplectic-euler" | "tsit5" | "triple-jump"
                 ["rho_inf": 0.8],                generalized-alpha (and "auto") only
                 ["save_dt": s] | ["save_times": [t, ...]],   default 201 equally spaced times
                 ["initial_velocity": {"file": "v0.csv"}      N+1 rows "vx vy vz" (CSV or NPY)

@@ -182,6 +182,12 @@ def test_twist_critical_drive_against_greenhill_with_tension(solver):
     r = adapter.critical_drive(rod, 16, tol=1e-3)  # a 1e-3 bracket: within the 5e-3 checked
     assert r["converged"]
     assert abs(r["fraction"] - 1.0) < 5e-3
-    # the dynamics path picks symplectic Euler for fixed ends, Tsit5 for driven ones
+    # the dynamics path takes the trapezoidal rule for fixed ends by default (the triple
+    # jump or symplectic Euler on request), Tsit5 for driven ones
     pend = registry.load_experiment("pendulum").scenario
-    assert solver.settings(pend, n_elements=4, n_frames=3)["method"].startswith("symplectic Euler")
+    assert solver.settings(pend, n_elements=4, n_frames=3)["method"].startswith("trapezoidal rule")
+    for integrator, method in (("triple-jump", "triple-jump"), ("symplectic", "symplectic Euler")):
+        other = adapter.CosseratJaxSolver(integrator=integrator)
+        assert other.settings(pend, n_elements=4, n_frames=3)["method"].startswith(method)
+    with pytest.raises(ValueError, match="integrator"):
+        adapter.CosseratJaxSolver(integrator="rk4")

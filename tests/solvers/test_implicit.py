@@ -142,6 +142,27 @@ def test_generalized_alpha_is_second_order():
     assert 1.8 <= slope <= 2.2, (err, slope)
 
 
+def test_triple_jump_is_fourth_order():
+    # The released cantilever of the second-order test, at a tip amplitude of 1e-4 L (the
+    # higher modes its nonlinearity excites grow like the amplitude squared, and the
+    # composition does not resolve them at these steps: at 1e-3 L they set a floor near the
+    # finest run's error), its tip at T1/4 and T1/2 for h = T1/16, T1/24, T1/32 against
+    # h = T1/128 (error (1/4)^4 of the finest): slope 3.6-4.4 (measured 3.9).  Tolerance
+    # 1e-12: the finest run's error is ~1e-8 of L.
+    rod, b = _cantilever()
+    X0, w, _ = _mode_start(rod, b, 0, 1e-4 * float(rod.reference.total_length))
+    T1 = 2 * np.pi / w[0]
+    t1 = T1 / 2
+    ts = jnp.linspace(0.0, t1, 3)  # save intervals T1/4: no step is cut short to meet them
+    solver = cj.TripleJump(tol=1e-12)
+    tips = {m: np.asarray(cj.simulate(rod, b, t1=t1, X0=X0, dt0=T1 / m, solver=solver, ts=ts).X[:, -1, 0, :])
+            for m in (16, 24, 32, 128)}
+    err = [np.max(np.abs(tips[m] - tips[128])) for m in (16, 24, 32)]
+    slope = np.polyfit(np.log([1 / 16, 1 / 24, 1 / 32]), np.log(err), 1)[0]
+    assert 3.6 <= slope <= 4.4, (err, slope)
+    assert cj.solver_named("triple-jump") == cj.TripleJump()
+
+
 def _tip_after(load, rod, b, h, steps):
     tr = cj.simulate(rod, b, t1=steps * h, dt0=h, load=load, solver=cj.GeneralizedAlpha(rho_inf=0.8, tol=1e-12),
                      n_save=2, throw=False)

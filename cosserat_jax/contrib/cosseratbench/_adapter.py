@@ -57,7 +57,7 @@ import numpy as np
 
 from ..._boundary import Boundary
 from ..._dynamics.simulation import RIGID_MODE_RATIO
-from ..._dynamics import GeneralizedAlpha, simulate
+from ..._dynamics import GeneralizedAlpha, TripleJump, simulate
 from ..._misc.search import illinois
 from ..._model.geometry import ReferenceRod
 from ..._model.material import INCOMPRESSIBLE_BULK_RATIO, MooneyRivlin
@@ -266,6 +266,9 @@ STABILITY_FRACTION = 0.8
 # error (w h)^2 / 12 is then 1.6e-5, which with the suite's own nonlinear offset of the
 # pendulum (2.0e-5) stays under its 5e-5 (300 steps gave 6.1e-5 at N = 50)
 STEPS_PER_PERIOD = 450
+# the same for the fourth-order `TripleJump`: its period error at 60 steps per period is
+# 8e-6 (benchmarks/bench_implicit.py's cantilever), for 3 x 60 Newton solves against 450
+TRIPLE_JUMP_STEPS_PER_PERIOD = 60
 
 
 def lowest_elastic_frequency(rod, boundary: Boundary, X) -> float:
@@ -276,6 +279,15 @@ def lowest_elastic_frequency(rod, boundary: Boundary, X) -> float:
     if elastic.size == 0:
         raise RuntimeError("no elastic mode at the initial state")
     return float(np.sqrt(elastic[0]))
+
+
+def _save_times(times) -> np.ndarray:
+    """The frame times padded to a bucket of ``max(128, 2^k)`` by repeating the last: the
+    number of save times is a shape of the compiled run, so the suite's warm-up (2 frames)
+    and its timed run (e.g. 101) then share one compilation (the step and the times are
+    traced), and the timing leaves the compilation out as the suite intends."""
+    n = max(128, 1 << int(np.ceil(np.log2(len(times)))))
+    return np.concatenate([times, np.full(n - len(times), times[-1])])
 
 
 class CosseratJaxSolver:
@@ -295,7 +307,8 @@ class CosseratJaxSolver:
             scenario's centroids (`_RodProblem.relaxed_sections`); False starts them at
             their rest size along the suite's directors.
         integrator: fixed-end dynamics by ``"implicit"`` (default: the trapezoidal rule at
-            `STEPS_PER_PERIOD` steps per lowest period) or ``"symplectic"`` (symplectic
+            `STEPS_PER_PERIOD` steps per lowest period), ``"triple-jump"`` (`TripleJump`,
+            fourth order, at `TRIPLE_JUMP_STEPS_PER_PERIOD`) or ``"symplectic"`` (symplectic
             Euler at 0.8 of its stability limit).
     """
 
@@ -315,8 +328,8 @@ class CosseratJaxSolver:
         if not isinstance(relax_sections, (bool, np.bool_)):
             raise ValueError(f"relax_sections must be True or False, got {relax_sections!r}")
         self.relax_sections = bool(relax_sections)
-        if integrator not in ("implicit", "symplectic"):
-            raise ValueError(f"integrator must be 'implicit' or 'symplectic', got {integrator!r}")
+        if integrator not in ("implicit", "triple-jump", "symplectic"):
+            raise ValueError(f"integrator must be 'implicit', 'triple-jump' or 'symplectic', got {integrator!r}")
         self.integrator = integrator
 
     @property
@@ -329,6 +342,9 @@ class CosseratJaxSolver:
                   "Tsit5, PID" if driven else
                   f"trapezoidal rule (generalized-alpha, rho_inf 1), {STEPS_PER_PERIOD / self.time_step_scale:g} "
                   "steps per lowest period" if self.integrator == "implicit" else
+                  f"triple-jump composition of the trapezoidal rule (fourth order), "
+                  f"{TRIPLE_JUMP_STEPS_PER_PERIOD / self.time_step_scale:g} steps per lowest period"
+                  if self.integrator == "triple-jump" else
                   f"symplectic Euler, step {STABILITY_FRACTION * self.time_step_scale:g} x 2/omega_max")
         return {"model": "Rubin Cosserat points, full clamp, circular section",
                 "hourglass_k": self.k,
@@ -355,11 +371,13 @@ class CosseratJaxSolver:
             return self._static(p, times)
         b = p.boundary(ramp=False)
         X0 = jnp.asarray(p.relaxed_sections() if self.relax_sections else p.X0)
-        if p.drive is None and self.integrator == "implicit":
+        if p.drive is None and self.integrator in ("implicit", "triple-jump"):
             T = 2.0 * np.pi / lowest_elastic_frequency(p.rod, b, X0)
-            dt = min(T * self.time_step_scale / STEPS_PER_PERIOD, float(times[1] - times[0]))
-            traj = simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(times), dt0=dt,
-                            solver=GeneralizedAlpha(rho_inf=1.0), throw=False)
+            fourth = self.integrator == "triple-jump"
+            per_period = TRIPLE_JUMP_STEPS_PER_PERIOD if fourth else STEPS_PER_PERIOD
+            dt = min(T * self.time_step_scale / per_period, float(times[1] - times[0]))
+            traj = simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(_save_times(times)), dt0=dt,
+                            solver=TripleJump() if fourth else GeneralizedAlpha(rho_inf=1.0), throw=False)
         elif p.drive is None:
             dt = STABILITY_FRACTION * self.time_step_scale * 2.0 / highest_frequency(p.rod, b, X0)
             steps = int(np.ceil(times[-1] / dt))
