@@ -1,8 +1,8 @@
 """Issue 26: the implicit integrators -- cost per step against N, step size against accuracy,
 and a stiff steel wire.
 
-Usage: python benchmarks/bench_implicit.py [scaling] [accuracy] [steel_wire] [--quick]
-  Prints the tables asked for (default all three) and writes results/implicit.json.
+Usage: python benchmarks/bench_implicit.py [scaling] [accuracy] [steel_wire] [triple_jump] [--quick]
+  Prints the tables asked for (default all four) and writes results/implicit.json.
 
 1. Time per implicit step (generalized-alpha, rho_inf = 0.8) of the paper's cantilever
    (L0/H = 100) released from its first mode at h = T1/80, N = 32 ... 4096: compile time
@@ -142,9 +142,32 @@ def steel_wire():
     return out
 
 
+def triple_jump():
+    """First-frequency error of `TripleJump` on the accuracy case (four first periods)."""
+    rod = paper_rod(16, 100.0)
+    b = cantilever_boundary(rod.reference, 0.0, 90.0)
+    X0, w1 = _first_mode_start(rod, b)
+    T1 = 2 * np.pi / w1
+    span = 4 * T1
+    rows = []
+    for m in (20, 30, 40, 60):
+        h = T1 / m
+        ts = jnp.linspace(0.0, span, round(span / h) + 1)
+        t = time.perf_counter()
+        tr = cj.simulate(rod, b, t1=span, X0=X0, dt0=h, solver=cj.TripleJump(), ts=ts)
+        wall = time.perf_counter() - t
+        s = np.asarray(tr.saved)
+        err = T1 / _period(np.asarray(tr.ts)[s], np.asarray(tr.X)[s, -1, 0, 0]) - 1
+        rows.append(dict(steps_per_period=m, steps=int(tr.steps), frequency_error=err,
+                         newton_per_step=int(tr.newton_iterations) / int(tr.steps), wall_s=wall))
+        print(f"triple jump T1/h = {m:3d}: {int(tr.steps)} steps, {rows[-1]['newton_per_step']:.2f} Newton/step, "
+              f"first-frequency error {err:+.3e}, wall {wall:.2f} s (with compilation: the number of save times is a shape)", flush=True)
+    return dict(rows=rows)
+
+
 def main():
-    parts = [a for a in sys.argv[1:] if not a.startswith("--")] or ["scaling", "accuracy", "steel_wire"]
-    table = {"scaling": scaling, "accuracy": accuracy, "steel_wire": steel_wire}
+    parts = [a for a in sys.argv[1:] if not a.startswith("--")] or ["scaling", "accuracy", "steel_wire", "triple_jump"]
+    table = {"scaling": scaling, "accuracy": accuracy, "steel_wire": steel_wire, "triple_jump": triple_jump}
     out = dict(quick=QUICK, **{name: table[name]() for name in parts})
     path = HERE / "results" / "implicit.json"
     old = json.loads(path.read_text()) if path.exists() else {}

@@ -392,17 +392,16 @@ class TripleJump(AbstractMechanicalSolver):
 
     The trapezoidal (average-acceleration Newmark) step with the forces at the end of the
     step, ``M a_{n+1} = F(u_{n+1})``, is a symmetric map of ``(u, v)`` -- stepping back by
-    ``-h`` returns to the start -- so the composition cancels its second-order error.  (Not
-    the generalized-midpoint form of ``rho_inf = 1``: it carries ``a`` as a state with a
-    parasitic mode of amplification -1, which the unequal substeps excite.)  The frequency
-    error of a slow mode falls like ``(w h)^4`` (measured ratios 12-18 per halving
-    of ``h``, `benchmarks/bench_implicit.py`), against the trapezoidal rule's
-    ``(w h)^2 / 12``.  Each step is three Newton solves; for a given accuracy it takes
-    several times fewer solves (a period error of 4e-5 at 40 steps per period, where the
-    trapezoidal rule needs about 180).  No numerical dissipation: the section modes are
-    kept, as with ``rho_inf = 1``.  Prescribed motion and damping work as with
-    `GeneralizedAlpha`; the dissipated energy is summed over the substeps (the negative one
-    counts negatively: a fourth-order quadrature of the dissipation rate).
+    ``-h`` returns to the start -- so the composition cancels its second-order error (the
+    acceleration stays consistent with the state, ``a = M^-1 F(u)``, after every substep,
+    so the composed map is one of ``(u, v)`` alone).  The frequency error of a slow mode
+    falls like ``(w h)^4``, against the trapezoidal rule's ``(w h)^2 / 12``: on the
+    L0/H = 100 cantilever (`benchmarks/bench_implicit.py triple_jump`) -4.1e-5 at 40 steps
+    per period, where the trapezoidal rule needs about 180.  Each step is three Newton
+    solves.  No numerical dissipation: the section modes are kept, as with ``rho_inf = 1``.
+    Damping and prescribed motion enter each substep as in `GeneralizedAlpha` (the
+    dissipated energy summed over the substeps, the negative one counting negatively); the
+    tests cover undamped runs with fixed constraints.
 
     Attributes:
         tol: Newton tolerance of each substep (default 1e-8, as `GeneralizedAlpha`).

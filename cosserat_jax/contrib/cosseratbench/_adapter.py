@@ -31,11 +31,13 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
   ``integrator``): ``"implicit"`` (default) -- the trapezoidal rule (`GeneralizedAlpha`,
   ``rho_inf = 1``: no numerical dissipation, period error ``(w h)^2 / 12``) at
   ``STEPS_PER_PERIOD / time_step_scale`` steps per period of the lowest elastic mode at the
-  initial state (the pendulum's swing: period error 1.6e-5 from the steps); or ``"symplectic"`` --
+  initial state (the pendulum's swing: period error 1.6e-5 from the steps); ``"triple-jump"``
+  -- `TripleJump`, fourth order, at ``TRIPLE_JUMP_STEPS_PER_PERIOD``; or ``"symplectic"`` --
   symplectic Euler (`diffrax.SemiImplicitEuler`) at ``time_step_scale`` times 0.8 of its
   stability limit ``2 / omega_max``, which the section's own modes set (with the penalty
   bulk modulus ~2e6 rad/s for the pendulum's 2 mm cable), far above any mode that swings.
-  With a driven end: Tsit5, adaptive;
+  With a driven end: Tsit5, adaptive.  The implicit runs save at the frame times padded to a
+  bucket (`_save_times`), so the suite's short warm-up compiles the program of the timed run;
 * output directors: each element's ``(d1*_I + d1*_{I+1})/2`` projected normal to the
   element and normalized (the suite's ``d1``).
 
