@@ -58,7 +58,7 @@ from .._model.rod import Rod
 from .._solver.block_tridiagonal import BLOCK, BlockTridiagonal, TangentBlocks, default_probe_batch, tangent_blocks
 from .._solver.newton import BlockNewton
 from .._solver.spectrum import matvec
-from .._static.hessian import stiffness_blocks
+from .._static.hessian import in_local_components, stiffness_blocks
 from .problem import (_acceleration, _local_mass_factor, _Problem, dead_force_unit, dissipative_forces,
                       local_forces, to_local)
 
@@ -469,14 +469,11 @@ def _alpha_blocks(x, args) -> TangentBlocks:
     n = b.n_nodes
     ua = (1.0 - af) * x * terms.scale + af * u
     X = problem.X(terms.free_part(ua), ta)
-    k_diag, k_upper = stiffness_blocks(problem.rod, b, X, problem.load(ta))
-    # to the local frames: G[n, (j a), (j b)] = R[n, j, a, b], X = G^T (local), f_loc = G f
-    R = b.frames_at(problem.motion(ta))
-    G = jnp.zeros((n, 3, 3, 3, 3)).at[:, jnp.arange(3), :, jnp.arange(3), :].set(
-        jnp.moveaxis(R, 1, 0)).reshape(n, 9, 9)
+    k_diag, k_upper = in_local_components(b.frames_at(problem.motion(ta)),
+                                          *stiffness_blocks(problem.rod, b, X, problem.load(ta)))
     keep = terms.free.reshape(n, 9).astype(jnp.float64)
-    k_diag = jnp.einsum("nab,nbc,ndc->nad", G, k_diag, G) * keep[:, :, None] * keep[:, None, :]
-    k_upper = jnp.einsum("nab,nbc,ndc->nad", G[:-1], k_upper, G[1:]) * keep[:-1, :, None] * keep[1:, None, :]
+    k_diag = k_diag * keep[:, :, None] * keep[:, None, :]
+    k_upper = k_upper * keep[:-1, :, None] * keep[1:, None, :]
     m = terms.mass(ta)
     cm, ck = (1.0 - am) / (beta * h * h), 1.0 - af
     col, rinv = terms.scale.reshape(n, 9), (1.0 / row).reshape(n, 9)

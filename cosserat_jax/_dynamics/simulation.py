@@ -120,15 +120,18 @@ def _method_name(solver) -> str:
 
 
 def _progress_meter(progress) -> diffrax.AbstractProgressMeter:
+    """The diffrax meter of `simulate`'s ``progress`` argument (a `ValueError` names it)."""
     if isinstance(progress, diffrax.AbstractProgressMeter):
         return progress
-    if progress == "tqdm":
+    if isinstance(progress, str) and progress == "tqdm":
         return diffrax.TqdmProgressMeter()
-    return diffrax.TextProgressMeter() if progress else diffrax.NoProgressMeter()
+    if isinstance(progress, bool):
+        return diffrax.TextProgressMeter() if progress else diffrax.NoProgressMeter()
+    raise ValueError(f"progress must be True, False, 'tqdm' or a diffrax progress meter, got {progress!r}")
 
 
 @eqx.filter_jit
-def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, progress,
+def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, meter,
               jacobian_floor, adjoint):
     symplectic = isinstance(solver, diffrax.SemiImplicitEuler)
     implicit = isinstance(solver, AbstractMechanicalSolver)
@@ -173,7 +176,7 @@ def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, p
         max_steps=max_steps,
         throw=False,
         adjoint=adjoint,
-        progress_meter=_progress_meter(progress),
+        progress_meter=meter,
     )
     u, v, e = unpack(sol.ys)
     saved = jnp.isfinite(sol.ts) & jnp.all(jnp.isfinite(u), axis=1)
@@ -366,8 +369,7 @@ def simulate(
         the method and step used.
     """
     require_x64()
-    if not isinstance(progress, (bool, diffrax.AbstractProgressMeter)) and progress != "tqdm":
-        raise ValueError(f"progress must be True, False, 'tqdm' or a diffrax progress meter, got {progress!r}")
+    meter = _progress_meter(progress)
     boundary.check(rod.reference)
     damping = Damping() if damping is None else damping
     rayleigh = Rayleigh() if rayleigh is None else rayleigh
@@ -440,7 +442,7 @@ def simulate(
             stepsize_controller = diffrax.PIDController(rtol=rtol, atol=atol)
     if dt0 is not None:
         dt0 = jnp.asarray(dt0, jnp.float64)  # traced, so a new step reuses the compilation
-    traj = _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, stepsize_controller, max_steps, progress,
+    traj = _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, stepsize_controller, max_steps, meter,
                      jnp.asarray(jacobian_floor, jnp.float64),
                      diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint)
     if throw:

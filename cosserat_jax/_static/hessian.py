@@ -63,6 +63,18 @@ def stiffness_blocks(rod, boundary, X, lam):
     return diag, He[:, :9, 9:]
 
 
+def in_local_components(frames, diag, upper):
+    """Blocks of a Hessian in global components (``diag`` (n, 9, 9), ``upper`` (n-1, 9, 9))
+    carried to the per-node components ``w`` with ``X[n, j, b] = sum_a frames[n, j, a, b]
+    w[n, j, a]`` (`Boundary.full`; ``frames`` (n, 3, 3, 3) may carry a component scale):
+    ``G K G^T`` with ``G[n, (j a), (j b)] = frames[n, j, a, b]``, the per-node ``dX/dw``."""
+    n = frames.shape[0]
+    G = jnp.zeros((n, 3, 3, 3, 3)).at[:, jnp.arange(3), :, jnp.arange(3), :].set(
+        jnp.moveaxis(frames, 1, 0)).reshape(n, 9, 9)
+    return (jnp.einsum("nab,nbc,ndc->nad", G, diag, G),
+            jnp.einsum("nab,nbc,ndc->nad", G[:-1], upper, G[1:]))
+
+
 def masked_tangent_blocks(u, args) -> TangentBlocks:
     """``d masked_residual / d u`` at ``u`` as `TangentBlocks` (every component, identity
     rows and columns at the prescribed ones), from element Hessians.
@@ -75,14 +87,11 @@ def masked_tangent_blocks(u, args) -> TangentBlocks:
     n = boundary.n_nodes
     X = masked_state(boundary, scales, free, u, lam)
     diag, upper = stiffness_blocks(rod, boundary, X, lam)
-    # G[n, (j a), (j b)] = frames[n, j, a, b] s[n, j, a]: the per-node Jacobian dX/du
+    # the scaled unknowns: frames[n, j, a, b] s[n, j, a] (s zero at the prescribed ones)
     s = (component_scale(boundary, scales) * free).reshape(n, 3, 3)
-    F = boundary.frames_at(lam) * s[..., None]  # (n, j, a, b)
-    G = jnp.zeros((n, 3, 3, 3, 3)).at[:, jnp.arange(3), :, jnp.arange(3), :].set(
-        jnp.moveaxis(F, 1, 0)).reshape(n, 9, 9)
+    diag, upper = in_local_components(boundary.frames_at(lam) * s[..., None], diag, upper)
     scale = 1.0 / scales.energy
-    diag = jnp.einsum("nab,nbc,ndc->nad", G, diag, G) * scale
-    upper = jnp.einsum("nab,nbc,ndc->nad", G[:-1], upper, G[1:]) * scale
+    diag, upper = diag * scale, upper * scale
     fixed = 1.0 - free.reshape(n, 9).astype(diag.dtype)
     diag = diag + jax.vmap(jnp.diag)(fixed)
     return TangentBlocks(diag=diag, upper=upper, lower=jnp.swapaxes(upper, 1, 2))
