@@ -295,6 +295,9 @@ def parse_problem(spec: dict, base=None) -> Problem:
         b = b.gravity(_vector(loads["gravity"], "loads.gravity"))
     steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
     dyn = _dynamics_settings(spec["dynamics"], reference, base) if "dynamics" in spec else None
+    if dyn is not None and dyn["method"] == "energy-conserving" and "end_moment" in loads:
+        _fail("dynamics.method", "energy-conserving integrates dead loads only, and loads.end_moment is given "
+                                 "(use generalized-alpha or triple-jump)")
     return Problem(rod=rod, boundary=b, load_steps=steps, spec=spec, dynamics=dyn)
 
 

@@ -140,3 +140,17 @@ def test_notebook_problem_files_and_cli_runs():
 
     ns = run_notebook("problem_files_and_cli", N=4, T1=0.02)
     assert ns["out"]["completed"] is True and ns["static"]["converged"] is True
+
+
+def test_energy_conserving_with_an_end_moment_is_a_bad_file(tmp_path, capsys):
+    # its discrete gradient covers the strain energy only; an end moment's work is not a
+    # function of the element metric, so the file is refused (exit 2, the key named)
+    spec = copy.deepcopy(SPEC)
+    spec["loads"] = {"end_moment": [0.0, 50.0, 0.0]}
+    spec["dynamics"]["method"] = "energy-conserving"
+    del spec["dynamics"]["rho_inf"]
+    with pytest.raises(ProblemFileError, match=r"dynamics\.method.*end_moment"):
+        parse_problem(spec, str(tmp_path))
+    assert main(["simulate", str(_write(tmp_path, spec)), "--json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "dynamics.method" in err[0]

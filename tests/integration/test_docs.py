@@ -125,6 +125,8 @@ def served(site):
 def test_pages_render_in_headless_chromium(served, page, expected, tmp_path):
     browser = _chromium()
     if browser is None:
+        # the one optional system package: CI's .ci/run installs it with apt-get; a developer
+        # machine without it still runs every other check of the site
         pytest.skip("Chromium is not installed (Debian: apt-get install chromium; .ci/run installs it)")
     shots = pathlib.Path(os.environ.get("COSSERAT_JAX_SCREENSHOTS", tmp_path))
     shots.mkdir(parents=True, exist_ok=True)
