@@ -130,6 +130,7 @@ from ._dynamics import (
     GeneralizedAlpha as GeneralizedAlpha,
     MechanicalTerm as MechanicalTerm,
     NewtonStepHalving as NewtonStepHalving,
+    ClampedMotion as ClampedMotion,
     PiecewiseLinear as PiecewiseLinear,
     Trajectory as Trajectory,
     TripleJump as TripleJump,

@@ -198,10 +198,8 @@ def _solve(args) -> int:
 
 
 def _simulate_file(args) -> int:
-    import numpy as np
-
-    from .io import ProblemFileError, load_problem, save_npz, save_vtp, simulate_problem
-    from .io._problem_file import _report_rows
+    from .io import ProblemFileError, load_problem, save_vtp, simulate_problem
+    from .io._record import RecordError
 
     try:
         problem = load_problem(args.file)
@@ -209,35 +207,45 @@ def _simulate_file(args) -> int:
             raise ProblemFileError(f"problem file: {args.file}: dynamics: missing (simulate needs a dynamics block)")
     except ProblemFileError as e:
         return _fail(str(e), 2)
-    traj, out = simulate_problem(problem, progress=args.progress)
+    if args.resume and not args.npz:
+        return _fail("--resume continues the record of --npz PATH; give --npz", 2)
+    if args.chunk is not None and args.chunk < 1:
+        return _fail(f"--chunk must be an integer >= 1, got {args.chunk}", 2)
     ref = problem.rod.reference
-    keep = _report_rows(traj, len(problem.dynamics["save_times"]))
-    X = np.asarray(traj.X)[keep]
-    if args.npz:  # the saved states up to the time reached, never past it
-        save_npz(args.npz, X, float(ref.height), float(ref.width), t=np.asarray(traj.ts)[keep],
-                 V=np.asarray(traj.V)[keep], kinetic=np.asarray(traj.kinetic)[keep],
-                 strain=np.asarray(traj.strain)[keep], total=np.asarray(traj.total)[keep])
+
+    def write_pieces(first_row, ts, X):  # ParaView pieces, chunk by chunk
+        for i, x in enumerate(X):
+            save_vtp(_pvd_piece(args.pvd, first_row + i), x, float(ref.height), float(ref.width))
+
+    try:
+        _, out = simulate_problem(problem, progress=args.progress, record=args.npz, resume=args.resume,
+                                  chunk=args.chunk or 100, on_chunk=write_pieces if args.pvd else None)
+    except RecordError as e:
+        return _fail(f"--resume: {e}", 2)
     if args.pvd:
-        _write_pvd(args.pvd, np.asarray(traj.ts)[keep], X, float(ref.height), float(ref.width), save_vtp)
+        _write_pvd(args.pvd, out["energy"]["t"])
     _print(out, args.json)
     if not out["completed"]:
         return _fail(f"stopped at t = {out['t_reached']:.6g} s: {out['reason']}", 1)
     return 0
 
 
-def _write_pvd(path, ts, X, height, width, save_vtp):
-    """A ParaView time series: one ``.vtp`` per saved time beside the ``.pvd`` collection."""
+def _pvd_piece(path, i):
     import pathlib
 
-    path = pathlib.Path(path)
-    stem = path.with_suffix("")
-    entries = []
-    for i, (t, x) in enumerate(zip(ts, X)):
-        piece = stem.parent / f"{stem.name}_{i:05d}.vtp"
-        save_vtp(piece, x, height, width)
-        entries.append(f'    <DataSet timestep="{float(t)!r}" part="0" file="{piece.name}"/>')
-    path.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
-                    + "\n".join(entries) + "\n  </Collection>\n</VTKFile>\n")
+    stem = pathlib.Path(path).with_suffix("")
+    return stem.parent / f"{stem.name}_{i:05d}.vtp"
+
+
+def _write_pvd(path, ts):
+    """A ParaView time series: the ``.pvd`` collection of the pieces ``_pvd_piece(path, i)``
+    (one ``.vtp`` per saved time, written beside it as the run goes)."""
+    import pathlib
+
+    entries = [f'    <DataSet timestep="{float(t)!r}" part="0" file="{_pvd_piece(path, i).name}"/>'
+               for i, t in enumerate(ts)]
+    pathlib.Path(path).write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
+                                  + "\n".join(entries) + "\n  </Collection>\n</VTKFile>\n")
 
 
 def _finite(value):
@@ -386,7 +394,12 @@ def build_parser() -> argparse.ArgumentParser:
     si = sub.add_parser("simulate", help="run the dynamics block of a JSON problem file (docs/guides/problem_files.md)")
     si.add_argument("file", help="path of the JSON problem file (with a dynamics block)")
     si.add_argument("--json", action="store_true")
-    si.add_argument("--npz", metavar="PATH", help="also write the saved states (.npz: t, centroids, directors, V, ...)")
+    si.add_argument("--npz", metavar="PATH", help="also write the saved states (.npz: t, centroids, directors, V, "
+                    "energies, ...), streamed in chunks")
+    si.add_argument("--resume", action="store_true",
+                    help="continue the stopped (or killed) run recorded in --npz PATH from its last saved state")
+    si.add_argument("--chunk", type=int, metavar="K", default=None,
+                    help="saved times per chunk (default 100): memory holds one chunk of states")
     si.add_argument("--pvd", metavar="PATH", help="also write a ParaView time series (.pvd and one .vtp per saved time)")
     si.add_argument("--progress", action="store_true", help="diffrax's progress meter (on stderr)")
     si.set_defaults(func=_simulate_file)

@@ -17,6 +17,7 @@ from .problem import (
     _local_mass_factor as _local_mass_factor,
     _mass_structure_is_scalar as _mass_structure_is_scalar,
     _Problem as _Problem,
+    ClampedMotion as ClampedMotion,
     PiecewiseLinear as PiecewiseLinear,
     angular_momentum as angular_momentum,
     kinetic_energy as kinetic_energy,

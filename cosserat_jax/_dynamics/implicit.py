@@ -48,6 +48,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float, Int
 
+from .._boundary import rotation_matrix
 from .._custom_types import Directors
 from .._mass import local_mass_blocks, mass_operator
 from .._misc.linalg import det3
@@ -360,6 +361,37 @@ def _consistent_state(terms: MechanicalTerm, t0, y0) -> "_ImplicitState":
     return _ImplicitState(a=a, iterations=jnp.zeros((), jnp.int32))
 
 
+def _predictor(terms: MechanicalTerm, u, v, t0, h):
+    """Newton's first iterate for a step ``h`` from ``(u, v)`` at ``t0`` (padded free
+    components; returned scaled): each centroid moved at its velocity, each section turned
+    rigidly by ``h w`` (``w`` its angular velocity, from the rates of ``d1*, d2*``) with its
+    shape kept, and the prescribed components at ``t0 + h``.
+
+    The sections' own deformation is a stiff mode (the penalty bulk modulus of a nearly
+    incompressible section: ``w h ~ 1e3``), which an implicit step leaves at its
+    quasi-static state while generalized-alpha's velocity of it decays only like
+    ``rho_inf`` per step.  Extrapolating that velocity, or turning a section by a linear
+    step of its director components (which stretches it by ``(w h)^2 / 2``), puts a large
+    spurious strain on the stiff mode.  On the twist experiment's turning rod, constant
+    velocity in the components took 8.8 Newton iterations a step and halved steps (1718
+    iterations for the first 3 s at ``T1 / 40``); this takes 5.9, none halved (405).
+    (Newmark's ``a_{n+1} = a_n`` moves each mode by ``(w h)^2 / 2`` times its static
+    response to the step's force: for the section modes that inverts elements.)"""
+    problem = terms.problem
+    X, Xdot, _ = problem.X_and_rate(terms.free_part(u), terms.free_part(v), t0)
+    d, r = X[:, 1:], Xdot[:, 1:]
+    # sum_a d_a x dd_a / |d_a|^2 = w + (w . n) n for a rigid turn of orthogonal d1*, d2*
+    # (n their unit normal), so w = s - (s . n) n / 2
+    s = jnp.sum(jnp.cross(d, r) / jnp.sum(d * d, axis=-1, keepdims=True), axis=1)
+    n = jnp.cross(d[:, 0], d[:, 1])
+    n = n / jnp.linalg.norm(n, axis=-1, keepdims=True)
+    w = s - 0.5 * jnp.sum(s * n, axis=-1, keepdims=True) * n
+    turned = jnp.einsum("nij,naj->nai", rotation_matrix(h * w), d)
+    X1 = jnp.concatenate([X[:, :1] + h * Xdot[:, :1], turned], axis=1)
+    u1 = terms.padded(problem.boundary.reduce(X1, problem.motion(t0 + h)))
+    return jnp.where(terms.free, u1 / terms.scale, 0.0)
+
+
 def _newmark_step(terms: MechanicalTerm, coefficients, tol, max_iterations, t0, h, y0, state):
     """One step of the generalized-alpha family with ``coefficients = (am, af, beta,
     gamma)``: ``((u1, v1, e1), a1, Newton iterations, converged)`` on the free components."""
@@ -374,10 +406,7 @@ def _newmark_step(terms: MechanicalTerm, coefficients, tol, max_iterations, t0, 
     row = jnp.where(terms.free, cm * mdiag * terms.scale, 1.0)
 
     args = (terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row))
-    # predictor: constant velocity.  (Newmark's a_{n+1} = a_n would move each mode by
-    # (w h)^2 / 2 times its static response to the step's force: for the section modes
-    # at w h ~ 1e3 that inverts elements.)
-    x0 = jnp.where(terms.free, (u + h * v) / terms.scale, 0.0)
+    x0 = _predictor(terms, u, v, t0, h)
     x, (a1, v1, rate), its, ok = _newton_solve(_alpha_residual, x0, args, tol, max_iterations,
                                                 terms.problem.boundary.n_nodes,
                                                 blocks=_alpha_blocks if _hessian_tangent(terms.problem) else None)
@@ -591,7 +620,7 @@ class EnergyMomentum(AbstractMechanicalSolver):
         row = jnp.where(terms.free, 2.0 / (h * h) * mdiag * terms.scale, 1.0)
         Xa = problem.X(y0[0], t0)
         args = (terms, (u, v, Xa, t0, tm, h, row))
-        x0 = jnp.where(terms.free, (u + h * v) / terms.scale, 0.0)
+        x0 = _predictor(terms, u, v, t0, h)
         x, (v1, rate), its, ok = _newton_solve(_energy_momentum_residual, x0, args, self.tol, self.max_iterations,
                                                problem.boundary.n_nodes)
         u1 = terms.free_part(x * terms.scale)

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._boundary import Boundary, moment_work
+from .._boundary import Boundary, moment_work, rotation_matrix
 from .._custom_types import Directors
 from .._damping import Damping, Rayleigh, damping_forces, dissipation_rate, rayleigh_forces
 from .._mass import local_mass_blocks, mass_operator
@@ -88,6 +88,76 @@ class PiecewiseLinear(eqx.Module):
         return jnp.interp(t, self.ts, self.values)
 
 
+class ClampedMotion(eqx.Module):
+    """A prescribed rigid motion of a clamped node's section: its centroid translated by
+    ``x(t)`` and the section turned about its centroid by the rotation vector ``r(t)``,
+    both linear between the rows of a table and constant outside it (the table is traced:
+    new values reuse the compilation).
+
+    At time ``t`` the node's directors are ``d0* = D0 + x(t)``, ``d_alpha* = exp([r(t)]_x)
+    D_alpha`` with ``D`` the node's held directors (`Boundary`'s prescribed values).  The
+    node must be clamped (all nine components prescribed).
+
+    Attributes:
+        node: the node index (negative counts from the end); static.
+        ts: (k,) strictly increasing times [s].
+        translation: (k, 3) centroid displacements [m].
+        rotation: (k, 3) rotation vectors of the section [rad].
+    """
+
+    node: int = eqx.field(static=True)
+    ts: Float[Array, " k"]
+    translation: Float[Array, "k 3"]
+    rotation: Float[Array, "k 3"]
+
+    def __check_init__(self):
+        ts = concrete(self.ts)
+        if ts is not None and (np.ndim(ts) != 1 or np.size(ts) < 1 or np.any(np.diff(ts) <= 0)):
+            raise ValueError("ClampedMotion: ts must be a strictly increasing 1-D table of times")
+        k = np.shape(self.ts)[0]
+        for name in ("translation", "rotation"):
+            value = getattr(self, name)
+            if np.shape(value) != (k, 3):
+                raise ValueError(f"ClampedMotion: {name} must have shape ({k}, 3), got {np.shape(value)}")
+            c = concrete(value)
+            if c is not None and not np.all(np.isfinite(c)):
+                raise ValueError(f"ClampedMotion: {name} must be finite")
+
+    def pose(self, t) -> tuple[Float[Array, "3"], Float[Array, "3"]]:
+        """``(x(t), r(t))``: the translation [m] and rotation vector [rad] at ``t``."""
+        interp = lambda col: jnp.interp(t, self.ts, col)
+        return jax.vmap(interp, in_axes=1)(self.translation), jax.vmap(interp, in_axes=1)(self.rotation)
+
+    def __call__(self, t, held: Directors) -> Float[Array, "3 3"]:
+        """The node's directors (3, 3) at ``t`` from its held directors ``held`` (3, 3)."""
+        x, r = self.pose(t)
+        R = rotation_matrix(r)
+        return jnp.concatenate([held[:1] + x, held[1:] @ R.T], axis=0)
+
+
+def clamped_motions(motions, boundary: Boundary) -> tuple:
+    """`simulate`'s ``end_motion`` as a tuple of `ClampedMotion` with non-negative nodes,
+    checked against ``boundary`` (each node clamped, no node twice)."""
+    if motions is None:
+        return ()
+    motions = (motions,) if isinstance(motions, ClampedMotion) else tuple(motions)
+    out, seen = [], set()
+    for m in motions:
+        if not isinstance(m, ClampedMotion):
+            raise ValueError(f"end_motion must be a ClampedMotion or a sequence of them, got {type(m).__name__}")
+        n = boundary.n_nodes
+        if not -n <= m.node < n:
+            raise ValueError(f"end_motion: node must be in [-{n}, {n - 1}], got {m.node}")
+        node = m.node % n
+        if not boundary.fixed[node].all():
+            raise ValueError(f"end_motion: node {node} must be clamped (all of d0*, d1*, d2* prescribed)")
+        if node in seen:
+            raise ValueError(f"end_motion: node {node} is given two motions")
+        seen.add(node)
+        out.append(m if node == m.node else ClampedMotion(node, m.ts, m.translation, m.rotation))
+    return tuple(out)
+
+
 class _UserHistory(eqx.Module):
     """A user's function ``t -> scalar``, held as a static field (keyed by identity: pass the
     same object to reuse the compilation), so that the problem stays a pytree of arrays."""
@@ -122,9 +192,13 @@ class _Problem(eqx.Module):
     scalar_mass: bool = eqx.field(static=True)  # 9 decoupled tridiagonal systems (see below)
     rayleigh: Rayleigh = eqx.field(default_factory=Rayleigh)
     rayleigh_damped: bool = eqx.field(static=True, default=False)
+    end_motions: tuple = ()  # `ClampedMotion`s (their nodes are clamped)
 
     def X(self, u, t):
-        return self.boundary.full(u, self.motion(t))
+        X = self.boundary.full(u, self.motion(t))
+        for m in self.end_motions:
+            X = X.at[m.node].set(m(t, X[m.node]))
+        return X
 
     def X_and_rate(self, u, v, t):
         """``X``, ``Xdot`` and ``c`` (the acceleration of X when ``udot = 0``)."""

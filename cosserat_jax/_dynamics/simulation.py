@@ -33,6 +33,7 @@ from .problem import (
     _local_mass_factor,
     _mass_structure_is_scalar,
     _Problem,
+    clamped_motions,
     angular_momentum,
     kinetic_energy,
     linear_momentum,
@@ -307,6 +308,7 @@ def simulate(
     rayleigh: Rayleigh | None = None,
     load=None,
     motion=None,
+    end_motion=None,
     max_steps: int = 1_000_000,
     jacobian_floor: float = 0.01,
     adjoint: diffrax.AbstractAdjoint | None = None,
@@ -350,6 +352,8 @@ def simulate(
             ``t -> scalar`` (default 1).
         motion: factor of the prescribed motion (`Boundary.full`'s load factor): a scalar
             or a callable ``t -> scalar`` (default 1).
+        end_motion: a `ClampedMotion` (or a sequence of them, one per node): the rigid
+            motion of a clamped node's section in time (translation and rotation tables).
         max_steps: step budget of diffrax.
         jacobian_floor: the run stops (`DYNAMICS_RESULTS.element_inverted`) when an
             element's ``J`` or ``det Fbar`` falls to this value: an adaptive solver rejects
@@ -390,11 +394,13 @@ def simulate(
         c = concrete(arr)
         if c is not None and not np.all(np.isfinite(c)):
             raise ValueError(f"{name} must be finite")
+    end_motions = clamped_motions(end_motion, boundary)
     problem = _Problem(
         rod=rod, boundary=boundary, damping=damping, rayleigh=rayleigh,
         load=_as_history(load, "load"), motion=_as_history(motion, "motion"),
-        moving=callable(motion), damped=not damping.is_zero, rayleigh_damped=not rayleigh.is_zero,
-        scalar_mass=_mass_structure_is_scalar(rod, boundary),
+        moving=callable(motion) or bool(end_motions), damped=not damping.is_zero,
+        rayleigh_damped=not rayleigh.is_zero, scalar_mass=_mass_structure_is_scalar(rod, boundary),
+        end_motions=end_motions,
     )
     t0 = jnp.asarray(t0, jnp.float64)
     t1 = jnp.asarray(t1, jnp.float64)
@@ -420,8 +426,8 @@ def simulate(
         if symplectic and problem.damped:
             raise ValueError("SemiImplicitEuler integrates undamped runs only; set damping=None")
         if problem.moving:
-            raise ValueError(f"{name} integrates fixed constraints only; pass motion=None "
-                             "(GeneralizedAlpha takes prescribed motion)")
+            raise ValueError(f"{name} integrates fixed constraints only; pass motion=None and "
+                             "end_motion=None (GeneralizedAlpha takes prescribed motion)")
         if isinstance(solver, EnergyMomentum) and np.any(np.asarray(boundary.moments) != 0):
             # its discrete gradient is that of the strain energy (a function of the element
             # metric); an end moment's work is not, so energy would not be conserved
@@ -451,6 +457,21 @@ def simulate(
             raise RuntimeError(f"simulate stopped at t = {float(tr):.6g} s of t1 = {float(t1):.6g} s: "
                                f"{traj.reason or 'the step budget or step size limit was reached'}")
     return traj
+
+
+def resolve_solver(rod: Rod, boundary: Boundary, *, t1, solver="auto", t0=0.0, ts=None, dt0=None,
+                   X0: Directors | None = None, motion=None, end_motion=None):
+    """The integrator and step that `simulate` would take for these arguments (its
+    ``"auto"`` choice made once, e.g. for a run split into pieces that must all use the
+    choice for the whole span).  Returns ``(solver, dt0)``."""
+    X0 = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
+    problem = _Problem(rod=rod, boundary=boundary, damping=Damping(), load=_as_history(None, "load"),
+                       motion=_as_history(motion, "motion"), moving=callable(motion) or end_motion is not None,
+                       damped=False, scalar_mass=_mass_structure_is_scalar(rod, boundary),
+                       end_motions=clamped_motions(end_motion, boundary))
+    ts = np.linspace(float(t0), float(t1), 2) if ts is None else np.asarray(ts, float)
+    u0 = boundary.reduce(X0, problem.motion(t0))
+    return _choose_solver(solver, problem, u0, float(t0), float(t1), ts, dt0, X0)
 
 
 def _choose_solver(solver, problem, u0, t0c, t1c, tsc, dt0, X0):

@@ -15,6 +15,7 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
      ["constants": {"k": 0.001}],
      "elements": N,
      "ends": {"start": END, "end": END},        END: "clamped" | "pinned" | "free"
+                                                 | {"kind": END, ["motion": [[t, x, y, z, rx, ry, rz], ...]]}
      ["loads": {["end_force": [fx, fy, fz]], ["end_moment": [mx, my, mz]],
                 ["gravity": [gx, gy, gz]]}],
      ["load_steps": 10],
@@ -43,6 +44,10 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
   the incompressible limit with a penalty bulk modulus, `AbstractMaterial.from_moduli`).
 * ``clamped``: ``d0*, d1*, d2*`` all held (a full clamp, unlike the partial clamp (156) of
   Section 10); ``pinned``: ``d0*`` held, the section free to turn and deform; ``free``.
+  A clamped end may move in `simulate_problem` (``motion``: rows of time [s], translation
+  of the centroid [m] and rotation vector of the section about its centroid [rad], linear
+  between rows and constant after the last; `ClampedMotion`); ``solve`` holds it where
+  the geometry puts it.
 * ``end_force``: a dead force [N] on ``d0*`` of the last node; ``end_moment``: a moment [N m]
   on its section (`Boundary.moment`: conservative, about the fixed axis ``M/|M|``);
   ``gravity``: body force per unit mass [m/s^2]; all ramped with the load factor from 0 to 1
@@ -59,6 +64,7 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
 Unknown keys are rejected, and every error names its key path (`ProblemFileError`).
 """
 
+import hashlib
 import json
 import math
 import os
@@ -70,7 +76,8 @@ import numpy as np
 
 from .._boundary import Boundary
 from .._damping import Damping
-from .._dynamics import METHODS, GeneralizedAlpha, PiecewiseLinear, simulate, solver_named
+from .._dynamics import METHODS, ClampedMotion, GeneralizedAlpha, PiecewiseLinear, simulate, solver_named
+from .._dynamics.simulation import _method_name, resolve_solver
 from .._model.energy import element_energies
 from .._model.geometry import arc_rod, helix_rod, sampled_rod, straight_rod
 from .._model.material import MooneyRivlin
@@ -81,6 +88,7 @@ from .._postprocess import end_reactions, section_forces
 from .._solution import StaticSolution
 from .._solver.load_stepping import LoadStepping
 from .._static import solve_equilibrium
+from ._record import StreamingRecord
 
 __all__ = [
     "ENDS",
@@ -214,6 +222,23 @@ def _reference(geo, section, n, base=None):
                      _number(geo["turns"], "geometry.turns", positive=True), section=section)
 
 
+def _end_kind(end, path):
+    """``(kind, motion rows or None)`` of an ``ends`` entry: a name, or an object
+    ``{"kind": .., ["motion": [[t, x, y, z, rx, ry, rz], ...]]}``."""
+    if not isinstance(end, dict):
+        return end, None
+    _object(end, path, {"kind"}, {"motion"})
+    kind, rows = end["kind"], end.get("motion")
+    if rows is None:
+        return kind, None
+    if kind != "clamped":
+        _fail(f"{path}.motion", f"only a clamped end takes a motion, and this end is {kind!r}")
+    if not isinstance(rows, list) or not rows or any(not isinstance(r, list) or len(r) != 7 for r in rows):
+        _fail(f"{path}.motion", "expected a non-empty list of [t, x, y, z, rx, ry, rz] rows")
+    _increasing([r[0] for r in rows], f"{path}.motion (times)", lo=0.0)
+    return kind, [[_number(v, f"{path}.motion[{i}][{j}]") for j, v in enumerate(r)] for i, r in enumerate(rows)]
+
+
 def _end(boundary, node, kind, path):
     if kind not in ENDS:
         _fail(path, f"expected one of {list(ENDS)}, got {kind!r}")
@@ -282,9 +307,11 @@ def parse_problem(spec: dict, base=None) -> Problem:
         _fail("constants.k", f"expected a number >= 0, got {k!r}")
     rod = make_rod(reference, material, k=float(k), density=density)
     ends = _object(spec["ends"], "ends", {"start", "end"})
-    b = _end(Boundary.free(reference), 0, ends["start"], "ends.start")
-    b = _end(b, -1, ends["end"], "ends.end")
-    if ends["start"] == "free" and ends["end"] == "free":
+    (start, start_motion), (end, end_motion) = (_end_kind(ends[k], f"ends.{k}") for k in ("start", "end"))
+    b = _end(Boundary.free(reference), 0, start, "ends.start")
+    b = _end(b, -1, end, "ends.end")
+    motions = tuple((node, rows) for node, rows in ((0, start_motion), (n, end_motion)) if rows is not None)
+    if start == "free" and end == "free":
         _fail("ends", "at least one end must be clamped or pinned (a free-free rod has rigid motions)")
     loads = _object(spec.get("loads", {}), "loads", set(), {"end_force", "end_moment", "gravity"})
     if "end_force" in loads:
@@ -298,6 +325,21 @@ def parse_problem(spec: dict, base=None) -> Problem:
     if dyn is not None and dyn["method"] == "energy-conserving" and "end_moment" in loads:
         _fail("dynamics.method", "energy-conserving integrates dead loads only, and loads.end_moment is given "
                                  "(use generalized-alpha or triple-jump)")
+    if dyn is not None and motions:
+        if dyn["method"] in ("energy-conserving", "symplectic-euler"):
+            _fail("dynamics.method", f"{dyn['method']} integrates fixed ends only, and an end has a motion "
+                                     "(use generalized-alpha, triple-jump or tsit5)")
+        if dyn["start"] == "equilibrium":
+            for node, rows in motions:
+                at0 = np.array([np.interp(0.0, [r[0] for r in rows], [r[j] for r in rows]) for j in range(1, 7)])
+                if np.any(at0 != 0.0):
+                    _fail(f"ends.{'start' if node == 0 else 'end'}.motion",
+                          "with dynamics.start 'equilibrium' the motion must be zero at t = 0 (the equilibrium "
+                          "holds the end where the file's geometry puts it)")
+        dyn["end_motion"] = tuple(ClampedMotion(node=node, ts=jnp.asarray([r[0] for r in rows]),
+                                                translation=jnp.asarray([r[1:4] for r in rows]),
+                                                rotation=jnp.asarray([r[4:7] for r in rows]))
+                                  for node, rows in motions)
     return Problem(rod=rod, boundary=b, load_steps=steps, spec=spec, dynamics=dyn)
 
 
@@ -449,51 +491,354 @@ def _report_rows(traj, n_save):
     return np.asarray(rows, int)
 
 
-def simulate_problem(problem: Problem, *, progress: bool = False):
-    """Run the ``dynamics`` block of a `Problem` (`simulate`).
+def problem_sha256(problem: Problem) -> str:
+    """A hash of the problem file without the integrator's settings (``dynamics.dt``,
+    ``method``, ``rho_inf``), which a resumed run may change; a record belongs to it."""
+    spec = json.loads(json.dumps(problem.spec))
+    for key in ("dt", "method", "rho_inf"):
+        spec.get("dynamics", {}).pop(key, None)
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
 
-    Returns:
-        ``(trajectory, report)`` with the report of the CLI contract: ``{"completed",
-        "t_reached", "reason", "steps", "newton_iterations", "method", "dt", "wall_s",
-        "tip_history": [[t, x1, x2, x3], ...], "energy": {"t", "kinetic", "strain",
-        "load_potential", "dissipated", "total"}}`` (saved rows up to the time reached).
-    """
-    d = problem.dynamics
-    if d is None:
-        raise ProblemFileError("problem file: dynamics: missing (simulate needs a dynamics block)")
-    rod, b = problem.rod, problem.boundary
-    if d["history"] is None:
-        load, first = None, 1.0
-    else:
-        hts, hfs = (jnp.asarray(a, jnp.float64) for a in d["history"])
-        load, first = PiecewiseLinear(ts=hts, values=hfs), float(d["history"][1][0])
+
+def _start(problem: Problem):
+    """``(X0, V0, load history)`` of the dynamics block (the equilibrium start solved)."""
+    d, rod, b = problem.dynamics, problem.rod, problem.boundary
+    load = _load_history(d)
+    first = 1.0 if d["history"] is None else float(d["history"][1][0])
     X0 = None
     if d["start"] == "equilibrium":
         sol = solve_equilibrium(rod, b, load=first, stepping=LoadStepping(steps=problem.load_steps), throw=False)
         if not bool(sol.converged):
             raise RuntimeError(f"the starting equilibrium did not converge: {sol.reason}")
         X0 = sol.X
-    if d["method"] == "auto":
-        solver = "auto"
-    elif d["method"] == "generalized-alpha":
-        solver = GeneralizedAlpha(rho_inf=d["rho_inf"])
-    else:
-        solver = solver_named(d["method"])
     V0 = None if d["velocity"] is None else jnp.asarray(d["velocity"])
-    t = time.perf_counter()
-    traj = simulate(rod, b, t1=d["t1"], X0=X0, V0=V0, ts=jnp.asarray(d["save_times"]), dt0=d["dt"], solver=solver,
-                    damping=Damping(**d["damping"]), load=load, progress=progress, throw=False)
-    wall = time.perf_counter() - t
-    keep = _report_rows(traj, len(d["save_times"]))
-    ts = np.asarray(traj.ts)[keep]
-    tip = np.asarray(traj.X)[keep, -1, 0]
-    energy = {"t": ts.tolist()}
+    return X0, V0, load
+
+
+def _solver_of(d, method=None):
+    method = d["method"] if method is None else method
+    if method == "auto":
+        return "auto"
+    if method == "generalized-alpha":
+        return GeneralizedAlpha(rho_inf=d["rho_inf"])
+    return solver_named(method)
+
+
+def _report(traj, keep, wall, rows=None, **totals):
+    """The CLI contract's report of saved rows ``keep`` of ``traj`` (or the whole record's
+    ``rows`` with the run's ``totals``)."""
+    if rows is None:
+        rows = {"t": np.asarray(traj.ts)[keep], "tip": np.asarray(traj.X)[keep, -1, 0]}
+        for key in ("kinetic", "strain", "load_potential", "dissipated", "total"):
+            rows[key] = np.asarray(getattr(traj, key))[keep]
+        totals = {"completed": bool(traj.completed), "t_reached": float(traj.t_reached), "reason": traj.reason,
+                  "steps": int(traj.steps), "newton_iterations": int(traj.newton_iterations),
+                  "method": traj.method, "dt": float(traj.dt)}
+    energy = {"t": rows["t"].tolist()}
     for key in ("kinetic", "strain", "load_potential", "dissipated", "total"):
-        energy[key] = np.asarray(getattr(traj, key))[keep].tolist()
-    report = {
-        "completed": bool(traj.completed), "t_reached": float(traj.t_reached), "reason": traj.reason,
-        "steps": int(traj.steps), "newton_iterations": int(traj.newton_iterations), "method": traj.method,
-        "dt": float(traj.dt), "wall_s": wall,
-        "tip_history": [[float(a), *map(float, x)] for a, x in zip(ts, tip)], "energy": energy,
-    }
-    return traj, report
+        energy[key] = rows[key].tolist()
+    return {**totals, "wall_s": wall,
+            "tip_history": [[float(a), *map(float, x)] for a, x in zip(rows["t"], rows["tip"])], "energy": energy}
+
+
+def simulate_problem(problem: Problem, *, progress: bool = False, record=None, resume: bool = False,
+                     chunk: int | None = None, on_chunk=None):
+    """Run the ``dynamics`` block of a `Problem` (`simulate`).
+
+    Arguments:
+        problem: a parsed problem file with a ``dynamics`` block.
+        progress: show diffrax's progress meter.
+        record: a ``.npz`` path: the saved states are streamed there in chunks of `chunk`
+            saved times (memory does not grow with the record; see `StreamingRecord` for
+            the arrays).
+        resume: continue the record at `record` from its last saved state (a run stopped
+            or killed); a completed record is reported as it is.
+        chunk: saved times per `simulate` call (default 100 when streaming).
+        on_chunk: called as ``on_chunk(first_row, ts, X)`` with each chunk's saved rows
+            (e.g. to write ParaView pieces).
+
+    Without `record`, `resume`, `chunk` and `on_chunk` it is one `simulate` call over the
+    whole span.  A streamed run is the same run cut at the chunks' last saved times: each
+    piece restarts the integrator from that state (for generalized-alpha with
+    ``rho_inf < 1`` its acceleration variable restarts at the physical acceleration, a
+    difference of the order of the scheme's error), with the integrator and step that
+    ``"auto"`` chose for the whole span.
+
+    Returns:
+        ``(trajectory, report)``: the `Trajectory` (of the last chunk when streaming) and
+        the report of the CLI contract: ``{"completed", "t_reached", "reason", "steps",
+        "newton_iterations", "method", "dt", "wall_s", "tip_history": [[t, x1, x2, x3],
+        ...], "energy": {"t", "kinetic", "strain", "load_potential", "dissipated", "total"}}``
+        (saved rows up to the time reached; with `record`, those of the whole record).
+    """
+    d = problem.dynamics
+    if d is None:
+        raise ProblemFileError("problem file: dynamics: missing (simulate needs a dynamics block)")
+    if resume and record is None:
+        raise ValueError("resume needs the record (.npz path) to continue")
+    if record is None and chunk is None and on_chunk is None:
+        X0, V0, load = _start(problem)
+        t = time.perf_counter()
+        traj = simulate(problem.rod, problem.boundary, t1=d["t1"], X0=X0, V0=V0, ts=jnp.asarray(d["save_times"]),
+                        dt0=d["dt"], solver=_solver_of(d), damping=Damping(**d["damping"]), load=load,
+                        end_motion=d.get("end_motion"), progress=progress, throw=False)
+        wall = time.perf_counter() - t
+        return traj, _report(traj, _report_rows(traj, len(d["save_times"])), wall)
+    return _simulate_in_chunks(problem, progress, record, resume, 100 if chunk is None else chunk, on_chunk)
+
+
+_ROWS = ("t", "tip", "kinetic", "strain", "load_potential", "dissipated", "total")
+
+
+def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
+    if not (isinstance(chunk, int) and chunk >= 1):
+        raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
+    d, rod, b = problem.dynamics, problem.rod, problem.boundary
+    ref = rod.reference
+    t_start = time.perf_counter()
+    store = None if record is None else StreamingRecord(record, float(ref.height), float(ref.width),
+                                                         problem_sha256(problem))
+    save, t1 = np.asarray(d["save_times"], float), float(d["t1"])
+    last = store.resume() if resume else None
+    if last is None:
+        X0, V0, load = _start(problem)
+        X0 = ref.nodes if X0 is None else X0
+        t0, rows_done, dissipated, first = 0.0, 0, 0.0, True
+        solver, dt = resolve_solver(rod, b, t1=t1, solver=_solver_of(d), ts=save, dt0=d["dt"], X0=X0,
+                                    end_motion=d.get("end_motion"))
+        method = _method_name(solver)
+        totals = {"steps": 0, "newton_iterations": 0}
+        state = {"completed": False, "t_reached": 0.0, "reason": ""}
+        table = {key: [] for key in _ROWS}
+        if store is not None:
+            store.start()
+    else:
+        meta = last["meta"]
+        X0, V0, t0 = jnp.asarray(last["X"]), jnp.asarray(last["V"]), last["t"]
+        rows_done, dissipated, first, load = last["rows"], last["dissipated"], False, _load_history(d)
+        # "auto" keeps the choice the record was started with; a named method may change
+        method = meta["method"] if d["method"] == "auto" else d["method"]
+        solver, dt = _solver_of(d, method), d["dt"]
+        totals = {"steps": int(meta["steps"]), "newton_iterations": int(meta["newton_iterations"])}
+        state = {"completed": bool(meta["completed"]), "t_reached": t0, "reason": meta["reason"]}
+        table = {key: [v] for key, v in store.rows(_ROWS).items()}
+    state.update(method=method, dt=float(dt))
+    ahead = save if first else save[save > t0 + 1e-12 * t1]
+    traj = None
+    while ahead.size:
+        piece, ahead = ahead[:chunk], ahead[chunk:]
+        ts = np.concatenate([piece, np.full(chunk - piece.size, piece[-1])])  # one compiled shape
+        traj = simulate(rod, b, t0=t0, t1=float(piece[-1]), X0=X0, V0=V0, ts=jnp.asarray(ts), dt0=dt,
+                        solver=solver, damping=Damping(**d["damping"]), load=load,
+                        end_motion=d.get("end_motion"), progress=progress, throw=False)
+        keep = np.asarray([i for i in _report_rows(traj, chunk) if i < piece.size or i == len(traj.ts) - 1], int)
+        if not first:  # (a later chunk starts at the previous one's last saved row)
+            keep = keep[np.asarray(traj.ts)[keep] > t0]
+        rows = {key: np.asarray(getattr(traj, key))[keep] for key in
+                ("ts", "X", "V", "kinetic", "strain", "load_potential", "dissipated", "total")}
+        rows["dissipated"] = rows["dissipated"] + dissipated  # each piece counts from its start
+        rows["total"] = rows["total"] + dissipated
+        totals["steps"] += int(traj.steps)
+        totals["newton_iterations"] += int(traj.newton_iterations)
+        state.update(completed=bool(traj.completed) and ahead.size == 0, t_reached=float(traj.t_reached),
+                     reason=traj.reason)
+        if keep.size:
+            for key in _ROWS:
+                table[key].append(rows["ts"] if key == "t" else rows["X"][:, -1, 0] if key == "tip" else rows[key])
+            if on_chunk is not None:
+                on_chunk(rows_done, rows["ts"], rows["X"])
+            if store is not None:
+                store.append(rows["X"], t=rows["ts"], V=rows["V"], kinetic=rows["kinetic"], strain=rows["strain"],
+                             load_potential=rows["load_potential"], dissipated=rows["dissipated"],
+                             total=rows["total"], steps=int(traj.steps),
+                             newton_iterations=int(traj.newton_iterations), **state)
+            rows_done += keep.size
+            X0, V0, t0 = traj.X[keep[-1]], traj.V[keep[-1]], float(rows["ts"][-1])
+            dissipated = float(rows["dissipated"][-1])
+        first = False
+        if not bool(traj.completed):
+            break
+    if store is not None:
+        store.meta.update(state)
+        store.finish()
+    table = {key: np.concatenate(v) if v else np.zeros((0, 3) if key == "tip" else 0) for key, v in table.items()}
+    return traj, _report(None, None, time.perf_counter() - t_start, rows=table, **state, **totals)
+
+
+def _load_history(d):
+    if d["history"] is None:
+        return None
+    hts, hfs = (jnp.asarray(a, jnp.float64) for a in d["history"])
+    return PiecewiseLinear(ts=hts, values=hfs)
+
+
+def _start(problem: Problem):
+    """``(X0, V0, load history)`` of the dynamics block (the equilibrium start solved)."""
+    d, rod, b = problem.dynamics, problem.rod, problem.boundary
+    load = _load_history(d)
+    first = 1.0 if d["history"] is None else float(d["history"][1][0])
+    X0 = None
+    if d["start"] == "equilibrium":
+        sol = solve_equilibrium(rod, b, load=first, stepping=LoadStepping(steps=problem.load_steps), throw=False)
+        if not bool(sol.converged):
+            raise RuntimeError(f"the starting equilibrium did not converge: {sol.reason}")
+        X0 = sol.X
+    V0 = None if d["velocity"] is None else jnp.asarray(d["velocity"])
+    return X0, V0, load
+
+
+def _solver_of(d, method=None):
+    method = d["method"] if method is None else method
+    if method == "auto":
+        return "auto"
+    if method == "generalized-alpha":
+        return GeneralizedAlpha(rho_inf=d["rho_inf"])
+    return solver_named(method)
+
+
+def _report(traj, keep, wall, rows=None, **totals):
+    """The CLI contract's report of saved rows ``keep`` of ``traj`` (or the whole record's
+    ``rows`` with the run's ``totals``)."""
+    if rows is None:
+        rows = {"t": np.asarray(traj.ts)[keep], "tip": np.asarray(traj.X)[keep, -1, 0]}
+        for key in ("kinetic", "strain", "load_potential", "dissipated", "total"):
+            rows[key] = np.asarray(getattr(traj, key))[keep]
+        totals = {"completed": bool(traj.completed), "t_reached": float(traj.t_reached), "reason": traj.reason,
+                  "steps": int(traj.steps), "newton_iterations": int(traj.newton_iterations),
+                  "method": traj.method, "dt": float(traj.dt)}
+    energy = {"t": rows["t"].tolist()}
+    for key in ("kinetic", "strain", "load_potential", "dissipated", "total"):
+        energy[key] = rows[key].tolist()
+    return {**totals, "wall_s": wall,
+            "tip_history": [[float(a), *map(float, x)] for a, x in zip(rows["t"], rows["tip"])], "energy": energy}
+
+
+def simulate_problem(problem: Problem, *, progress: bool = False, record=None, resume: bool = False,
+                     chunk: int | None = None, on_chunk=None):
+    """Run the ``dynamics`` block of a `Problem` (`simulate`).
+
+    Arguments:
+        problem: a parsed problem file with a ``dynamics`` block.
+        progress: show diffrax's progress meter.
+        record: a ``.npz`` path: the saved states are streamed there in chunks of `chunk`
+            saved times (memory does not grow with the record; see `StreamingRecord` for
+            the arrays).
+        resume: continue the record at `record` from its last saved state (a run stopped
+            or killed); a completed record is reported as it is.
+        chunk: saved times per `simulate` call (default 100 when streaming).
+        on_chunk: called as ``on_chunk(first_row, ts, X)`` with each chunk's saved rows
+            (e.g. to write ParaView pieces).
+
+    Without `record`, `resume`, `chunk` and `on_chunk` it is one `simulate` call over the
+    whole span.  A streamed run is the same run cut at the chunks' last saved times: each
+    piece restarts the integrator from that state (for generalized-alpha with
+    ``rho_inf < 1`` its acceleration variable restarts at the physical acceleration, a
+    difference of the order of the scheme's error), with the integrator and step that
+    ``"auto"`` chose for the whole span.
+
+    Returns:
+        ``(trajectory, report)``: the `Trajectory` (of the last chunk when streaming) and
+        the report of the CLI contract: ``{"completed", "t_reached", "reason", "steps",
+        "newton_iterations", "method", "dt", "wall_s", "tip_history": [[t, x1, x2, x3],
+        ...], "energy": {"t", "kinetic", "strain", "load_potential", "dissipated", "total"}}``
+        (saved rows up to the time reached; with `record`, those of the whole record).
+    """
+    d = problem.dynamics
+    if d is None:
+        raise ProblemFileError("problem file: dynamics: missing (simulate needs a dynamics block)")
+    if resume and record is None:
+        raise ValueError("resume needs the record (.npz path) to continue")
+    if record is None and chunk is None and on_chunk is None:
+        X0, V0, load = _start(problem)
+        t = time.perf_counter()
+        traj = simulate(problem.rod, problem.boundary, t1=d["t1"], X0=X0, V0=V0, ts=jnp.asarray(d["save_times"]),
+                        dt0=d["dt"], solver=_solver_of(d), damping=Damping(**d["damping"]), load=load,
+                        end_motion=d.get("end_motion"), progress=progress, throw=False)
+        wall = time.perf_counter() - t
+        return traj, _report(traj, _report_rows(traj, len(d["save_times"])), wall)
+    return _simulate_in_chunks(problem, progress, record, resume, 100 if chunk is None else chunk, on_chunk)
+
+
+def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
+    if not (isinstance(chunk, int) and chunk >= 1):
+        raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
+    d, rod, b = problem.dynamics, problem.rod, problem.boundary
+    ref = rod.reference
+    t_start = time.perf_counter()
+    store = StreamingRecord(record, float(ref.height), float(ref.width), problem_sha256(problem)) \
+        if record is not None else None
+    save = np.asarray(d["save_times"], float)
+    t1 = float(d["t1"])
+    _, _, load = _start(problem) if d["history"] is not None else (None, None, None)
+    last = store.resume() if resume else None
+    rows_done, dissipated = 0, 0.0
+    totals = {"steps": 0, "newton_iterations": 0}
+    if last is None:
+        X0, V0, load = _start(problem)
+        X0 = ref.nodes if X0 is None else X0
+        t0 = 0.0
+        solver, dt = resolve_solver(rod, b, t1=t1, solver=_solver_of(d), ts=save, dt0=d["dt"], X0=X0,
+                                    end_motion=d.get("end_motion"))
+        method = _method_name(solver) if not isinstance(solver, str) else solver
+        if store is not None:
+            store.start()
+    else:
+        meta = last["meta"]
+        X0, V0, t0 = jnp.asarray(last["X"]), jnp.asarray(last["V"]), last["t"]
+        rows_done, dissipated = last["rows"], last["dissipated"]
+        totals = {"steps": int(meta["steps"]), "newton_iterations": int(meta["newton_iterations"])}
+        method = meta.get("method", d["method"]) if d["method"] == "auto" else d["method"]
+        solver, dt = _solver_of(d, method), d["dt"]
+    ahead = save[save > t0 + 1e-12 * t1]
+    if last is None and save[0] <= 0.0:  # the first row is the start itself
+        ahead = save
+    state = {"completed": bool(last["meta"].get("completed")) if last else False,
+             "t_reached": t0, "reason": last["meta"].get("reason", "") if last else "",
+             "method": method, "dt": float(dt)}
+    traj = None
+    while ahead.size and not (last is not None and state["completed"]):
+        piece, ahead = ahead[:chunk], ahead[chunk:]
+        n_act = piece.size
+        ts = np.concatenate([piece, np.full(chunk - n_act, piece[-1])])  # one compiled shape
+        traj = simulate(rod, b, t0=t0, t1=float(piece[-1]), X0=X0, V0=V0, ts=jnp.asarray(ts), dt0=dt,
+                        solver=solver, damping=Damping(**d["damping"]), load=load,
+                        end_motion=d.get("end_motion"), progress=progress, throw=False)
+        keep = [i for i in _report_rows(traj, chunk) if i < n_act or i == len(traj.ts) - 1]
+        keep = np.asarray(sorted(set(keep)), int)
+        if t0 > 0.0 or last is not None:  # the chunk's first row repeats the previous chunk's last
+            keep = keep[np.asarray(traj.ts)[keep] > t0]
+        rows = {key: np.asarray(getattr(traj, key))[keep] for key in
+                ("ts", "X", "V", "kinetic", "strain", "load_potential", "dissipated", "total")}
+        rows["dissipated"] = rows["dissipated"] + dissipated
+        rows["total"] = rows["total"] + dissipated
+        totals["steps"] += int(traj.steps)
+        totals["newton_iterations"] += int(traj.newton_iterations)
+        state.update(completed=bool(traj.completed) and ahead.size == 0, t_reached=float(traj.t_reached),
+                     reason=traj.reason)
+        if keep.size:
+            if on_chunk is not None:
+                on_chunk(rows_done, rows["ts"], rows["X"])
+            if store is not None:
+                store.append(rows["X"], t=rows["ts"], V=rows["V"], kinetic=rows["kinetic"], strain=rows["strain"],
+                             load_potential=rows["load_potential"], dissipated=rows["dissipated"],
+                             total=rows["total"], steps=traj.steps, newton_iterations=traj.newton_iterations,
+                             **state)
+            rows_done += keep.size
+            X0, V0, t0 = traj.X[keep[-1]], traj.V[keep[-1]], float(rows["ts"][-1])
+            dissipated = float(rows["dissipated"][-1])
+        if not bool(traj.completed):
+            break
+    if store is not None:
+        if last is not None and traj is None:
+            state.update(completed=bool(last["meta"].get("completed")) or t0 >= t1 * (1 - 1e-12))
+        store.meta.update(state)
+        table = store.rows(["t", "tip", "kinetic", "strain", "load_potential", "dissipated", "total"])
+        store.finish()
+    else:
+        table = None
+    wall = time.perf_counter() - t_start
+    if table is None:
+        return traj, {**state, **totals, "wall_s": wall, "tip_history": [], "energy": {}}
+    return traj, _report(None, None, wall, rows=table, **{**state, **totals})
+
+

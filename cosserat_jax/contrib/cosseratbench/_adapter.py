@@ -19,7 +19,13 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
 * driven ends: a motion whose displacement and rotation follow one common time profile
   (``profile(t) * (D, Omega)``, e.g. the twist experiment's turning clamp) is the
   boundary's motion factor; ``slides_along`` frees ``d0*`` along that axis;
-* ``quasi_static`` scenarios: the static solver (exact-tangent Newton).  Frame 0 is the
+* ``quasi_static`` scenarios with a driven end (the twist experiment): by default
+  (option ``driven_quasi_static="dynamics"``) what the peers do -- damped dynamics, with
+  mass-proportional damping critical for the scenario's slowest mode
+  (``2 scenario.slowest_frequency()``, `Rayleigh`), so that the suite's measurement (the
+  growth of a disturbance on held rods) applies; ``"static"``: the per-frame equilibria
+  below;
+* other ``quasi_static`` scenarios: the static solver (exact-tangent Newton).  Frame 0 is the
   initial state; the others follow the load path from the straight stress-free shape
   (ends moved to their initial places and loads applied together, the load factor
   0 -> 1: equilibria at `PATH_POINTS` factors, interpolated between), and the last two
@@ -36,7 +42,9 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
   symplectic Euler (`diffrax.SemiImplicitEuler`) at ``time_step_scale`` times 0.8 of its
   stability limit ``2 / omega_max``, which the section's own modes set (with the penalty
   bulk modulus ~2e6 rad/s for the pendulum's 2 mm cable), far above any mode that swings.
-  With a driven end: Tsit5, adaptive.  The implicit runs save at the frame times padded to a
+  With a driven end: generalized-alpha (``rho_inf = 0.8``: it damps the section modes that
+  the sudden load starts) at ``DRIVEN_STEPS_PER_PERIOD / time_step_scale`` steps per lowest
+  period.  The implicit runs save at the frame times padded to a
   bucket (`_save_times`), so the suite's short warm-up compiles the program of the timed run;
 * output directors: each element's ``(d1*_I + d1*_{I+1})/2`` projected normal to the
   element and normalized (the suite's ``d1``).
@@ -59,7 +67,8 @@ import numpy as np
 
 from ..._boundary import Boundary
 from ..._dynamics.simulation import RIGID_MODE_RATIO
-from ..._dynamics import GeneralizedAlpha, TripleJump, simulate
+from ..._damping import Rayleigh
+from ..._dynamics import GeneralizedAlpha, PiecewiseLinear, TripleJump, simulate
 from ..._misc.search import illinois
 from ..._model.geometry import ReferenceRod
 from ..._model.material import INCOMPRESSIBLE_BULK_RATIO, MooneyRivlin
@@ -271,6 +280,13 @@ STEPS_PER_PERIOD = 450
 # the same for the fourth-order `TripleJump`: its period error at 60 steps per period is
 # 8e-6 (benchmarks/bench_implicit.py's cantilever), for 3 x 60 Newton solves against 450
 TRIPLE_JUMP_STEPS_PER_PERIOD = 60
+# a driven end (the twist experiment): generalized-alpha, whose numerical damping of the
+# section modes (spectral radius rho_inf at w h >> 1) stops their ringing from the sudden
+# load; the mass-proportional damping of the quasi-static runs does not reach them
+# (damping ratio c / (2 w) ~ 1e-5 there).  The slow modes it leaves alone: at w h = 2 pi / 40
+# the period error is ~3e-3 and the numerical damping ratio ~1e-3.
+DRIVEN_STEPS_PER_PERIOD = 40
+DRIVEN_RHO_INF = 0.8
 
 
 def lowest_elastic_frequency(rod, boundary: Boundary, X) -> float:
@@ -297,9 +313,8 @@ class CosseratJaxSolver:
 
     Arguments:
         time_step_scale: the suite's solver option; scales the symplectic step (fixed
-            ends) or the adaptive integrator's relative tolerance (driven ends).
+            ends) or the implicit step (driven ends).
         k: hour-glass constant (default `HOURGLASS_CONTROL_K`).
-        rtol: relative tolerance of the adaptive dynamics at ``time_step_scale = 1``.
         bulk_ratio: penalty bulk modulus over G where the suite's material is
             incompressible (``G = E/3``); Young's modulus comes out ``1/(3 bulk_ratio + 1)``
             low.  Lower values lower the section's highest frequency as
@@ -312,20 +327,23 @@ class CosseratJaxSolver:
             `STEPS_PER_PERIOD` steps per lowest period), ``"triple-jump"`` (`TripleJump`,
             fourth order, at `TRIPLE_JUMP_STEPS_PER_PERIOD`) or ``"symplectic"`` (symplectic
             Euler at 0.8 of its stability limit).
+        driven_quasi_static: a quasi-static scenario with a driven end (the twist
+            experiment) by ``"dynamics"`` (default: the peers' damped dynamics, so the suite's
+            growth measurement applies) or ``"static"`` (every frame the equilibrium at that
+            time's end position).
     """
 
     name = "cosserat-jax"
     capabilities = frozenset({Capability.STRETCH, Capability.SHEAR})
 
-    def __init__(self, time_step_scale: float = 1.0, *, k: float = HOURGLASS_CONTROL_K, rtol: float = 1e-6,
+    def __init__(self, time_step_scale: float = 1.0, *, k: float = HOURGLASS_CONTROL_K,
                  bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO, relax_sections: bool = True,
-                 integrator: str = "implicit"):
-        for name, value in (("time_step_scale", time_step_scale), ("rtol", rtol), ("bulk_ratio", bulk_ratio)):
+                 integrator: str = "implicit", driven_quasi_static: str = "dynamics"):
+        for name, value in (("time_step_scale", time_step_scale), ("bulk_ratio", bulk_ratio)):
             if not value > 0:
                 raise ValueError(f"{name} must be > 0, got {value!r}")
         self.time_step_scale = float(time_step_scale)
         self.k = float(k)
-        self.rtol = float(rtol) * self.time_step_scale
         self.bulk_ratio = float(bulk_ratio)
         if not isinstance(relax_sections, (bool, np.bool_)):
             raise ValueError(f"relax_sections must be True or False, got {relax_sections!r}")
@@ -333,6 +351,9 @@ class CosseratJaxSolver:
         if integrator not in ("implicit", "triple-jump", "symplectic"):
             raise ValueError(f"integrator must be 'implicit', 'triple-jump' or 'symplectic', got {integrator!r}")
         self.integrator = integrator
+        if driven_quasi_static not in ("dynamics", "static"):
+            raise ValueError(f"driven_quasi_static must be 'dynamics' or 'static', got {driven_quasi_static!r}")
+        self.driven_quasi_static = driven_quasi_static
 
     @property
     def backend_version(self) -> str:
@@ -340,8 +361,11 @@ class CosseratJaxSolver:
 
     def settings(self, scenario, *, n_elements: int, n_frames: int) -> dict:
         driven = any(r.start_motion is not None or r.end_motion is not None for r in scenario.rods)
-        method = ("static Newton, exact tangent" if scenario.quasi_static else
-                  "Tsit5, PID" if driven else
+        damped = scenario.quasi_static and driven and self.driven_quasi_static == "dynamics"
+        method = ("static Newton, exact tangent" if scenario.quasi_static and not damped else
+                  f"generalized-alpha (rho_inf {DRIVEN_RHO_INF:g}), "
+                  f"{DRIVEN_STEPS_PER_PERIOD / self.time_step_scale:g} steps per lowest period"
+                  + (", mass-proportional damping 2 x slowest_frequency" if damped else "") if driven else
                   f"trapezoidal rule (generalized-alpha, rho_inf 1), {STEPS_PER_PERIOD / self.time_step_scale:g} "
                   "steps per lowest period" if self.integrator == "implicit" else
                   f"triple-jump composition of the trapezoidal rule (fourth order), "
@@ -352,8 +376,8 @@ class CosseratJaxSolver:
                 "hourglass_k": self.k,
                 "material": f"Mooney-Rivlin from (E, G), penalty bulk {self.bulk_ratio:g} G at G = E/3",
                 "bulk_ratio": self.bulk_ratio, "method": method,
-                "rtol": self.rtol if driven and not scenario.quasi_static else None,
-                "relax_sections": self.relax_sections and not scenario.quasi_static,
+                "damping_rate": 2.0 * scenario.slowest_frequency() if damped else 0.0,
+                "relax_sections": self.relax_sections and (damped or not scenario.quasi_static),
                 "self_contact": "not modelled"}
 
     def run(self, scenario, *, n_elements: int, n_frames: int) -> Trajectory:
@@ -369,7 +393,7 @@ class CosseratJaxSolver:
         return Trajectory(times, tuple(X[:, :, 0] for X in states), tuple(element_d1(X) for X in states))
 
     def _rod(self, p: _RodProblem, scenario, times) -> np.ndarray:
-        if scenario.quasi_static:
+        if scenario.quasi_static and not (p.drive is not None and self.driven_quasi_static == "dynamics"):
             return self._static(p, times)
         b = p.boundary(ramp=False)
         X0 = jnp.asarray(p.relaxed_sections() if self.relax_sections else p.X0)
@@ -380,6 +404,11 @@ class CosseratJaxSolver:
             dt = min(T * self.time_step_scale / per_period, float(times[1] - times[0]))
             traj = simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(_save_times(times)), dt0=dt,
                             solver=TripleJump() if fourth else GeneralizedAlpha(rho_inf=1.0), throw=False)
+        elif p.drive is not None:
+            # the peers' route to the held states: mass-proportional damping, critical for
+            # the scenario's slowest mode (the suite's `slowest_frequency`)
+            traj = self._driven(p, b, X0, times, damping=2.0 * scenario.slowest_frequency()
+                                if scenario.quasi_static else 0.0)
         elif p.drive is None:
             dt = STABILITY_FRACTION * self.time_step_scale * 2.0 / highest_frequency(p.rod, b, X0)
             steps = int(np.ceil(times[-1] / dt))
@@ -387,13 +416,23 @@ class CosseratJaxSolver:
                             solver=diffrax.SemiImplicitEuler(), max_steps=int(2 ** np.ceil(np.log2(steps + 16))),
                             throw=False)
         else:
-            _, mt, prof = p.drive[:3]
-            factor = lambda t: jnp.interp(t, jnp.asarray(mt), jnp.asarray(prof))
-            traj = simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(times), motion=factor,
-                            rtol=self.rtol, atol=1e-6 * self.rtol, throw=False)
+            traj = self._driven(p, b, X0, times, damping=0.0)
         if not bool(traj.completed):
             raise Diverged(f"cosserat-jax: {traj.reason or 'the step budget was exhausted'}", float(traj.t_reached))
         return np.asarray(traj.X)[: len(times)]  # (simulate appends the time reached)
+
+    def _driven(self, p: _RodProblem, b: Boundary, X0, times, *, damping: float):
+        """A driven end by `GeneralizedAlpha` (``rho_inf`` `DRIVEN_RHO_INF`) at
+        ``time_step_scale`` times ``T1 / DRIVEN_STEPS_PER_PERIOD`` (``T1`` the lowest elastic
+        period at ``X0``), with mass-proportional damping ``damping`` [1/s]."""
+        _, mt, prof = p.drive[:3]
+        # a traced table, so that rods with other motions reuse the compilation
+        factor = PiecewiseLinear(ts=jnp.asarray(mt, jnp.float64), values=jnp.asarray(prof, jnp.float64))
+        T = 2.0 * np.pi / lowest_elastic_frequency(p.rod, b, X0)
+        dt = min(T * self.time_step_scale / DRIVEN_STEPS_PER_PERIOD, float(times[1] - times[0]))
+        return simulate(p.rod, b, t1=float(times[-1]), X0=X0, ts=jnp.asarray(_save_times(times)), dt0=dt,
+                        motion=factor, solver=GeneralizedAlpha(rho_inf=DRIVEN_RHO_INF),
+                        rayleigh=Rayleigh(alpha=damping), throw=False)
 
     def _static(self, p: _RodProblem, times) -> np.ndarray:
         """Frame 0: the initial state.  Then the load path from the stress-free straight
