@@ -1,8 +1,9 @@
 """Issue 26: the implicit integrators -- cost per step against N, step size against accuracy,
 and a stiff steel wire.
 
-Usage: python benchmarks/bench_implicit.py [scaling] [accuracy] [steel_wire] [triple_jump] [--quick]
-  Prints the tables asked for (default all four) and writes results/implicit.json.
+Usage: python benchmarks/bench_implicit.py [scaling] [accuracy] [steel_wire] [triple_jump] [tsit5] [--quick]
+  Prints the tables asked for (default the first four) and writes results/implicit.json
+  (``tsit5``: the explicit rows of table 2 alone, which take minutes).
 
 1. Time per implicit step (generalized-alpha, rho_inf = 0.8) of the paper's cantilever
    (L0/H = 100) released from its first mode at h = T1/80, N = 32 ... 4096: compile time
@@ -76,7 +77,8 @@ def scaling():
     return dict(rows=rows, exponent=slope)
 
 
-def accuracy():
+def accuracy(only=None):
+    """The step-against-accuracy table; ``only``: the names of the cases to run."""
     rod = paper_rod(16, 100.0)
     b = cantilever_boundary(rod.reference, 0.0, 90.0)
     X0, w1 = _first_mode_start(rod, b)
@@ -91,6 +93,8 @@ def accuracy():
         cases.append(("energy-momentum", T1 / m, cj.EnergyMomentum(tol=1e-10)))
     cases.append(("symplectic Euler (0.8 x 2/w_max)", 0.8 * 2 / w_max, "symplectic-euler"))
     cases.append(("tsit5 (rtol 1e-8)", None, "tsit5"))
+    if only is not None:
+        cases = [c for c in cases if c[0] in only]
     rows = []
     for name, h, solver in cases:
         # the implicit runs save at their steps (they end on the save times), the explicit
@@ -117,6 +121,12 @@ def accuracy():
         print(f"{name:34s} T1/h {spp}  steps {r['steps']:8d}  freq err {r['frequency_error']:+.2e}  "
               f"energy {r['energy_error']:.1e}  wall {wall:7.2f} s", flush=True)
     return dict(w1=w1, w_max=w_max, rows=rows)
+
+
+def tsit5():
+    """The explicit rows of the accuracy table alone (Tsit5 takes minutes), with symplectic
+    Euler in the same run for the ratio."""
+    return accuracy(only=("tsit5 (rtol 1e-8)", "symplectic Euler (0.8 x 2/w_max)"))
 
 
 def steel_wire():
@@ -167,7 +177,8 @@ def triple_jump():
 
 def main():
     parts = [a for a in sys.argv[1:] if not a.startswith("--")] or ["scaling", "accuracy", "steel_wire", "triple_jump"]
-    table = {"scaling": scaling, "accuracy": accuracy, "steel_wire": steel_wire, "triple_jump": triple_jump}
+    table = {"scaling": scaling, "accuracy": accuracy, "steel_wire": steel_wire, "triple_jump": triple_jump,
+             "tsit5": tsit5}
     out = dict(quick=QUICK, **{name: table[name]() for name in parts})
     path = HERE / "results" / "implicit.json"
     old = json.loads(path.read_text()) if path.exists() else {}

@@ -480,10 +480,9 @@ def _alpha_residual(x, args):
 
 
 def _hessian_tangent(problem: _Problem) -> bool:
-    """Whether `_alpha_blocks` gives the step's tangent: no dissipation (whose linearisation
-    in the rates the probes take) and no moving frames or components (whose inertia terms
-    depend on the state)."""
-    return not (problem.moving or problem.damped or problem.rayleigh_damped)
+    """Whether `_alpha_blocks` gives the step's tangent (`hessian_tangent_applies`, decided
+    when the problem was built)."""
+    return problem.hessian_tangent
 
 
 def _alpha_blocks(x, args) -> TangentBlocks:
@@ -491,8 +490,10 @@ def _alpha_blocks(x, args) -> TangentBlocks:
     tangent ``[(1 - am)/(beta h^2) M + (1 - af) K(u_a)] S / row`` in the local frames (``S``
     the component scale), identity rows and columns at the prescribed components.  One
     vmapped pass over the elements instead of 27 passes of the whole step residual, each of
-    which rebuilt the mass blocks and frames (for undamped runs with fixed frames,
-    `_hessian_tangent`)."""
+    which rebuilt the mass blocks and frames (where `_hessian_tangent` allows).
+    Mass-proportional Rayleigh damping ``alpha M`` adds ``(1 - af) gamma alpha / (beta h)``
+    to the coefficient of ``M`` (the rate at the ``1 - af`` state moves by that much per
+    unit ``u_{n+1}``)."""
     terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row) = args
     problem, b = terms.problem, terms.problem.boundary
     n = b.n_nodes
@@ -505,6 +506,8 @@ def _alpha_blocks(x, args) -> TangentBlocks:
     k_upper = k_upper * keep[:-1, :, None] * keep[1:, None, :]
     m = terms.mass(ta)
     cm, ck = (1.0 - am) / (beta * h * h), 1.0 - af
+    if problem.rayleigh_damped:
+        cm = cm + ck * gamma * problem.rayleigh.alpha / (beta * h)
     col, rinv = terms.scale.reshape(n, 9), (1.0 / row).reshape(n, 9)
     diag = (cm * m.diag + ck * k_diag) * rinv[:, :, None] * col[:, None, :] + jax.vmap(jnp.diag)(1.0 - keep)
     upper = (cm * m.upper + ck * k_upper) * rinv[:-1, :, None] * col[1:, None, :]

@@ -193,6 +193,7 @@ class _Problem(eqx.Module):
     rayleigh: Rayleigh = eqx.field(default_factory=Rayleigh)
     rayleigh_damped: bool = eqx.field(static=True, default=False)
     end_motions: tuple = ()  # `ClampedMotion`s (their nodes are clamped)
+    hessian_tangent: bool = eqx.field(static=True, default=False)  # `hessian_tangent_applies`
 
     def X(self, u, t):
         X = self.boundary.full(u, self.motion(t))
@@ -215,6 +216,29 @@ class _Problem(eqx.Module):
         zero = jnp.zeros_like(jnp.asarray(t, jnp.float64))
         Xdot, c = jax.jvp(rate, (zero,), (jnp.ones_like(zero),))
         return self.X(u, t), Xdot, c
+
+
+def hessian_tangent_applies(boundary: Boundary, *, moving: bool, damped: bool, rayleigh: Rayleigh) -> bool:
+    """Whether the implicit step's tangent may be assembled from element Hessians and the
+    mass blocks (`implicit._alpha_blocks`): no couples (41) (whose linearisation in the
+    rates the probes take), Rayleigh damping mass-proportional only, and the local frames of
+    every director with a free component fixed in time -- a prescribed motion (turning
+    clamps, `ClampedMotion`, moving prescribed values) then enters the residual through
+    terms independent of the free components.  Decided on concrete values (traced ones
+    take the probes)."""
+    if damped:
+        return False
+    beta = concrete(rayleigh.beta)
+    if beta is None or beta != 0.0:
+        return False
+    if moving:
+        rotation = concrete(boundary.rotation)
+        if rotation is None:
+            return False
+        has_free = ~boundary.fixed.all(axis=-1)  # (N+1, 3): a director with a free component
+        if np.any(np.asarray(rotation)[has_free] != 0.0):
+            return False
+    return True
 
 
 class _ScalarMass(eqx.Module):

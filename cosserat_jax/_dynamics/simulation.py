@@ -34,6 +34,7 @@ from .problem import (
     _mass_structure_is_scalar,
     _Problem,
     clamped_motions,
+    hessian_tangent_applies,
     angular_momentum,
     kinetic_energy,
     linear_momentum,
@@ -395,12 +396,15 @@ def simulate(
         if c is not None and not np.all(np.isfinite(c)):
             raise ValueError(f"{name} must be finite")
     end_motions = clamped_motions(end_motion, boundary)
+    moving = callable(motion) or bool(end_motions)
     problem = _Problem(
         rod=rod, boundary=boundary, damping=damping, rayleigh=rayleigh,
         load=_as_history(load, "load"), motion=_as_history(motion, "motion"),
-        moving=callable(motion) or bool(end_motions), damped=not damping.is_zero,
+        moving=moving, damped=not damping.is_zero,
         rayleigh_damped=not rayleigh.is_zero, scalar_mass=_mass_structure_is_scalar(rod, boundary),
         end_motions=end_motions,
+        hessian_tangent=hessian_tangent_applies(boundary, moving=moving, damped=not damping.is_zero,
+                                                rayleigh=rayleigh),
     )
     t0 = jnp.asarray(t0, jnp.float64)
     t1 = jnp.asarray(t1, jnp.float64)

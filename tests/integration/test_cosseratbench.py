@@ -141,12 +141,14 @@ def test_relaxed_sections_contract_as_uniaxial_stress():
         adapter.CosseratJaxSolver(integrator="rk4")
 
 
-def test_quasi_static_driven_end_turns_the_section(solver):
+def test_quasi_static_driven_end_turns_the_section():
     # A straight rod, clamped, its far clamp turned about the axis by 0.5 rad (below the
-    # critical twist) while free to slide: every frame is the equilibrium at that turn, so
-    # the rod stays straight and the end section's d1 has turned by the prescribed angle.
+    # critical twist) while free to slide: with the per-frame statics every frame is the
+    # equilibrium at that turn, so the rod stays straight and the end section's d1 has
+    # turned by the prescribed angle.
     from cosseratbench.scenario import EndCondition, Material, Motion, Rod, Scenario
 
+    solver = adapter.CosseratJaxSolver(driven_quasi_static="static")
     turn = Motion(times=(0.0, 1.0), displacement=((0.0, 0.0, 0.0),) * 2, rotation=((0.0, 0.0, 0.0), (0.5, 0.0, 0.0)),
                   slides_along=(1.0, 0.0, 0.0))
     rod = Rod(((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), 0.01, Material(1e6, 1e6 / 3, 1000.0), normal=(0.0, 0.0, 1.0),
@@ -162,6 +164,33 @@ def test_quasi_static_driven_end_turns_the_section(solver):
     angle = np.arctan2(d[:, -1, 1], d[:, -1, 2])
     assert angle[0] == 0.0
     np.testing.assert_allclose(angle[1:], [-0.4375 / 2, -0.4375], rtol=1e-3)
+
+
+def test_quasi_static_driven_end_by_damped_dynamics_settles_on_the_equilibrium(solver):
+    # The default for a driven quasi-static scenario (the twist experiment's route): damped
+    # dynamics by generalized-alpha.  The clamp turned by 0.5 rad over 1 s, then held 2 s:
+    # mass-proportional damping 2 w_slow (the suite's slowest_frequency, 7.0 1/s here)
+    # decays every mode at least like exp(-3.5 t), so 2 s after the turn the state is the
+    # static one to ~1e-3 of the turn: the element directors' angles within 1e-3 rad of the
+    # per-frame statics', the rod straight.
+    from cosseratbench.scenario import EndCondition, Material, Motion, Rod, Scenario
+
+    t = np.linspace(0.0, 1.0, 11)
+    turn = Motion(times=tuple(t), displacement=((0.0, 0.0, 0.0),) * len(t),
+                  rotation=tuple((0.5 * (0.5 - 0.5 * np.cos(np.pi * s)), 0.0, 0.0) for s in t),
+                  slides_along=(1.0, 0.0, 0.0))
+    rod = Rod(((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), 0.01, Material(1e6, 1e6 / 3, 1000.0), normal=(0.0, 0.0, 1.0),
+              start=EndCondition.CLAMPED, end=EndCondition.CLAMPED, end_motion=turn)
+    scenario = Scenario(rods=(rod,), duration=3.0, quasi_static=True, self_contact=False)
+    assert solver.settings(scenario, n_elements=4, n_frames=4)["method"].startswith("generalized-alpha")
+    dyn = solver.run(scenario, n_elements=4, n_frames=4)
+    static = adapter.CosseratJaxSolver(driven_quasi_static="static").run(scenario, n_elements=4, n_frames=4)
+    angle = lambda tr: np.arctan2(tr.directors[0][-1, :, 1], tr.directors[0][-1, :, 2])
+    assert abs(angle(static)[-1]) > 0.4
+    np.testing.assert_allclose(angle(dyn), angle(static), rtol=0, atol=1e-3)
+    np.testing.assert_allclose(dyn.positions[0][-1, :, 1:], 0.0, atol=1e-6)
+    with pytest.raises(ValueError, match="driven_quasi_static"):
+        adapter.CosseratJaxSolver(driven_quasi_static="yes")
 
 
 # slow: outside the default run (15-minute CI budget); `pytest -m slow` runs it
@@ -183,7 +212,7 @@ def test_twist_critical_drive_against_greenhill_with_tension(solver):
     assert r["converged"]
     assert abs(r["fraction"] - 1.0) < 5e-3
     # the dynamics path takes the trapezoidal rule for fixed ends by default (the triple
-    # jump or symplectic Euler on request), Tsit5 for driven ones
+    # jump or symplectic Euler on request), generalized-alpha for driven ones
     pend = registry.load_experiment("pendulum").scenario
     assert solver.settings(pend, n_elements=4, n_frames=3)["method"].startswith("trapezoidal rule")
     for integrator, method in (("triple-jump", "triple-jump"), ("symplectic", "symplectic Euler")):

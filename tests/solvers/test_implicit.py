@@ -273,6 +273,35 @@ def test_hessian_effective_tangent_equals_the_probes():
     for name in ("diag", "upper", "lower"):
         np.testing.assert_allclose(getattr(hess, name), getattr(probes, name), rtol=0, atol=1e-11 * scale)
 
+    # moving: the tip clamp turned and lifted in time (rotating frames of fully prescribed
+    # directors, a sliding centroid) and mass-proportional Rayleigh damping, where
+    # `hessian_tangent_applies` takes the Hessian path; the probes see the inertia of the
+    # moving clamp and the damping's rate terms.  A rotating frame of a free director is
+    # refused (its inertia terms depend on the state).
+    from cosserat_jax._dynamics import problem as P
+
+    turned = (cj.Boundary.free(rod.reference).clamp(0).fix(6, "d1").fix(6, "d2").fix(6, "d0", [0, 1])
+              .rotate(6, [0.0, 0.0, 0.7]).load(6, "d0", [0.0, 0.0, 1e5]))
+    ray = cj.Rayleigh(alpha=3.0)
+    assert P.hessian_tangent_applies(turned, moving=True, damped=False, rayleigh=ray)
+    assert not P.hessian_tangent_applies(turned.rotate(3, [0.1, 0.0, 0.0]), moving=True, damped=False, rayleigh=ray)
+    assert not P.hessian_tangent_applies(turned, moving=False, damped=False, rayleigh=cj.Rayleigh(beta=1e-4))
+    factor = cj.PiecewiseLinear(ts=jnp.asarray([0.0, 1e-3]), values=jnp.asarray([0.0, 1.0]))
+    one = P._Constant(jnp.asarray(1.0))
+    moving = P._Problem(rod=rod, boundary=turned, damping=cj.Damping(), load=one, motion=factor, moving=True,
+                        damped=False, scalar_mass=False, rayleigh=ray, rayleigh_damped=True)
+    terms = cj.MechanicalTerm.of(moving)
+    u = terms.padded(turned.reduce(rod.reference.nodes, 0.4)) + 1e-3 * jnp.asarray(rng.normal(size=b.start.size))
+    u, v, a = (jnp.where(terms.free, w, 0.0) for w in (u, 1e-2 * u, 1e2 * u))
+    args = (terms, (am, af, beta, gamma), (u, v, a, u + h * v, v + h * a, ta, h, row))
+    x = jnp.where(terms.free, (u + 0.3 * h * v) / terms.scale, 0.0)
+    jvp = lambda t: jax.jvp(lambda z: I._alpha_residual(z, args)[0], (x,), (t,))[1]
+    probes = cj.tangent_blocks(jvp, n, np.arange(x.shape[0]), np.zeros((n, 3, 3), bool))
+    hess = I._alpha_blocks(x, args)
+    scale = float(jnp.max(jnp.abs(probes.diag)))
+    for name in ("diag", "upper", "lower"):
+        np.testing.assert_allclose(getattr(hess, name), getattr(probes, name), rtol=0, atol=1e-11 * scale)
+
 
 def test_bad_input_and_newton_failure():
     rod, b = _cantilever()

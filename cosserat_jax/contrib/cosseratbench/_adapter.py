@@ -42,8 +42,8 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
   symplectic Euler (`diffrax.SemiImplicitEuler`) at ``time_step_scale`` times 0.8 of its
   stability limit ``2 / omega_max``, which the section's own modes set (with the penalty
   bulk modulus ~2e6 rad/s for the pendulum's 2 mm cable), far above any mode that swings.
-  With a driven end: generalized-alpha (``rho_inf = 0.8``: it damps the section modes that
-  the sudden load starts) at ``DRIVEN_STEPS_PER_PERIOD / time_step_scale`` steps per lowest
+  With a driven end: generalized-alpha (``rho_inf = 0``: it damps the section modes that
+  the sudden load starts, and keeps the energy of a buckled, whirling rod from growing) at ``DRIVEN_STEPS_PER_PERIOD / time_step_scale`` steps per lowest
   period.  The implicit runs save at the frame times padded to a
   bucket (`_save_times`), so the suite's short warm-up compiles the program of the timed run;
 * output directors: each element's ``(d1*_I + d1*_{I+1})/2`` projected normal to the
@@ -280,13 +280,17 @@ STEPS_PER_PERIOD = 450
 # the same for the fourth-order `TripleJump`: its period error at 60 steps per period is
 # 8e-6 (benchmarks/bench_implicit.py's cantilever), for 3 x 60 Newton solves against 450
 TRIPLE_JUMP_STEPS_PER_PERIOD = 60
-# a driven end (the twist experiment): generalized-alpha, whose numerical damping of the
-# section modes (spectral radius rho_inf at w h >> 1) stops their ringing from the sudden
-# load; the mass-proportional damping of the quasi-static runs does not reach them
-# (damping ratio c / (2 w) ~ 1e-5 there).  The slow modes it leaves alone: at w h = 2 pi / 40
-# the period error is ~3e-3 and the numerical damping ratio ~1e-3.
+# a driven end (the twist experiment): generalized-alpha with rho_inf = 0, whose numerical
+# damping of the section modes (amplification rho_inf at w h >> 1) stops their ringing from
+# the sudden load; the mass-proportional damping of the quasi-static runs does not reach them
+# (damping ratio c / (2 w) ~ 1e-5 there).  rho_inf = 0.8 was tried first: after the most
+# twisted rod (1.06 of the critical twist) buckled, its total energy grew from 0.66 J to
+# 246 J by 14.8 s (sections spinning at ~900 rad/s), where Newton failed at the smallest
+# step; at T1/80 it still grew to 18 J; rho_inf = 0.5: to 1.17 J; rho_inf = 0: 0.657 J (N = 50,
+# `benchmarks/README.md`).  The growth measurement is insensitive to the added damping of
+# the slow modes (the suite fits s^2 + c s = a (twist - critical) for any c).
 DRIVEN_STEPS_PER_PERIOD = 40
-DRIVEN_RHO_INF = 0.8
+DRIVEN_RHO_INF = 0.0
 
 
 def lowest_elastic_frequency(rod, boundary: Boundary, X) -> float:
@@ -418,7 +422,8 @@ class CosseratJaxSolver:
         else:
             traj = self._driven(p, b, X0, times, damping=0.0)
         if not bool(traj.completed):
-            raise Diverged(f"cosserat-jax: {traj.reason or 'the step budget was exhausted'}", float(traj.t_reached))
+            raise Diverged(f"cosserat-jax: stopped at t = {float(traj.t_reached):.6g} s: "
+                           f"{traj.reason or 'the step budget was exhausted'}", float(traj.t_reached))
         return np.asarray(traj.X)[: len(times)]  # (simulate appends the time reached)
 
     def _driven(self, p: _RodProblem, b: Boundary, X0, times, *, damping: float):
