@@ -524,6 +524,19 @@ def _solver_of(d, method=None):
     return solver_named(method)
 
 
+def _resolved(problem: Problem, X0):
+    """The integrator and step of the dynamics block: ``"auto"`` decided once for the whole
+    span (`resolve_solver`), its generalized-alpha taking the file's ``rho_inf``."""
+    d = problem.dynamics
+    X0 = problem.rod.reference.nodes if X0 is None else X0
+    solver, dt = resolve_solver(problem.rod, problem.boundary, t1=d["t1"], solver=_solver_of(d),
+                                ts=np.asarray(d["save_times"], float), dt0=d["dt"], X0=X0,
+                                end_motion=d.get("end_motion"))
+    if isinstance(solver, GeneralizedAlpha):
+        solver = GeneralizedAlpha(rho_inf=d["rho_inf"])
+    return solver, dt
+
+
 def _report(traj, keep, wall, rows=None, **totals):
     """The CLI contract's report of saved rows ``keep`` of ``traj`` (or the whole record's
     ``rows`` with the run's ``totals``)."""
@@ -579,8 +592,9 @@ def simulate_problem(problem: Problem, *, progress: bool = False, record=None, r
     if record is None and chunk is None and on_chunk is None:
         X0, V0, load = _start(problem)
         t = time.perf_counter()
+        solver, dt = _resolved(problem, X0)
         traj = simulate(problem.rod, problem.boundary, t1=d["t1"], X0=X0, V0=V0, ts=jnp.asarray(d["save_times"]),
-                        dt0=d["dt"], solver=_solver_of(d), damping=Damping(**d["damping"]), load=load,
+                        dt0=dt, solver=solver, damping=Damping(**d["damping"]), load=load,
                         end_motion=d.get("end_motion"), progress=progress, throw=False)
         wall = time.perf_counter() - t
         return traj, _report(traj, _report_rows(traj, len(d["save_times"])), wall)
@@ -604,8 +618,7 @@ def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
         X0, V0, load = _start(problem)
         X0 = ref.nodes if X0 is None else X0
         t0, rows_done, dissipated, first = 0.0, 0, 0.0, True
-        solver, dt = resolve_solver(rod, b, t1=t1, solver=_solver_of(d), ts=save, dt0=d["dt"], X0=X0,
-                                    end_motion=d.get("end_motion"))
+        solver, dt = _resolved(problem, X0)
         method = _method_name(solver)
         totals = {"steps": 0, "newton_iterations": 0}
         state = {"completed": False, "t_reached": 0.0, "reason": ""}
