@@ -103,7 +103,9 @@ def accuracy(only=None):
         n_save = round(span / h) + 1 if implicit else 641
         ts = jnp.linspace(0.0, span, n_save)
         kw = dict(t1=span, X0=X0, dt0=h, solver=solver, ts=ts, max_steps=10_000_000)
-        cj.simulate(rod, b, **kw)  # compile
+        once = solver == "tsit5"  # minutes a run: timed once, its ~10 s of compilation included
+        if not once:
+            cj.simulate(rod, b, **kw)  # compile
         t = time.perf_counter()
         tr = cj.simulate(rod, b, **kw)
         wall = time.perf_counter() - t
@@ -115,7 +117,7 @@ def accuracy(only=None):
         rows.append(dict(method=name, h=h, steps_per_period=None if h is None else T1 / h,
                          steps=int(tr.steps), frequency_error=w / w1 - 1,
                          energy_error=float(np.max(np.abs(E - E[0])) / np.max(np.asarray(tr.kinetic[:n_save]))),
-                         wall_s=wall))
+                         wall_s=wall, compile_included=once))
         r = rows[-1]
         spp = "adaptive" if h is None else f"{T1 / h:9.1f}"
         print(f"{name:34s} T1/h {spp}  steps {r['steps']:8d}  freq err {r['frequency_error']:+.2e}  "
@@ -124,8 +126,8 @@ def accuracy(only=None):
 
 
 def tsit5():
-    """The explicit rows of the accuracy table alone (Tsit5 takes minutes), with symplectic
-    Euler in the same run for the ratio."""
+    """The explicit rows of the accuracy table alone (Tsit5 takes minutes, so it is run once
+    and its wall time includes compilation), with symplectic Euler in the same run."""
     return accuracy(only=("tsit5 (rtol 1e-8)", "symplectic Euler (0.8 x 2/w_max)"))
 
 
