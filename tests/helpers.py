@@ -167,3 +167,20 @@ def exact_vertical_elastica(q):
     x3 = np.sqrt(2 * np.sin(thL)) / p
     x1 = (p - 2 * (ellipe(k**2) - ellipeinc(phi0, k**2))) / p
     return x1, x3, thL, np.sqrt(2 * np.sin(thL)) * p
+
+
+def steel_cantilever_spec(rho_inf: float = 0.9) -> dict:
+    """The problem file of the dynamics CLI tests: a steel cantilever (N = 4, 1 m, 5 cm
+    square) released from its static deflection under a 200 N end force (the load history
+    drops the force to zero over the first 0.5 ms step), 20 ms of generalized-alpha."""
+    return {
+        "geometry": {"kind": "straight", "length": 1.0},
+        "section": {"height": 0.05, "width": 0.05},
+        "material": {"E": 2e11, "G": 8e10, "density": 7800.0},
+        "constants": {"k": 0.1},
+        "elements": 4,
+        "ends": {"start": "clamped", "end": "free"},
+        "loads": {"end_force": [200.0, 0.0, 0.0]},
+        "dynamics": {"t1": 0.02, "dt": 5e-4, "method": "generalized-alpha", "rho_inf": rho_inf, "save_dt": 2e-3,
+                     "load_history": [[0.0, 1.0], [5e-4, 0.0]], "start": "equilibrium"},
+    }

@@ -290,6 +290,22 @@ def _auto_step(rod, boundary, X0, lam, save_dt, w_max):
     return min(save_dt, 2.0 * np.pi / np.sqrt(elastic[0]) / STEPS_PER_PERIOD)
 
 
+def _problem(rod, boundary, damping, rayleigh, load, motion, end_motion) -> _Problem:
+    """The equations of motion of `simulate`'s arguments (histories wrapped, end motions
+    checked, the static flags decided)."""
+    end_motions = clamped_motions(end_motion, boundary)
+    moving = callable(motion) or bool(end_motions)
+    return _Problem(
+        rod=rod, boundary=boundary, damping=damping, rayleigh=rayleigh,
+        load=_as_history(load, "load"), motion=_as_history(motion, "motion"),
+        moving=moving, damped=not damping.is_zero,
+        rayleigh_damped=not rayleigh.is_zero, scalar_mass=_mass_structure_is_scalar(rod, boundary),
+        end_motions=end_motions,
+        hessian_tangent=hessian_tangent_applies(boundary, moving=moving, damped=not damping.is_zero,
+                                                rayleigh=rayleigh),
+    )
+
+
 def simulate(
     rod: Rod,
     boundary: Boundary,
@@ -395,17 +411,7 @@ def simulate(
         c = concrete(arr)
         if c is not None and not np.all(np.isfinite(c)):
             raise ValueError(f"{name} must be finite")
-    end_motions = clamped_motions(end_motion, boundary)
-    moving = callable(motion) or bool(end_motions)
-    problem = _Problem(
-        rod=rod, boundary=boundary, damping=damping, rayleigh=rayleigh,
-        load=_as_history(load, "load"), motion=_as_history(motion, "motion"),
-        moving=moving, damped=not damping.is_zero,
-        rayleigh_damped=not rayleigh.is_zero, scalar_mass=_mass_structure_is_scalar(rod, boundary),
-        end_motions=end_motions,
-        hessian_tangent=hessian_tangent_applies(boundary, moving=moving, damped=not damping.is_zero,
-                                                rayleigh=rayleigh),
-    )
+    problem = _problem(rod, boundary, damping, rayleigh, load, motion, end_motion)
     t0 = jnp.asarray(t0, jnp.float64)
     t1 = jnp.asarray(t1, jnp.float64)
     if ts is None:
@@ -469,10 +475,7 @@ def resolve_solver(rod: Rod, boundary: Boundary, *, t1, solver="auto", t0=0.0, t
     ``"auto"`` choice made once, e.g. for a run split into pieces that must all use the
     choice for the whole span).  Returns ``(solver, dt0)``."""
     X0 = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
-    problem = _Problem(rod=rod, boundary=boundary, damping=Damping(), load=_as_history(None, "load"),
-                       motion=_as_history(motion, "motion"), moving=callable(motion) or end_motion is not None,
-                       damped=False, scalar_mass=_mass_structure_is_scalar(rod, boundary),
-                       end_motions=clamped_motions(end_motion, boundary))
+    problem = _problem(rod, boundary, Damping(), Rayleigh(), None, motion, end_motion)
     ts = np.linspace(float(t0), float(t1), 2) if ts is None else np.asarray(ts, float)
     u0 = boundary.reduce(X0, problem.motion(t0))
     return _choose_solver(solver, problem, u0, float(t0), float(t1), ts, dt0, X0)

@@ -11,21 +11,12 @@ import json
 
 import numpy as np
 import pytest
+from helpers import steel_cantilever_spec
 
 from cosserat_jax.cli import main
 from cosserat_jax.io import ProblemFileError, parse_problem
 
-SPEC = {
-    "geometry": {"kind": "straight", "length": 1.0},
-    "section": {"height": 0.05, "width": 0.05},
-    "material": {"E": 2e11, "G": 8e10, "density": 7800.0},
-    "constants": {"k": 0.1},
-    "elements": 4,
-    "ends": {"start": "clamped", "end": "free"},
-    "loads": {"end_force": [200.0, 0.0, 0.0]},
-    "dynamics": {"t1": 0.02, "dt": 5e-4, "method": "generalized-alpha", "rho_inf": 0.9, "save_dt": 2e-3,
-                 "load_history": [[0.0, 1.0], [5e-4, 0.0]], "start": "equilibrium"},
-}
+SPEC = steel_cantilever_spec()
 
 
 def _write(tmp_path, spec):

@@ -245,12 +245,22 @@ def test_damped_run_under_an_end_moment_settles_on_the_static_equilibrium():
         cj.simulate(rod, b, t1=1.0, solver=cj.EnergyMomentum(), dt0=5e-3)
 
 
+def _assert_hessian_blocks_equal_the_probes(args, x, n):
+    from cosserat_jax._dynamics import implicit as I
+
+    jvp = lambda t: jax.jvp(lambda z: I._alpha_residual(z, args)[0], (x,), (t,))[1]
+    probes = cj.tangent_blocks(jvp, n, np.arange(x.shape[0]), np.zeros((n, 3, 3), bool))
+    hess = I._alpha_blocks(x, args)
+    scale = float(jnp.max(jnp.abs(probes.diag)))
+    for name in ("diag", "upper", "lower"):
+        np.testing.assert_allclose(getattr(hess, name), getattr(probes, name), rtol=0, atol=1e-11 * scale)
+
+
 def test_hessian_effective_tangent_equals_the_probes():
     # The generalized-alpha step's tangent from element Hessians and the mass blocks
     # (`_alpha_blocks`) against 27 coloured JVPs of the step residual, at a strained state
     # with a partial clamp, a rotated local frame, a tip force and an end moment (whose work
     # is nonlinear): equal to round-off of the effective tangent (1e-11 of its largest block).
-    from cosserat_jax._dynamics import implicit as I
 
     rod = paper_rod(6, 10.0, k=cj.HOURGLASS_CONTROL_K)
     M = 0.3 * float(cj.bending_stiffness(rod))
@@ -266,12 +276,7 @@ def test_hessian_effective_tangent_equals_the_probes():
     args = (terms, (am, af, beta, gamma), (u, v, a, u + h * v, v + h * a, ta, h, row))
     x = jnp.where(terms.free, (u + 0.3 * h * v) / terms.scale, 0.0)
     n = b.n_nodes
-    jvp = lambda t: jax.jvp(lambda z: I._alpha_residual(z, args)[0], (x,), (t,))[1]
-    probes = cj.tangent_blocks(jvp, n, np.arange(x.shape[0]), np.zeros((n, 3, 3), bool))
-    hess = I._alpha_blocks(x, args)
-    scale = float(jnp.max(jnp.abs(probes.diag)))
-    for name in ("diag", "upper", "lower"):
-        np.testing.assert_allclose(getattr(hess, name), getattr(probes, name), rtol=0, atol=1e-11 * scale)
+    _assert_hessian_blocks_equal_the_probes(args, x, n)
 
     # moving: the tip clamp turned and lifted in time (rotating frames of fully prescribed
     # directors, a sliding centroid) and mass-proportional Rayleigh damping, where
@@ -295,12 +300,7 @@ def test_hessian_effective_tangent_equals_the_probes():
     u, v, a = (jnp.where(terms.free, w, 0.0) for w in (u, 1e-2 * u, 1e2 * u))
     args = (terms, (am, af, beta, gamma), (u, v, a, u + h * v, v + h * a, ta, h, row))
     x = jnp.where(terms.free, (u + 0.3 * h * v) / terms.scale, 0.0)
-    jvp = lambda t: jax.jvp(lambda z: I._alpha_residual(z, args)[0], (x,), (t,))[1]
-    probes = cj.tangent_blocks(jvp, n, np.arange(x.shape[0]), np.zeros((n, 3, 3), bool))
-    hess = I._alpha_blocks(x, args)
-    scale = float(jnp.max(jnp.abs(probes.diag)))
-    for name in ("diag", "upper", "lower"):
-        np.testing.assert_allclose(getattr(hess, name), getattr(probes, name), rtol=0, atol=1e-11 * scale)
+    _assert_hessian_blocks_equal_the_probes(args, x, n)
 
 
 def test_bad_input_and_newton_failure():
