@@ -70,6 +70,16 @@ from ._model.section import SECTION_SHAPES as SECTION_SHAPES, Section as Section
 
 # ---------------------------------------------------------------- boundary, potential, mass, damping, post-processing
 from ._boundary import Boundary as Boundary, moment_work as moment_work, rotation_matrix as rotation_matrix
+from ._contact import (
+    Contact as Contact,
+    ContactReport as ContactReport,
+    Cylinder as Cylinder,
+    Plane as Plane,
+    Sphere as Sphere,
+    contact_energy as contact_energy,
+    contact_report as contact_report,
+)
+from ._model.contact import barrier as barrier, contact_radius as contact_radius
 from ._damping import (
     Damping as Damping,
     Rayleigh as Rayleigh,

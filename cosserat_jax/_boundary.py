@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from ._contact import Contact
 from ._misc.arrays import as_float, namespace, set_at, to_jax
 from ._model.geometry import ReferenceRod
 
@@ -115,6 +116,7 @@ class Boundary(eqx.Module):
             conservative moment about its own fixed axis (see `moment_work`).
         body_force: (3,) body force per unit mass at load factor 1 [m/s^2].
         free_index: (n_free,) flat indices of the free local components.
+        contact: what the rod may touch (`Contact`: obstacles, self-contact) or None.
     """
 
     mask: tuple = eqx.field(static=True)
@@ -126,6 +128,7 @@ class Boundary(eqx.Module):
     moments: Float[Array, "nodes 3"]
     body_force: Float[Array, "3"]
     free_index: Int[Array, " free"]
+    contact: Contact | None = None
 
     @classmethod
     def free(cls, reference: ReferenceRod) -> "Boundary":
@@ -267,6 +270,13 @@ class Boundary(eqx.Module):
         if g.shape != (3,):
             raise ValueError(f"gravity must have shape (3,), got {tuple(g.shape)}")
         return eqx.tree_at(lambda b: b.body_force, self, to_jax(g))
+
+    def with_contact(self, contact: Contact | None) -> "Boundary":
+        """This boundary with `contact` (`Contact`: obstacles and self-contact, a barrier in
+        the potential; None: no contact)."""
+        if contact is not None and not isinstance(contact, Contact):
+            raise TypeError(f"contact must be a Contact or None, got {type(contact).__name__}")
+        return dataclasses.replace(self, contact=contact)
 
     # ------------------------------------------------------------------ the two maps
 

@@ -11,6 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._boundary import Boundary
+from ._contact import Contact, contact_energy, contact_gaps
+from ._model.contact import contact_radius
 from ._custom_types import Directors
 from ._model.energy import element_energy, strain_energy
 from ._model.kinematics import element_directors, rod_kinematics
@@ -55,7 +57,7 @@ def section_moments(X: Directors, couples: Directors) -> jax.Array:
 
 def nodal_reactions(rod: Rod, boundary: Boundary, X: Directors, lam=1.0) -> Directors:
     """The forces and director couples the supports exert on the rod at an equilibrium
-    ``X`` under `boundary` at load factor `lam`: ``dE/dX - dW_ext/dX`` (N+1, 3, 3) [N for
+    ``X`` under `boundary` at load factor `lam`: ``dE/dX + dE_contact/dX - dW_ext/dX`` (N+1, 3, 3) [N for
     ``d0*``, N m for ``d1*, d2*``], global components.
 
     At free components it is the residual (zero to the solver's tolerance); at prescribed
@@ -67,7 +69,8 @@ def nodal_reactions(rod: Rod, boundary: Boundary, X: Directors, lam=1.0) -> Dire
 
 @eqx.filter_jit
 def _nodal_reactions(rod, boundary, X, lam):
-    f_int = jax.grad(strain_energy, argnums=1)(rod, X)
+    # the obstacles' and self-contact's barrier forces act on the rod like the loads
+    f_int = jax.grad(lambda Y: strain_energy(rod, Y) + contact_energy(rod, boundary.contact, Y))(X)
     f_ext = jax.grad(lambda Y: external_work(rod, boundary, Y, lam))(X)
     return f_int - f_ext
 
@@ -152,41 +155,26 @@ def hourglass_indicator(X: Directors) -> jax.Array:
     return jnp.max(amp) / 4
 
 
-def _segment_distance(p0, p1, q0, q1):
-    """Smallest distance between segments [p0, p1] and [q0, q1] (clamped closest points)."""
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a, e, f = jnp.dot(d1, d1), jnp.dot(d2, d2), jnp.dot(d2, r)
-    b, c = jnp.dot(d1, d2), jnp.dot(d1, r)
-    den = a * e - b * b
-    s = jnp.clip(jnp.where(den > 1e-30 * a * e, (b * f - c * e) / jnp.where(den > 0, den, 1.0), 0.0), 0.0, 1.0)
-    t = jnp.clip((b * s + f) / e, 0.0, 1.0)
-    s = jnp.clip((b * t - c) / a, 0.0, 1.0)
-    return jnp.linalg.norm(p0 + s * d1 - q0 - t * d2)
-
-
 @eqx.filter_jit
 def self_contact(rod: Rod, X: Directors, *, thickness=None, exclude=None):
-    """Self-contact check of the deformed lateral surface (no contact forces).
+    """Self-contact check of the deformed lateral surface (no contact forces), on the
+    geometry of contact (`cosserat_jax.Contact`): each element a segment between its end
+    centroids with the tube radius `contact_radius` (half the larger section extent of a
+    rectangle, ``H/2`` for the paper's square).
 
-    The rod is taken as a tube of diameter `thickness` (default the section height ``H``,
-    the dimension in the bending plane of Section 10) around its centreline polygon; two
-    segments farther apart than `exclude` in reference arclength (default ``2 H``, so that
-    neighbours, which always touch, are ignored) are in contact when closer than
-    `thickness`.
+    The tube has diameter `thickness` (default ``2 contact_radius``); two elements at least
+    `exclude` apart in reference arclength between their nearest ends (default ``4
+    contact_radius``, ``2 H`` for a square, so that neighbours, which always touch, are
+    ignored) are in contact when their segments are closer than `thickness` -- the pairs
+    and the exact segment distance that `Contact(self_contact=True)` checks.
 
     Returns:
         ``(touching, gap)``: a bool and the smallest ``distance - thickness`` [m] over the
         checked pairs (negative: the surfaces overlap).
     """
-    ref = rod.reference
-    h = ref.height if thickness is None else thickness
-    ex = 2.0 * ref.height if exclude is None else exclude
-    c = jnp.asarray(X)[:, 0]
-    s = jnp.concatenate([jnp.zeros(1), jnp.cumsum(ref.elements.length)])
-    mid = 0.5 * (s[:-1] + s[1:])
-    n = c.shape[0] - 1
-    i, j = jnp.triu_indices(n, k=1)
-    dist = jax.vmap(lambda a, b: _segment_distance(c[a], c[a + 1], c[b], c[b + 1]))(i, j)
-    far = jnp.abs(mid[j] - mid[i]) - 0.5 * (ref.elements.length[i] + ref.elements.length[j]) > ex
-    gap = jnp.min(jnp.where(far, dist, jnp.inf)) - h
+    r_section = contact_radius(rod.reference.section)
+    r = r_section if thickness is None else 0.5 * jnp.asarray(thickness)
+    ex = 4.0 * r_section if exclude is None else exclude
+    gaps = contact_gaps(rod, Contact(self_contact=True, radius=r, exclude=ex), jnp.asarray(X)[:, 0], exact=True)
+    gap = jnp.min(gaps.pairs[0]) if gaps.pairs[0].size else jnp.array(jnp.inf)
     return gap < 0, gap

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 
 from ._boundary import Boundary, moment_work
+from ._contact import contact_energy
 from ._custom_types import Directors
 from ._model.energy import element_energies
 from ._model.kinematics import element_directors, rod_kinematics
@@ -31,8 +32,10 @@ def external_work(rod: Rod, boundary: Boundary, X: Directors, lam) -> jax.Array:
 
 
 def total_potential(rod: Rod, boundary: Boundary, X: Directors, lam) -> jax.Array:
-    """``Pi = E(X) - W_ext(X)`` [J]; ``+inf`` when an element has ``J <= 0``."""
-    return jnp.sum(element_energies(rod, X)) - external_work(rod, boundary, X, lam)
+    """``Pi = E(X) + E_contact(X) - W_ext(X)`` [J]; ``+inf`` when an element has ``J <= 0``
+    or a contact gap is <= 0 (`contact_energy` of the boundary's `Contact`)."""
+    return (jnp.sum(element_energies(rod, X)) + contact_energy(rod, boundary.contact, X)
+            - external_work(rod, boundary, X, lam))
 
 
 def min_jacobian(rod: Rod, X: Directors) -> jax.Array:

@@ -149,7 +149,7 @@ class LoadState(eqx.Module):
 
 
 def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0,
-              rate: Callable | None = None) -> LoadState:
+              rate: Callable | None = None, limit: Callable | None = None) -> LoadState:
     """Step the load factor from `lam0` to `load` (`settings.continuation`) or solve at
     `load` at once (without it: exactly one attempt, from `u0`).
 
@@ -163,6 +163,8 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0,
         rate: ``(kept, u, lam) -> du/dlam`` at an accepted state (the tangent predictor's
             direction, from the tangent the attempt kept); under error control it replaces
             the secant predictor after the first accepted increment.
+        limit: ``(u, u_pred, lam) -> alpha`` in [0, 1]: the predictor is shortened to
+            ``u + alpha (u_pred - u)`` (a feasibility limit, e.g. contact gaps).
 
     Returns:
         The final `LoadState`.
@@ -183,6 +185,8 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0,
         if rate is not None:
             slope = jnp.where(control & ((c.steps > 0) | (c.parity >= 0)), rate(c.kept, c.u, c.lam), slope)
         u_pred = c.u + (lam_try - c.lam) * slope
+        if limit is not None:
+            u_pred = c.u + limit(c.u, u_pred, lam_try) * (u_pred - c.u)
         u_new, solved, n_it, kept, parity = attempt(u_pred, lam_try)
         attempts = c.attempts + 1
         jumped = (c.steps > 0) & (jnp.max(jnp.abs(u_new - u_pred)) > jnp.max(jnp.abs(u_pred - c.u)))

@@ -69,11 +69,14 @@ class DenseNewton(KeptTangentNewton):
     Attributes:
         rtol, atol: tolerances of the Cauchy termination.
         norm: the norm of the criterion (default `optimistix.max_norm`).
+        limit: ``(y, y_next, args) -> alpha`` in (0, 1], the fraction of each step taken
+            (static; None: whole steps), e.g. to keep contact gaps positive.
     """
 
     rtol: float
     atol: float
     norm: Callable = eqx.field(static=True, default=optx.max_norm)
+    limit: Callable | None = eqx.field(static=True, default=None)
 
     def init(self, fn, y, args, options: dict[str, Any], f_struct, aux_struct, tags) -> _DenseNewtonState:
         del fn, args, options, aux_struct, tags
@@ -92,7 +95,16 @@ class DenseNewton(KeptTangentNewton):
             return out, (out, aux)
 
         K, (f, aux) = jax.jacfwd(value, has_aux=True)(y)
-        return y, _DenseNewtonState(y=y, tangent=K, f=f, diff=jnp.linalg.solve(K, f)), aux
+        diff = limited_step(self.limit, y, jnp.linalg.solve(K, f), args)
+        return y, _DenseNewtonState(y=y, tangent=K, f=f, diff=diff), aux
+
+
+def limited_step(limit, y, diff, args):
+    """The Newton step ``diff`` (applied as ``y - diff``) shortened by ``limit(y, y - diff,
+    args)`` in (0, 1] (a feasibility limit, e.g. contact's conservative advancement)."""
+    if limit is None:
+        return diff
+    return limit(y, y - diff, args) * diff
 
 
 
@@ -125,12 +137,14 @@ class BlockNewton(KeptTangentNewton):
         rtol, atol: tolerances of the Cauchy termination.
         blocks: ``(y, args) -> TangentBlocks``, the exact tangent of ``fn`` at ``y`` (static).
         norm: the norm of the criterion (default `optimistix.max_norm`).
+        limit: as for `DenseNewton`.
     """
 
     rtol: float
     atol: float
     blocks: Callable = eqx.field(static=True)
     norm: Callable = eqx.field(static=True, default=optx.max_norm)
+    limit: Callable | None = eqx.field(static=True, default=None)
 
     def init(self, fn, y, args, options: dict[str, Any], f_struct, aux_struct, tags) -> _BlockNewtonState:
         del fn, options, aux_struct, tags
@@ -149,6 +163,6 @@ class BlockNewton(KeptTangentNewton):
         K = self.blocks(y, args)
         n = K.diag.shape[0]
         factor = block_tridiagonal_factor(K.diag, K.upper, K.lower)
-        diff = factor.solve(f.reshape(n, BLOCK, 1)).reshape(-1)
+        diff = limited_step(self.limit, y, factor.solve(f.reshape(n, BLOCK, 1)).reshape(-1), args)
         return y, _BlockNewtonState(y=y, blocks=K, factor=factor, f=f, diff=diff), aux
 

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._boundary import moment_work
+from .._contact import obstacle_hessians
 from .._model.energy import element_energy
 from .._model.kinematics import element_directors
 from .._solver.block_tridiagonal import TangentBlocks, default_probe_batch, tangent_blocks
@@ -54,13 +55,28 @@ def _moment_hessians(rod, boundary, X):
 def stiffness_blocks(rod, boundary, X, lam):
     """The Hessian of the potential ``Pi`` at ``(X, lam)`` in global components, every
     component free: ``(diag (N+1, 9, 9), upper (N, 9, 9))`` [J per unit^2] (the lower
-    blocks are the transposes).  Element Hessians plus the end moments' work."""
+    blocks are the transposes).  Element Hessians plus the end moments' work and the
+    obstacles' barrier (`obstacle_hessians`; self-contact is not block tridiagonal:
+    `requires_dense_tangent`)."""
     n = boundary.n_nodes
     He = _element_hessians(rod, X)
     Hm = _moment_hessians(rod, boundary, X)
     diag = (jnp.zeros((n, 9, 9)).at[:-1].add(He[:, :9, :9]).at[1:].add(He[:, 9:, 9:])
             - lam * Hm)
-    return diag, He[:, :9, 9:]
+    upper = He[:, :9, 9:]
+    if boundary.contact is not None and boundary.contact.obstacles:
+        H_node, H_elem = obstacle_hessians(rod, boundary.contact, X)
+        # only the centroids d0* (components 0..2 of a node's 9) touch the obstacles
+        diag = (diag.at[:, :3, :3].add(H_node).at[:-1, :3, :3].add(H_elem[:, :3, :3])
+                .at[1:, :3, :3].add(H_elem[:, 3:, 3:]))
+        upper = upper.at[:, :3, :3].add(H_elem[:, :3, 3:])
+    return diag, upper
+
+
+def requires_dense_tangent(boundary) -> bool:
+    """Whether the tangent couples nodes that are not neighbours (self-contact), so that
+    only the dense path (``tangent="dense"``, the dense eigen-check) is exact."""
+    return boundary.contact is not None and boundary.contact.self_contact
 
 
 def in_local_components(frames, diag, upper):

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from .._boundary import Boundary
+from .._contact import feasible_fraction
 from .._custom_types import Directors
 from .._model.rod import Rod
 from .._potential import total_potential
@@ -106,3 +107,15 @@ def masked_residual(u, args):
     val, g = jax.value_and_grad(_masked_potential)(u, args)
     r = jnp.where(free, g, u - boundary.prescribed_at(lam).reshape(-1) / component_scale(boundary, scales))
     return jnp.where(jnp.isfinite(val), r, jnp.nan)
+
+
+def masked_step_fraction(u, u_next, args):
+    """The fraction in (0, 1] of the move ``u -> u_next`` (scaled unknowns of
+    `masked_residual`, ``args`` as there) that keeps every contact gap positive
+    (`feasible_fraction`; 1 without contact): the Newton steps' and predictors' limit."""
+    rod, boundary, lam, scales, free = args
+    if boundary.contact is None:
+        return jnp.ones(())
+    x0 = masked_state(boundary, scales, free, u, lam)[:, 0]
+    x1 = masked_state(boundary, scales, free, u_next, lam)[:, 0]
+    return feasible_fraction(rod, boundary.contact, x0, x1)

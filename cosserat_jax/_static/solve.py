@@ -25,6 +25,7 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float
 
 from .._boundary import Boundary
+from .._contact import check_feasible
 from .._custom_types import Directors
 from .._misc.linalg import block_tridiagonal_factor
 from .._misc.options import warn_shorthand
@@ -38,8 +39,9 @@ from .._solver.load_stepping import DirectSolve, LoadStepping, StepSettings, ste
 from .._solver.newton import BlockNewton, DenseNewton, newton_answer
 from .._solver.spectrum import block_ldl, lowest_eigenpairs
 from .._solver.tangent_check import TangentCheck, tangent_eigen_check
-from .hessian import masked_probe_blocks, masked_tangent_blocks
-from .scaling import Scales, component_scale, default_scales, masked_residual, masked_state, masked_unknowns
+from .hessian import masked_probe_blocks, masked_tangent_blocks, requires_dense_tangent
+from .scaling import (Scales, component_scale, default_scales, masked_residual, masked_state,
+                      masked_step_fraction, masked_unknowns)
 
 N_EIGEN = 6
 # Free unknowns above which the default solver assembles the tangent from element Hessians
@@ -72,14 +74,23 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
     `BlockNewton` with the blocks from 27 coloured probes (`masked_probe_blocks`).
     ``tangent="structured"``: `optimistix.Newton` with the tangent recovered block by block
     from 27 coloured Jacobian-vector products (`BlockTridiagonal`), O(N); needs the `boundary`.
+    With contact on the `boundary`, every Newton step is shortened to keep the gaps positive
+    (`masked_step_fraction`).
     """
+    limit = masked_step_fraction if boundary is not None and boundary.contact is not None else None
+    if boundary is not None and requires_dense_tangent(boundary) and tangent != "dense":
+        raise ValueError(f"tangent={tangent!r} is block tridiagonal, and self-contact couples distant nodes: "
+                         "use tangent='dense' (or 'auto')")
     if tangent == "dense":
-        return DenseNewton(rtol=rtol, atol=atol)
+        return DenseNewton(rtol=rtol, atol=atol, limit=limit)
     if tangent == "hessian":
-        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_tangent_blocks)
+        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_tangent_blocks, limit=limit)
     if tangent == "probes":
-        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_probe_blocks)
+        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_probe_blocks, limit=limit)
     if tangent == "structured":
+        if limit is not None:
+            raise ValueError("tangent='structured' (optimistix.Newton) cannot limit its steps for contact: "
+                             "use 'hessian', 'probes' or 'dense'")
         if boundary is None:
             raise ValueError("tangent='structured' needs the boundary (its free components)")
         return optx.Newton(rtol=rtol, atol=atol, linear_solver=BlockTridiagonal.for_boundary(boundary))
@@ -96,7 +107,8 @@ def choose_solver(boundary: Boundary, solver, tangent: str = "auto"):
             raise ValueError(f"tangent={tangent!r} chooses the default solver; it cannot apply to the solver given")
         return solver
     if tangent == "auto":
-        tangent = "hessian" if boundary.n_free > STRUCTURED_THRESHOLD else "dense"
+        dense = boundary.n_free <= STRUCTURED_THRESHOLD or requires_dense_tangent(boundary)
+        tangent = "dense" if dense else "hessian"
     return default_solver(boundary=boundary, tangent=tangent)
 
 
@@ -161,12 +173,16 @@ class SolveSettings(eqx.Module):
         return cls(stepping.settings(), jnp.asarray(check is not None), jnp.asarray(tol, jnp.float64))
 
 
-def check_method(check: TangentCheck | None, n_free: int) -> str:
+def check_method(check: TangentCheck | None, n_free: int, dense_only: bool = False) -> str:
     """``"dense"`` or ``"structured"``: how `check` analyses the tangent of `n_free` free
-    unknowns (``"auto"``: dense up to `EIGEN_THRESHOLD`)."""
+    unknowns (``"auto"``: dense up to `EIGEN_THRESHOLD`, and always with `dense_only`: a
+    tangent that is not block tridiagonal, `requires_dense_tangent`)."""
     method = "auto" if check is None else check.method
     if method == "auto":
-        return "dense" if n_free <= EIGEN_THRESHOLD else "structured"
+        return "dense" if n_free <= EIGEN_THRESHOLD or dense_only else "structured"
+    if dense_only and method == "structured":
+        raise ValueError("TangentCheck(method='structured') needs a block-tridiagonal tangent, and self-contact "
+                         "couples distant nodes: use method='dense' or 'auto'")
     return method
 
 
@@ -182,7 +198,7 @@ def solve_arguments(rod: Rod, boundary: Boundary, solver, X0=None, scales: Scale
     free = jnp.asarray(~boundary.fixed.reshape(-1))
     b_all = boundary.all_free()
     return (b_all, free, X0, scales, _full_space_solver(solver, b_all), stepping.max_newton,
-            SolveSettings.build(stepping, check), check_method(check, boundary.n_free))
+            SolveSettings.build(stepping, check), check_method(check, boundary.n_free, requires_dense_tangent(boundary)))
 
 
 @eqx.filter_jit
@@ -253,7 +269,11 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         factor = kept[1]
         return -factor.solve(dr.reshape(factor.c.shape[0], 9, 1)).reshape(-1)
 
-    path = step_load(attempt, u0, lam0, load_sg, step, kept0, rate if (keeps_tangent or keeps_blocks) else None)
+    limit = None
+    if boundary.contact is not None:
+        limit = lambda u_from, u_to, lam: masked_step_fraction(u_from, u_to, (rod_c, boundary_c, lam, scales_c, free_c))
+    path = step_load(attempt, u0, lam0, load_sg, step, kept0, rate if (keeps_tangent or keeps_blocks) else None,
+                     limit)
     loop_ok = path.reached
     # a failed direct solve reached no load at all
     lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(jnp.where(step.continuation, path.lam, 0.0)))
@@ -507,6 +527,7 @@ def solve_equilibrium(
     X0 = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
     if X0.shape != rod.reference.nodes.shape:
         raise ValueError(f"X0 must have shape {tuple(rod.reference.nodes.shape)}, got {tuple(X0.shape)}")
+    check_feasible(rod, boundary.contact, X0, "the start state X0")
     solver = choose_solver(boundary, solver, tangent)
     check = _resolve_check(check, boundary.n_free, singular_tol)
     n = rod.n_elements

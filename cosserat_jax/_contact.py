@@ -1,0 +1,422 @@
+"""Contact as an energy: rigid obstacles and self-contact by IPC's barrier (issue 28).
+
+A rod in contact is a chain of tubes (`_model.contact`): element ``e`` is the segment between
+its end centroids with the radius ``r`` of `contact_radius` (or `Contact.radius`).  Each
+gap ``g`` -- of a node from a `Plane`, of an element from a `Sphere` or a `Cylinder`, of two
+elements of the rod that are not neighbours -- adds ``kappa w b(g)`` to the potential
+(`contact_energy`), with `barrier` ``b`` (zero beyond ``d_hat``, infinite at contact) and
+``w`` a reference length (a node's half of its two elements, an element's length, the mean
+of a pair's), so the barrier acts per unit length and its equilibrium gap under a given line
+load does not depend on N.  Statics, continuation, stability and the gradients see it as
+part of `total_potential`; the Newton iterations stay in the feasible set by
+`feasible_fraction` (conservative advancement), so no accepted state has a negative gap.
+
+The contact forces are the barrier's gradient: at equilibrium the gap is where
+``kappa w |b'(g)|`` balances the load, between 0 and ``d_hat``; the model differs from hard
+contact by at most ``d_hat`` in every gap.
+
+Defaults (`Contact`): ``d_hat = r / 10``; ``stiffness kappa = E I / (L^3 d_hat)`` [N/m^2]
+(``I`` the smaller second moment of area, ``L`` the rod length): the barrier's pressure at
+``g = d_hat / 2`` is then ``~1.2 E I / L^3``, the line load that bends the rod by O(its
+length), so typical loads settle at gaps of a fraction of ``d_hat`` with a well-conditioned
+tangent; self-contact pairs are those at least ``exclude = 4 r`` apart in reference arclength
+(nearest ends), which a rod cannot bring into contact without bending tighter than its
+radius, and whose gap at rest (straight) is ``2 r > d_hat``.
+
+Not yet: friction, several rods and joints, finite cylinders, meshes, a broad phase (pairs
+are all pairs of the rod, O(N^2): fine to a few hundred elements), dynamics with contact.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._custom_types import Directors
+from ._misc.arrays import to_jax
+from ._misc.validate import check_nonnegative, check_positive, concrete
+from ._model.contact import (barrier, contact_radius, line_segment_distance, mollified_segment_distance,
+                             point_segment_distance, segment_distance)
+from ._model.rod import Rod
+
+# conservative advancement keeps this fraction of each gap (IPC's 0.9 of the time of impact)
+SAFETY = 0.9
+# at most this many advancements per step, stopped early once one gains less than STALL of
+# the fraction reached (the step is then cut there: Newton's next iteration goes on)
+ADVANCE_ITERATIONS = 100
+STALL = 1e-3
+
+
+def _unit(v, name):
+    v = np.asarray(v, float)
+    n = np.linalg.norm(v)
+    if v.shape != (3,) or not np.isfinite(n) or n == 0:
+        raise ValueError(f"{name} must be a nonzero 3-vector, got {v.tolist()!r}")
+    return v / n
+
+
+def _point(v, name):
+    v = np.asarray(v, float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be a finite 3-vector, got {v.tolist()!r}")
+    return v
+
+
+class Plane(eqx.Module):
+    """The half-space ``(x - point) . normal >= 0`` (the rod on the side `normal` points to).
+
+    Attributes:
+        point: (3,) a point of the plane [m]; normal: (3,) its normal (normalised).
+        friction: Coulomb coefficient (only 0, frictionless, is modelled yet).
+    """
+
+    point: Float[Array, "3"]
+    normal: Float[Array, "3"]
+    friction: float = eqx.field(static=True, default=0.0)
+
+    def __init__(self, point, normal, friction=0.0):
+        self.point = to_jax(_point(point, "plane point"))
+        self.normal = to_jax(_unit(normal, "plane normal"))
+        self.friction = _friction(friction)
+
+    def node_distances(self, x: Float[Array, "nodes 3"]) -> Float[Array, " nodes"]:
+        """Signed distances [m] of the centroids ``x`` from the plane."""
+        return (x - self.point) @ self.normal
+
+
+class Sphere(eqx.Module):
+    """A rigid ball (the rod outside it).
+
+    Attributes:
+        center: (3,) [m]; radius: [m]; friction: as for `Plane`.
+    """
+
+    center: Float[Array, "3"]
+    radius: Float[Array, ""]
+    friction: float = eqx.field(static=True, default=0.0)
+
+    def __init__(self, center, radius, friction=0.0):
+        check_positive("sphere radius", radius)
+        self.center = to_jax(_point(center, "sphere center"))
+        self.radius = to_jax(np.asarray(radius, float))
+        self.friction = _friction(friction)
+
+    def segment_distance(self, a, b):
+        """Distance [m] of the segment ``[a, b]`` from the sphere's surface (negative inside)."""
+        return point_segment_distance(self.center, a, b) - self.radius
+
+
+class Cylinder(eqx.Module):
+    """An infinite rigid cylinder about the line through `point` along `axis` (the rod
+    outside it).
+
+    Attributes:
+        point: (3,) a point of the axis [m]; axis: (3,) its direction (normalised);
+        radius: [m]; friction: as for `Plane`.
+    """
+
+    point: Float[Array, "3"]
+    axis: Float[Array, "3"]
+    radius: Float[Array, ""]
+    friction: float = eqx.field(static=True, default=0.0)
+
+    def __init__(self, point, axis, radius, friction=0.0):
+        check_positive("cylinder radius", radius)
+        self.point = to_jax(_point(point, "cylinder point"))
+        self.axis = to_jax(_unit(axis, "cylinder axis"))
+        self.radius = to_jax(np.asarray(radius, float))
+        self.friction = _friction(friction)
+
+    def segment_distance(self, a, b):
+        """Distance [m] of the segment ``[a, b]`` from the cylinder's surface."""
+        return line_segment_distance(self.point, self.axis, a, b) - self.radius
+
+
+OBSTACLES = (Plane, Sphere, Cylinder)
+
+
+def _friction(mu) -> float:
+    check_nonnegative("friction", mu)
+    if float(mu) != 0.0:
+        raise ValueError(f"friction must be 0 (frictionless): friction is not modelled yet, got {mu!r}")
+    return 0.0
+
+
+class Contact(eqx.Module):
+    """What a rod may touch, and the barrier that keeps it off (module docstring).
+
+    Attributes:
+        obstacles: a tuple of `Plane`, `Sphere`, `Cylinder`.
+        self_contact: whether elements of the rod that are not neighbours repel (static).
+        d_hat: the barrier's activation distance [m] (default ``r / 10``).
+        stiffness: the barrier's ``kappa`` [N/m^2] (default ``E I / (L^3 d_hat)``).
+        radius: the tube radius ``r`` [m] (default `contact_radius` of the section).
+        exclude: self-contact leaves out pairs closer than this in reference arclength
+            between their nearest ends [m] (default ``4 r``).
+    """
+
+    obstacles: tuple = ()
+    self_contact: bool = eqx.field(static=True, default=False)
+    d_hat: Float[Array, ""] | None = None
+    stiffness: Float[Array, ""] | None = None
+    radius: Float[Array, ""] | None = None
+    exclude: Float[Array, ""] | None = None
+
+    def __check_init__(self):
+        if not isinstance(self.obstacles, tuple) or not all(isinstance(o, OBSTACLES) for o in self.obstacles):
+            raise TypeError("obstacles must be a tuple of Plane, Sphere or Cylinder")
+        for name in ("d_hat", "stiffness", "radius", "exclude"):
+            value = getattr(self, name)
+            if value is not None:
+                check_positive(f"contact {name}", value)
+
+    def settings(self, rod: Rod):
+        """``(r, d_hat, kappa, exclude)`` for `rod` (the defaults filled in)."""
+        r = contact_radius(rod.reference.section) if self.radius is None else jnp.asarray(self.radius)
+        d_hat = 0.1 * r if self.d_hat is None else jnp.asarray(self.d_hat)
+        if self.stiffness is None:
+            sec = rod.reference.section
+            L = jnp.sum(jnp.where(rod.reference.elements.inert, 0.0, rod.reference.elements.length))
+            kappa = rod.material.young * jnp.minimum(sec.I1, sec.I2) / (L**3 * d_hat)
+        else:
+            kappa = jnp.asarray(self.stiffness)
+        exclude = 4.0 * r if self.exclude is None else jnp.asarray(self.exclude)
+        return r, d_hat, kappa, exclude
+
+
+def _weights(rod: Rod):
+    """Reference lengths of the elements (0 for padding) and the nodes' halves of them [m]."""
+    el = rod.reference.elements
+    Le = jnp.where(el.inert, 0.0, el.length)
+    zero = jnp.zeros(1)
+    return Le, 0.5 * (jnp.concatenate([zero, Le]) + jnp.concatenate([Le, zero]))
+
+
+_FAR = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 10.0, 1.0]])
+
+
+def self_pairs(rod: Rod, exclude):
+    """The element pairs ``(i, j)`` (i < j - 1, static) and which of them self-contact
+    checks: both real (not padding), at least `exclude` apart in reference arclength."""
+    n = rod.n_elements
+    i, j = np.triu_indices(n, k=2)
+    Le, _ = _weights(rod)
+    s = jnp.concatenate([jnp.zeros(1), jnp.cumsum(Le)])
+    between = s[j] - s[i + 1]
+    real = ~rod.reference.elements.inert
+    return i, j, real[i] & real[j] & (between >= exclude)
+
+
+def _pair_distances(x, i, j, on, distance):
+    # pairs left out get a far, well-posed configuration: their (masked) distance and its
+    # derivative stay finite (a padding element is a zero-length segment)
+    pts = jnp.stack([x[i], x[i + 1], x[j], x[j + 1]], axis=1)
+    pts = jnp.where(on[:, None, None], pts, _FAR)
+    return jax.vmap(distance)(pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3])
+
+
+def _element_segments(x, real):
+    a, b = x[:-1], x[1:]
+    b = jnp.where(real[:, None], b, a + jnp.array([1.0, 0.0, 0.0]))
+    return a, b
+
+
+class ContactGaps(eqx.Module):
+    """Every gap of a state [m] and the weight [m] of its barrier: the nodes' from each
+    plane, the elements' from each sphere or cylinder, the checked self-contact pairs'."""
+
+    obstacle: tuple  # per obstacle: (gaps (nodes or elements,), weights)
+    pairs: tuple  # (gaps (pairs,), weights) or ()
+
+
+def contact_gaps(rod: Rod, contact: Contact, x: Float[Array, "nodes 3"], *, exact: bool = False) -> ContactGaps:
+    """The surface gaps of centroids ``x`` (N+1, 3) (`ContactGaps`); ``exact``: the exact
+    segment distance for self-contact instead of the mollified one the barrier uses.
+    Entries that do not count (padding, excluded pairs) have weight 0 and gap ``inf``."""
+    r, d_hat, kappa, exclude = contact.settings(rod)
+    Le, w_node = _weights(rod)
+    real = ~rod.reference.elements.inert
+    out = []
+    for ob in contact.obstacles:
+        if isinstance(ob, Plane):
+            g, w = ob.node_distances(x) - r, w_node
+            g = jnp.where(w > 0, g, jnp.inf)
+        else:
+            a, b = _element_segments(x, real)
+            g = jnp.where(real, jax.vmap(ob.segment_distance)(a, b) - r, jnp.inf)
+            w = Le
+        out.append((g, w))
+    pairs = ()
+    if contact.self_contact:
+        i, j, on = self_pairs(rod, exclude)
+        d = _pair_distances(x, i, j, on, segment_distance if exact else mollified_segment_distance)
+        pairs = (jnp.where(on, d - 2.0 * r, jnp.inf), jnp.where(on, 0.5 * (Le[i] + Le[j]), 0.0))
+    return ContactGaps(obstacle=tuple(out), pairs=pairs)
+
+
+def _barrier_sum(g, w, d_hat):
+    return jnp.sum(jnp.where(w > 0, w * barrier(jnp.where(w > 0, g, d_hat), d_hat), 0.0))
+
+
+def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Array, ""]:
+    """The barrier energy ``kappa sum w b(g)`` of a state (N+1, 3, 3) [J]; ``+inf`` where a
+    gap is <= 0; 0 without `contact`."""
+    if contact is None:
+        return jnp.zeros(())
+    _, d_hat, kappa, _ = contact.settings(rod)
+    gaps = contact_gaps(rod, contact, X[:, 0])
+    total = sum((_barrier_sum(g, w, d_hat) for g, w in gaps.obstacle), jnp.zeros(()))
+    if gaps.pairs:
+        total = total + _barrier_sum(*gaps.pairs, d_hat)
+    return kappa * total
+
+
+def _without_self(contact: Contact) -> Contact:
+    return Contact(obstacles=contact.obstacles, self_contact=False, d_hat=contact.d_hat,
+                   stiffness=contact.stiffness, radius=contact.radius, exclude=contact.exclude)
+
+
+def obstacle_hessians(rod: Rod, contact: Contact, X: Directors):
+    """Hessians of the obstacles' barrier energy [J/m^2]: per node (N+1, 3, 3) (planes) and
+    per element (N, 6, 6) in ``(x_I, x_{I+1})`` (spheres, cylinders): the terms it adds to
+    the block-tridiagonal tangent (self-contact couples distant nodes and adds none here)."""
+    r, d_hat, kappa, _ = contact.settings(rod)
+    Le, w_node = _weights(rod)
+    real = ~rod.reference.elements.inert
+    x = X[:, 0]
+    H_node = jnp.zeros((x.shape[0], 3, 3))
+    H_elem = jnp.zeros((x.shape[0] - 1, 6, 6))
+    b = lambda g: barrier(g, d_hat)
+    for ob in contact.obstacles:
+        if isinstance(ob, Plane):
+            h = jax.vmap(jax.hessian(lambda xn: b(ob.node_distances(xn[None])[0] - r)))(x)
+            H_node = H_node + kappa * w_node[:, None, None] * h
+        else:
+            a, c = _element_segments(x, real)
+            pair = jnp.concatenate([a, c], axis=1)
+            h = jax.vmap(jax.hessian(lambda p: b(ob.segment_distance(p[:3], p[3:]) - r)))(pair)
+            H_elem = H_elem + kappa * jnp.where(real, Le, 0.0)[:, None, None] * jnp.where(real[:, None, None], h, 0.0)
+    return H_node, H_elem
+
+
+def feasible_fraction(rod: Rod, contact: Contact | None, x0: Float[Array, "nodes 3"],
+                      x1: Float[Array, "nodes 3"]) -> Float[Array, ""]:
+    """The largest ``alpha`` in (0, 1] that conservative advancement certifies for the move
+    ``x0 -> x0 + alpha (x1 - x0)`` of the centroids: every gap stays above ``1 - SAFETY`` of
+    its start (1 without `contact`; 0 if ``x0`` is already infeasible).
+
+    A plane's gap is linear along the move (exact); an element's distance from a sphere or
+    cylinder, and two elements' distance, change at most by the largest motion of their end
+    points, so each advancement by ``SAFETY x gap / bound`` is safe; it is repeated from the
+    point reached (up to `ADVANCE_ITERATIONS` times, until it stalls) to approach the time
+    of impact.
+    """
+    if contact is None:
+        return jnp.ones(())
+    dx = x1 - x0
+    real = ~rod.reference.elements.inert
+    r, _, _, exclude = contact.settings(rod)
+    move = jnp.linalg.norm(dx, axis=-1)
+    elem_move = jnp.where(real, jnp.maximum(move[:-1], move[1:]), 0.0)
+    pair_index = self_pairs(rod, exclude) if contact.self_contact else None
+
+    def allowed(t):
+        # the fraction of the remaining move (1 - t) each gap allows from x0 + t dx
+        x = x0 + t * dx
+        gaps = contact_gaps(rod, contact, x, exact=True)
+        frac = jnp.ones(())
+        for ob, (g, _) in zip(contact.obstacles, gaps.obstacle):
+            if isinstance(ob, Plane):
+                rate = -(dx @ ob.normal)
+            else:
+                rate = elem_move
+            frac = jnp.minimum(frac, jnp.min(jnp.where((rate > 0) & jnp.isfinite(g), SAFETY * g / jnp.where(rate > 0, rate, 1.0), jnp.inf)))
+        if gaps.pairs:
+            i, j, on = pair_index
+            rate = elem_move[i] + elem_move[j]
+            g = gaps.pairs[0]
+            frac = jnp.minimum(frac, jnp.min(jnp.where(on & (rate > 0), SAFETY * g / jnp.where(rate > 0, rate, 1.0), jnp.inf)))
+        return frac
+
+    def advance(c):
+        t, _, k = c
+        dt = jnp.maximum(allowed(t), 0.0)
+        return jnp.minimum(1.0, t + dt), dt, k + 1
+
+    def going(c):
+        t, dt, k = c
+        # sliding along a contact advances by ~SAFETY gap / bound per iteration: go on
+        # until the move is certified whole, the advancement stalls, or the cap
+        return (t < 1.0) & (dt > STALL * jnp.maximum(t, 1e-3)) & (k < ADVANCE_ITERATIONS)
+
+    zero = jnp.zeros(())
+    t, _, _ = jax.lax.while_loop(going, advance, (zero, jnp.ones(()), jnp.zeros((), jnp.int32)))
+    # each advancement keeps (1 - SAFETY) of the gap it starts from; a move certified to 1
+    # is taken whole
+    return jnp.where(t >= 1.0, 1.0, SAFETY * t)
+
+
+class ContactReport(eqx.Module):
+    """The contact state of an equilibrium or a saved state.
+
+    Attributes:
+        min_gap: smallest surface gap over all checked pairs and obstacles [m] (exact
+            distances; ``inf`` where nothing is checked).
+        active_contacts: gaps inside ``d_hat`` (nodes, elements, pairs).
+        contact_force: (3,) vector sum of the obstacles' forces on the rod [N].
+        rod_contact_force: sum of the magnitudes of the self-contact normal forces [N].
+    """
+
+    min_gap: Float[Array, ""]
+    active_contacts: jax.Array
+    contact_force: Float[Array, "3"]
+    rod_contact_force: Float[Array, ""]
+
+    def to_json(self) -> dict:
+        gap = float(self.min_gap)
+        return {"min_gap": gap if np.isfinite(gap) else None, "active_contacts": int(self.active_contacts),
+                "contact_force": np.asarray(self.contact_force).tolist(),
+                "rod_contact_force": float(self.rod_contact_force)}
+
+
+@eqx.filter_jit
+def contact_report(rod: Rod, contact: Contact, X: Directors) -> ContactReport:
+    """`ContactReport` of a state ``X`` (N+1, 3, 3) of `rod` under `contact`."""
+    _, d_hat, kappa, _ = contact.settings(rod)
+    x = X[:, 0]
+    gaps = contact_gaps(rod, contact, x, exact=True)
+    all_gaps = [g for g, _ in gaps.obstacle] + ([gaps.pairs[0]] if gaps.pairs else [])
+    min_gap = jnp.min(jnp.concatenate([jnp.full(1, jnp.inf)] + all_gaps))
+    active = sum((jnp.sum(g < d_hat) for g in all_gaps), jnp.zeros((), jnp.int32))
+    no_self = _without_self(contact)
+    # the obstacles' force on the rod is minus the gradient of their barrier energy
+    force = -jnp.sum(jax.grad(lambda y: contact_energy(rod, no_self, X.at[:, 0].set(y)))(x), axis=0)
+    rod_force = jnp.zeros(())
+    if gaps.pairs:
+        mg = contact_gaps(rod, contact, x)
+        g, w = mg.pairs
+        db = jax.vmap(jax.grad(lambda gi: barrier(gi, d_hat)))(jnp.where(w > 0, g, d_hat))
+        rod_force = kappa * jnp.sum(jnp.where(w > 0, w * jnp.abs(db), 0.0))
+    return ContactReport(min_gap=min_gap, active_contacts=active, contact_force=force, rod_contact_force=rod_force)
+
+
+def check_feasible(rod: Rod, contact: Contact | None, X: Directors, what: str = "the initial state") -> None:
+    """Raise `ValueError` if a concrete state ``X`` has a gap <= 0 (an obstacle overlapping
+    the rod, or the rod interpenetrating itself)."""
+    if contact is None:
+        return
+    gaps = contact_gaps(rod, contact, jnp.asarray(X)[:, 0], exact=True)
+    for k, (ob, (g, _)) in enumerate(zip(contact.obstacles, gaps.obstacle)):
+        v = concrete(g)
+        if v is not None and np.min(v) <= 0:
+            kind = type(ob).__name__.lower()
+            raise ValueError(f"obstacles[{k}] ({kind}) overlaps {what}: its smallest gap is {float(np.min(v))!r} m "
+                             f"(node or element {int(np.argmin(v))})")
+    if gaps.pairs:
+        v = concrete(gaps.pairs[0])
+        if v is not None and np.min(v) <= 0:
+            i, j, _ = self_pairs(rod, contact.settings(rod)[3])
+            p = int(np.argmin(v))
+            raise ValueError(f"the rod interpenetrates itself in {what}: elements {int(i[p])} and {int(j[p])} "
+                             f"have gap {float(v[p])!r} m")

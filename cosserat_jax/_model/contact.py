@@ -1,0 +1,138 @@
+"""Contact geometry: distances between element segments and obstacles, and the IPC barrier.
+
+Each element is the segment between its two end centroids ``d0*`` with a tube of radius
+`contact_radius` around it, so the surface gap of two elements is the distance of their
+segments less the two radii.  The distances here are pure functions of the end points,
+vmapped by the callers over pairs; the barrier turns a gap into an energy density.
+
+The exact segment-segment distance is C^1 wherever its closest points are unique, which
+fails only for parallel segments whose projections overlap: there the closest points slide
+along the overlap and the distance has a kink in the relative angle (two ropes lying along
+each other).  `mollified_segment_distance` blends it, for nearly parallel segments, with
+the distance of the parallel pair (perpendicular separation and axial gap of the two
+intervals), which equals the exact distance at parallel and is smooth through it.  The blend
+weight is IPC's mollifier ``m(x) = 2 x/eps - x^2/eps^2`` (x < eps, else 1) of
+``x = |e_p x e_q|^2 / (|e_p|^2 |e_q|^2)``, the squared sine of their angle, so that away from
+``x = PARALLEL_EPS`` it is the exact distance and it is C^1 everywhere.
+"""
+
+import jax
+import jax.numpy as jnp
+
+# sin^2 of the angle below which two segments count as nearly parallel (angle < 1e-4 rad):
+# inside, the mollified and the exact distance differ by at most ~ angle x segment length
+PARALLEL_EPS = 1e-8
+
+
+def barrier(gap, d_hat):
+    """IPC's log barrier ``b(g) = -(g - d_hat)^2 ln(g / d_hat)`` for ``0 < g < d_hat``, zero
+    beyond ``d_hat`` and ``+inf`` at ``g <= 0`` [m^2].
+
+    C^2 at ``g = d_hat`` (``b = b' = b'' = 0`` there), infinite at zero gap: an energy
+    ``kappa b(g)`` keeps every state of finite energy free of interpenetration.
+    """
+    active = (gap > 0) & (gap < d_hat)
+    g = jnp.where(active, gap, 0.5 * d_hat)  # keeps the unused branch's derivative finite
+    b = jnp.where(active, -((g - d_hat) ** 2) * jnp.log(g / d_hat), 0.0)
+    return jnp.where(gap <= 0, jnp.inf, b)
+
+
+def point_segment_distance(x, a, b):
+    """Distance [m] of the point ``x`` (3,) from the segment ``[a, b]`` (C^1 in all three
+    away from zero distance: the closest point is unique)."""
+    e = b - a
+    t = jnp.clip(jnp.dot(x - a, e) / jnp.dot(e, e), 0.0, 1.0)
+    return _norm(x - a - t * e)
+
+
+def _norm(v):
+    # |v| with a finite derivative at v = 0 (never reached at a positive gap)
+    sq = jnp.dot(v, v)
+    safe = sq > 0
+    return jnp.where(safe, jnp.sqrt(jnp.where(safe, sq, 1.0)), 0.0)
+
+
+def segment_distance(p0, p1, q0, q1):
+    """Exact smallest distance [m] between the segments ``[p0, p1]`` and ``[q0, q1]`` (3,):
+    the minimum of ``|p(s) - q(t)|`` over the unit square, by clamped closest points
+    (Ericson, Real-Time Collision Detection, 5.1.9); for parallel segments, where the
+    minimiser need not be unique, the least of the four end-point distances (one of the
+    minimisers is an end point)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = jnp.dot(d1, d1), jnp.dot(d2, d2), jnp.dot(d2, r)
+    b, c = jnp.dot(d1, d2), jnp.dot(d1, r)
+    den = a * e - b * b
+    general = den > 1e-14 * a * e
+    s = jnp.clip((b * f - c * e) / jnp.where(general, den, 1.0), 0.0, 1.0)
+    t = (b * s + f) / e
+    # t outside [0, 1]: clamp it and recompute s for that end
+    t_c = jnp.clip(t, 0.0, 1.0)
+    s = jnp.where(t == t_c, s, jnp.clip((b * t_c - c) / a, 0.0, 1.0))
+    crossing = _norm(p0 + s * d1 - q0 - t_c * d2)
+    ends = jnp.min(jnp.stack([point_segment_distance(p0, q0, q1), point_segment_distance(p1, q0, q1),
+                              point_segment_distance(q0, p0, p1), point_segment_distance(q1, p0, p1)]))
+    return jnp.where(general, crossing, ends)
+
+
+def _mollifier(x, eps):
+    """IPC's C^1 step: 0 at x = 0, 1 (with zero slope) from x = eps on."""
+    return jnp.where(x < eps, (2.0 - x / eps) * x / eps, 1.0)
+
+
+def _parallel_distance(p0, p1, q0, q1):
+    """Distance of the two segments taken as parallel to their mean direction ``u``: the
+    separation of their midpoints normal to ``u`` and the gap between their intervals along
+    it (``sqrt(perp^2 + relu(|axial| - (l_p + l_q)/2)^2)``; equal to `segment_distance` for
+    parallel segments, smooth in the end points)."""
+    ep, eq = p1 - p0, q1 - q0
+    eq = jnp.where(jnp.dot(ep, eq) < 0, -eq, eq)  # the same sense (nearly parallel: no flip nearby)
+    u = ep / _norm(ep) + eq / _norm(eq)
+    u = u / _norm(u)
+    r = 0.5 * (q0 + q1) - 0.5 * (p0 + p1)
+    axial = jnp.dot(r, u)
+    perp = r - axial * u
+    half = 0.5 * (jnp.abs(jnp.dot(ep, u)) + jnp.abs(jnp.dot(eq, u)))
+    gap = jnp.maximum(jnp.abs(axial) - half, 0.0)
+    return jnp.sqrt(jnp.dot(perp, perp) + gap**2)
+
+
+def mollified_segment_distance(p0, p1, q0, q1, eps=PARALLEL_EPS):
+    """`segment_distance`, made C^1 through parallel configurations (module docstring):
+    equal to it where the squared sine of the segments' angle is at least `eps`."""
+    ep, eq = p1 - p0, q1 - q0
+    c = jnp.cross(ep, eq)
+    x = jnp.dot(c, c) / (jnp.dot(ep, ep) * jnp.dot(eq, eq))
+    m = _mollifier(x, eps)
+    exact = segment_distance(p0, p1, q0, q1)
+    near = x < eps
+    parallel = _parallel_distance(p0, p1, q0, q1)
+    return jnp.where(near, m * exact + (1.0 - m) * parallel, exact)
+
+
+def line_segment_distance(point, axis, a, b, eps=PARALLEL_EPS):
+    """Distance [m] of the segment ``[a, b]`` from the infinite line through `point` along
+    the unit vector `axis`, C^1 through a segment parallel to the line (the same mollifier:
+    there every point of the segment is equally far)."""
+    perp = lambda v: v - jnp.dot(v, axis) * axis
+    pa, pe = perp(a - point), perp(b - a)
+    e2 = jnp.dot(b - a, b - a)
+    x = jnp.dot(pe, pe) / e2  # sin^2 of the angle between segment and axis
+    general = x > 1e-14
+    s = jnp.clip(jnp.where(general, -jnp.dot(pa, pe) / jnp.where(general, jnp.dot(pe, pe), 1.0), 0.0), 0.0, 1.0)
+    exact = _norm(pa + s * pe)
+    parallel = _norm(pa + 0.5 * pe)
+    m = _mollifier(x, eps)
+    return jnp.where(x < eps, m * exact + (1.0 - m) * parallel, exact)
+
+
+def contact_radius(section) -> jax.Array:
+    """The radius [m] of the tube that stands for a section in contact: ``r`` for a circle,
+    the larger semi-axis for an ellipse, half the larger extent ``max(H, W)/2`` for a
+    rectangle or a general section.
+
+    For a rectangle this is exact where faces meet (contact in the plane of ``d1*`` or
+    ``d2*``: the paper's planar problems, cosseratbench's ropes) and lets a corner-on contact
+    overlap by at most ``(sqrt(2) - 1) max(H, W)/2``; give `Contact`'s ``radius`` (e.g. the
+    circumscribed ``sqrt(H^2 + W^2)/2``) for a strictly conservative tube.
+    """
+    return 0.5 * jnp.maximum(jnp.asarray(section.height), jnp.asarray(section.width))

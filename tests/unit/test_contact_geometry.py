@@ -1,0 +1,181 @@
+"""Contact geometry and barrier (issue 28): distances against independent formulas, the
+mollifier's smoothness through parallel segments, the barrier's derivatives against finite
+differences, and conservative advancement never crossing a gap."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import cosserat_jax as cj
+from cosserat_jax._contact import Contact, Cylinder, Plane, Sphere, contact_gaps, feasible_fraction
+from cosserat_jax._model.contact import (PARALLEL_EPS, barrier, line_segment_distance,
+                                         mollified_segment_distance, point_segment_distance, segment_distance)
+
+
+def _point_segment(x, a, b):
+    t = np.clip(np.dot(x - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+    return np.linalg.norm(x - a - t * (b - a))
+
+
+def _segment_segment_oracle(p0, p1, q0, q1):
+    """The minimum of a convex quadratic over the unit square: at the unconstrained
+    minimiser when it lies inside, else on an edge, i.e. an end point against the other
+    segment (four point-segment distances)."""
+    cands = [_point_segment(p0, q0, q1), _point_segment(p1, q0, q1),
+             _point_segment(q0, p0, p1), _point_segment(q1, p0, p1)]
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    A = np.array([[d1 @ d1, -d1 @ d2], [-d1 @ d2, d2 @ d2]])
+    if abs(np.linalg.det(A)) > 1e-12 * (d1 @ d1) * (d2 @ d2):
+        s, t = np.linalg.solve(A, [-d1 @ r, d2 @ r])
+        if 0 <= s <= 1 and 0 <= t <= 1:
+            cands.append(np.linalg.norm(p0 + s * d1 - q0 - t * d2))
+    return min(cands)
+
+
+def test_segment_distance_equals_the_candidate_minimum():
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(400, 4, 3))
+    # include touching-end and T configurations
+    pts[:50, 2] = pts[:50, 0] + 0.3 * rng.normal(size=(50, 3))
+    ours = np.asarray(jax.vmap(segment_distance)(*(jnp.asarray(pts[:, k]) for k in range(4))))
+    oracle = np.array([_segment_segment_oracle(*p) for p in pts])
+    # both are closed forms in float64: round-off of O(1) coordinates
+    np.testing.assert_allclose(ours, oracle, rtol=0, atol=1e-12)
+    # the mollified distance is the exact one wherever the segments are not nearly parallel
+    moll = np.asarray(jax.vmap(mollified_segment_distance)(*(jnp.asarray(pts[:, k]) for k in range(4))))
+    e1, e2 = pts[:, 1] - pts[:, 0], pts[:, 3] - pts[:, 2]
+    sin2 = np.sum(np.cross(e1, e2) ** 2, -1) / (np.sum(e1**2, -1) * np.sum(e2**2, -1))
+    away = sin2 > PARALLEL_EPS
+    assert away.sum() > 390
+    np.testing.assert_allclose(moll[away], oracle[away], rtol=0, atol=1e-12)
+
+
+def test_parallel_segments_exact_and_point_and_line_distances():
+    # parallel, overlapping: the perpendicular separation; collinear, apart: the end gap
+    p0, p1 = jnp.array([0.0, 0, 0]), jnp.array([1.0, 0, 0])
+    for q0, q1, d in (([0.3, 0.2, 0], [1.5, 0.2, 0], 0.2), ([2.0, 0, 0], [3.0, 0, 0], 1.0),
+                      ([1.5, 0.0, 0.4], [2.5, 0.0, 0.4], np.hypot(0.5, 0.4))):
+        q0, q1 = jnp.array(q0), jnp.array(q1)
+        assert float(segment_distance(p0, p1, q0, q1)) == pytest.approx(d, abs=1e-15)
+        assert float(mollified_segment_distance(p0, p1, q0, q1)) == pytest.approx(d, abs=1e-15)
+    rng = np.random.default_rng(1)
+    for x, a, b in rng.normal(size=(50, 3, 3)):
+        assert float(point_segment_distance(jnp.array(x), jnp.array(a), jnp.array(b))) == pytest.approx(
+            _point_segment(x, a, b), abs=1e-13)
+    # line-segment against a long segment on the line (the line's distance is the limit)
+    for pt, ax, a, b in rng.normal(size=(50, 4, 3)):
+        ax = ax / np.linalg.norm(ax)
+        far = _segment_segment_oracle(pt - 1e4 * ax, pt + 1e4 * ax, a, b)
+        assert float(line_segment_distance(jnp.array(pt), jnp.array(ax), jnp.array(a), jnp.array(b))) == \
+            pytest.approx(far, abs=1e-9)
+
+
+def _rotated_pair(phi):
+    """Two unit segments 0.2 apart, overlapping by half, the second turned by phi about
+    the axis normal to both: parallel at phi = 0, where the exact distance has a kink."""
+    c, s = jnp.cos(phi), jnp.sin(phi)
+    p0, p1 = jnp.array([0.0, 0, 0]), jnp.array([1.0, 0, 0])
+    mid = jnp.array([1.0, 0.2, 0])
+    half = 0.5 * jnp.array([c, s, 0.0])
+    return p0, p1, mid - half, mid + half
+
+
+def test_mollified_distance_is_c1_through_parallel_where_the_exact_one_is_not():
+    exact = jax.grad(lambda f: segment_distance(*_rotated_pair(f)))
+    moll = jax.grad(lambda f: mollified_segment_distance(*_rotated_pair(f)))
+    band = float(np.sqrt(PARALLEL_EPS))  # the nearly parallel band: |phi| < ~1e-4 rad
+    for ratio in (1e-1, 1e-2, 1e-3):
+        delta = ratio * band
+        jump_exact = float(exact(delta) - exact(-delta))
+        jump_moll = float(moll(delta) - moll(-delta))
+        # the exact distance's slope jumps by 0.5 (the end of the overlap, half a unit from
+        # the turn's centre, approaches on one side only), however small delta is
+        assert abs(jump_exact) == pytest.approx(0.5, rel=1e-2)
+        # the mollified slope is continuous: the kink is spread over the band, so its jump
+        # falls like (delta / band)^2 (the mollifier ~ 2 x / eps with x ~ phi^2)
+        assert abs(jump_moll) < 4 * ratio**2
+    # and its derivative is continuous at the band's edge sin^2 = PARALLEL_EPS as well
+    edge = float(np.arcsin(np.sqrt(PARALLEL_EPS)))
+    g_in, g_out = float(moll(edge * (1 - 1e-7))), float(moll(edge * (1 + 1e-7)))
+    assert abs(g_in - g_out) < 1e-4
+    # the full gradient (12 coordinates) is finite at exactly parallel segments
+    g = jax.grad(lambda q: mollified_segment_distance(q[0], q[1], q[2], q[3]))(jnp.stack(_rotated_pair(0.0)))
+    assert bool(jnp.all(jnp.isfinite(g)))
+
+
+def test_barrier_derivatives_match_finite_differences_and_vanish_at_d_hat():
+    d_hat = 1e-3
+    b = lambda g: barrier(g, d_hat)
+    db, d2b = jax.grad(b), jax.grad(jax.grad(b))
+    for g in (1e-6, 1e-5, 2e-4, 7e-4, 9.9e-4):
+        # central differences with h = 1e-6 g: truncation h^2 b'''/6 <= 1e-12 relative (b''' ~ 6/d_hat
+        # near d_hat, ~ d_hat^2/g^3 near 0) and round-off eps b/h <= 2e-9 relative
+        h = 1e-6 * g
+        fd1 = (b(g + h) - b(g - h)) / (2 * h)
+        fd2 = (db(g + h) - db(g - h)) / (2 * h)
+        assert float(db(g)) == pytest.approx(float(fd1), rel=1e-6)
+        assert float(d2b(g)) == pytest.approx(float(fd2), rel=1e-6)
+        assert float(b(g)) > 0 and float(db(g)) < 0 and float(d2b(g)) > 0
+    # C^2 at d_hat: value, slope and curvature all -> 0 from below, and are 0 above
+    below = d_hat * (1 - 1e-6)
+    assert abs(float(b(below))) < 1e-20 and abs(float(db(below))) < 1e-14 and abs(float(d2b(below))) < 1e-5
+    assert float(b(2 * d_hat)) == 0 and float(db(2 * d_hat)) == 0
+    # infinite at contact and beyond, with a finite (zero) derivative there
+    assert float(b(0.0)) == np.inf and float(b(-1e-3)) == np.inf
+    assert float(db(-1e-3)) == 0
+
+
+def _near_rod():
+    """A straight rod of 8 elements along z and one obstacle of each kind near it."""
+    ref = cj.straight_rod(8, 1.0, 0.02, 0.02)
+    rod = cj.make_rod(ref)
+    obstacles = (Plane([-0.03, 0, 0], [1, 0, 0]), Sphere([0.0, 0.06, 0.5], 0.04),
+                 Cylinder([0.05, 0.0, 0.0], [0, 1, 0], 0.03))
+    return rod, Contact(obstacles=obstacles, self_contact=True, d_hat=0.005)
+
+
+def test_conservative_advancement_never_crosses_a_gap():
+    rod, contact = _near_rod()
+    x0 = rod.reference.nodes[:, 0]
+    gaps0 = contact_gaps(rod, contact, x0, exact=True)
+    assert min(float(jnp.min(g)) for g, _ in gaps0.obstacle) > 0
+    rng = np.random.default_rng(2)
+    frac = jax.jit(lambda a, b: feasible_fraction(rod, contact, a, b))
+    min_gap = jax.jit(lambda x: jnp.min(jnp.concatenate(
+        [g for g, _ in contact_gaps(rod, contact, x, exact=True).obstacle]
+        + [contact_gaps(rod, contact, x, exact=True).pairs[0]])))
+    cut = 0
+    for k in range(40):
+        # large random moves (up to 10x the gaps), some folding the rod onto itself
+        dx = jnp.asarray(rng.normal(scale=0.05 * (1 + k % 4), size=x0.shape))
+        a = float(frac(x0, x0 + dx))
+        assert 0 < a <= 1
+        cut += a < 1
+        for t in np.linspace(0, a, 41):
+            assert float(min_gap(x0 + t * dx)) > 0
+    assert cut > 20  # most of the moves were cut
+    # a move away from everything is taken whole
+    away = jnp.zeros_like(x0).at[:, 0].set(0.001)
+    assert float(frac(x0, x0 + away)) == 1.0
+
+
+def test_contact_inputs_are_checked():
+    with pytest.raises(ValueError, match="plane normal"):
+        Plane([0, 0, 0], [0, 0, 0])
+    with pytest.raises(ValueError, match="sphere radius"):
+        Sphere([0, 0, 0], -1.0)
+    with pytest.raises(ValueError, match="cylinder axis"):
+        Cylinder([0, 0, 0], [0, 0, float("nan")], 1.0)
+    with pytest.raises(ValueError, match="friction must be finite and >= 0"):
+        Plane([0, 0, 0], [0, 0, 1], friction=-0.1)
+    with pytest.raises(ValueError, match="friction is not modelled yet"):
+        Plane([0, 0, 0], [0, 0, 1], friction=0.3)
+    with pytest.raises(ValueError, match="contact d_hat must be finite and > 0"):
+        Contact(d_hat=0.0)
+    with pytest.raises(TypeError, match="obstacles must be a tuple"):
+        Contact(obstacles=[Plane([0, 0, 0], [0, 0, 1])])
+    rod = cj.make_rod(cj.straight_rod(4, 1.0, 0.1, 0.1))
+    b = cj.Boundary.free(rod.reference).clamp(0).with_contact(Contact(obstacles=(Plane([0.02, 0, 0], [1, 0, 0]),)))
+    with pytest.raises(ValueError, match=r"obstacles\[0\] \(plane\) overlaps the start state"):
+        cj.solve_equilibrium(rod, b)
