@@ -1,0 +1,201 @@
+"""Equilibria in contact (issue 28): a heavy cantilever lying on a plane against the
+elastica shot by scipy, two legs pressed together by self-contact against one leg on the
+symmetry plane, Newton's iterates never leaving the feasible set, the obstacles' Hessian
+blocks against the probes, and implicit gradients through an equilibrium in contact."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import fsolve
+
+import cosserat_jax as cj
+from cosserat_jax._contact import contact_gaps
+from cosserat_jax._static.hessian import masked_probe_blocks, masked_tangent_blocks
+from cosserat_jax._static.scaling import masked_residual, masked_state, masked_unknowns
+from cosserat_jax._static.solve import choose_solver, default_solver, solve_arguments
+
+H = 0.01  # square section, L / H = 100: shear and extension are ~1e-4 corrections
+R_TUBE = H / 2
+DROP = 0.05  # the clamp's centre line above the floor's resting level [m]
+
+
+def heavy_elastica_on_floor(EI, q, h):
+    """Inextensible elastica of a heavy rod clamped level at height ``h`` over a frictionless
+    floor: from the touch-down point (``theta = M = 0``, reaction ``R``) to the clamp
+    (``theta = 0``, ``y = h``), shot on ``(R, ell)``; ``M' = (R - q s) cos(theta)``.
+    Returns the suspended length, ``R``, the clamp's vertical reaction and moment."""
+    def shot(p):
+        R, ell = p
+        rhs = lambda s, y: [np.cos(y[2]), np.sin(y[2]), y[3] / EI, (R - q * s) * np.cos(y[2])]
+        return solve_ivp(rhs, (0.0, ell), [0, 0, 0, 0], rtol=1e-12, atol=1e-14, dense_output=True)
+    ell0 = (72 * EI * h / q) ** 0.25  # the linear beam's suspended length
+    R, ell = fsolve(lambda p: shot(p).y[[2, 1], -1] - [0.0, h], [q * ell0 / 3, ell0], xtol=1e-13)
+    sol = shot((R, ell))
+    # height above the floor at arclength s from the clamp
+    height = lambda s: np.where(s < ell, sol.sol(np.clip(ell - s, 0, ell))[1], 0.0)
+    return dict(ell=ell, R=R, V0=q * ell - R, M0=sol.y[3, -1], height=height)
+
+
+def heavy_rod_on_plane(n, d_hat=1e-4):
+    ref = cj.straight_rod(n, 1.0, H, H)  # along e3; "up" is +x
+    rod = cj.make_rod(ref, k=0.1)
+    EI = float(cj.bending_stiffness(rod))
+    q = 72 * DROP / 0.6**4 * EI  # the linear beam would touch down at 0.6 m
+    g = q / (float(rod.density) * H * H)
+    contact = cj.Contact(obstacles=(cj.Plane([-(DROP + R_TUBE), 0, 0], [1, 0, 0]),), d_hat=d_hat)
+    b = cj.Boundary.free(ref).clamp(0).gravity([-g, 0, 0]).with_contact(contact)
+    return rod, b, contact, EI, q
+
+
+def test_heavy_cantilever_on_a_plane_matches_the_elastica():
+    rod, b, contact, EI, q = heavy_rod_on_plane(32)
+    sol = cj.solve_equilibrium(rod, b)
+    rep = cj.contact_report(rod, contact, sol.X)
+    assert bool(sol.converged) and float(rep.min_gap) > 0
+    x = np.asarray(sol.X[:, 0])
+    lying = x[-1, 0] + DROP  # the resting gap, where kappa |b'| balances the weight
+    assert 0 < lying < 1e-4
+    ref = heavy_elastica_on_floor(EI, q, DROP - lying)
+    reaction = cj.end_reactions(rod, b, sol.X)[0]
+    # Discretisation: 7e-3 at N = 16 in this comparison, second order -> ~2e-3 at N = 32
+    # (measured 4e-4); shear and extension ~1e-4; the barrier's smearing of the touch-down
+    # reaction over its d_hat = 1e-4 band, ~5e-5 (measured with d_hat = 1e-5).
+    assert reaction["force"][0] == pytest.approx(ref["V0"], rel=2e-3)
+    # (the clamp's moment on the rod turns it up, +y; the shooting's M is the internal one)
+    assert reaction["moment"][1] == pytest.approx(-ref["M0"], rel=2e-3)
+    floor = float(rep.contact_force[0])
+    assert floor == pytest.approx(q - ref["V0"], rel=2e-3)  # the part of the weight the floor carries
+    # the balance itself is exact: clamp + floor + weight = 0 (round-off and the 1e-10 residual)
+    assert reaction["force"][0] + floor == pytest.approx(q, rel=1e-9)
+    # the shape: the nodes' heights above the resting level against the elastica's (the
+    # same discretisation error, 2e-3 of the drop), and those past touch-down lie on the floor
+    s = np.linspace(0, 1, 33)
+    np.testing.assert_allclose(x[:, 0] + DROP - lying, ref["height"](s), atol=2e-3 * DROP)
+    assert np.all(np.abs(x[s > ref["ell"] + 0.05, 0] + DROP) < 1e-4)
+    assert int(rep.active_contacts) >= np.sum(s > ref["ell"] + 0.05)
+
+
+def test_newton_iterates_stay_feasible_where_plain_newton_would_not():
+    rod, b, contact, _, _ = heavy_rod_on_plane(8)
+    solver = choose_solver(b, None, "dense")
+    b_all, free, X0, scales, solver, *_ = solve_arguments(rod, b, solver)
+    args = (rod, b_all, jnp.asarray(1.0), scales, free)
+    fn = lambda u, a: (masked_residual(u, a), None)
+    gap = jax.jit(lambda u: jnp.min(contact_gaps(rod, contact, masked_state(b_all, scales, free, u, 1.0)[:, 0],
+                                                 exact=True).obstacle[0][0]))
+    u = masked_unknowns(b_all, scales, X0, 1.0)
+    # the full load at once from the straight rod: plain Newton's first step drops the rod
+    # through the floor (the linear beam sags 5x the clamp's height)
+    plain = default_solver(tangent="dense")
+    st = plain.init(fn, u, args, {}, jax.ShapeDtypeStruct(u.shape, u.dtype), None, frozenset())
+    y, st, _ = plain.step(fn, u, args, {}, st, frozenset())
+    assert float(gap(y - st.diff)) < 0
+    st = solver.init(fn, u, args, {}, jax.ShapeDtypeStruct(u.shape, u.dtype), None, frozenset())
+    step = jax.jit(lambda y, st: solver.step(fn, y, args, {}, st, frozenset())[:2])
+    y = u
+    for _ in range(200):
+        y, st = step(y, st)
+        assert float(gap(y)) > 0 and float(gap(y - st.diff)) > 0  # every iterate and the next
+        if float(jnp.max(jnp.abs(st.f))) < 1e-10:
+            break
+    assert float(jnp.max(jnp.abs(st.f))) < 1e-10
+    # the same equilibrium as the load-stepped solve
+    sol = cj.solve_equilibrium(rod, b)
+    X = masked_state(b_all, scales, free, y - st.diff, 1.0)[:9]
+    np.testing.assert_allclose(np.asarray(X), np.asarray(sol.X), atol=1e-9)
+
+
+def _hairpin(nl=12, nc=8, ell=0.3, rho=0.01):
+    """Two legs of length ell, 2 rho apart (centre lines), joined over the top by a half
+    circle: nodes (2 nl + nc + 1, 3)."""
+    z = np.linspace(0, ell, nl + 1)
+    phi = np.linspace(np.pi, 0, nc + 1)[1:-1]
+    arc = np.stack([rho + rho * np.cos(phi), 0 * phi, ell + rho * np.sin(phi)], 1)
+    return np.concatenate([np.stack([0 * z, 0 * z, z], 1), arc, np.stack([0 * z + 2 * rho, 0 * z, z[::-1]], 1)])
+
+
+def test_legs_pressed_together_by_self_contact_equal_one_leg_on_the_symmetry_plane():
+    nl, nc, ell, rho = 12, 8, 0.3, 0.01
+    pts = _hairpin(nl, nc, ell, rho)
+    d1 = np.tile([0, 1.0, 0], (len(pts), 1))
+    rod = cj.make_rod(cj.sampled_rod(pts, d1, H, H), k=0.1)
+    EI = float(cj.bending_stiffness(rod))
+    F = 24 * EI * rho / ell**2  # each leg alone would swing 2.4 rho: the tips meet at 0.5 rho
+    d_hat = 1e-4
+    contact = cj.Contact(self_contact=True, d_hat=d_hat)
+    b = cj.Boundary.free(rod.reference)
+    for i in range(nl, nl + nc + 1):  # the bend held: two cantilevers 2 rho apart
+        b = b.clamp(i)
+    # in plane: out of it the pressed tips slip past each other (the tangent has a negative
+    # eigenvalue there, which the load stepping stops at)
+    for i in range(rod.n_elements + 1):
+        b = b.fix(i, "d0", "y")
+    b = b.load(0, "d0", [F, 0, 0]).load(-1, "d0", [-F, 0, 0]).with_contact(contact)
+    sol = cj.solve_equilibrium(rod, b)
+    rep = cj.contact_report(rod, contact, sol.X)
+    assert bool(sol.converged) and int(sol.negative_eigenvalues) == 0 and float(rep.min_gap) > 0
+    # the mirror image: the right leg against the plane x = rho
+    leg = pts[nl + nc:]
+    rod2 = cj.make_rod(cj.sampled_rod(leg, d1[: len(leg)], H, H), k=0.1)
+    plane = cj.Contact(obstacles=(cj.Plane([rho, 0, 0], [1, 0, 0]),), d_hat=d_hat)
+    b2 = cj.Boundary.free(rod2.reference).clamp(0)
+    for i in range(rod2.n_elements + 1):
+        b2 = b2.fix(i, "d0", "y")
+    b2 = b2.load(-1, "d0", [-F, 0, 0]).with_contact(plane)
+    sol2 = cj.solve_equilibrium(rod2, b2)
+    rep2 = cj.contact_report(rod2, plane, sol2.X)
+    x, x2 = np.asarray(sol.X[:, 0]), np.asarray(sol2.X[:, 0])
+    # symmetric, and the legs' tips pressed together
+    np.testing.assert_allclose(x[: nl + 1, 0], 2 * rho - x[nl + nc:][::-1, 0], atol=1e-10)
+    assert x[-1, 0] - x[0, 0] - 2 * R_TUBE == pytest.approx(float(rep.min_gap), abs=1e-12)
+    # Each model's equilibrium gap lies in (0, d_hat) (their barriers weigh the contact
+    # differently): the shapes agree to d_hat, the contact forces to the tip stiffness
+    # 3 EI / ell^3 times d_hat
+    assert np.max(np.abs(x[nl + nc:] - x2)) < d_hat
+    assert float(rep.rod_contact_force) == pytest.approx(float(rep2.contact_force[0]),
+                                                         abs=3 * EI / ell**3 * d_hat)
+    # the leg carries the linear beam's tip force for its tip's swing rho - r (rotations
+    # ~2 %: nonlinear corrections ~1e-4) and the contact the rest
+    carried = 3 * EI * (rho - R_TUBE) / ell**3
+    assert float(rep.rod_contact_force) == pytest.approx(F - carried, rel=1e-2)
+
+
+def test_obstacle_hessian_blocks_equal_the_probes_in_contact():
+    ref = cj.straight_rod(8, 1.0, 0.02, 0.02)
+    rod = cj.make_rod(ref)
+    # a state touching all three (within d_hat = 0.01): sagged towards the plane and curved
+    X = ref.nodes.at[:, 0, 0].add(-0.02 * jnp.sin(jnp.linspace(0, jnp.pi, 9)))
+    obstacles = (cj.Plane([-0.035, 0, 0], [1, 0, 0]), cj.Sphere([0.0, 0.04, 0.5], 0.026),
+                 cj.Cylinder([0.024, 0.0, 0.9], [0, 1, 0], 0.015))
+    contact = cj.Contact(obstacles=obstacles, d_hat=0.01)
+    gaps = contact_gaps(rod, contact, X[:, 0], exact=True)
+    assert all(float(jnp.min(g)) < 0.01 for g, _ in gaps.obstacle)  # every one is active
+    b = cj.Boundary.free(ref).clamp(0).with_contact(contact)
+    b_all, free, _, scales, *_ = solve_arguments(rod, b, choose_solver(b, None, "dense"))
+    args = (rod, b_all, jnp.asarray(1.0), scales, free)
+    u = masked_unknowns(b_all, scales, X, 1.0)
+    K1, K2 = masked_tangent_blocks(u, args), masked_probe_blocks(u, args)
+    scale = float(jnp.max(jnp.abs(K1.diag)))
+    for a, c in ((K1.diag, K2.diag), (K1.upper, K2.upper)):
+        # two exact derivatives of one potential: round-off of the largest block entry
+        np.testing.assert_allclose(np.asarray(a), np.asarray(c), atol=1e-12 * scale)
+    assert float(jnp.max(jnp.abs(K1.diag[:, :3, :3] - masked_tangent_blocks(
+        u, (rod, b_all.with_contact(None), 1.0, scales, free)).diag[:, :3, :3]))) > 1e-6 * scale
+
+
+def test_implicit_gradient_through_an_equilibrium_in_contact():
+    rod, b, contact, _, _ = heavy_rod_on_plane(8)
+
+    def height(scale):
+        # a node hanging between the clamp and the touch-down point, under gravity x scale
+        bs = b.gravity(b.body_force * scale)
+        return cj.solve_equilibrium(rod, bs).X[3, 0, 0]
+
+    g = float(jax.grad(height)(jnp.asarray(1.0)))
+    h = 1e-4
+    fd = (float(height(1.0 + h)) - float(height(1.0 - h))) / (2 * h)
+    # central differences: O(h^2) ~ 1e-8 relative; the Newton tolerance (1e-10) over h ~ 1e-6
+    assert g == pytest.approx(fd, rel=1e-5)
+    assert g < 0  # heavier hangs lower
