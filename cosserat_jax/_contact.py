@@ -255,8 +255,37 @@ def contact_gaps(rod: Rod, contact: Contact, x: Float[Array, "nodes 3"], *, exac
     return ContactGaps(obstacle=tuple(out), pairs=pairs)
 
 
-def _barrier_sum(g, w, d_hat):
-    return jnp.sum(jnp.where(w > 0, w * barrier(jnp.where(w > 0, g, d_hat), d_hat), 0.0))
+def obstacle_terms(rod: Rod, contact: Contact) -> list:
+    """The obstacles' barrier energy as local terms: a list of ``(points, energy)`` with
+    ``points`` 1 (a plane's term per node) or 2 (a sphere's or cylinder's per element, its
+    two end centroids) and ``energy(p (points, 3), i) -> J`` the term of node or element
+    ``i``; their sum over all nodes or elements is the obstacles' part of `contact_energy`.
+    Local terms keep the tangent block tridiagonal and give the energy-momentum method a
+    discrete gradient per term."""
+    r, d_hat, kappa, _ = contact.settings(rod)
+    Le, w_node = _weights(rod)
+    terms = []
+    for ob in contact.obstacles:
+        if isinstance(ob, Plane):
+            def node(p, i, ob=ob):
+                on = w_node[i] > 0
+                g = jnp.where(on, ob.node_distances(p)[0] - r, d_hat)
+                return jnp.where(on, kappa * w_node[i] * barrier(g, d_hat), 0.0)
+            terms.append((1, node))
+        else:
+            def element(p, i, ob=ob):
+                on = Le[i] > 0
+                # a padding element is a zero-length segment: a well-posed stand-in instead
+                b = jnp.where(on, p[1], p[0] + jnp.array([1.0, 0.0, 0.0]))
+                g = jnp.where(on, ob.segment_distance(p[0], b) - r, d_hat)
+                return jnp.where(on, kappa * Le[i] * barrier(g, d_hat), 0.0)
+            terms.append((2, element))
+    return terms
+
+
+def local_points(x: Float[Array, "nodes 3"], points: int):
+    """The centroids of every node (points = 1: (N+1, 1, 3)) or element (2: (N, 2, 3))."""
+    return x[:, None] if points == 1 else jnp.stack([x[:-1], x[1:]], axis=1)
 
 
 def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Array, ""]:
@@ -264,12 +293,16 @@ def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Arr
     gap is <= 0; 0 without `contact`."""
     if contact is None:
         return jnp.zeros(())
-    _, d_hat, kappa, _ = contact.settings(rod)
-    gaps = contact_gaps(rod, contact, X[:, 0])
-    total = sum((_barrier_sum(g, w, d_hat) for g, w in gaps.obstacle), jnp.zeros(()))
-    if gaps.pairs:
-        total = total + _barrier_sum(*gaps.pairs, d_hat)
-    return kappa * total
+    x = X[:, 0]
+    total = jnp.zeros(())
+    for points, energy in obstacle_terms(rod, contact):
+        p = local_points(x, points)
+        total = total + jnp.sum(jax.vmap(energy)(p, jnp.arange(p.shape[0])))
+    if contact.self_contact:
+        _, d_hat, kappa, _ = contact.settings(rod)
+        g, w = contact_gaps(rod, contact, x).pairs
+        total = total + kappa * jnp.sum(jnp.where(w > 0, w * barrier(jnp.where(w > 0, g, d_hat), d_hat), 0.0))
+    return total
 
 
 def _without_self(contact: Contact) -> Contact:
@@ -281,22 +314,16 @@ def obstacle_hessians(rod: Rod, contact: Contact, X: Directors):
     """Hessians of the obstacles' barrier energy [J/m^2]: per node (N+1, 3, 3) (planes) and
     per element (N, 6, 6) in ``(x_I, x_{I+1})`` (spheres, cylinders): the terms it adds to
     the block-tridiagonal tangent (self-contact couples distant nodes and adds none here)."""
-    r, d_hat, kappa, _ = contact.settings(rod)
-    Le, w_node = _weights(rod)
-    real = ~rod.reference.elements.inert
     x = X[:, 0]
     H_node = jnp.zeros((x.shape[0], 3, 3))
     H_elem = jnp.zeros((x.shape[0] - 1, 6, 6))
-    b = lambda g: barrier(g, d_hat)
-    for ob in contact.obstacles:
-        if isinstance(ob, Plane):
-            h = jax.vmap(jax.hessian(lambda xn: b(ob.node_distances(xn[None])[0] - r)))(x)
-            H_node = H_node + kappa * w_node[:, None, None] * h
+    for points, energy in obstacle_terms(rod, contact):
+        p = local_points(x, points)
+        h = jax.vmap(jax.hessian(energy))(p, jnp.arange(p.shape[0])).reshape(p.shape[0], 3 * points, 3 * points)
+        if points == 1:
+            H_node = H_node + h
         else:
-            a, c = _element_segments(x, real)
-            pair = jnp.concatenate([a, c], axis=1)
-            h = jax.vmap(jax.hessian(lambda p: b(ob.segment_distance(p[:3], p[3:]) - r)))(pair)
-            H_elem = H_elem + kappa * jnp.where(real, Le, 0.0)[:, None, None] * jnp.where(real[:, None, None], h, 0.0)
+            H_elem = H_elem + h
     return H_node, H_elem
 
 

@@ -49,6 +49,7 @@ import optimistix as optx
 from jaxtyping import Array, Float, Int
 
 from .._boundary import rotation_matrix
+from .._contact import feasible_fraction, local_points, obstacle_terms
 from .._custom_types import Directors
 from .._mass import local_mass_blocks, mass_operator
 from .._misc.linalg import det3
@@ -201,16 +202,18 @@ class _StepNewton(optx.AbstractRootFinder):
     Attributes:
         rtol, atol: tolerances on the correction.
         blocks: ``(x, args) -> TangentBlocks`` of the residual (static).
+        limit: ``(x, x_next, args) -> alpha``, the fraction of each correction taken (contact).
     """
 
     rtol: float
     atol: float
     blocks: Callable = eqx.field(static=True)
     norm: Callable = eqx.field(static=True, default=optx.max_norm)
+    limit: Callable | None = eqx.field(static=True, default=None)  # `BlockNewton`'s step limit
 
     @property
     def _newton(self):
-        return BlockNewton(rtol=self.rtol, atol=self.atol, blocks=self.blocks, norm=self.norm)
+        return BlockNewton(rtol=self.rtol, atol=self.atol, blocks=self.blocks, norm=self.norm, limit=self.limit)
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
         inner = self._newton.init(fn, y, args, options, f_struct, aux_struct, tags)
@@ -236,10 +239,14 @@ class _StepNewton(optx.AbstractRootFinder):
         return y, aux, {}
 
 
-def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes, blocks=None):
+def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes, blocks=None, limit=None, start=None):
     """Solve ``residual(x, args) = 0`` (``(9 n,) -> (9 n,)``, with aux) by `_StepNewton`
     on its exact block tangent: ``blocks(x, args)`` when given, else 27 coloured JVPs of the
-    residual.  Returns ``(x, aux at x, iterations, converged)``."""
+    residual.  With ``limit`` (contact) each correction, and the move from ``start`` (the
+    step's initial state) to the predictor ``x0``, is shortened to keep the gaps positive.
+    Returns ``(x, aux at x, iterations, converged)``."""
+    if limit is not None:
+        x0 = start + limit(start, x0, args) * (x0 - start)
 
     def probe_blocks(x, a):
         jvp = lambda t: jax.jvp(lambda z: residual(z, a)[0], (x,), (t,))[1]
@@ -248,7 +255,7 @@ def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes, blocks=None)
 
     blocks = probe_blocks if blocks is None else blocks
 
-    solver = _StepNewton(rtol=tol, atol=tol, blocks=blocks)
+    solver = _StepNewton(rtol=tol, atol=tol, blocks=blocks, limit=limit)
     linear = BlockTridiagonal(free_index=jnp.arange(x0.shape[0]), mask=(False,) * x0.shape[0], n_nodes=n_nodes)
     sol = optx.root_find(residual, solver, x0, args=args, has_aux=True, max_steps=max_iterations, throw=False,
                          adjoint=optx.ImplicitAdjoint(linear_solver=linear))
@@ -407,9 +414,11 @@ def _newmark_step(terms: MechanicalTerm, coefficients, tol, max_iterations, t0, 
 
     args = (terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row))
     x0 = _predictor(terms, u, v, t0, h)
+    limit = _alpha_limit if terms.problem.boundary.contact is not None else None
     x, (a1, v1, rate), its, ok = _newton_solve(_alpha_residual, x0, args, tol, max_iterations,
                                                 terms.problem.boundary.n_nodes,
-                                                blocks=_alpha_blocks if _hessian_tangent(terms.problem) else None)
+                                                blocks=_alpha_blocks if _hessian_tangent(terms.problem) else None,
+                                                limit=limit, start=_scaled(terms, u))
     u1 = terms.free_part(x * terms.scale)
     return (u1, terms.free_part(v1), e + h * rate), terms.free_part(a1), its, ok
 
@@ -464,6 +473,29 @@ class TripleJump(AbstractMechanicalSolver):
         carry = (t0, y0, state.a, jnp.zeros((), jnp.int32), jnp.asarray(True))
         (_, y, a, its, ok), _ = jax.lax.scan(substep, carry, gs)
         return y, a, its, ok
+
+
+def _scaled(terms: MechanicalTerm, u):
+    """Padded free components ``u`` as the steps' scaled unknowns (0 at the prescribed)."""
+    return jnp.where(terms.free, u / terms.scale, 0.0)
+
+
+def _feasible(terms: MechanicalTerm, t, x, x_next):
+    """`feasible_fraction` of the step's move ``x -> x_next`` (scaled unknowns) at time ``t``."""
+    problem = terms.problem
+    X0 = problem.X(terms.free_part(x * terms.scale), t)
+    X1 = problem.X(terms.free_part(x_next * terms.scale), t)
+    return feasible_fraction(problem.rod, problem.boundary.contact, X0[:, 0], X1[:, 0])
+
+
+def _alpha_limit(x, x_next, args):
+    terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row) = args
+    return _feasible(terms, ta + af * h, x, x_next)
+
+
+def _energy_momentum_limit(x, x_next, args):
+    terms, (u, v, Xa, t0, tm, h, row) = args
+    return _feasible(terms, t0 + h, x, x_next)
 
 
 def _alpha_residual(x, args):
@@ -590,6 +622,34 @@ def discrete_gradient(rod: Rod, Xa: Directors, Xb: Directors) -> Directors:
     return pullback(t)[0]
 
 
+def contact_discrete_gradient(rod: Rod, contact, Xa: Directors, Xb: Directors) -> Directors:
+    """The discrete gradient of the obstacles' barrier energy between two states: for each
+    local term ``V`` (`obstacle_terms`, of one node's or one element's centroids ``p``)
+    Gonzalez's (1996) midpoint rule ``g = dV(m) + (V(p_b) - V(p_a) - dV(m) . dp) dp / |dp|^2``,
+    so that ``sum(g * (Xb - Xa)) = V(Xb) - V(Xa)`` exactly, term by term (``dV(m)`` where a
+    term's points did not move); zero without contact."""
+    if contact is None:
+        return jnp.zeros_like(Xa)
+
+    def term_gradient(energy):
+        def one(pa, pb, i):
+            V = lambda p: energy(p, i)
+            dp = pb - pa
+            gm = jax.grad(V)(0.5 * (pa + pb))
+            dd = jnp.sum(dp * dp)
+            moved = dd > 1e-28 * (1.0 + jnp.sum(pa * pa))
+            corr = (V(pb) - V(pa) - jnp.sum(gm * dp)) / jnp.where(moved, dd, 1.0)
+            return jnp.where(moved, gm + corr * dp, gm)
+        return one
+
+    g = jnp.zeros_like(Xa[:, 0])
+    for points, energy in obstacle_terms(rod, contact):
+        pa, pb = local_points(Xa[:, 0], points), local_points(Xb[:, 0], points)
+        gk = jax.vmap(term_gradient(energy))(pa, pb, jnp.arange(pa.shape[0]))
+        g = g + gk[:, 0] if points == 1 else g.at[:-1].add(gk[:, 0]).at[1:].add(gk[:, 1])
+    return jnp.zeros_like(Xa).at[:, 0].set(g)
+
+
 class EnergyMomentum(AbstractMechanicalSolver):
     """The energy-momentum method: midpoint inertia with the discrete gradient of
     `discrete_gradient` (after Simo and Tarnow 1992, Gonzalez 2000), second order, implicit.
@@ -601,7 +661,9 @@ class EnergyMomentum(AbstractMechanicalSolver):
     and a free rod's linear and angular momenta to round-off, at any step size; with
     damping the mechanical energy falls by exactly the dissipation of the step.  Fixed
     constraints only (the prescribed components and frames may not move in time), and dead
-    loads only (an end moment's work is not a function of the element metric).
+    loads only (an end moment's work is not a function of the element metric).  A
+    boundary's `Contact` (obstacles) enters by the midpoint discrete gradient of its
+    barrier (`contact_discrete_gradient`), so the energy stays conserved through impacts.
 
     Attributes:
         tol: Newton tolerance on the scaled correction (default 1e-10; the energy error of
@@ -624,8 +686,9 @@ class EnergyMomentum(AbstractMechanicalSolver):
         Xa = problem.X(y0[0], t0)
         args = (terms, (u, v, Xa, t0, tm, h, row))
         x0 = _predictor(terms, u, v, t0, h)
+        limit = _energy_momentum_limit if problem.boundary.contact is not None else None
         x, (v1, rate), its, ok = _newton_solve(_energy_momentum_residual, x0, args, self.tol, self.max_iterations,
-                                               problem.boundary.n_nodes)
+                                               problem.boundary.n_nodes, limit=limit, start=_scaled(terms, u))
         u1 = terms.free_part(x * terms.scale)
         return (u1, terms.free_part(v1), e + h * rate), state.a, its, ok
 
@@ -638,6 +701,7 @@ def _energy_momentum_residual(x, args):
     Xb = problem.X(terms.free_part(u1), t0)
     _, Xdot, _ = problem.X_and_rate(terms.free_part(um), terms.free_part(vm), tm)
     f_d, rate = dissipative_forces(problem, 0.5 * (Xa + Xb), Xdot)
-    f = problem.load(tm) * terms.f_ext - discrete_gradient(problem.rod, Xa, Xb) - f_d
+    f = (problem.load(tm) * terms.f_ext - discrete_gradient(problem.rod, Xa, Xb)
+         - contact_discrete_gradient(problem.rod, problem.boundary.contact, Xa, Xb) - f_d)
     r = (2.0 / (h * h) * terms.mass_times(tm, u1 - u - h * v) - to_local(problem, tm, f)) / row
     return jnp.where(terms.free, r, x), (2.0 * vm - v, rate)

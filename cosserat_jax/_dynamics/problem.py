@@ -26,6 +26,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._boundary import Boundary, moment_work, rotation_matrix
+from .._contact import contact_energy
 from .._custom_types import Directors
 from .._damping import Damping, Rayleigh, damping_forces, dissipation_rate, rayleigh_forces
 from .._mass import local_mass_blocks, mass_operator
@@ -342,7 +343,10 @@ def local_forces(problem: _Problem, f_ext_unit, t, u, v):
     """
     rod = problem.rod
     X, Xdot, c = problem.X_and_rate(u, v, t)
-    energy, f_int = jax.value_and_grad(strain_energy, argnums=1)(rod, X)
+    # the barrier of the boundary's `Contact` is part of the potential: its forces act with
+    # the elastic ones (+inf energy, hence NaN forces, at a gap <= 0)
+    energy, f_int = jax.value_and_grad(
+        lambda Y: strain_energy(rod, Y) + contact_energy(rod, problem.boundary.contact, Y))(X)
     # the end moments' couples are the gradient of their work at the current X (it is
     # nonlinear: the couples turn with the section); `f_ext_unit` holds the linear loads
     f_moment = jax.grad(moment_work, argnums=2)(rod.reference.nodes, problem.boundary.moments, X)

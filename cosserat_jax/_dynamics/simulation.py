@@ -17,6 +17,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from .._boundary import Boundary
+from .._contact import check_feasible, contact_energy
 from .._custom_types import Directors
 from .._damping import Damping, Rayleigh
 from .._misc.validate import check_positive, concrete, require_x64
@@ -55,9 +56,10 @@ class Trajectory(eqx.Module):
         kinetic: (n,) kinetic energy (11a) [J].
         strain: (n,) strain energy [J].
         load_potential: (n,) ``-W_ext(X)`` of the dead loads and body force at ``load(t)`` [J].
+        contact_energy: (n,) the barrier energy of the boundary's `Contact` (0 without) [J].
         dissipated: (n,) energy dissipated since t0 (integral of (39)) [J].
-        total: (n,) ``kinetic + strain + load_potential + dissipated``: constant for
-            constant loads and no prescribed motion.
+        total: (n,) ``kinetic + strain + load_potential + contact_energy + dissipated``:
+            constant for constant loads and no prescribed motion.
         momentum: (n, 3) linear momentum [kg m/s].
         angular_momentum: (n, 3) angular momentum about the origin (7) [kg m^2/s].
         saved: (n,) rows that were reached.
@@ -78,6 +80,7 @@ class Trajectory(eqx.Module):
     kinetic: Float[Array, " n"]
     strain: Float[Array, " n"]
     load_potential: Float[Array, " n"]
+    contact_energy: Float[Array, " n"]
     dissipated: Float[Array, " n"]
     total: Float[Array, " n"]
     momentum: Float[Array, "n 3"]
@@ -108,9 +111,10 @@ def _diagnostics(problem: _Problem, t, u, v, e):
     kin = kinetic_energy(rod, Xdot)
     se = strain_energy(rod, X)
     lp = -external_work(rod, b, X, problem.load(t))
+    ce = contact_energy(rod, b.contact, X)
     return dict(
-        X=X, V=Xdot, kinetic=kin, strain=se, load_potential=lp, dissipated=e,
-        total=kin + se + lp + e, momentum=linear_momentum(rod, Xdot),
+        X=X, V=Xdot, kinetic=kin, strain=se, load_potential=lp, contact_energy=ce, dissipated=e,
+        total=kin + se + lp + ce + e, momentum=linear_momentum(rod, Xdot),
         angular_momentum=angular_momentum(rod, X, Xdot),
     )
 
@@ -443,6 +447,13 @@ def simulate(
             # metric); an end moment's work is not, so energy would not be conserved
             raise ValueError("EnergyMomentum integrates dead loads only; the boundary has end moments "
                              "(GeneralizedAlpha takes them)")
+    contact = boundary.contact
+    if contact is not None:
+        check_feasible(rod, contact, X0, "the initial state X0")
+        if contact.self_contact and implicit:
+            raise ValueError(f"{type(solver).__name__} solves its steps with a block-tridiagonal tangent, and "
+                             "self-contact couples distant nodes: use solver=diffrax.Tsit5() (obstacles alone "
+                             "work with every integrator)")
     if (symplectic or implicit) and dt0 is None:
         raise ValueError(f"dt0 is required for the fixed-step {type(solver).__name__}")
     if symplectic and problem.rayleigh_damped:
