@@ -148,7 +148,9 @@ class Contact(eqx.Module):
 
     Attributes:
         obstacles: a tuple of `Plane`, `Sphere`, `Cylinder`.
-        self_contact: whether elements of the rod that are not neighbours repel (static).
+        self_contact: whether elements of a rod that are not neighbours repel (static).
+        between_rods: whether elements of different rods of a `RodSystem` repel (static;
+            `join_rods` sets it).
         d_hat: the barrier's activation distance [m] (default ``r / 10``).
         stiffness: the barrier's ``kappa`` [N/m^2] (default ``E I / (L^3 d_hat)``).
         radius: the tube radius ``r`` [m] (default `contact_radius` of the section).
@@ -158,6 +160,7 @@ class Contact(eqx.Module):
 
     obstacles: tuple = ()
     self_contact: bool = eqx.field(static=True, default=False)
+    between_rods: bool = eqx.field(static=True, default=False)
     d_hat: Float[Array, ""] | None = None
     stiffness: Float[Array, ""] | None = None
     radius: Float[Array, ""] | None = None
@@ -170,6 +173,12 @@ class Contact(eqx.Module):
             value = getattr(self, name)
             if value is not None:
                 check_positive(f"contact {name}", value)
+
+    @property
+    def pairs(self) -> bool:
+        """Whether element pairs are checked (self-contact or contact between rods): the
+        tangent then couples nodes that are not neighbours."""
+        return self.self_contact or self.between_rods
 
     def settings(self, rod: Rod):
         """``(r, d_hat, kappa, exclude)`` for `rod` (the defaults filled in)."""
@@ -196,16 +205,22 @@ def _weights(rod: Rod):
 _FAR = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 10.0, 1.0]])
 
 
-def self_pairs(rod: Rod, exclude):
-    """The element pairs ``(i, j)`` (i < j - 1, static) and which of them self-contact
-    checks: both real (not padding), at least `exclude` apart in reference arclength."""
+def self_pairs(rod: Rod, exclude, *, within: bool = True, across: bool = False):
+    """The element pairs ``(i, j)`` (i < j - 1, static) and which of them contact checks:
+    both real (not padding or the links of a `RodSystem`), and either of one rod and at
+    least `exclude` apart in reference arclength (`within`) or of two rods (`across`).
+    The rods of a joined system are the runs of real elements between inert ones."""
     n = rod.n_elements
     i, j = np.triu_indices(n, k=2)
     Le, _ = _weights(rod)
     s = jnp.concatenate([jnp.zeros(1), jnp.cumsum(Le)])
     between = s[j] - s[i + 1]
-    real = ~rod.reference.elements.inert
-    return i, j, real[i] & real[j] & (between >= exclude)
+    inert = rod.reference.elements.inert
+    real = ~inert
+    rod_id = jnp.cumsum(inert.astype(jnp.int32))
+    same = rod_id[i] == rod_id[j]
+    checked = jnp.where(same, within & (between >= exclude), across)
+    return i, j, real[i] & real[j] & checked
 
 
 def _pair_distances(x, i, j, on, distance):
@@ -248,8 +263,8 @@ def contact_gaps(rod: Rod, contact: Contact, x: Float[Array, "nodes 3"], *, exac
             w = Le
         out.append((g, w))
     pairs = ()
-    if contact.self_contact:
-        i, j, on = self_pairs(rod, exclude)
+    if contact.pairs:
+        i, j, on = self_pairs(rod, exclude, within=contact.self_contact, across=contact.between_rods)
         d = _pair_distances(x, i, j, on, segment_distance if exact else mollified_segment_distance)
         pairs = (jnp.where(on, d - 2.0 * r, jnp.inf), jnp.where(on, 0.5 * (Le[i] + Le[j]), 0.0))
     return ContactGaps(obstacle=tuple(out), pairs=pairs)
@@ -298,7 +313,7 @@ def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Arr
     for points, energy in obstacle_terms(rod, contact):
         p = local_points(x, points)
         total = total + jnp.sum(jax.vmap(energy)(p, jnp.arange(p.shape[0])))
-    if contact.self_contact:
+    if contact.pairs:
         _, d_hat, kappa, _ = contact.settings(rod)
         g, w = contact_gaps(rod, contact, x).pairs
         total = total + kappa * jnp.sum(jnp.where(w > 0, w * barrier(jnp.where(w > 0, g, d_hat), d_hat), 0.0))
@@ -306,7 +321,7 @@ def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Arr
 
 
 def _without_self(contact: Contact) -> Contact:
-    return Contact(obstacles=contact.obstacles, self_contact=False, d_hat=contact.d_hat,
+    return Contact(obstacles=contact.obstacles, self_contact=False, between_rods=False, d_hat=contact.d_hat,
                    stiffness=contact.stiffness, radius=contact.radius, exclude=contact.exclude)
 
 
@@ -346,7 +361,8 @@ def feasible_fraction(rod: Rod, contact: Contact | None, x0: Float[Array, "nodes
     r, _, _, exclude = contact.settings(rod)
     move = jnp.linalg.norm(dx, axis=-1)
     elem_move = jnp.where(real, jnp.maximum(move[:-1], move[1:]), 0.0)
-    pair_index = self_pairs(rod, exclude) if contact.self_contact else None
+    pair_index = (self_pairs(rod, exclude, within=contact.self_contact, across=contact.between_rods)
+                  if contact.pairs else None)
 
     def allowed(t):
         # the fraction of the remaining move (1 - t) each gap allows from x0 + t dx
@@ -443,7 +459,8 @@ def check_feasible(rod: Rod, contact: Contact | None, X: Directors, what: str = 
     if gaps.pairs:
         v = concrete(gaps.pairs[0])
         if v is not None and np.min(v) <= 0:
-            i, j, _ = self_pairs(rod, contact.settings(rod)[3])
+            i, j, _ = self_pairs(rod, contact.settings(rod)[3], within=contact.self_contact,
+                                 across=contact.between_rods)
             p = int(np.argmin(v))
-            raise ValueError(f"the rod interpenetrates itself in {what}: elements {int(i[p])} and {int(j[p])} "
-                             f"have gap {float(v[p])!r} m")
+            raise ValueError(f"elements {int(i[p])} and {int(j[p])} interpenetrate in {what} (self-contact or "
+                             f"contact between rods): their gap is {float(v[p])!r} m")

@@ -450,10 +450,10 @@ def simulate(
     contact = boundary.contact
     if contact is not None:
         check_feasible(rod, contact, X0, "the initial state X0")
-        if contact.self_contact and implicit:
+        if contact.pairs and implicit:
             raise ValueError(f"{type(solver).__name__} solves its steps with a block-tridiagonal tangent, and "
-                             "self-contact couples distant nodes: use solver=diffrax.Tsit5() (obstacles alone "
-                             "work with every integrator)")
+                             "self-contact and contact between rods couple distant nodes: use solver=diffrax.Tsit5() "
+                             "(obstacles alone work with every integrator)")
     if (symplectic or implicit) and dt0 is None:
         raise ValueError(f"dt0 is required for the fixed-step {type(solver).__name__}")
     if symplectic and problem.rayleigh_damped:

@@ -19,7 +19,19 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
      ["loads": {["end_force": [fx, fy, fz]], ["end_moment": [mx, my, mz]],
                 ["gravity": [gx, gy, gz]]}],
      ["load_steps": 10],
+     ["obstacles": [OBSTACLE, ...]],
+     ["contact": {["self": false], ["d_hat": r/10], ["stiffness": E I/(L^3 d_hat)],
+                  ["radius": contact_radius], ["friction": 0]}],
      ["dynamics": DYNAMICS]}                    read by `simulate FILE` only
+
+    OBSTACLE = {"kind": "plane", "point": [x, y, z], "normal": [nx, ny, nz], ["friction": 0]}
+             | {"kind": "sphere", "center": [x, y, z], "radius": R, ["friction": 0]}
+             | {"kind": "cylinder", "point": [x, y, z], "axis": [ax, ay, az], "radius": R, ["friction": 0]}
+
+    Several rods: {"rods": [ROD, ...], ["obstacles"], ["contact"], ["load_steps"]}, each ROD
+    the keys geometry, section, material, [constants], elements, ends, [loads] of one rod
+    (one material, density, section and gravity for all: `join_rods`); the rods repel each
+    other.  (``joints`` and ``dynamics`` with several rods are refused: not modelled yet.)
 
     DYNAMICS = {"t1": T, "dt": h,                final time, the step (first step if adaptive) [s]
                 ["method": "auto"],              "auto" | "generalized-alpha" | "energy-conserving"
@@ -61,6 +73,13 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
   ``rotation`` is a rigid rotation about the first node.  Every load is scaled by the
   history's factor (default 1).
 
+* ``obstacles``, ``contact`` (`Contact`, issue 28): rigid obstacles and self-contact by a
+  barrier in the potential; lengths in m, ``stiffness`` in N/m^2.  ``friction`` is accepted
+  only as 0 (friction is not modelled yet).  An obstacle overlapping the file's geometry,
+  or a rod interpenetrating itself or another, is an error.  ``solve`` reports
+  ``min_gap`` [m], ``active_contacts``, ``contact_force`` [N] and ``rod_contact_force``
+  [N]; with several rods also ``rods: [{"tip", "centerline"}, ...]``.
+
 Unknown keys are rejected, and every error names its key path (`ProblemFileError`).
 """
 
@@ -75,6 +94,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._boundary import Boundary
+from .._contact import Contact, Cylinder, Plane, Sphere, check_feasible, contact_report
 from .._damping import Damping
 from .._dynamics import METHODS, ClampedMotion, GeneralizedAlpha, PiecewiseLinear, simulate, solver_named
 from .._dynamics.simulation import _method_name, resolve_solver
@@ -87,6 +107,7 @@ from .._model.section import Section
 from .._postprocess import end_reactions, section_forces
 from .._solution import StaticSolution
 from .._solver.load_stepping import LoadStepping
+from .._system import join_rods
 from .._static import solve_equilibrium
 from ._record import StreamingRecord
 
@@ -102,7 +123,8 @@ __all__ = [
 
 ENDS = ("clamped", "pinned", "free")
 """The end conditions a problem file accepts for ``ends.start`` and ``ends.end``."""
-_TOP = {"geometry", "section", "material", "constants", "elements", "ends", "loads", "load_steps", "dynamics"}
+_TOP = {"geometry", "section", "material", "constants", "elements", "ends", "loads", "load_steps", "dynamics",
+        "obstacles", "contact"}
 _DYNAMICS = {"method", "rho_inf", "save_dt", "save_times", "initial_velocity", "load_history", "damping", "start"}
 _REQUIRED_TOP = {"geometry", "section", "material", "elements", "ends"}
 _GEOMETRY = {"straight": ({"length"}, set()), "arc": ({"radius", "angle_deg"}, {"plane"}),
@@ -163,6 +185,7 @@ class Problem(eqx.Module):
     load_steps: int
     spec: dict
     dynamics: dict | None = None  # the parsed ``dynamics`` block (`_dynamics_settings`)
+    rods: tuple = eqx.field(static=True, default=())  # several rods: each one's (first, stop) nodes
 
 
 def _samples(geo, base):
@@ -291,10 +314,9 @@ def _material(mat):
                         _number(mat["nu"], "material.nu", low=-1.0, high=0.5))
 
 
-def parse_problem(spec: dict, base=None) -> Problem:
-    """Build a `Problem` from a parsed problem file (a dict); raises `ProblemFileError`.
-    ``base``: folder for relative sample-file paths."""
-    _object(spec, "(top level)", _REQUIRED_TOP, _TOP - _REQUIRED_TOP)
+def _rod_spec(spec: dict, base, top: bool):
+    """``(rod, boundary, motions, loads)`` of one rod's keys (the top level of a one-rod
+    file, or an entry of ``rods``)."""
     section = _section(spec["section"])
     n = _integer(spec["elements"], "elements", 1)
     reference = _reference(spec["geometry"], section, n, base)
@@ -320,11 +342,89 @@ def parse_problem(spec: dict, base=None) -> Problem:
         b = b.moment(-1, _vector(loads["end_moment"], "loads.end_moment"))
     if "gravity" in loads:
         b = b.gravity(_vector(loads["gravity"], "loads.gravity"))
+    return rod, b, motions, loads
+
+
+def _in_rod(k: int, fn, *a):
+    """``fn(*a)`` with the key paths of its errors under ``rods[k]``."""
+    try:
+        return fn(*a)
+    except ProblemFileError as e:
+        raise ProblemFileError(str(e).replace("problem file: ", f"problem file: rods[{k}].", 1)) from None
+
+
+_OBSTACLES = {"plane": ({"point", "normal"}, Plane), "sphere": ({"center", "radius"}, Sphere),
+              "cylinder": ({"point", "axis", "radius"}, Cylinder)}
+
+
+def _friction(value, path):
+    mu = _number(value, path)
+    if mu < 0:
+        _fail(path, f"expected a number >= 0, got {value!r}")
+    if mu > 0:
+        _fail(path, f"friction is not modelled yet: only 0 (frictionless) is accepted, got {value!r}")
+    return mu
+
+
+def _obstacles(items) -> tuple:
+    if not isinstance(items, list):
+        _fail("obstacles", f"expected a list of objects, got {type(items).__name__}")
+    out = []
+    for k, ob in enumerate(items):
+        path = f"obstacles[{k}]"
+        kind = ob.get("kind") if isinstance(ob, dict) else None
+        if kind not in _OBSTACLES:
+            _fail(f"{path}.kind", f"expected one of {sorted(_OBSTACLES)}, got {kind!r}")
+        keys, cls = _OBSTACLES[kind]
+        _object(ob, path, keys | {"kind"}, {"friction"})
+        if "friction" in ob:
+            _friction(ob["friction"], f"{path}.friction")
+        args = {key: (_number(ob[key], f"{path}.{key}", positive=True) if key == "radius"
+                      else _vector(ob[key], f"{path}.{key}")) for key in sorted(keys)}
+        try:
+            out.append(cls(**args))
+        except ValueError as e:
+            _fail(path, str(e))
+    return tuple(out)
+
+
+def _contact(spec: dict, several: bool):
+    """The file's `Contact` (None without ``obstacles``, ``contact`` and several rods)."""
+    if "obstacles" not in spec and "contact" not in spec and not several:
+        return None
+    obstacles = _obstacles(spec.get("obstacles", []))
+    block = _object(spec.get("contact", {}), "contact", set(), {"self", "d_hat", "friction", "stiffness", "radius"})
+    self_contact = block.get("self", False)
+    if not isinstance(self_contact, bool):
+        _fail("contact.self", f"expected true or false, got {self_contact!r}")
+    if "friction" in block:
+        _friction(block["friction"], "contact.friction")
+    opts = {key: _number(block[key], f"contact.{key}", positive=True)
+            for key in ("d_hat", "stiffness", "radius") if key in block}
+    return Contact(obstacles=obstacles, self_contact=self_contact, **opts)
+
+
+def parse_problem(spec: dict, base=None) -> Problem:
+    """Build a `Problem` from a parsed problem file (a dict); raises `ProblemFileError`.
+    ``base``: folder for relative sample-file paths."""
+    if isinstance(spec, dict) and "rods" in spec:
+        return _parse_system(spec, base)
+    _object(spec, "(top level)", _REQUIRED_TOP, _TOP - _REQUIRED_TOP)
+    rod, b, motions, loads = _rod_spec(spec, base, True)
+    n = rod.n_elements
+    reference = rod.reference
+    contact = _contact(spec, False)
+    if contact is not None:
+        _check_start(rod, contact)
+        b = b.with_contact(contact)
     steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
     dyn = _dynamics_settings(spec["dynamics"], reference, base) if "dynamics" in spec else None
     if dyn is not None and dyn["method"] == "energy-conserving" and "end_moment" in loads:
         _fail("dynamics.method", "energy-conserving integrates dead loads only, and loads.end_moment is given "
                                  "(use generalized-alpha or triple-jump)")
+    if dyn is not None and contact is not None and contact.pairs and dyn["method"] not in ("tsit5",):
+        _fail("dynamics.method", "self-contact in dynamics needs method 'tsit5' (the implicit integrators' tangent "
+                                 "is block tridiagonal; obstacles work with every method)")
     if dyn is not None and motions:
         if dyn["method"] in ("energy-conserving", "symplectic-euler"):
             _fail("dynamics.method", f"{dyn['method']} integrates fixed ends only, and an end has a motion "
@@ -341,6 +441,42 @@ def parse_problem(spec: dict, base=None) -> Problem:
                                                 rotation=jnp.asarray([r[4:7] for r in rows]))
                                   for node, rows in motions)
     return Problem(rod=rod, boundary=b, load_steps=steps, spec=spec, dynamics=dyn)
+
+
+def _check_start(rod, contact, what="the file's geometry"):
+    try:
+        check_feasible(rod, contact, rod.reference.nodes, what)
+    except ValueError as e:
+        _fail("obstacles" if str(e).startswith("obstacles") else "contact", str(e))
+
+
+def _parse_system(spec: dict, base) -> Problem:
+    """A file with ``rods``: every rod's keys in its entry, solved together (`join_rods`)."""
+    _object(spec, "(top level)", {"rods"}, {"obstacles", "contact", "load_steps", "joints", "dynamics"})
+    if "joints" in spec:
+        _fail("joints", "joints between rods are not modelled yet")
+    if "dynamics" in spec:
+        _fail("dynamics", "dynamics of several rods is not supported by problem files yet (solve only)")
+    items = spec["rods"]
+    if not isinstance(items, list) or not items:
+        _fail("rods", "expected a non-empty list of rod objects")
+    rods, boundaries = [], []
+    for k, item in enumerate(items):
+        _in_rod(k, _object, item, "(rod)", _REQUIRED_TOP, {"constants", "loads"})
+        rod, b, motions, _ = _in_rod(k, _rod_spec, item, base, False)
+        if motions:
+            _fail(f"rods[{k}].ends", "a motion applies to dynamics, which several rods do not support yet")
+        rods.append(rod)
+        boundaries.append(b)
+    contact = _contact(spec, len(rods) > 1)
+    try:
+        system = join_rods(rods, boundaries, contact)
+    except ValueError as e:
+        _fail("rods", str(e))
+    if system.boundary.contact is not None:
+        _check_start(system.rod, system.boundary.contact)
+    steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
+    return Problem(rod=system.rod, boundary=system.boundary, load_steps=steps, spec=spec, rods=system.nodes)
 
 
 def _increasing(values, path, lo=None, hi=None):
@@ -477,6 +613,10 @@ def solve_problem(problem: Problem) -> tuple[StaticSolution, dict]:
         "reactions": end_reactions(problem.rod, problem.boundary, X, 1.0),
         "section_forces": section_forces(problem.rod, X, problem.boundary.body_force),
     }
+    if problem.boundary.contact is not None:
+        report.update(contact_report(problem.rod, problem.boundary.contact, sol.X).to_json())
+    if problem.rods:
+        report["rods"] = [{"tip": X[b - 1, 0].tolist(), "centerline": X[a:b, 0].tolist()} for a, b in problem.rods]
     return sol, report
 
 

@@ -45,7 +45,7 @@ def test_a_dropped_rod_bounces_off_a_plane_conserving_energy():
 def test_dynamics_with_contact_refuses_what_it_cannot_do():
     rod, b, _ = _dropped_rod()
     selfish = b.with_contact(cj.Contact(self_contact=True))
-    with pytest.raises(ValueError, match="self-contact couples distant nodes"):
+    with pytest.raises(ValueError, match="contact between rods couple distant nodes"):
         cj.simulate(rod, selfish, t1=0.01, dt0=1e-3, solver=cj.GeneralizedAlpha())
     low = b.with_contact(cj.Contact(obstacles=(cj.Plane([0.0, 0, 0], [1, 0, 0]),)))
     with pytest.raises(ValueError, match=r"obstacles\[0\] \(plane\) overlaps the initial state"):

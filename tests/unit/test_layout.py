@@ -19,7 +19,7 @@ PACKAGE = pathlib.Path(cj.__file__).parent
 LAYERS = {
     "cosserat_jax._custom_types": 0, "cosserat_jax._misc": 0, "cosserat_jax._config": 0,
     "cosserat_jax._model": 1,
-    "cosserat_jax._boundary": 2, "cosserat_jax._contact": 2, "cosserat_jax._potential": 2, "cosserat_jax._mass": 2,
+    "cosserat_jax._boundary": 2, "cosserat_jax._contact": 2, "cosserat_jax._system": 2, "cosserat_jax._potential": 2, "cosserat_jax._mass": 2,
     "cosserat_jax._damping": 2, "cosserat_jax._postprocess": 2, "cosserat_jax._padding": 2,
     "cosserat_jax._solution": 2,
     "cosserat_jax._solver": 3, "cosserat_jax._elastica": 3,

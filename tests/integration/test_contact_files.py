@@ -1,0 +1,102 @@
+"""Contact in problem files and on the CLI (issue 28): ``obstacles``, ``contact`` and
+``rods`` keys, the contact keys of ``solve --json``, several rods as one system, and the
+bad inputs that must exit 2 with one line naming the key."""
+
+import json
+
+import numpy as np
+import pytest
+
+import cosserat_jax as cj
+from cosserat_jax.cli import main
+from cosserat_jax.io import ProblemFileError, parse_problem
+
+ROD = {"geometry": {"kind": "straight", "length": 1.0}, "section": {"height": 0.01, "width": 0.01},
+       "material": {"mu": 1e10, "nu": 0.25}, "constants": {"k": 0.1}, "elements": 8,
+       "ends": {"start": "clamped", "end": "free"}}
+# heavy enough to sag 0.05 m onto the plane below (74.2 m/s^2 x 7800 kg/m^3 x 1e-4 m^2 = 58 N/m)
+PLANE = dict(ROD, loads={"gravity": [-74.2, 0, 0]}, contact={"d_hat": 1e-4},
+             obstacles=[{"kind": "plane", "point": [-0.055, 0, 0], "normal": [1, 0, 0]}])
+
+
+def _solve(spec, tmp_path, capsys):
+    path = tmp_path / "problem.json"
+    path.write_text(json.dumps(spec))
+    code = main(["solve", str(path), "--json"])
+    out = capsys.readouterr().out
+    return code, json.loads(out)
+
+
+def test_solve_reports_the_contact_state_and_balances_the_weight(tmp_path, capsys):
+    code, out = _solve(PLANE, tmp_path, capsys)
+    assert code == 0 and out["converged"]
+    assert 0 < out["min_gap"] < 1e-4 and out["active_contacts"] >= 1 and out["rod_contact_force"] == 0.0
+    weight = 74.2 * 7800.0 * 1e-4 * 1.0
+    clamp = out["reactions"][0]["force"][0]
+    # clamp + floor carry the weight: exact up to the 1e-10 residual of the solve
+    assert clamp + out["contact_force"][0] == pytest.approx(weight, rel=1e-9)
+    assert out["contact_force"][0] > 0.1 * weight
+    # no contact keys without contact
+    code, plain = _solve(dict(ROD, loads={"end_force": [-1.0, 0, 0]}), tmp_path, capsys)
+    assert code == 0 and "min_gap" not in plain
+
+
+def test_several_rods_in_a_file_are_one_system(tmp_path, capsys):
+    # two legs 2 cm apart, clamped at the top, tips pushed towards each other (in plane)
+    def leg(x, f):
+        return {"geometry": {"kind": "points", "points": [[x, 0.0, 0.3 - 0.3 * i / 6] for i in range(7)],
+                             "d1": [[0.0, 1.0, 0.0]] * 7},
+                "section": {"height": 0.01, "width": 0.01}, "material": {"mu": 1e10, "nu": 0.25},
+                "constants": {"k": 0.1}, "elements": 6, "ends": {"start": "clamped", "end": "free"},
+                "loads": {"end_force": [f, 0.0, 0.0]}}
+    F = 40.0  # each leg alone would swing 3.8 cm (F L^3 / 3 EI): they press on each other
+    spec = {"rods": [leg(0.0, F), leg(0.02, -F)], "contact": {"d_hat": 1e-4}}
+    code, out = _solve(spec, tmp_path, capsys)
+    assert code == 0 and out["converged"] and len(out["rods"]) == 2
+    a, b = (np.array(r["tip"]) for r in out["rods"])
+    assert a[0] == pytest.approx(0.02 - b[0], abs=1e-9)  # mirror images (d0* y is free: stays 0 by symmetry)
+    assert 0 < out["min_gap"] < 1e-4 and out["rod_contact_force"] > 0
+    assert b[0] - a[0] == pytest.approx(0.01 + out["min_gap"], abs=1e-12)
+    # the same system built in Python
+    problem = parse_problem(spec)
+    sol = cj.solve_equilibrium(problem.rod, problem.boundary, stepping=cj.LoadStepping(steps=10))
+    np.testing.assert_allclose(np.asarray(sol.X[:7, 0]), np.array(out["rods"][0]["centerline"]), atol=1e-12)
+
+
+BAD = [  # (change to the plane file, the key path the one-line message must name)
+    ({"contact": {"d_hat": 0.0}}, "contact.d_hat"),
+    ({"contact": {"self": "yes"}}, "contact.self"),
+    ({"contact": {"friction": -0.1}}, "contact.friction"),
+    ({"contact": {"friction": 0.3}}, "contact.friction"),
+    ({"obstacles": [{"kind": "plane", "point": [-0.055, 0, 0], "normal": [1, 0, 0], "friction": -1}]},
+     "obstacles[0].friction"),
+    ({"obstacles": [{"kind": "cone"}]}, "obstacles[0].kind"),
+    ({"obstacles": [{"kind": "sphere", "center": [0, 0, 0.5], "radius": -1}]}, "obstacles[0].radius"),
+    ({"obstacles": [{"kind": "plane", "point": [0, 0, 0], "normal": [0, 0, 0]}]}, "obstacles[0]"),
+    # the plane cuts the rod where the file puts it
+    ({"obstacles": [{"kind": "plane", "point": [0.001, 0, 0], "normal": [1, 0, 0]}]}, "obstacles"),
+    ({"joints": []}, "(top level)"),
+]
+
+
+@pytest.mark.parametrize("change, key", BAD)
+def test_bad_contact_input_exits_2_naming_the_key(change, key, tmp_path, capsys):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(dict(PLANE, **change)))
+    assert main(["solve", str(path), "--json"]) == 2
+    cap = capsys.readouterr()
+    lines = [line for line in cap.err.splitlines() if line.strip()]
+    assert len(lines) == 1 and key in lines[0] and "Traceback" not in cap.err
+    assert cap.out == ""
+
+
+def test_bad_several_rod_files_name_the_key():
+    rod = dict(ROD, loads={"end_force": [-1.0, 0, 0]})
+    other = dict(rod, material={"mu": 2e10, "nu": 0.25})
+    for spec, key in (({"rods": [rod, other]}, "rods: the rods of a system share one material"),
+                      ({"rods": [rod, dict(rod, elements=0)]}, "rods[1].elements"),
+                      ({"rods": [rod, rod], "joints": []}, "joints"),
+                      ({"rods": [rod, rod]}, "contact: elements"),  # the same place: interpenetrating
+                      ({"rods": []}, "rods")):
+        with pytest.raises(ProblemFileError, match=key.replace("[", r"\[").replace("]", r"\]")):
+            parse_problem(spec)
