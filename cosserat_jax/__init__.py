@@ -80,6 +80,7 @@ from ._contact import (
     contact_report as contact_report,
 )
 from ._model.contact import barrier as barrier, contact_radius as contact_radius
+from ._system import RodSystem as RodSystem, join_rods as join_rods
 from ._damping import (
     Damping as Damping,
     Rayleigh as Rayleigh,

@@ -15,11 +15,12 @@ The contact forces are the barrier's gradient: at equilibrium the gap is where
 ``kappa w |b'(g)|`` balances the load, between 0 and ``d_hat``; the model differs from hard
 contact by at most ``d_hat`` in every gap.
 
-Defaults (`Contact`): ``d_hat = r / 10``; ``stiffness kappa = E I / (L^3 d_hat)`` [N/m^2]
-(``I`` the smaller second moment of area, ``L`` the rod length): the barrier's pressure at
-``g = d_hat / 2`` is then ``~1.2 E I / L^3``, the line load that bends the rod by O(its
-length), so typical loads settle at gaps of a fraction of ``d_hat`` with a well-conditioned
-tangent; self-contact pairs are those at least ``exclude = 4 r`` apart in reference arclength
+Defaults (`Contact`): ``d_hat = r / 10``; ``stiffness kappa = max(E I / L^3, rho A g0) /
+d_hat`` [N/m^2] (``I`` the smaller second moment of area, ``L`` the rods' length, ``g0``
+standard gravity): the barrier's pressure at ``g = d_hat / 2`` is then ``~1.2`` times the
+line load that bends the rod by O(its length) or its own weight per length, whichever is
+larger, so typical loads settle at gaps of a fraction of ``d_hat`` with a well-conditioned
+tangent (it reaches 12 times that at ``d_hat / 10``); self-contact pairs are those at least ``exclude = 4 r`` apart in reference arclength
 (nearest ends), which a rod cannot bring into contact without bending tighter than its
 radius, and whose gap at rest (straight) is ``2 r > d_hat``.
 
@@ -42,6 +43,7 @@ from ._model.rod import Rod
 
 # conservative advancement keeps this fraction of each gap (IPC's 0.9 of the time of impact)
 SAFETY = 0.9
+STANDARD_GRAVITY = 9.80665  # m/s^2, the load scale of the default barrier stiffness
 # at most this many advancements per step, stopped early once one gains less than STALL of
 # the fraction reached (the step is then cut there: Newton's next iteration goes on)
 ADVANCE_ITERATIONS = 100
@@ -151,8 +153,10 @@ class Contact(eqx.Module):
         self_contact: whether elements of a rod that are not neighbours repel (static).
         between_rods: whether elements of different rods of a `RodSystem` repel (static;
             `join_rods` sets it).
+        coupled_pairs: how many of the nearest element pairs enter the Newton tangent
+            (static; `pair_hessians`).
         d_hat: the barrier's activation distance [m] (default ``r / 10``).
-        stiffness: the barrier's ``kappa`` [N/m^2] (default ``E I / (L^3 d_hat)``).
+        stiffness: the barrier's ``kappa`` [N/m^2] (default ``max(E I / L^3, rho A g0) / d_hat``).
         radius: the tube radius ``r`` [m] (default `contact_radius` of the section).
         exclude: self-contact leaves out pairs closer than this in reference arclength
             between their nearest ends [m] (default ``4 r``).
@@ -161,6 +165,7 @@ class Contact(eqx.Module):
     obstacles: tuple = ()
     self_contact: bool = eqx.field(static=True, default=False)
     between_rods: bool = eqx.field(static=True, default=False)
+    coupled_pairs: int = eqx.field(static=True, default=32)
     d_hat: Float[Array, ""] | None = None
     stiffness: Float[Array, ""] | None = None
     radius: Float[Array, ""] | None = None
@@ -187,7 +192,12 @@ class Contact(eqx.Module):
         if self.stiffness is None:
             sec = rod.reference.section
             L = jnp.sum(jnp.where(rod.reference.elements.inert, 0.0, rod.reference.elements.length))
-            kappa = rod.material.young * jnp.minimum(sec.I1, sec.I2) / (L**3 * d_hat)
+            # the larger of the bending scale and the weight per length under standard
+            # gravity: a rope (E I / L^3 ~ 1e-4 of its weight) then still rests on a
+            # barrier of a sensible stiffness
+            load = jnp.maximum(rod.material.young * jnp.minimum(sec.I1, sec.I2) / L**3,
+                               rod.density * sec.area * STANDARD_GRAVITY)
+            kappa = load / d_hat
         else:
             kappa = jnp.asarray(self.stiffness)
         exclude = 4.0 * r if self.exclude is None else jnp.asarray(self.exclude)
@@ -320,8 +330,37 @@ def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Arr
     return total
 
 
+def pair_hessians(rod: Rod, contact: Contact, X: Directors):
+    """The `Contact.coupled_pairs` element pairs with the smallest gaps and the Hessians of
+    their barrier terms: ``(nodes (k, 4), H (k, 12, 12))``, ``nodes`` the two elements' end
+    nodes ``(i, i+1, j, j+1)`` and ``H`` in their centroids (global components) [J/m^2];
+    zero for a pair outside ``d_hat`` or not checked.  The part of the tangent that self-
+    contact and contact between rods add, outside the block tridiagonal (`CoupledFactor`);
+    pairs inside ``d_hat`` beyond the ``k`` nearest leave it (Newton then converges, more
+    slowly, on the tangent without them)."""
+    r, d_hat, kappa, exclude = contact.settings(rod)
+    i, j, on = self_pairs(rod, exclude, within=contact.self_contact, across=contact.between_rods)
+    Le, _ = _weights(rod)
+    x = X[:, 0]
+    g = jnp.where(on, _pair_distances(x, i, j, on, mollified_segment_distance) - 2.0 * r, jnp.inf)
+    k = min(contact.coupled_pairs, i.shape[0])
+    _, top = jax.lax.top_k(-g, k)
+    nodes = jnp.stack([jnp.asarray(i)[top], jnp.asarray(i)[top] + 1, jnp.asarray(j)[top], jnp.asarray(j)[top] + 1], 1)
+    live = on[top] & (g[top] < d_hat)
+    w = jnp.where(live, 0.5 * (Le[jnp.asarray(i)[top]] + Le[jnp.asarray(j)[top]]), 0.0)
+    pts = jnp.where(live[:, None, None], x[nodes], _FAR)
+
+    def term(p, wk):
+        d = mollified_segment_distance(p[0], p[1], p[2], p[3]) - 2.0 * r
+        return kappa * wk * barrier(jnp.where(wk > 0, d, d_hat), d_hat)
+
+    H = jax.vmap(jax.hessian(term))(pts, w).reshape(k, 12, 12)
+    return nodes, jnp.where(live[:, None, None], H, 0.0)
+
+
 def _without_self(contact: Contact) -> Contact:
-    return Contact(obstacles=contact.obstacles, self_contact=False, between_rods=False, d_hat=contact.d_hat,
+    return Contact(obstacles=contact.obstacles, self_contact=False, between_rods=False,
+                   coupled_pairs=contact.coupled_pairs, d_hat=contact.d_hat,
                    stiffness=contact.stiffness, radius=contact.radius, exclude=contact.exclude)
 
 

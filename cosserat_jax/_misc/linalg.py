@@ -4,6 +4,7 @@ algorithm for block-tridiagonal systems, and the generalized symmetric eigenprob
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg
 from jaxtyping import Array, Float
 
 
@@ -61,6 +62,57 @@ class BlockTridiagonalFactor(eqx.Module):
 
         _, x = jax.lax.scan(backward, zero, (self.c, d), reverse=True)
         return x
+
+
+class CoupledFactor(eqx.Module):
+    """A block-tridiagonal matrix ``T`` plus a coupling ``E H E^T`` of few components
+    (``E`` the columns of the identity at `index`, duplicates allowed), solved by Woodbury's
+    identity on ``T``'s block elimination: ``K^{-1} b = T^{-1} b - Z y`` with ``Z = T^{-1} E``
+    and ``(I + H E^T Z) y = H E^T T^{-1} b`` -- ``m`` block-tridiagonal solves once, then two
+    per right-hand side and an ``m x m`` solve (``m`` the coupled components).  ``H`` need
+    not be invertible (a barrier's Hessian has rank 1 to 3).
+
+    Attributes:
+        factor: ``T``'s `BlockTridiagonalFactor`.
+        index: (m,) flat components (of the ``n b`` vector) the coupling acts on.
+        H: (m, m) the coupling.
+        Z: (n b, m) ``T^{-1} E``.
+        lu, pivots: the LU factors of ``S = I + H E^T Z`` (`jax.scipy.linalg.lu_factor`).
+    """
+
+    factor: BlockTridiagonalFactor
+    index: jax.Array
+    H: Float[Array, "m m"]
+    Z: Float[Array, "nb m"]
+    lu: Float[Array, "m m"]
+    pivots: jax.Array
+
+    @property
+    def c(self):  # the shape of the elimination, as `BlockTridiagonalFactor.c`
+        return self.factor.c
+
+    def solve(self, rhs: Float[Array, "n b k"]) -> Float[Array, "n b k"]:
+        """Solve ``K x = rhs`` for (n, b, k) right-hand sides."""
+        x0 = self.factor.solve(rhs)
+        flat = x0.reshape(-1, rhs.shape[-1])
+        y = jax.scipy.linalg.lu_solve((self.lu, self.pivots), self.H @ flat[self.index])
+        return (flat - self.Z @ y).reshape(rhs.shape)
+
+    def det_sign(self) -> Float[Array, ""]:
+        """The sign of ``det S`` (``det K = det T det S``)."""
+        return jnp.prod(jnp.sign(jnp.diagonal(self.lu))) * jnp.where(
+            jnp.sum(self.pivots != jnp.arange(self.pivots.shape[0])) % 2 == 1, -1.0, 1.0)
+
+
+def coupled_factor(factor: BlockTridiagonalFactor, index, H) -> CoupledFactor:
+    """`CoupledFactor` of ``T + E H E^T`` from ``T``'s elimination `factor`, the coupled
+    components `index` (m,) and the coupling `H` (m, m)."""
+    n, b = factor.c.shape[0], factor.c.shape[1]
+    m = index.shape[0]
+    E = jnp.zeros((n * b, m)).at[index, jnp.arange(m)].set(1.0)
+    Z = factor.solve(E.reshape(n, b, m)).reshape(n * b, m)
+    lu, pivots = jax.scipy.linalg.lu_factor(jnp.eye(m) + H @ Z[index])
+    return CoupledFactor(factor=factor, index=index, H=H, Z=Z, lu=lu, pivots=pivots)
 
 
 def block_tridiagonal_factor(diag, upper, lower=None) -> BlockTridiagonalFactor:

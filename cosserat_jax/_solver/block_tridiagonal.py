@@ -20,7 +20,7 @@ import lineax as lx
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from .._misc.linalg import BlockTridiagonalFactor, block_tridiagonal_factor
+from .._misc.linalg import BlockTridiagonalFactor, CoupledFactor, block_tridiagonal_factor
 
 BLOCK = 9  # (d0*, d1*, d2*) x 3 components per node
 COLOURS = 3  # nodes I and I + 3 never share a row of the tangent
@@ -110,6 +110,9 @@ def negative_parity(factor: BlockTridiagonalFactor) -> Int[Array, ""]:
     """The parity (0 or 1) of the number of negative eigenvalues of a symmetric
     block-tridiagonal matrix from its block elimination (`block_tridiagonal_factor`): the
     sign of its determinant, the product of the signs of the pivot blocks' determinants."""
+    if isinstance(factor, CoupledFactor):  # det K = det T det S
+        flip = (factor.det_sign() < 0).astype(jnp.int32)
+        return (negative_parity(factor.factor) + flip) % 2
     negative = jnp.sum(jnp.linalg.det(factor.pivot_inv) < 0)
     return (negative % 2).astype(jnp.int32)
 

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Float
 
-from .._misc.linalg import BlockTridiagonalFactor, block_tridiagonal_factor
+from .._misc.linalg import BlockTridiagonalFactor, CoupledFactor, block_tridiagonal_factor, coupled_factor
 from .block_tridiagonal import BLOCK, TangentBlocks
 
 
@@ -117,7 +117,7 @@ def newton_answer(sol: optx.Solution):
 class _BlockNewtonState(eqx.Module):
     y: Float[Array, " n"]
     blocks: TangentBlocks  # dR/dy at y, 9 x 9 blocks
-    factor: BlockTridiagonalFactor  # its block elimination (for further solves with it)
+    factor: BlockTridiagonalFactor | CoupledFactor  # its elimination (for further solves with it)
     f: Float[Array, " n"]
     diff: Float[Array, " n"]
 
@@ -138,6 +138,9 @@ class BlockNewton(KeptTangentNewton):
         blocks: ``(y, args) -> TangentBlocks``, the exact tangent of ``fn`` at ``y`` (static).
         norm: the norm of the criterion (default `optimistix.max_norm`).
         limit: as for `DenseNewton`.
+        coupling: ``(y, args) -> (index (m,), H (m, m))``, a part ``E H E^T`` of the tangent
+            outside the block tridiagonal (contact between distant elements), solved by
+            Woodbury's identity (`CoupledFactor`); static; None: none.
     """
 
     rtol: float
@@ -145,14 +148,22 @@ class BlockNewton(KeptTangentNewton):
     blocks: Callable = eqx.field(static=True)
     norm: Callable = eqx.field(static=True, default=optx.max_norm)
     limit: Callable | None = eqx.field(static=True, default=None)
+    coupling: Callable | None = eqx.field(static=True, default=None)
+
+    def factor_at(self, y, args):
+        """``(blocks, factor)``: the tangent's blocks at ``y`` and its elimination (with the
+        coupling, a `CoupledFactor`)."""
+        K = self.blocks(y, args)
+        factor = block_tridiagonal_factor(K.diag, K.upper, K.lower)
+        if self.coupling is not None:
+            factor = coupled_factor(factor, *self.coupling(y, args))
+        return K, factor
 
     def init(self, fn, y, args, options: dict[str, Any], f_struct, aux_struct, tags) -> _BlockNewtonState:
         del fn, options, aux_struct, tags
         if y.ndim != 1 or f_struct.shape != y.shape or y.shape[0] % BLOCK:
             raise ValueError(f"BlockNewton solves R: (9 n,) -> (9 n,); got y {y.shape} and R {f_struct.shape}")
-        blocks = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(self.blocks, y, args))
-        factor = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(
-            lambda b: block_tridiagonal_factor(b.diag, b.upper, b.lower), blocks))
+        blocks, factor = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(self.factor_at, y, args))
         return _BlockNewtonState(y=y, blocks=blocks, factor=factor, f=jnp.full(f_struct.shape, jnp.inf, y.dtype),
                                  diff=jnp.zeros_like(y))
 
@@ -160,9 +171,8 @@ class BlockNewton(KeptTangentNewton):
         del options, tags
         y = y - state.diff
         f, aux = fn(y, args)
-        K = self.blocks(y, args)
+        K, factor = self.factor_at(y, args)
         n = K.diag.shape[0]
-        factor = block_tridiagonal_factor(K.diag, K.upper, K.lower)
         diff = limited_step(self.limit, y, factor.solve(f.reshape(n, BLOCK, 1)).reshape(-1), args)
         return y, _BlockNewtonState(y=y, blocks=K, factor=factor, f=f, diff=diff), aux
 

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._boundary import moment_work
-from .._contact import obstacle_hessians
+from .._contact import obstacle_hessians, pair_hessians
 from .._model.energy import element_energy
 from .._model.kinematics import element_directors
 from .._solver.block_tridiagonal import TangentBlocks, default_probe_batch, tangent_blocks
@@ -112,6 +112,45 @@ def masked_tangent_blocks(u, args) -> TangentBlocks:
     fixed = 1.0 - free.reshape(n, 9).astype(diag.dtype)
     diag = diag + jax.vmap(jnp.diag)(fixed)
     return TangentBlocks(diag=diag, upper=upper, lower=jnp.swapaxes(upper, 1, 2))
+
+
+def masked_pair_coupling(u, args):
+    """The element pairs' part of ``d masked_residual / d u`` (self-contact, contact between
+    rods) as ``(index (m,), H (m, m))``: ``E H E^T`` with ``E`` the columns of the identity at
+    the flat components `index` (the centroids of each pair's four nodes, m = 12 k), ``H``
+    block diagonal (`pair_hessians` carried to the scaled local components, zero rows and
+    columns at the prescribed ones): `BlockNewton`'s ``coupling``."""
+    rod, boundary, lam, scales, free = args
+    n = boundary.n_nodes
+    X = masked_state(boundary, scales, free, u, lam)
+    nodes, H = pair_hessians(rod, boundary.contact, X)
+    s = (component_scale(boundary, scales) * free).reshape(n, 3, 3)
+    G = (boundary.frames_at(lam) * s[..., None])[:, 0]  # (n, 3, 3): X[n, 0, b] = G[n, a, b] w[n, a]
+    k = nodes.shape[0]
+    Gp = G[nodes]  # (k, 4, 3, 3)
+    H = H.reshape(k, 4, 3, 4, 3)
+    H = jnp.einsum("kpab,kpbqd,kqcd->kpaqc", Gp, H, Gp).reshape(k, 12, 12) / scales.energy
+    index = (nodes[:, :, None] * 9 + jnp.arange(3)).reshape(-1)
+    return index, _block_diagonal(H)
+
+
+def _block_diagonal(blocks):
+    """(k, b, b) -> the (k b, k b) block-diagonal matrix."""
+    k, b, _ = blocks.shape
+    eye = jnp.eye(k)
+    return jnp.einsum("pq,pab->paqb", eye, blocks).reshape(k * b, k * b)
+
+
+def coupled_dense_tangent(blocks: TangentBlocks, index, H):
+    """The dense matrix of a block-tridiagonal tangent plus its coupling ``E H E^T`` (the
+    dense eigen-check of a problem with element-pair contact)."""
+    n, b = blocks.diag.shape[0], blocks.diag.shape[1]
+    K = jnp.zeros((n, b, n, b))
+    idx = jnp.arange(n)
+    K = K.at[idx, :, idx, :].set(blocks.diag)
+    K = K.at[idx[:-1], :, idx[1:], :].set(blocks.upper).at[idx[1:], :, idx[:-1], :].set(blocks.lower)
+    K = K.reshape(n * b, n * b)
+    return K.at[index[:, None], index[None, :]].add(H)
 
 
 def masked_probe_blocks(u, args) -> TangentBlocks:

@@ -27,7 +27,6 @@ from jaxtyping import Array, Bool, Float
 from .._boundary import Boundary
 from .._contact import check_feasible
 from .._custom_types import Directors
-from .._misc.linalg import block_tridiagonal_factor
 from .._misc.options import warn_shorthand
 from .._misc.validate import require_x64
 from .._model.rod import Rod
@@ -39,7 +38,8 @@ from .._solver.load_stepping import DirectSolve, LoadStepping, StepSettings, ste
 from .._solver.newton import BlockNewton, DenseNewton, newton_answer
 from .._solver.spectrum import block_ldl, lowest_eigenpairs
 from .._solver.tangent_check import TangentCheck, tangent_eigen_check
-from .hessian import masked_probe_blocks, masked_tangent_blocks, requires_dense_tangent
+from .hessian import (coupled_dense_tangent, masked_pair_coupling, masked_probe_blocks, masked_tangent_blocks,
+                      requires_dense_tangent)
 from .scaling import (Scales, component_scale, default_scales, masked_residual, masked_state,
                       masked_step_fraction, masked_unknowns)
 
@@ -78,13 +78,16 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
     (`masked_step_fraction`).
     """
     limit = masked_step_fraction if boundary is not None and boundary.contact is not None else None
-    if boundary is not None and requires_dense_tangent(boundary) and tangent != "dense":
-        raise ValueError(f"tangent={tangent!r} is block tridiagonal, and self-contact couples distant nodes: "
-                         "use tangent='dense' (or 'auto')")
+    pairs = boundary is not None and requires_dense_tangent(boundary)
+    if pairs and tangent not in ("dense", "hessian"):
+        raise ValueError(f"tangent={tangent!r} is block tridiagonal, and self-contact or contact between rods "
+                         "couples distant nodes: use tangent='hessian' (with the pairs' coupling), 'dense' or 'auto'")
     if tangent == "dense":
         return DenseNewton(rtol=rtol, atol=atol, limit=limit)
     if tangent == "hessian":
-        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_tangent_blocks, limit=limit)
+        # element pairs in contact couple distant nodes: their Hessians enter by Woodbury
+        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_tangent_blocks, limit=limit,
+                           coupling=masked_pair_coupling if pairs else None)
     if tangent == "probes":
         return BlockNewton(rtol=rtol, atol=atol, blocks=masked_probe_blocks, limit=limit)
     if tangent == "structured":
@@ -107,14 +110,15 @@ def choose_solver(boundary: Boundary, solver, tangent: str = "auto"):
             raise ValueError(f"tangent={tangent!r} chooses the default solver; it cannot apply to the solver given")
         return solver
     if tangent == "auto":
-        dense = boundary.n_free <= STRUCTURED_THRESHOLD or requires_dense_tangent(boundary)
-        tangent = "dense" if dense else "hessian"
+        tangent = "hessian" if boundary.n_free > STRUCTURED_THRESHOLD else "dense"
     return default_solver(boundary=boundary, tangent=tangent)
 
 
 def _linear_solver(solver, boundary: Boundary):
     """The root finder's own linear solver (the block-tridiagonal one for `BlockNewton`,
     optimistix's default where it carries none), for the implicit derivative."""
+    if requires_dense_tangent(boundary):  # element pairs couple distant nodes: a dense solve
+        return lx.AutoLinearSolver(well_posed=None)
     if isinstance(solver, BlockNewton):
         return BlockTridiagonal.for_boundary(boundary)
     linear = getattr(solver, "linear_solver", None)
@@ -253,9 +257,8 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     if keeps_tangent:
         kept0 = (jnp.zeros((n_u, n_u)), jnp.zeros(n_u), jnp.zeros(n_u))
     elif keeps_blocks:
-        blocks0 = jax.eval_shape(solver.blocks, u0, (rod_c, boundary_c, lam0, scales_c, free_c))
-        factor0 = jax.eval_shape(lambda b: block_tridiagonal_factor(b.diag, b.upper, b.lower), blocks0)
-        kept0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), (blocks0, factor0))
+        kept0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype),
+                                       jax.eval_shape(solver.factor_at, u0, (rod_c, boundary_c, lam0, scales_c, free_c)))
     else:
         kept0 = ()
 
@@ -290,6 +293,11 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         # linearly (a singular tangent, e.g. k = 0).
         if keeps_tangent:  # at the iterate before Newton's last step
             K, r0, base = path.kept
+        elif keeps_blocks and solver.coupling is not None:
+            # element-pair contact: the blocks and the pairs' coupling, assembled (a jacfwd of
+            # the residual would evaluate every pair once per component)
+            K = coupled_dense_tangent(solver.blocks(u, args_c), *solver.coupling(u, args_c))
+            r0, base = masked_residual(u, args_c), u
         else:
             K, r0 = jax.jacfwd(lambda v: (masked_residual(v, args_c),) * 2, has_aux=True)(u)
             base = u

@@ -20,7 +20,7 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
                 ["gravity": [gx, gy, gz]]}],
      ["load_steps": 10],
      ["obstacles": [OBSTACLE, ...]],
-     ["contact": {["self": false], ["d_hat": r/10], ["stiffness": E I/(L^3 d_hat)],
+     ["contact": {["self": false], ["d_hat": r/10], ["stiffness": max(E I/L^3, rho A g0)/d_hat],
                   ["radius": contact_radius], ["friction": 0]}],
      ["dynamics": DYNAMICS]}                    read by `simulate FILE` only
 

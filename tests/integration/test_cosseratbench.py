@@ -23,7 +23,7 @@ def solver():
 def test_adapter_is_a_solver_found_through_the_entry_point(solver):
     assert isinstance(solver, adapter.CosseratJaxSolver) and isinstance(solver, Solver)
     assert solver.name == "cosserat-jax"
-    assert {c.value for c in solver.capabilities} == {"stretch", "shear"}
+    assert {c.value for c in solver.capabilities} == {"stretch", "shear", "rod_contact", "plane_contact"}
     assert "cosserat-jax" in solver.backend_version and "jax" in solver.backend_version
     scenario = registry.load_experiment("cantilever").scenario
     json.dumps(solver.settings(scenario, n_elements=20, n_frames=11))
@@ -72,11 +72,11 @@ def test_trajectories_pass_the_suites_shape_checks(cantilever):
     assert tr.times[0] == 0.0 and tr.times[-1] == pytest.approx(exp.scenario.duration)
 
 
-def test_obstacles_are_reported_unsupported_not_run(solver):
+def test_friction_is_reported_unsupported_not_run(solver):
     exp = registry.load_experiment("capstan")  # a rope on a cylinder, with friction
     r = run(exp, solver, n_elements=10, n_frames=3)
     assert r.outcome == UNSUPPORTED and r.trajectory is None
-    with pytest.raises(NotImplementedError, match="obstacles"):
+    with pytest.raises(NotImplementedError, match="friction"):
         solver.run(exp.scenario, n_elements=10, n_frames=3)
 
 
@@ -220,3 +220,18 @@ def test_twist_critical_drive_against_greenhill_with_tension(solver):
         assert other.settings(pend, n_elements=4, n_frames=3)["method"].startswith(method)
     with pytest.raises(ValueError, match="integrator"):
         adapter.CosseratJaxSolver(integrator="rk4")
+
+
+def test_crossing_ropes_rest_on_each_other_against_the_elastica(solver):
+    # Two ropes through the adapter's contact path (joined rods, the barrier, statics from
+    # stacked straight references).  At N = 21 the shape error is discretisation: 6.0e-3 rod
+    # lengths measured here, 1.1e-3 at the suite's N = 51 (the ratio 5.3 ~ (51/21)^2); the
+    # barrier's d_hat (5e-4 m) moves it by 2e-5.  The lift (the contact force in disguise) is
+    # within 2.7 % here and 0.48 % at N = 51.
+    exp = registry.load_experiment("crossing")
+    tr = solver.run(exp.scenario, n_elements=21, n_frames=5)
+    m = {name: f(exp.scenario, tr) for name, f in exp.metrics.items()}
+    assert m["shape_error"] < 1e-2 and m["lift_error"] < 5e-2 and m["settling_residual"] == 0.0
+    lower, upper = (p[-1] for p in tr.positions)
+    gaps = [np.min(np.linalg.norm(lower[:, None] - upper[None], axis=-1))]
+    assert gaps[0] > 2 * 0.005  # the nodes stay a diameter apart (the segments' gap is > 0)

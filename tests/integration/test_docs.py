@@ -157,7 +157,7 @@ def test_the_site_quickstart_is_the_readmes():
 
 
 @pytest.mark.parametrize("page", ["guides/statics.md", "guides/stability.md", "guides/sweeps.md",
-                                  "guides/problem_files.md"])
+                                  "guides/problem_files.md", "guides/contact.md"])
 def test_guide_examples_run(page, tmp_path, monkeypatch):
     # the self-contained examples of the how-to guides, in one namespace per page, as a reader
     # pastes them (from the repository root: the problem-file guide reads docs/examples)

@@ -49,10 +49,13 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
 * output directors: each element's ``(d1*_I + d1*_{I+1})/2`` projected normal to the
   element and normalized (the suite's ``d1``).
 
-Not modelled, raising `NotImplementedError` (reported "unsupported"): obstacles
-(cylinders, planes), friction, motions that do not follow one time profile.  Rod-rod and
-self-contact are not modelled either: rods are solved independently (capability
-``rod_contact`` is not claimed, so the suite does not run experiments that need it).
+* contact (capabilities ``rod_contact``, ``plane_contact``): scenarios with several rods,
+  self-contact or planes are solved together (`join_rods`) with the barrier of `Contact`,
+  in statics (`CosseratJaxSolver._in_contact`); the crossing experiment.
+
+Not modelled, raising `NotImplementedError` (reported "unsupported"): friction (the capstan
+and pile experiments), the suite's finite cylinders, dynamics in contact, motions that do
+not follow one time profile.
 A numerical breakdown raises the suite's `Diverged` with the time.
 """
 
@@ -66,6 +69,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..._boundary import Boundary
+from ..._contact import Contact, Plane
 from ..._dynamics.simulation import RIGID_MODE_RATIO
 from ..._damping import Rayleigh
 from ..._dynamics import GeneralizedAlpha, PiecewiseLinear, TripleJump, simulate
@@ -78,6 +82,7 @@ from ..._model.section import Section
 from ..._solver.load_stepping import DirectSolve, LoadStepping
 from ..._solver.tangent_check import TangentCheck
 from ..._static import solve_equilibrium
+from ..._system import join_rods
 from ..._vibration import free_matrices, natural_frequencies
 
 try:
@@ -252,6 +257,38 @@ class _RodProblem:
         return b
 
 
+def _stacked_references(problems, scenario, k: float, margin: float = 0.05) -> None:
+    """Place the straight stress-free references of rods that touch (in place).
+
+    Each is centred between its ends' initial places (so a symmetric scenario has a
+    symmetric load path), and where two rods' initial states pass near each other, the later
+    rod's reference is moved along gravity so that it lies on the same side of the earlier
+    one as it does there, clear of it by ``margin`` [m] plus both radii: on the load path the
+    rods then come down onto each other instead of through each other.  A translation of a
+    stress-free reference changes no energy; only the path's start moves.
+    """
+    g = np.asarray(scenario.gravity, float)
+    up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
+    refs = []
+    for p in problems:
+        R = np.asarray(p.rod.reference.nodes).copy()
+        R[:, 0] += 0.5 * (p.X0[0, 0] + p.X0[-1, 0]) - 0.5 * (R[0, 0] + R[-1, 0])
+        refs.append(R)
+    for b in range(1, len(problems)):
+        for a in range(b):
+            xa, xb = problems[a].X0[:, 0], problems[b].X0[:, 0]
+            d = np.linalg.norm(xa[:, None] - xb[None], axis=-1)
+            ia, ib = np.unravel_index(np.argmin(d), d.shape)
+            side = 1.0 if (xb[ib] - xa[ia]) @ up >= 0 else -1.0
+            clear = margin + problems[a].spec.radius + problems[b].spec.radius
+            deficit = clear - side * (refs[b][ib, 0] - refs[a][ia, 0]) @ up
+            if deficit > 0:
+                refs[b][:, 0] += side * deficit * up
+    for p, R in zip(problems, refs):
+        p.rod = make_rod(ReferenceRod(R, section=p.rod.reference.section), p.rod.material, k=k,
+                         density=float(p.rod.density))
+
+
 def highest_frequency(rod, boundary: Boundary, X) -> float:
     """The highest natural frequency [rad/s] of small motions about ``X`` (dense
     generalized eigenproblem of the free tangent and mass; ``|omega^2|``, so a prestressed
@@ -291,6 +328,9 @@ TRIPLE_JUMP_STEPS_PER_PERIOD = 60
 # the slow modes (the suite fits s^2 + c s = a (twist - critical) for any c).
 DRIVEN_STEPS_PER_PERIOD = 40
 DRIVEN_RHO_INF = 0.0
+# contact: the barrier's activation distance over the thinnest rod's radius (the crossing's
+# gap at equilibrium then lies in (0, 5e-4 m) for its 5 mm ropes: 5e-4 rod lengths at most)
+CONTACT_D_HAT = 0.1
 
 
 def lowest_elastic_frequency(rod, boundary: Boundary, X) -> float:
@@ -338,7 +378,8 @@ class CosseratJaxSolver:
     """
 
     name = "cosserat-jax"
-    capabilities = frozenset({Capability.STRETCH, Capability.SHEAR})
+    capabilities = frozenset({Capability.STRETCH, Capability.SHEAR, Capability.ROD_CONTACT,
+                              Capability.PLANE_CONTACT})
 
     def __init__(self, time_step_scale: float = 1.0, *, k: float = HOURGLASS_CONTROL_K,
                  bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO, relax_sections: bool = True,
@@ -382,19 +423,51 @@ class CosseratJaxSolver:
                 "bulk_ratio": self.bulk_ratio, "method": method,
                 "damping_rate": 2.0 * scenario.slowest_frequency() if damped else 0.0,
                 "relax_sections": self.relax_sections and (damped or not scenario.quasi_static),
-                "self_contact": "not modelled"}
+                "contact": f"IPC barrier, d_hat {CONTACT_D_HAT:g} x radius, frictionless (statics only)"}
 
     def run(self, scenario, *, n_elements: int, n_frames: int) -> Trajectory:
         """Simulate ``scenario`` with ``n_elements`` elements per rod; ``n_frames`` frames
         from t = 0 to ``scenario.duration``."""
-        if scenario.obstacles:
-            raise NotImplementedError("cosserat-jax does not model contact with obstacles (cylinders, planes)")
-        if any(r.friction > 0 for r in scenario.rods):
+        if any(r.friction > 0 for r in scenario.rods) or any(o.friction > 0 for o in scenario.obstacles):
             raise NotImplementedError("cosserat-jax does not model friction")
+        if any(o.kind != "plane" for o in scenario.obstacles):
+            raise NotImplementedError("cosserat-jax models infinite cylinders only, not the suite's finite ones")
         times = np.linspace(0.0, scenario.duration, n_frames)
-        states = [self._rod(_RodProblem(r, n_elements, scenario.gravity, self.k, self.bulk_ratio), scenario, times)
-                  for r in scenario.rods]
+        problems = [_RodProblem(r, n_elements, scenario.gravity, self.k, self.bulk_ratio) for r in scenario.rods]
+        if scenario.obstacles or scenario.self_contact or len(problems) > 1:
+            states = self._in_contact(problems, scenario, times)
+        else:
+            states = [self._rod(p, scenario, times) for p in problems]
         return Trajectory(times, tuple(X[:, :, 0] for X in states), tuple(element_d1(X) for X in states))
+
+    def _in_contact(self, problems, scenario, times) -> list:
+        """The rods together, with contact between them (and themselves, with the scenario's
+        ``self_contact``) and against its planes (`join_rods`, `Contact`, ``d_hat`` =
+        `CONTACT_D_HAT` x the thinnest radius), in statics: the load path from the straight
+        stress-free shapes (`_stacked_references`), ends moved to their places and loads
+        applied together; frame 0 the initial state, the last two the equilibrium, the
+        frames between drawn by linear interpolation."""
+        if not scenario.quasi_static or any(p.drive is not None for p in problems):
+            raise NotImplementedError("cosserat-jax models contact in statics here; dynamics of rods in contact "
+                                      "needs a tangent beyond the block-tridiagonal one (not yet)")
+        radius = min(p.spec.radius for p in problems)
+        planes = tuple(Plane(o.point, o.normal) for o in scenario.obstacles)
+        contact = Contact(obstacles=planes, self_contact=bool(scenario.self_contact), d_hat=CONTACT_D_HAT * radius)
+        _stacked_references(problems, scenario, self.k)
+        try:
+            system = join_rods([p.rod for p in problems], [p.boundary(ramp=True) for p in problems], contact)
+        except ValueError as e:
+            raise NotImplementedError(f"cosserat-jax: {e}") from None
+        sol = solve_equilibrium(system.rod, system.boundary, stepping=LoadStepping(steps=8, max_increments=2000),
+                                check=_SOFT_CHECK, throw=False)
+        if not bool(sol.converged):
+            raise Diverged(f"cosserat-jax: the static solve in contact did not converge at load factor "
+                           f"{float(sol.load_factor):.4g}: {sol.reason}", float(times[-1]))
+        X0 = np.concatenate([p.X0 for p in problems])
+        n = len(times)
+        w = np.minimum(1.0, np.arange(n) / max(n - 2, 1))[:, None, None, None]
+        frames = (1.0 - w) * X0 + w * np.asarray(sol.X)
+        return [part.swapaxes(0, 1) for part in system.split(frames.swapaxes(0, 1))]  # (frames, nodes, 3, 3)
 
     def _rod(self, p: _RodProblem, scenario, times) -> np.ndarray:
         if scenario.quasi_static and not (p.drive is not None and self.driven_quasi_static == "dynamics"):
