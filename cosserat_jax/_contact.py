@@ -259,7 +259,7 @@ def contact_gaps(rod: Rod, contact: Contact, x: Float[Array, "nodes 3"], *, exac
     """The surface gaps of centroids ``x`` (N+1, 3) (`ContactGaps`); ``exact``: the exact
     segment distance for self-contact instead of the mollified one the barrier uses.
     Entries that do not count (padding, excluded pairs) have weight 0 and gap ``inf``."""
-    r, d_hat, kappa, exclude = contact.settings(rod)
+    r, _, _, exclude = contact.settings(rod)
     Le, w_node = _weights(rod)
     real = ~rod.reference.elements.inert
     out = []
@@ -397,7 +397,7 @@ def feasible_fraction(rod: Rod, contact: Contact | None, x0: Float[Array, "nodes
         return jnp.ones(())
     dx = x1 - x0
     real = ~rod.reference.elements.inert
-    r, _, _, exclude = contact.settings(rod)
+    exclude = contact.settings(rod)[3]
     move = jnp.linalg.norm(dx, axis=-1)
     elem_move = jnp.where(real, jnp.maximum(move[:-1], move[1:]), 0.0)
     pair_index = (self_pairs(rod, exclude, within=contact.self_contact, across=contact.between_rods)

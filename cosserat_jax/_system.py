@@ -16,6 +16,7 @@ are not modelled yet.
 """
 
 import dataclasses
+import itertools
 
 import equinox as eqx
 import jax
@@ -133,7 +134,7 @@ def join_rods(rods, boundaries, contact: Contact | None = None) -> RodSystem:
         contact = dataclasses.replace(contact, between_rods=True)
     ends = np.cumsum([0] + [r.n_elements + 1 for r in rods])
     return RodSystem(rod=rod, boundary=joined.with_contact(contact),
-                     nodes=tuple((int(a), int(b)) for a, b in zip(ends[:-1], ends[1:])))
+                     nodes=tuple((int(a), int(b)) for a, b in itertools.pairwise(ends)))
 
 
 def _joined_psi(rods, with_links):

@@ -23,7 +23,7 @@ from ._padding import pad_problem
 from ._potential import total_potential
 from ._solver.block_tridiagonal import TangentBlocks
 from ._solver.spectrum import lowest_generalized_eigenpairs
-from ._static.hessian import masked_tangent_blocks
+from ._static.hessian import masked_tangent_blocks, requires_dense_tangent
 from ._static.scaling import Scales, masked_unknowns
 from ._static.solve import EIGEN_THRESHOLD
 
@@ -103,7 +103,7 @@ def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0, *, modes: int 
     if modes is not None:
         if int(modes) < 1 or int(modes) > boundary.n_free:
             raise ValueError(f"modes must be between 1 and the {boundary.n_free} free unknowns, got {modes}")
-        if boundary.n_free > EIGEN_THRESHOLD:
+        if boundary.n_free > EIGEN_THRESHOLD and not requires_dense_tangent(boundary):
             rod_p, X_p, b_p = pad_problem(rod, X, boundary)
             free = jnp.asarray(~b_p.fixed.reshape(-1))
             w2, shapes, residual = _lowest_modes(rod_p, b_p.all_free(), free, X_p, lam, int(modes))

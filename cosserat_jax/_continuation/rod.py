@@ -36,6 +36,7 @@ from .._static import (
     STRUCTURED_THRESHOLD,
     default_scales,
     residual,
+    requires_dense_tangent,
     residual_blocks,
     to_state,
     to_unknowns,
@@ -61,7 +62,10 @@ def rod_residual_blocks(u, t, args):
 
 
 def _blocks_for(boundary: Boundary, blocks_fn):
-    """`blocks_fn` where the O(N) corrector pays (above `STRUCTURED_THRESHOLD` free unknowns)."""
+    """`blocks_fn` where the O(N) corrector pays (above `STRUCTURED_THRESHOLD` free unknowns),
+    and the tangent is block tridiagonal (no element-pair contact: `requires_dense_tangent`)."""
+    if requires_dense_tangent(boundary):
+        return None
     return blocks_fn if boundary.n_free > STRUCTURED_THRESHOLD else None
 
 

@@ -489,12 +489,13 @@ def _feasible(terms: MechanicalTerm, t, x, x_next):
 
 
 def _alpha_limit(x, x_next, args):
-    terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row) = args
-    return _feasible(terms, ta + af * h, x, x_next)
+    # the step's end time t0 + h = ta + af h (`_alpha_residual`'s arguments)
+    terms, coefficients, data = args
+    return _feasible(terms, data[5] + coefficients[1] * data[6], x, x_next)
 
 
 def _energy_momentum_limit(x, x_next, args):
-    terms, (u, v, Xa, t0, tm, h, row) = args
+    terms, (_, _, _, t0, _, h, _) = args
     return _feasible(terms, t0 + h, x, x_next)
 
 

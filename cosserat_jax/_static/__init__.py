@@ -9,7 +9,7 @@ from .scaling import (
     to_state as to_state,
     to_unknowns as to_unknowns,
 )
-from .hessian import residual_blocks as residual_blocks
+from .hessian import requires_dense_tangent as requires_dense_tangent, residual_blocks as residual_blocks
 from .spectrum import tangent_blocks_at as tangent_blocks_at, tangent_spectrum as tangent_spectrum
 from .solve import (
     EIGEN_THRESHOLD as EIGEN_THRESHOLD,

@@ -15,7 +15,7 @@ from .._custom_types import Directors
 from .._model.rod import Rod
 from .._solver.block_tridiagonal import TangentBlocks
 from .._solver.spectrum import Spectrum, lowest_eigenpairs
-from .hessian import masked_probe_blocks
+from .hessian import masked_probe_blocks, requires_dense_tangent
 from .scaling import Scales, default_scales, masked_unknowns
 
 
@@ -25,7 +25,11 @@ def tangent_blocks_at(rod: Rod, boundary: Boundary, X: Directors, lam=1.0, scale
     every component (identity rows and columns at the prescribed ones), and the mask of the
     free components (N+1, 9).  The free block is the Hessian of ``Pi / (E* V_rod)`` in the
     scaled unknowns (``d0*`` by the rod length), whose eigenvalues `planar_stability` and
-    the eigen-check report."""
+    the eigen-check report.  Not for element-pair contact (self-contact, contact between
+    rods), whose tangent is not block tridiagonal (a `ValueError`)."""
+    if requires_dense_tangent(boundary):
+        raise ValueError("the tangent with self-contact or contact between rods is not block tridiagonal: "
+                         "use the dense eigen-analysis (solve_equilibrium's check, natural_frequencies at small N)")
     scales = default_scales(rod) if scales is None else scales
     lam = jnp.asarray(lam, jnp.float64)
     n = boundary.n_nodes

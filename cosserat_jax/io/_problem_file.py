@@ -314,7 +314,7 @@ def _material(mat):
                         _number(mat["nu"], "material.nu", low=-1.0, high=0.5))
 
 
-def _rod_spec(spec: dict, base, top: bool):
+def _rod_spec(spec: dict, base):
     """``(rod, boundary, motions, loads)`` of one rod's keys (the top level of a one-rod
     file, or an entry of ``rods``)."""
     section = _section(spec["section"])
@@ -410,8 +410,7 @@ def parse_problem(spec: dict, base=None) -> Problem:
     if isinstance(spec, dict) and "rods" in spec:
         return _parse_system(spec, base)
     _object(spec, "(top level)", _REQUIRED_TOP, _TOP - _REQUIRED_TOP)
-    rod, b, motions, loads = _rod_spec(spec, base, True)
-    n = rod.n_elements
+    rod, b, motions, loads = _rod_spec(spec, base)
     reference = rod.reference
     contact = _contact(spec, False)
     if contact is not None:
@@ -463,7 +462,7 @@ def _parse_system(spec: dict, base) -> Problem:
     rods, boundaries = [], []
     for k, item in enumerate(items):
         _in_rod(k, _object, item, "(rod)", _REQUIRED_TOP, {"constants", "loads"})
-        rod, b, motions, _ = _in_rod(k, _rod_spec, item, base, False)
+        rod, b, motions, _ = _in_rod(k, _rod_spec, item, base)
         if motions:
             _fail(f"rods[{k}].ends", "a motion applies to dynamics, which several rods do not support yet")
         rods.append(rod)

@@ -186,7 +186,7 @@ def test_obstacle_hessian_blocks_equal_the_probes_in_contact():
 
 
 def test_implicit_gradient_through_an_equilibrium_in_contact():
-    rod, b, contact, _, _ = heavy_rod_on_plane(8)
+    rod, b, *_ = heavy_rod_on_plane(8)
 
     def height(scale):
         # a node hanging between the clamp and the touch-down point, under gravity x scale

@@ -1,0 +1,114 @@
+"""Issue 28 benchmark: the cost of a Newton iteration with contact against N.
+
+Two problems, each a Newton step of `BlockNewton` at an equilibrium in contact (the solve
+is made first; the timed call is one more step from that state, after compilation):
+
+* ``plane``: a heavy cantilever lying on a plane (tests/solvers/test_contact_statics.py's,
+  N elements).  The barrier is per node, so its Hessian joins the block tridiagonal: the
+  step is the contact-free one plus the barrier's blocks and the conservative advancement.
+* ``pairs``: two cantilevers pressed together tip to tip (contact between rods, N elements
+  each, joined by `join_rods`).  The step adds the pairs' coupling: the Hessians of the
+  `Contact.coupled_pairs` (32) nearest pairs, solved by Woodbury on the block elimination
+  (`CoupledFactor`: 384 block-tridiagonal solves), and the candidate pairs are all pairs,
+  O(N^2) (no broad phase yet).
+
+Also the wall time of the whole solve from the straight rods, and its Newton iterations.
+Times are the best of `--repeat` calls.  Usage: python benchmarks/bench_contact.py
+[--max N] [--repeat R]   (writes results/contact_scaling.json)
+"""
+
+import argparse
+import json
+import pathlib
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import cosserat_jax as cj
+from cosserat_jax._static.scaling import masked_residual, masked_unknowns
+from cosserat_jax._static.solve import choose_solver, solve_arguments
+
+HERE = pathlib.Path(__file__).parent
+H = 0.01
+
+
+def plane_problem(n):
+    ref = cj.straight_rod(n, 1.0, H, H)
+    rod = cj.make_rod(ref, k=0.1)
+    EI = float(cj.bending_stiffness(rod))
+    g = 72 * 0.05 / 0.6**4 * EI / (float(rod.density) * H * H)
+    contact = cj.Contact(obstacles=(cj.Plane([-(0.05 + H / 2), 0, 0], [1, 0, 0]),), d_hat=1e-4)
+    return rod, cj.Boundary.free(ref).clamp(0).gravity([-g, 0, 0]).with_contact(contact)
+
+
+def pairs_problem(n, ell=0.3, rho=0.01):
+    def leg(x):
+        pts = np.stack([np.full(n + 1, x), np.zeros(n + 1), np.linspace(ell, 0, n + 1)], 1)
+        return cj.sampled_rod(pts, np.tile([0, 1.0, 0], (n + 1, 1)), H, H)
+    rods = [cj.make_rod(leg(0.0), k=0.1), cj.make_rod(leg(2 * rho), k=0.1)]
+    F = 24 * float(cj.bending_stiffness(rods[0])) * rho / ell**2
+    bcs = []
+    for rod, f in zip(rods, (F, -F)):
+        b = cj.Boundary.free(rod.reference).clamp(0)
+        for i in range(n + 1):
+            b = b.fix(i, "d0", "y")
+        bcs.append(b.load(-1, "d0", [f, 0, 0]))
+    system = cj.join_rods(rods, bcs, cj.Contact(d_hat=1e-4))
+    return system.rod, system.boundary
+
+
+def measure(kind, n, repeat):
+    rod, b = plane_problem(n) if kind == "plane" else pairs_problem(n)
+    t = time.perf_counter()
+    sol = cj.solve_equilibrium(rod, b, tangent="hessian", throw=False)
+    first = time.perf_counter() - t
+    t = time.perf_counter()
+    sol = cj.solve_equilibrium(rod, b, tangent="hessian", throw=False)
+    warm = time.perf_counter() - t
+    solver = choose_solver(b, None, "hessian")
+    b_all, free, X0, scales, solver, *_ = solve_arguments(rod, b, solver, sol.X)
+    args = (rod, b_all, jnp.asarray(1.0), scales, free)
+    u = masked_unknowns(b_all, scales, X0, 1.0)
+    fn = lambda y, a: (masked_residual(y, a), None)
+    state = solver.init(fn, u, args, {}, jax.ShapeDtypeStruct(u.shape, u.dtype), None, frozenset())
+    step = jax.jit(lambda y, s: solver.step(fn, y, args, {}, s, frozenset())[:2])
+    jax.block_until_ready(step(u, state))
+    best = np.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        jax.block_until_ready(step(u, state))
+        best = min(best, time.perf_counter() - t)
+    rep = cj.contact_report(rod, b.contact, sol.X)
+    return {"problem": kind, "n_elements": n, "unknowns": 9 * (rod.n_elements + 1),
+            "converged": bool(sol.converged), "iterations": int(sol.iterations),
+            "solve_first_s": first, "solve_warm_s": warm, "newton_step_ms": 1e3 * best,
+            "min_gap": float(rep.min_gap), "active_contacts": int(rep.active_contacts)}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--max", type=int, default=4096)
+    ap.add_argument("--max-pairs", type=int, default=256)
+    ap.add_argument("--repeat", type=int, default=5)
+    a = ap.parse_args()
+    rows = []
+    print(f"{'problem':8s} {'N':>6s} {'unknowns':>9s} {'conv':>5s} {'its':>5s} {'step ms':>9s} "
+          f"{'warm s':>8s} {'first s':>8s} {'min gap':>9s}", flush=True)
+    cases = [("plane", n) for n in (32, 128, 512, 2048, 4096) if n <= a.max]
+    cases += [("pairs", n) for n in (16, 64, 128, 256) if n <= a.max_pairs]
+    for kind, n in cases:
+        r = measure(kind, n, a.repeat)
+        rows.append(r)
+        print(f"{kind:8s} {n:6d} {r['unknowns']:9d} {str(r['converged']):>5s} {r['iterations']:5d} "
+              f"{r['newton_step_ms']:9.2f} {r['solve_warm_s']:8.2f} {r['solve_first_s']:8.2f} "
+              f"{r['min_gap']:9.2e}", flush=True)
+    out = HERE / "results" / "contact_scaling.json"
+    out.write_text(json.dumps({"machine": platform.processor() or platform.machine(), "rows": rows}, indent=1))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
