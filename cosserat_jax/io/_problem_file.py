@@ -721,7 +721,9 @@ def simulate_problem(problem: Problem, *, progress: bool = False, record=None, r
         the report of the CLI contract: ``{"completed", "t_reached", "reason", "steps",
         "newton_iterations", "method", "dt", "wall_s", "tip_history": [[t, x1, x2, x3],
         ...], "energy": {"t", "kinetic", "strain", "load_potential", "dissipated", "total"}}``
-        (saved rows up to the time reached; with `record`, those of the whole record).
+        (saved rows up to the time reached; with `record`, those of the whole record); with
+        contact also ``min_gap`` [m, the smallest over the saved states], and
+        ``active_contacts``, ``contact_force`` [N], ``rod_contact_force`` [N] at the last.
     """
     d = problem.dynamics
     if d is None:
@@ -736,8 +738,23 @@ def simulate_problem(problem: Problem, *, progress: bool = False, record=None, r
                         dt0=dt, solver=solver, damping=Damping(**d["damping"]), load=load,
                         end_motion=d.get("end_motion"), progress=progress, throw=False)
         wall = time.perf_counter() - t
-        return traj, _report(traj, _report_rows(traj, len(d["save_times"])), wall)
+        keep = _report_rows(traj, len(d["save_times"]))
+        report = _report(traj, keep, wall)
+        if problem.boundary.contact is not None and keep.size:
+            report.update(_contact_summary(problem, np.asarray(traj.X)[keep]))
+        return traj, report
     return _simulate_in_chunks(problem, progress, record, resume, 100 if chunk is None else chunk, on_chunk)
+
+
+def _contact_summary(problem: Problem, states, earlier_min=np.inf) -> dict:
+    """The contact keys of ``simulate --json``: ``min_gap`` over the saved `states` (and
+    `earlier_min`, that of earlier chunks), the rest at the last state."""
+    rod, contact = problem.rod, problem.boundary.contact
+    gaps = [float(contact_report(rod, contact, jnp.asarray(X)).min_gap) for X in states]
+    out = contact_report(rod, contact, jnp.asarray(states[-1])).to_json()
+    low = min([earlier_min] + gaps)
+    out["min_gap"] = low if np.isfinite(low) else None
+    return out
 
 
 _ROWS = ("t", "tip", "kinetic", "strain", "load_potential", "dissipated", "total")
@@ -749,6 +766,7 @@ def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
     d, rod, b = problem.dynamics, problem.rod, problem.boundary
     ref = rod.reference
     t_start = time.perf_counter()
+    contact_keys = {}  # the contact keys of the report (a resumed run's cover its new rows)
     store = None if record is None else StreamingRecord(record, float(ref.height), float(ref.width),
                                                          problem_sha256(problem))
     save, t1 = np.asarray(d["save_times"], float), float(d["t1"])
@@ -795,6 +813,8 @@ def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
         state.update(completed=bool(traj.completed) and ahead.size == 0, t_reached=float(traj.t_reached),
                      reason=traj.reason)
         if keep.size:
+            if problem.boundary.contact is not None:
+                contact_keys = _contact_summary(problem, rows["X"], contact_keys.get("min_gap") or np.inf)
             for key in _ROWS:
                 table[key].append(rows["ts"] if key == "t" else rows["X"][:, -1, 0] if key == "tip" else rows[key])
             if on_chunk is not None:
@@ -814,7 +834,8 @@ def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
         store.meta.update(state)
         store.finish()
     table = {key: np.concatenate(v) if v else np.zeros((0, 3) if key == "tip" else 0) for key, v in table.items()}
-    return traj, _report(None, None, time.perf_counter() - t_start, rows=table, **state, **totals)
+    report = _report(None, None, time.perf_counter() - t_start, rows=table, **state, **totals)
+    return traj, {**report, **contact_keys}
 
 
 def _load_history(d):

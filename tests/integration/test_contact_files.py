@@ -100,3 +100,23 @@ def test_bad_several_rod_files_name_the_key():
                       ({"rods": []}, "rods")):
         with pytest.raises(ProblemFileError, match=key.replace("[", r"\[").replace("]", r"\]")):
             parse_problem(spec)
+
+
+def test_simulate_reports_the_contact_state(tmp_path, capsys):
+    # a pinned rod swings down onto a plane (generalized-alpha, a soft barrier): the run
+    # completes, every saved state keeps a positive gap, and the tip stays off the plane
+    spec = {"geometry": {"kind": "straight", "length": 0.2}, "section": {"height": 0.02, "width": 0.02},
+            "material": {"mu": 1e10, "nu": 0.25}, "constants": {"k": 0.1}, "elements": 4,
+            "ends": {"start": "pinned", "end": "free"}, "loads": {"gravity": [-9.81, 0, 0]},
+            "obstacles": [{"kind": "plane", "point": [-0.05, 0, 0.1], "normal": [1, 0, 0]}],
+            "contact": {"d_hat": 1e-3, "stiffness": 1e5},
+            "dynamics": {"t1": 0.3, "dt": 1e-3, "method": "generalized-alpha", "save_dt": 0.01}}
+    path = tmp_path / "drop.json"
+    path.write_text(json.dumps(spec))
+    assert main(["simulate", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["completed"] and out["min_gap"] > 0
+    tips = np.array(out["tip_history"])[:, 1]
+    assert tips.min() > -0.05 + 0.01  # the tube's surface (radius 1 cm) above the plane
+    assert tips.min() < -0.05 + 0.01 + 1e-3  # and it did reach the barrier
+    assert {"active_contacts", "contact_force", "rod_contact_force"} <= set(out)
