@@ -482,7 +482,10 @@ def solve_equilibrium(
         rod: the rod model.
         boundary: boundary conditions and dead loads (`Boundary`), scaled by the load factor.
             Its prescribed components enter the compiled solve as data: every boundary of
-            a rod of N elements shares one compilation.
+            a rod of N elements shares one compilation.  Its `Contact` (obstacles,
+            self-contact, contact between joined rods) is a barrier in the potential; every
+            Newton step and predictor is then shortened to keep the gaps positive, and the
+            start `X0` must be free of contact (a `ValueError` otherwise).
         load: target load factor (a JAX scalar is fine: one compilation serves all loads,
             and `jax.vmap` over it batches load cases).
         X0: initial state (N+1, 3, 3); defaults to the reference.  With `DirectSolve` it is
