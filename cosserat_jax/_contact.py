@@ -28,6 +28,8 @@ Not yet: friction, several rods and joints, finite cylinders, meshes, a broad ph
 are all pairs of the rod, O(N^2): fine to a few hundred elements), dynamics with contact.
 """
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -241,12 +243,6 @@ def _pair_distances(x, i, j, on, distance):
     return jax.vmap(distance)(pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3])
 
 
-def _element_segments(x, real):
-    a, b = x[:-1], x[1:]
-    b = jnp.where(real[:, None], b, a + jnp.array([1.0, 0.0, 0.0]))
-    return a, b
-
-
 class ContactGaps(eqx.Module):
     """Every gap of a state [m] and the weight [m] of its barrier: the nodes' from each
     plane, the elements' from each sphere or cylinder, the checked self-contact pairs'."""
@@ -260,24 +256,42 @@ def contact_gaps(rod: Rod, contact: Contact, x: Float[Array, "nodes 3"], *, exac
     segment distance for self-contact instead of the mollified one the barrier uses.
     Entries that do not count (padding, excluded pairs) have weight 0 and gap ``inf``."""
     r, _, _, exclude = contact.settings(rod)
-    Le, w_node = _weights(rod)
-    real = ~rod.reference.elements.inert
     out = []
-    for ob in contact.obstacles:
-        if isinstance(ob, Plane):
-            g, w = ob.node_distances(x) - r, w_node
-            g = jnp.where(w > 0, g, jnp.inf)
-        else:
-            a, b = _element_segments(x, real)
-            g = jnp.where(real, jax.vmap(ob.segment_distance)(a, b) - r, jnp.inf)
-            w = Le
-        out.append((g, w))
+    for points, gap, w in _obstacle_gaps(rod, contact):
+        p = local_points(x, points)
+        out.append((jnp.where(w > 0, jax.vmap(gap)(p, jnp.arange(p.shape[0])), jnp.inf), w))
     pairs = ()
     if contact.pairs:
+        Le, _ = _weights(rod)
         i, j, on = self_pairs(rod, exclude, within=contact.self_contact, across=contact.between_rods)
         d = _pair_distances(x, i, j, on, segment_distance if exact else mollified_segment_distance)
         pairs = (jnp.where(on, d - 2.0 * r, jnp.inf), jnp.where(on, 0.5 * (Le[i] + Le[j]), 0.0))
     return ContactGaps(obstacle=tuple(out), pairs=pairs)
+
+
+def _obstacle_gaps(rod: Rod, contact: Contact) -> list:
+    """Per obstacle ``(points, gap, weights)``: a plane's gap per node (``points`` 1), a
+    sphere's or cylinder's per element (2: its end centroids); ``gap(p (points, 3), i)`` [m]
+    of node or element ``i``, and the barrier's weights (0 for padding) [m]."""
+    r = contact.settings(rod)[0]
+    Le, w_node = _weights(rod)
+    out = []
+    for ob in contact.obstacles:
+        if isinstance(ob, Plane):
+            out.append((1, lambda p, i, ob=ob: ob.node_distances(p)[0] - r, w_node))
+        else:
+            def element(p, i, ob=ob):
+                # a padding element is a zero-length segment: a well-posed stand-in instead
+                b = jnp.where(Le[i] > 0, p[1], p[0] + jnp.array([1.0, 0.0, 0.0]))
+                return ob.segment_distance(p[0], b) - r
+            out.append((2, element, Le))
+    return out
+
+
+def _weighted_barrier(g, w, kappa, d_hat):
+    """``kappa w b(g)`` [J], 0 where the weight is 0 (its gap never evaluated)."""
+    on = w > 0
+    return jnp.where(on, kappa * w * barrier(jnp.where(on, g, d_hat), d_hat), 0.0)
 
 
 def obstacle_terms(rod: Rod, contact: Contact) -> list:
@@ -287,25 +301,9 @@ def obstacle_terms(rod: Rod, contact: Contact) -> list:
     ``i``; their sum over all nodes or elements is the obstacles' part of `contact_energy`.
     Local terms keep the tangent block tridiagonal and give the energy-momentum method a
     discrete gradient per term."""
-    r, d_hat, kappa, _ = contact.settings(rod)
-    Le, w_node = _weights(rod)
-    terms = []
-    for ob in contact.obstacles:
-        if isinstance(ob, Plane):
-            def node(p, i, ob=ob):
-                on = w_node[i] > 0
-                g = jnp.where(on, ob.node_distances(p)[0] - r, d_hat)
-                return jnp.where(on, kappa * w_node[i] * barrier(g, d_hat), 0.0)
-            terms.append((1, node))
-        else:
-            def element(p, i, ob=ob):
-                on = Le[i] > 0
-                # a padding element is a zero-length segment: a well-posed stand-in instead
-                b = jnp.where(on, p[1], p[0] + jnp.array([1.0, 0.0, 0.0]))
-                g = jnp.where(on, ob.segment_distance(p[0], b) - r, d_hat)
-                return jnp.where(on, kappa * Le[i] * barrier(g, d_hat), 0.0)
-            terms.append((2, element))
-    return terms
+    _, d_hat, kappa, _ = contact.settings(rod)
+    return [(points, lambda p, i, gap=gap, w=w: _weighted_barrier(gap(p, i), w[i], kappa, d_hat))
+            for points, gap, w in _obstacle_gaps(rod, contact)]
 
 
 def local_points(x: Float[Array, "nodes 3"], points: int):
@@ -326,7 +324,7 @@ def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Arr
     if contact.pairs:
         _, d_hat, kappa, _ = contact.settings(rod)
         g, w = contact_gaps(rod, contact, x).pairs
-        total = total + kappa * jnp.sum(jnp.where(w > 0, w * barrier(jnp.where(w > 0, g, d_hat), d_hat), 0.0))
+        total = total + jnp.sum(_weighted_barrier(g, w, kappa, d_hat))
     return total
 
 
@@ -351,17 +349,14 @@ def pair_hessians(rod: Rod, contact: Contact, X: Directors):
     pts = jnp.where(live[:, None, None], x[nodes], _FAR)
 
     def term(p, wk):
-        d = mollified_segment_distance(p[0], p[1], p[2], p[3]) - 2.0 * r
-        return kappa * wk * barrier(jnp.where(wk > 0, d, d_hat), d_hat)
+        return _weighted_barrier(mollified_segment_distance(p[0], p[1], p[2], p[3]) - 2.0 * r, wk, kappa, d_hat)
 
     H = jax.vmap(jax.hessian(term))(pts, w).reshape(k, 12, 12)
     return nodes, jnp.where(live[:, None, None], H, 0.0)
 
 
-def _without_self(contact: Contact) -> Contact:
-    return Contact(obstacles=contact.obstacles, self_contact=False, between_rods=False,
-                   coupled_pairs=contact.coupled_pairs, d_hat=contact.d_hat,
-                   stiffness=contact.stiffness, radius=contact.radius, exclude=contact.exclude)
+def _without_pairs(contact: Contact) -> Contact:
+    return dataclasses.replace(contact, self_contact=False, between_rods=False)
 
 
 def obstacle_hessians(rod: Rod, contact: Contact, X: Directors):
@@ -471,15 +466,15 @@ def contact_report(rod: Rod, contact: Contact, X: Directors) -> ContactReport:
     all_gaps = [g for g, _ in gaps.obstacle] + ([gaps.pairs[0]] if gaps.pairs else [])
     min_gap = jnp.min(jnp.concatenate([jnp.full(1, jnp.inf)] + all_gaps))
     active = sum((jnp.sum(g < d_hat) for g in all_gaps), jnp.zeros((), jnp.int32))
-    no_self = _without_self(contact)
+    obstacles_only = _without_pairs(contact)
     # the obstacles' force on the rod is minus the gradient of their barrier energy
-    force = -jnp.sum(jax.grad(lambda y: contact_energy(rod, no_self, X.at[:, 0].set(y)))(x), axis=0)
+    force = -jnp.sum(jax.grad(lambda y: contact_energy(rod, obstacles_only, X.at[:, 0].set(y)))(x), axis=0)
     rod_force = jnp.zeros(())
     if gaps.pairs:
-        mg = contact_gaps(rod, contact, x)
-        g, w = mg.pairs
-        db = jax.vmap(jax.grad(lambda gi: barrier(gi, d_hat)))(jnp.where(w > 0, g, d_hat))
-        rod_force = kappa * jnp.sum(jnp.where(w > 0, w * jnp.abs(db), 0.0))
+        # each pair's normal force: the derivative of its barrier term in its (mollified) gap
+        g, w = contact_gaps(rod, contact, x).pairs
+        normal = jax.vmap(jax.grad(_weighted_barrier), in_axes=(0, 0, None, None))(g, w, kappa, d_hat)
+        rod_force = jnp.sum(jnp.abs(normal))
     return ContactReport(min_gap=min_gap, active_contacts=active, contact_force=force, rod_contact_force=rod_force)
 
 

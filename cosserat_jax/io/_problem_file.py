@@ -90,6 +90,7 @@ import os
 import time
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -750,9 +751,9 @@ def _contact_summary(problem: Problem, states, earlier_min=np.inf) -> dict:
     """The contact keys of ``simulate --json``: ``min_gap`` over the saved `states` (and
     `earlier_min`, that of earlier chunks), the rest at the last state."""
     rod, contact = problem.rod, problem.boundary.contact
-    gaps = [float(contact_report(rod, contact, jnp.asarray(X)).min_gap) for X in states]
+    gaps = jax.vmap(lambda X: contact_report(rod, contact, X).min_gap)(jnp.asarray(states))
     out = contact_report(rod, contact, jnp.asarray(states[-1])).to_json()
-    low = min([earlier_min] + gaps)
+    low = min(earlier_min, float(jnp.min(gaps)))
     out["min_gap"] = low if np.isfinite(low) else None
     return out
 
