@@ -110,9 +110,10 @@ def join_rods(rods, boundaries, contact: Contact | None = None) -> RodSystem:
     el0 = rods[0].reference.elements
     names = [f.name for f in dataclasses.fields(el0)]
     values = {n: with_links(lambda r, n=n: getattr(r.reference.elements, n)) for n in names}
-    # the links: zero volume, so inert (`ElementReference.inert`)
-    offsets = np.cumsum([0] + [r.n_elements + 1 for r in rods[:-1]])
-    link_index = offsets[1:] - 1
+    # the links: zero volume, so inert (`ElementReference.inert`); rod k's nodes start at
+    # ends[k], and the link before it is element ends[k] - 1
+    ends = np.cumsum([0] + [r.n_elements + 1 for r in rods])
+    link_index = ends[1:-1] - 1
     volume = np.asarray(values["volume"]).copy()
     volume[link_index] = 0.0
     values["volume"] = to_jax(volume)
@@ -132,7 +133,6 @@ def join_rods(rods, boundaries, contact: Contact | None = None) -> RodSystem:
     )
     if contact is not None:
         contact = dataclasses.replace(contact, between_rods=True)
-    ends = np.cumsum([0] + [r.n_elements + 1 for r in rods])
     return RodSystem(rod=rod, boundary=joined.with_contact(contact),
                      nodes=tuple((int(a), int(b)) for a, b in itertools.pairwise(ends)))
 
