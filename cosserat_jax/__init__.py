@@ -74,10 +74,13 @@ from ._contact import (
     Contact as Contact,
     ContactReport as ContactReport,
     Cylinder as Cylinder,
+    FrictionLag as FrictionLag,
     Plane as Plane,
     Sphere as Sphere,
     contact_energy as contact_energy,
     contact_report as contact_report,
+    friction_forces as friction_forces,
+    friction_lag as friction_lag,
 )
 from ._model.contact import barrier as barrier, contact_radius as contact_radius
 from ._system import RodSystem as RodSystem, join_rods as join_rods
@@ -162,6 +165,7 @@ from ._elastica import (
 from ._static import (
     attach_equilibrium as attach_equilibrium,
     solve_equilibrium as solve_equilibrium,
+    solve_load_history as solve_load_history,
     tangent_blocks_at as tangent_blocks_at,
     tangent_spectrum as tangent_spectrum,
 )

@@ -38,9 +38,10 @@ from jaxtyping import Array, Float
 
 from ._custom_types import Directors
 from ._misc.arrays import to_jax
-from ._misc.validate import check_nonnegative, check_positive, concrete
-from ._model.contact import (barrier, contact_radius, line_segment_distance, mollified_segment_distance,
-                             point_segment_distance, segment_distance)
+from ._misc.validate import check_int_at_least, check_nonnegative, check_positive, concrete
+from ._model.contact import (barrier, contact_radius, line_segment_distance, line_segment_parameter,
+                             mollified_segment_distance, point_segment_distance, point_segment_parameter,
+                             segment_closest_parameters, segment_distance, slip_potential, slip_weight)
 from ._model.rod import Rod
 
 # conservative advancement keeps this fraction of each gap (IPC's 0.9 of the time of impact)
@@ -72,7 +73,7 @@ class Plane(eqx.Module):
 
     Attributes:
         point: (3,) a point of the plane [m]; normal: (3,) its normal (normalised).
-        friction: Coulomb coefficient (only 0, frictionless, is modelled yet).
+        friction: Coulomb coefficient ``mu >= 0`` between rod and plane (0: frictionless).
     """
 
     point: Float[Array, "3"]
@@ -87,6 +88,10 @@ class Plane(eqx.Module):
     def node_distances(self, x: Float[Array, "nodes 3"]) -> Float[Array, " nodes"]:
         """Signed distances [m] of the centroids ``x`` from the plane."""
         return (x - self.point) @ self.normal
+
+    def frame(self, p: Float[Array, "1 3"]):
+        """The contact point's weights on the node (1,) and the unit normal (3,)."""
+        return jnp.ones(1), self.normal
 
 
 class Sphere(eqx.Module):
@@ -109,6 +114,12 @@ class Sphere(eqx.Module):
     def segment_distance(self, a, b):
         """Distance [m] of the segment ``[a, b]`` from the sphere's surface (negative inside)."""
         return point_segment_distance(self.center, a, b) - self.radius
+
+    def frame(self, p: Float[Array, "2 3"]):
+        """The closest point's weights on the element's end centroids (2,) and the unit
+        normal from the sphere to it (3,)."""
+        s = point_segment_parameter(self.center, p[0], p[1])
+        return jnp.stack([1.0 - s, s]), _direction((1.0 - s) * p[0] + s * p[1] - self.center)
 
 
 class Cylinder(eqx.Module):
@@ -136,15 +147,26 @@ class Cylinder(eqx.Module):
         """Distance [m] of the segment ``[a, b]`` from the cylinder's surface."""
         return line_segment_distance(self.point, self.axis, a, b) - self.radius
 
+    def frame(self, p: Float[Array, "2 3"]):
+        """The closest point's weights on the element's end centroids (2,) and the unit
+        normal from the axis to it (3,)."""
+        s = line_segment_parameter(self.point, self.axis, p[0], p[1])
+        r = (1.0 - s) * p[0] + s * p[1] - self.point
+        return jnp.stack([1.0 - s, s]), _direction(r - jnp.dot(r, self.axis) * self.axis)
+
 
 OBSTACLES = (Plane, Sphere, Cylinder)
 
 
 def _friction(mu) -> float:
     check_nonnegative("friction", mu)
-    if float(mu) != 0.0:
-        raise ValueError(f"friction must be 0 (frictionless): friction is not modelled yet, got {mu!r}")
-    return 0.0
+    return float(mu)
+
+
+def _direction(v):
+    # a unit vector, finite (and any) at v = 0: a frame is only read at a positive gap
+    n = jnp.sqrt(jnp.dot(v, v))
+    return jnp.where(n > 0, v / jnp.where(n > 0, n, 1.0), jnp.array([0.0, 0.0, 1.0]))
 
 
 class Contact(eqx.Module):
@@ -162,6 +184,19 @@ class Contact(eqx.Module):
         radius: the tube radius ``r`` [m] (default `contact_radius` of the section).
         exclude: self-contact leaves out pairs closer than this in reference arclength
             between their nearest ends [m] (default ``4 r``).
+        friction: Coulomb coefficient ``mu >= 0`` between elements (self-contact and
+            between rods; static; the obstacles carry their own).
+        eps_d: quasi-static friction's smoothing slip [m] (default ``r / 100``): within an
+            increment a contact sticks as a spring until it has slipped ``eps_d``, so a held
+            contact creeps by less than ``eps_d`` per increment.
+        eps_v: dynamic friction's smoothing velocity [m/s] (default ``1e-4``): a held
+            contact creeps at less than ``eps_v``.
+        increments: load increments of a frictional quasi-static path (static; friction
+            is lagged over each: `FrictionLag`).
+        lag_iterations: re-solves of each increment with the contact frames of its last
+            solution (static; 0: those of its start).
+        lag: the lagged state of the increment being solved (`friction_lag`; set by
+            `solve_equilibrium`), or None: no friction in the potential.
     """
 
     obstacles: tuple = ()
@@ -172,14 +207,37 @@ class Contact(eqx.Module):
     stiffness: Float[Array, ""] | None = None
     radius: Float[Array, ""] | None = None
     exclude: Float[Array, ""] | None = None
+    friction: float = eqx.field(static=True, default=0.0)
+    eps_d: Float[Array, ""] | None = None
+    eps_v: Float[Array, ""] | None = None
+    increments: int = eqx.field(static=True, default=16)
+    lag_iterations: int = eqx.field(static=True, default=1)
+    lag: "FrictionLag | None" = None
 
     def __check_init__(self):
         if not isinstance(self.obstacles, tuple) or not all(isinstance(o, OBSTACLES) for o in self.obstacles):
             raise TypeError("obstacles must be a tuple of Plane, Sphere or Cylinder")
-        for name in ("d_hat", "stiffness", "radius", "exclude"):
+        for name in ("d_hat", "stiffness", "radius", "exclude", "eps_d", "eps_v"):
             value = getattr(self, name)
             if value is not None:
                 check_positive(f"contact {name}", value)
+        check_nonnegative("contact friction", self.friction)
+        check_int_at_least("contact increments", self.increments, 1)
+        check_int_at_least("contact lag_iterations", self.lag_iterations, 0)
+        if self.lag is not None and not isinstance(self.lag, FrictionLag):
+            raise TypeError(f"contact lag must be a FrictionLag or None, got {type(self.lag).__name__}")
+
+    @property
+    def has_friction(self) -> bool:
+        """Whether an obstacle or the element pairs have friction (``mu > 0``)."""
+        return any(ob.friction > 0 for ob in self.obstacles) or (self.pairs and self.friction > 0)
+
+    def smoothing(self, rod: Rod):
+        """``(eps_d, eps_v)`` for `rod` (the defaults filled in)."""
+        r = self.settings(rod)[0]
+        eps_d = 0.01 * r if self.eps_d is None else jnp.asarray(self.eps_d)
+        eps_v = jnp.asarray(1e-4 if self.eps_v is None else self.eps_v)
+        return eps_d, eps_v
 
     @property
     def pairs(self) -> bool:
@@ -294,6 +352,78 @@ def _weighted_barrier(g, w, kappa, d_hat):
     return jnp.where(on, kappa * w * barrier(jnp.where(on, g, d_hat), d_hat), 0.0)
 
 
+class FrictionLag(eqx.Module):
+    """Friction lagged over one quasi-static increment (IPC's lagged friction): the slip of
+    a contact is measured from the increment's start, in a contact frame held fixed while
+    the increment is solved, so friction is the term ``mu N (f0(|P_n u|) - eps_d/3)``
+    (`slip_potential`) of the state.  The normal force ``N`` is the barrier's at the
+    current state: its value enters the forces exactly, while the tangent leaves out its
+    derivative (Newton's iteration then converges linearly where friction is active, and
+    needs no fixed point over increments on ``N``, which a load path raises: a normal force
+    lagged from an increment's start would underrate the friction that holds its end).
+
+    Attributes:
+        x: (N+1, 3) the centroids at the increment's start [m].
+        obstacles: per obstacle ``(weights (terms, points), normals (terms, 3))``: the
+            contact point's weights on the term's centroids and the unit normal.
+        pairs: ``(weights (pairs, 4), normals (pairs, 3))`` of the element pairs (the
+            weights give ``q_i - q_j`` from ``(x_i, x_{i+1}, x_j, x_{j+1})``), or ``()``
+            without friction between elements.
+    """
+
+    x: Float[Array, "nodes 3"]
+    obstacles: tuple
+    pairs: tuple
+
+
+def _normal_force(g, w, kappa, d_hat):
+    # the barrier term's normal force -d(kappa w b)/dg >= 0 [N] (0 outside d_hat)
+    return -jax.grad(_weighted_barrier)(g, w, kappa, d_hat)
+
+
+def _obstacle_points(rod: Rod, x, points):
+    # the term's centroids; a padding element (zero length) gets a well-posed stand-in
+    p = local_points(x, points)
+    if points == 2:
+        Le, _ = _weights(rod)
+        p = p.at[:, 1].set(jnp.where((Le > 0)[:, None], p[:, 1], p[:, 0] + jnp.array([1.0, 0.0, 0.0])))
+    return p
+
+
+def _pair_points(rod: Rod, contact: Contact, x):
+    i, j, on = self_pairs(rod, contact.settings(rod)[3], within=contact.self_contact, across=contact.between_rods)
+    pts = jnp.stack([x[i], x[i + 1], x[j], x[j + 1]], axis=1)
+    return jnp.where(on[:, None, None], pts, _FAR)
+
+
+def _pair_frames(pts):
+    """Closest-point weights (pairs, 4) and unit normals (pairs, 3) of element pairs."""
+    s, t = jax.vmap(segment_closest_parameters)(pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3])
+    c = jnp.stack([1.0 - s, s, t - 1.0, -t], axis=1)
+    return c, jax.vmap(_direction)(jnp.einsum("pa,pak->pk", c, pts))
+
+
+def friction_lag(rod: Rod, contact: Contact, X_start: Directors, X_now: Directors | None = None) -> FrictionLag:
+    """The `FrictionLag` of an increment starting at ``X_start`` (N+1, 3, 3), with the
+    contact frames of ``X_now`` (default ``X_start``; a later iterate of the increment
+    refines them: `Contact.lag_iterations`).  Not differentiated."""
+    x = (X_start if X_now is None else X_now)[:, 0]
+    obstacles = []
+    for ob, (points, _, _) in zip(contact.obstacles, _obstacle_gaps(rod, contact)):
+        obstacles.append(jax.vmap(ob.frame)(_obstacle_points(rod, x, points)))
+    pairs = _pair_frames(_pair_points(rod, contact, x)) if contact.pairs and contact.friction > 0 else ()
+    return jax.lax.stop_gradient(FrictionLag(x=X_start[:, 0], obstacles=tuple(obstacles), pairs=pairs))
+
+
+def _slip_energy(mu, c, n, force, u, eps_d):
+    """``mu N (f0(|P_n u_c|) - eps_d/3)`` [J] of one contact: ``u`` (points, 3) the
+    displacements of its centroids since the increment's start, ``c`` their weights, ``N``
+    (`force`) held out of the derivatives (`FrictionLag`)."""
+    uc = jnp.einsum("a,ak->k", c, u)
+    ut = uc - jnp.dot(uc, n) * n
+    return mu * jax.lax.stop_gradient(force) * (slip_potential(jnp.dot(ut, ut), eps_d) - eps_d / 3.0)
+
+
 def obstacle_terms(rod: Rod, contact: Contact) -> list:
     """The obstacles' barrier energy as local terms: a list of ``(points, energy)`` with
     ``points`` 1 (a plane's term per node) or 2 (a sphere's or cylinder's per element, its
@@ -302,8 +432,22 @@ def obstacle_terms(rod: Rod, contact: Contact) -> list:
     Local terms keep the tangent block tridiagonal and give the energy-momentum method a
     discrete gradient per term."""
     _, d_hat, kappa, _ = contact.settings(rod)
-    return [(points, lambda p, i, gap=gap, w=w: _weighted_barrier(gap(p, i), w[i], kappa, d_hat))
-            for points, gap, w in _obstacle_gaps(rod, contact)]
+    terms = [(points, lambda p, i, gap=gap, w=w: _weighted_barrier(gap(p, i), w[i], kappa, d_hat))
+             for points, gap, w in _obstacle_gaps(rod, contact)]
+    lag = contact.lag
+    if lag is not None:
+        # quasi-static friction of the increment being solved: a local term per contact,
+        # with the normal force of the same term's barrier
+        eps_d = contact.smoothing(rod)[0]
+        for ob, (c, n), (points, gap, w) in zip(contact.obstacles, lag.obstacles, _obstacle_gaps(rod, contact)):
+            if ob.friction > 0:
+                p0 = local_points(lag.x, points)
+
+                def slip(p, i, ob=ob, c=c, n=n, p0=p0, gap=gap, w=w):
+                    N = _normal_force(jnp.where(w[i] > 0, gap(p, i), jnp.inf), w[i], kappa, d_hat)
+                    return _slip_energy(ob.friction, c[i], n[i], N, p - p0[i], eps_d)
+                terms.append((points, slip))
+    return terms
 
 
 def local_points(x: Float[Array, "nodes 3"], points: int):
@@ -325,6 +469,13 @@ def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Arr
         _, d_hat, kappa, _ = contact.settings(rod)
         g, w = contact_gaps(rod, contact, x).pairs
         total = total + jnp.sum(_weighted_barrier(g, w, kappa, d_hat))
+        if contact.lag is not None and contact.lag.pairs:
+            c, n = contact.lag.pairs
+            u = _pair_points(rod, contact, x) - _pair_points(rod, contact, contact.lag.x)
+            eps_d = contact.smoothing(rod)[0]
+            N = jax.vmap(_normal_force, in_axes=(0, 0, None, None))(g, w, kappa, d_hat)
+            total = total + jnp.sum(jax.vmap(_slip_energy, in_axes=(None, 0, 0, 0, 0, None))(
+                contact.friction, c, n, N, u, eps_d))
     return total
 
 
@@ -347,11 +498,23 @@ def pair_hessians(rod: Rod, contact: Contact, X: Directors):
     live = on[top] & (g[top] < d_hat)
     w = jnp.where(live, 0.5 * (Le[jnp.asarray(i)[top]] + Le[jnp.asarray(j)[top]]), 0.0)
     pts = jnp.where(live[:, None, None], x[nodes], _FAR)
+    lag = contact.lag
+    slipping = lag is not None and bool(lag.pairs)
+    if slipping:
+        c, n = (a[top] for a in lag.pairs)
+        pts0 = jnp.where(live[:, None, None], lag.x[nodes], _FAR)
+    else:
+        c = n = pts0 = jnp.zeros(k)
+    eps_d = contact.smoothing(rod)[0]
 
-    def term(p, wk):
-        return _weighted_barrier(mollified_segment_distance(p[0], p[1], p[2], p[3]) - 2.0 * r, wk, kappa, d_hat)
+    def term(p, wk, ck, nk, p0):
+        g = mollified_segment_distance(p[0], p[1], p[2], p[3]) - 2.0 * r
+        e = _weighted_barrier(g, wk, kappa, d_hat)
+        if slipping:
+            e = e + _slip_energy(contact.friction, ck, nk, _normal_force(g, wk, kappa, d_hat), p - p0, eps_d)
+        return e
 
-    H = jax.vmap(jax.hessian(term))(pts, w).reshape(k, 12, 12)
+    H = jax.vmap(jax.hessian(term))(pts, w, c, n, pts0).reshape(k, 12, 12)
     return nodes, jnp.where(live[:, None, None], H, 0.0)
 
 
@@ -374,6 +537,54 @@ def obstacle_hessians(rod: Rod, contact: Contact, X: Directors):
         else:
             H_elem = H_elem + h
     return H_node, H_elem
+
+
+def friction_forces(rod: Rod, contact: Contact | None, X: Directors, Xdot: Directors):
+    """Smoothed Coulomb friction in dynamics: on each contact point the force
+    ``-mu N f1(|v_t|) v_t / |v_t|`` (`slip_weight`, smoothing velocity ``eps_v``) against
+    its tangential velocity ``v_t`` relative to the obstacle (at rest) or to the other
+    element, with the normal force ``N`` of the barrier at ``X``, carried to the nodes by
+    the point's weights.
+
+    Returns:
+        ``(f, rate)``: nodal forces (N+1, 3, 3) (on the centroids) [N] and the power they
+        dissipate, ``-f . Xdot >= 0`` [W]; zeros without friction.
+    """
+    f = jnp.zeros_like(X)
+    if contact is None or not contact.has_friction:
+        return f, jnp.zeros((), X.dtype)
+    _, d_hat, kappa, _ = contact.settings(rod)
+    eps_v = contact.smoothing(rod)[1]
+    x, v = X[:, 0], Xdot[:, 0]
+    fx = jnp.zeros_like(x)
+
+    def point_force(mu, c, n, N, vp):
+        vc = jnp.einsum("a,ak->k", c, vp)
+        vt = vc - jnp.dot(vc, n) * n
+        return -mu * N * slip_weight(jnp.dot(vt, vt), eps_v) * c[:, None] * vt
+
+    for ob, (points, gap, w) in zip(contact.obstacles, _obstacle_gaps(rod, contact)):
+        if ob.friction == 0:
+            continue
+        p = _obstacle_points(rod, x, points)
+        c, n = jax.vmap(ob.frame)(p)
+        g = jnp.where(w > 0, jax.vmap(gap)(p, jnp.arange(p.shape[0])), jnp.inf)
+        N = jax.vmap(_normal_force, in_axes=(0, 0, None, None))(g, w, kappa, d_hat)
+        fp = jax.vmap(point_force, in_axes=(None, 0, 0, 0, 0))(ob.friction, c, n, N, local_points(v, points))
+        fx = fx.at[:fp.shape[0]].add(fp[:, 0])
+        if points == 2:
+            fx = fx.at[1:].add(fp[:, 1])
+    if contact.pairs and contact.friction > 0:
+        i, j, on = self_pairs(rod, contact.settings(rod)[3], within=contact.self_contact, across=contact.between_rods)
+        c, n = _pair_frames(_pair_points(rod, contact, x))
+        g, w = contact_gaps(rod, contact, x).pairs
+        vp = jnp.where(on[:, None, None], jnp.stack([v[i], v[i + 1], v[j], v[j + 1]], axis=1), 0.0)
+        N = jax.vmap(_normal_force, in_axes=(0, 0, None, None))(g, w, kappa, d_hat)
+        fp = jax.vmap(point_force, in_axes=(None, 0, 0, 0, 0))(contact.friction, c, n, N, vp)
+        for a, idx in enumerate((i, i + 1, j, j + 1)):
+            fx = fx.at[idx].add(fp[:, a])
+    f = f.at[:, 0].set(fx)
+    return f, -jnp.sum(fx * v)
 
 
 def feasible_fraction(rod: Rod, contact: Contact | None, x0: Float[Array, "nodes 3"],
@@ -458,9 +669,13 @@ class ContactReport(eqx.Module):
 
 
 @eqx.filter_jit
-def contact_report(rod: Rod, contact: Contact, X: Directors) -> ContactReport:
-    """`ContactReport` of a state ``X`` (N+1, 3, 3) of `rod` under `contact`."""
+def contact_report(rod: Rod, contact: Contact, X: Directors, start: Directors | None = None) -> ContactReport:
+    """`ContactReport` of a state ``X`` (N+1, 3, 3) of `rod` under `contact`; with friction,
+    ``start`` (the state its quasi-static increment started from: `solve_load_history`)
+    adds the obstacles' friction to `contact_force` (without it: the normal forces only)."""
     _, d_hat, kappa, _ = contact.settings(rod)
+    if start is not None and contact.has_friction and contact.lag is None:
+        contact = dataclasses.replace(contact, lag=friction_lag(rod, contact, start, X))
     x = X[:, 0]
     gaps = contact_gaps(rod, contact, x, exact=True)
     all_gaps = [g for g, _ in gaps.obstacle] + ([gaps.pairs[0]] if gaps.pairs else [])

@@ -26,7 +26,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._boundary import Boundary, moment_work, rotation_matrix
-from .._contact import contact_energy
+from .._contact import contact_energy, friction_forces
 from .._custom_types import Directors
 from .._damping import Damping, Rayleigh, damping_forces, dissipation_rate, rayleigh_forces
 from .._mass import local_mass_blocks, mass_operator
@@ -227,8 +227,8 @@ def hessian_tangent_applies(boundary: Boundary, *, moving: bool, damped: bool, r
     clamps, `ClampedMotion`, moving prescribed values) then enters the residual through
     terms independent of the free components.  Decided on concrete values (traced ones
     take the probes)."""
-    if damped:
-        return False
+    if damped or (boundary.contact is not None and boundary.contact.has_friction):
+        return False  # (friction's velocity dependence: the probes take it)
     beta = concrete(rayleigh.beta)
     if beta is None or beta != 0.0:
         return False
@@ -294,8 +294,9 @@ def _local_mass_factor(problem: _Problem, t):
 
 
 def dissipative_forces(problem: _Problem, X: Directors, Xdot: Directors):
-    """Nodal dissipative forces (40)-(41) plus Rayleigh's (N+1, 3, 3) and their power [W]
-    (the rate of physical dissipation, (39) plus ``Xdot . f_Rayleigh``)."""
+    """Nodal dissipative forces (40)-(41) plus Rayleigh's and contact friction's
+    (`friction_forces`) (N+1, 3, 3), and their power [W] (the rate of physical dissipation,
+    (39) plus ``Xdot . f_Rayleigh`` plus friction's)."""
     rod = problem.rod
     f = jnp.zeros_like(X)
     rate = jnp.zeros((), X.dtype)
@@ -306,6 +307,13 @@ def dissipative_forces(problem: _Problem, X: Directors, Xdot: Directors):
         f_r = rayleigh_forces(rod, problem.rayleigh, mass_operator(rod).mv, X, Xdot)
         f = f + f_r
         rate = rate + jnp.sum(f_r * Xdot)
+    contact = problem.boundary.contact
+    if contact is not None and contact.has_friction:
+        # smoothed Coulomb friction with the barrier's normal forces at X (a force against
+        # the motion: minus it is what the dissipative forces oppose)
+        f_f, rate_f = friction_forces(rod, contact, X, Xdot)
+        f = f - f_f
+        rate = rate + rate_f
     return f, rate
 
 

@@ -450,6 +450,9 @@ def simulate(
     contact = boundary.contact
     if contact is not None:
         check_feasible(rod, contact, X0, "the initial state X0")
+        if contact.has_friction and symplectic:
+            raise ValueError("SemiImplicitEuler integrates undamped runs only, and friction dissipates: use "
+                             "GeneralizedAlpha, EnergyMomentum or a diffrax solver")
         if contact.pairs and implicit:
             raise ValueError(f"{type(solver).__name__} solves its steps with a block-tridiagonal tangent, and "
                              "self-contact and contact between rods couple distant nodes: use solver=diffrax.Tsit5() "

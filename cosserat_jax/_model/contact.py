@@ -136,3 +136,66 @@ def contact_radius(section) -> jax.Array:
     circumscribed ``sqrt(H^2 + W^2)/2``) for a strictly conservative tube.
     """
     return 0.5 * jnp.maximum(jnp.asarray(section.height), jnp.asarray(section.width))
+
+
+def segment_closest_parameters(p0, p1, q0, q1):
+    """Parameters ``(s, t)`` in [0, 1] of closest points ``p0 + s (p1 - p0)`` and
+    ``q0 + t (q1 - q0)`` of two segments (`segment_distance`'s clamped minimiser; for
+    parallel segments the middle of their overlap, or the nearest ends).  Piecewise smooth:
+    used only for lagged friction frames, never differentiated."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = jnp.dot(d1, d1), jnp.dot(d2, d2), jnp.dot(d2, r)
+    b, c = jnp.dot(d1, d2), jnp.dot(d1, r)
+    den = a * e - b * b
+    general = den > 1e-14 * a * e
+    # parallel: the projection of q's midpoint onto p, clamped (the middle of an overlap)
+    s_par = jnp.clip(jnp.dot(0.5 * (q0 + q1) - p0, d1) / a, 0.0, 1.0)
+    s = jnp.where(general, jnp.clip((b * f - c * e) / jnp.where(general, den, 1.0), 0.0, 1.0), s_par)
+    t = (b * s + f) / e
+    t_c = jnp.clip(t, 0.0, 1.0)
+    s = jnp.where(t == t_c, s, jnp.clip((b * t_c - c) / a, 0.0, 1.0))
+    return s, t_c
+
+
+def point_segment_parameter(x, a, b):
+    """Parameter ``s`` in [0, 1] of the point of ``[a, b]`` closest to ``x``."""
+    e = b - a
+    return jnp.clip(jnp.dot(x - a, e) / jnp.dot(e, e), 0.0, 1.0)
+
+
+def line_segment_parameter(point, axis, a, b):
+    """Parameter ``s`` in [0, 1] of the point of ``[a, b]`` closest to the line through
+    `point` along the unit `axis` (0.5 for a segment parallel to it)."""
+    perp = lambda v: v - jnp.dot(v, axis) * axis
+    pa, pe = perp(a - point), perp(b - a)
+    pp = jnp.dot(pe, pe)
+    general = pp > 1e-14 * jnp.dot(b - a, b - a)
+    return jnp.where(general, jnp.clip(-jnp.dot(pa, pe) / jnp.where(general, pp, 1.0), 0.0, 1.0), 0.5)
+
+
+def slip_potential(slip_sq, eps):
+    """IPC's smoothed Coulomb dissipation ``f0(y)`` of a tangential slip ``y`` [m], from
+    ``y^2`` (`slip_sq`): ``y^2/eps - y^3/(3 eps^2) + eps/3`` below ``eps``, ``y`` above.
+    C^2 in the slip vector, also at zero slip (``f0'' = 2/eps``: a stick spring), with
+    ``f0' = f1`` (`slip_weight`), so ``mu N f0`` exerts at most ``mu N``."""
+    small = slip_sq < eps**2
+    y2 = jnp.where(small, slip_sq, eps**2)
+    # y^3 = (y^2)^(3/2), whose Hessian at 0 is 0: the safe branch keeps it finite there
+    pos = y2 > 0
+    y3 = jnp.where(pos, jnp.where(pos, y2, 1.0) ** 1.5, 0.0)
+    inner = y2 / eps - y3 / (3.0 * eps**2) + eps / 3.0
+    big = jnp.where(small, eps**2, slip_sq)
+    return jnp.where(small, inner, jnp.sqrt(big))
+
+
+def slip_weight(slip_sq, eps):
+    """``f1(y) / y`` of a slip (or slip velocity) ``y`` from ``y^2``: the factor that turns a
+    tangential velocity ``v`` into the smoothed Coulomb force ``-mu N f1(|v|) v / |v|``
+    (``f1(y) = 2 y/eps - y^2/eps^2`` below ``eps``, 1 above): ``2/eps - y/eps^2`` or ``1/y``,
+    finite and continuous at ``y = 0``."""
+    small = slip_sq < eps**2
+    y2 = jnp.where(small, slip_sq, eps**2)
+    # (the force y v/eps^2 has zero derivative at v = 0: the safe branch keeps it so)
+    pos = y2 > 0
+    y = jnp.where(pos, jnp.sqrt(jnp.where(pos, y2, 1.0)), 0.0)
+    return jnp.where(small, 2.0 / eps - y / eps**2, 1.0 / jnp.sqrt(jnp.where(small, eps**2, slip_sq)))

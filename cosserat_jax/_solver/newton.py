@@ -71,12 +71,14 @@ class DenseNewton(KeptTangentNewton):
         norm: the norm of the criterion (default `optimistix.max_norm`).
         limit: ``(y, y_next, args) -> alpha`` in (0, 1], the fraction of each step taken
             (static; None: whole steps), e.g. to keep contact gaps positive.
+        line_search: backtrack each step on the residual norm (`backtracked`; static).
     """
 
     rtol: float
     atol: float
     norm: Callable = eqx.field(static=True, default=optx.max_norm)
     limit: Callable | None = eqx.field(static=True, default=None)
+    line_search: bool = eqx.field(static=True, default=False)
 
     def init(self, fn, y, args, options: dict[str, Any], f_struct, aux_struct, tags) -> _DenseNewtonState:
         del fn, args, options, aux_struct, tags
@@ -96,6 +98,8 @@ class DenseNewton(KeptTangentNewton):
 
         K, (f, aux) = jax.jacfwd(value, has_aux=True)(y)
         diff = limited_step(self.limit, y, jnp.linalg.solve(K, f), args)
+        if self.line_search:
+            diff = backtracked(fn, y, f, diff, args)
         return y, _DenseNewtonState(y=y, tangent=K, f=f, diff=diff), aux
 
 
@@ -105,6 +109,33 @@ def limited_step(limit, y, diff, args):
     if limit is None:
         return diff
     return limit(y, y - diff, args) * diff
+
+
+# halvings of a step the line search tries, and Armijo's sufficient decrease
+LINE_SEARCH_HALVINGS = 10
+ARMIJO = 1e-4
+
+
+def backtracked(fn, y, f, diff, args):
+    """The step ``diff`` (applied as ``y - diff``) halved until the squared residual norm
+    falls by Armijo's fraction (at most `LINE_SEARCH_HALVINGS` times; the last halving is
+    taken if none does).  The residual norm, not an energy, is the merit, so the search
+    reaches unstable equilibria (saddles) as well as minima; it keeps Newton from
+    overshooting where the tangent nearly vanishes (smoothed friction near sliding)."""
+    r0 = jnp.sum(f**2)
+
+    def decreases(a):
+        r = fn(y - a * diff, args)[0]
+        return jnp.sum(r**2) <= (1.0 - ARMIJO * a) * r0
+
+    def halve(c):
+        a, k, _ = c
+        return 0.5 * a, k + 1, decreases(0.5 * a)
+
+    one = jnp.ones((), y.dtype)
+    a, _, _ = jax.lax.while_loop(lambda c: ~c[2] & (c[1] < LINE_SEARCH_HALVINGS), halve,
+                                 (one, jnp.zeros((), jnp.int32), decreases(one)))
+    return a * diff
 
 
 
@@ -137,7 +168,7 @@ class BlockNewton(KeptTangentNewton):
         rtol, atol: tolerances of the Cauchy termination.
         blocks: ``(y, args) -> TangentBlocks``, the exact tangent of ``fn`` at ``y`` (static).
         norm: the norm of the criterion (default `optimistix.max_norm`).
-        limit: as for `DenseNewton`.
+        limit, line_search: as for `DenseNewton`.
         coupling: ``(y, args) -> (index (m,), H (m, m))``, a part ``E H E^T`` of the tangent
             outside the block tridiagonal (contact between distant elements), solved by
             Woodbury's identity (`CoupledFactor`); static; None: none.
@@ -149,6 +180,7 @@ class BlockNewton(KeptTangentNewton):
     norm: Callable = eqx.field(static=True, default=optx.max_norm)
     limit: Callable | None = eqx.field(static=True, default=None)
     coupling: Callable | None = eqx.field(static=True, default=None)
+    line_search: bool = eqx.field(static=True, default=False)
 
     def factor_at(self, y, args):
         """``(blocks, factor)``: the tangent's blocks at ``y`` and its elimination (with the
@@ -174,5 +206,7 @@ class BlockNewton(KeptTangentNewton):
         K, factor = self.factor_at(y, args)
         n = K.diag.shape[0]
         diff = limited_step(self.limit, y, factor.solve(f.reshape(n, BLOCK, 1)).reshape(-1), args)
+        if self.line_search:
+            diff = backtracked(fn, y, f, diff, args)
         return y, _BlockNewtonState(y=y, blocks=K, factor=factor, f=f, diff=diff), aux
 

@@ -19,4 +19,5 @@ from .solve import (
     choose_solver as choose_solver,
     default_solver as default_solver,
     solve_equilibrium as solve_equilibrium,
+    solve_load_history as solve_load_history,
 )

@@ -17,18 +17,21 @@ also pads the rod to its bucket of sizes (`pad_problem`: N = 1..8, 9..16, ... sh
 program).
 """
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
+import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float
 
 from .._boundary import Boundary
-from .._contact import check_feasible
+from .._contact import check_feasible, friction_lag
 from .._custom_types import Directors
 from .._misc.options import warn_shorthand
-from .._misc.validate import require_x64
+from .._misc.validate import concrete, require_x64
 from .._model.rod import Rod
 from .._padding import pad_problem
 from .._potential import min_jacobian
@@ -75,21 +78,24 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
     ``tangent="structured"``: `optimistix.Newton` with the tangent recovered block by block
     from 27 coloured Jacobian-vector products (`BlockTridiagonal`), O(N); needs the `boundary`.
     With contact on the `boundary`, every Newton step is shortened to keep the gaps positive
-    (`masked_step_fraction`).
+    (`masked_step_fraction`); with friction it is also backtracked on the residual norm
+    (`backtracked`: smoothed friction's tangent nearly vanishes as a contact starts to slide).
     """
-    limit = masked_step_fraction if boundary is not None and boundary.contact is not None else None
+    contact = None if boundary is None else boundary.contact
+    limit = masked_step_fraction if contact is not None else None
+    search = contact is not None and contact.has_friction
     pairs = boundary is not None and requires_dense_tangent(boundary)
     if pairs and tangent not in ("dense", "hessian"):
         raise ValueError(f"tangent={tangent!r} is block tridiagonal, and self-contact or contact between rods "
                          "couples distant nodes: use tangent='hessian' (with the pairs' coupling), 'dense' or 'auto'")
     if tangent == "dense":
-        return DenseNewton(rtol=rtol, atol=atol, limit=limit)
+        return DenseNewton(rtol=rtol, atol=atol, limit=limit, line_search=search)
     if tangent == "hessian":
         # element pairs in contact couple distant nodes: their Hessians enter by Woodbury
         return BlockNewton(rtol=rtol, atol=atol, blocks=masked_tangent_blocks, limit=limit,
-                           coupling=masked_pair_coupling if pairs else None)
+                           coupling=masked_pair_coupling if pairs else None, line_search=search)
     if tangent == "probes":
-        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_probe_blocks, limit=limit)
+        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_probe_blocks, limit=limit, line_search=search)
     if tangent == "structured":
         if limit is not None:
             raise ValueError("tangent='structured' (optimistix.Newton) cannot limit its steps for contact: "
@@ -539,6 +545,13 @@ def solve_equilibrium(
     if X0.shape != rod.reference.nodes.shape:
         raise ValueError(f"X0 must have shape {tuple(rod.reference.nodes.shape)}, got {tuple(X0.shape)}")
     check_feasible(rod, boundary.contact, X0, "the start state X0")
+    contact = boundary.contact
+    if contact is not None and contact.has_friction and contact.lag is None:
+        sol = _frictional_path(rod, boundary, load, X0, load_start,
+                               dict(stepping=stepping, solver=solver, check=check, scales=scales, tangent=tangent))
+        if throw:
+            sol = eqx.tree_at(lambda s: s.X, sol, sol.result.error_if(sol.X, ~sol.converged))
+        return sol
     solver = choose_solver(boundary, solver, tangent)
     check = _resolve_check(check, boundary.n_free, singular_tol)
     n = rod.n_elements
@@ -561,3 +574,84 @@ def solve_equilibrium(
         X = sol.result.error_if(sol.X, ~sol.converged)
         sol = eqx.tree_at(lambda s: s.X, sol, X)
     return sol
+
+
+def solve_load_history(rod: Rod, history, *, X0: Directors | None = None, max_newton: int = 50,
+                       **options) -> list[StaticSolution]:
+    """Solve a quasi-static load history with friction: each entry an increment.
+
+    Friction makes an equilibrium depend on the path, so a frictional problem is solved
+    along a history of boundaries (loads, prescribed motions, gravity), each increment
+    from the state the previous one reached with its friction lagged from there
+    (`friction_lag`: slips measured from that state, in its contact frames; the normal
+    forces are the barrier's at each iterate), by Newton (`DirectSolve`), then re-solved
+    `Contact.lag_iterations` times with the contact frames of its own solution.
+    A held contact creeps by less than ``eps_d`` per increment (`Contact`).  Without
+    friction each entry is simply an equilibrium solved from the previous one.
+
+    Arguments:
+        rod: the rod model.
+        history: a sequence of `Boundary` (at load factor 1) or ``(Boundary, load)``
+            pairs, of one structure (the same prescribed components and `Contact`).
+        X0: the state the history starts from (default the reference); free of contact.
+        max_newton: Newton iterations allowed per solve.
+        **options: ``solver``, ``check``, ``scales``, ``tangent`` of `solve_equilibrium`.
+
+    Returns:
+        The `StaticSolution` of every increment solved, in order, up to and including the
+        first that found no equilibrium (``converged`` False: e.g. a rope that friction can
+        no longer hold slides off), which ends the history.
+    """
+    unknown = set(options) - {"solver", "check", "scales", "tangent"}
+    if unknown:
+        raise TypeError(f"solve_load_history got unexpected options {sorted(unknown)}")
+    entries = [(h, 1.0) if isinstance(h, Boundary) else tuple(h) for h in history]
+    if not entries:
+        raise ValueError("history must hold at least one Boundary")
+    X = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
+    out = []
+    for boundary, lam in entries:
+        if not isinstance(boundary, Boundary):
+            raise TypeError(f"history entries must be a Boundary or (Boundary, load), got {type(boundary).__name__}")
+        contact = boundary.contact
+        frictional = contact is not None and contact.has_friction
+        lag = friction_lag(rod, contact, X) if frictional else None
+        iterations = 0
+        for k in range((contact.lag_iterations if frictional else 0) + 1):
+            b = boundary.with_contact(dataclasses.replace(contact, lag=lag)) if frictional else boundary
+            sol = solve_equilibrium(rod, b, load=lam, X0=sol.X if k else X, stepping=DirectSolve(max_newton),
+                                    pad=False, throw=False, **options)
+            iterations += int(sol.iterations)
+            import os
+            if os.environ.get("CJ_DEBUG"):
+                print("  increment", lam, "lag it", k, bool(sol.converged), int(sol.iterations), float(sol.residual))
+            if not bool(sol.converged):
+                break
+            if frictional:
+                lag = friction_lag(rod, contact, X, sol.X)
+        out.append(eqx.tree_at(lambda s: s.iterations, sol, jnp.asarray(iterations, sol.iterations.dtype)))
+        if not bool(sol.converged):
+            break
+        X = sol.X
+    return out
+
+
+def _frictional_path(rod: Rod, boundary: Boundary, load, X0, load_start, options: dict) -> StaticSolution:
+    """`solve_equilibrium` with friction: `Contact.increments` equal increments of the load
+    factor from `load_start` to `load` (`solve_load_history`); the last increment's
+    solution, with the iterations and increments of the whole path."""
+    lam0, lam1 = concrete(load_start), concrete(load)
+    if lam0 is None or lam1 is None:
+        raise ValueError("with friction the load path is solved increment by increment: load and load_start "
+                         "must be concrete numbers (not traced, e.g. under jax.vmap)")
+    lam0, lam1 = float(lam0), float(lam1)
+    n = boundary.contact.increments
+    if isinstance(options.get("stepping"), DirectSolve):  # the paper's procedure: one increment
+        n = 1
+    options = {k: v for k, v in options.items() if k != "stepping"}
+    path = solve_load_history(rod, [(boundary, lam) for lam in lam0 + (lam1 - lam0) * np.arange(1, n + 1) / n],
+                              X0=X0, **options)
+    sol = path[-1]
+    return eqx.tree_at(lambda s: (s.target, s.iterations, s.load_steps), sol,
+                       (jnp.asarray(lam1), jnp.asarray(sum(int(p.iterations) for p in path), sol.iterations.dtype),
+                        jnp.asarray(sum(bool(p.converged) for p in path), sol.load_steps.dtype)))

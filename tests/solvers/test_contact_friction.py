@@ -1,0 +1,115 @@
+"""Friction (issue 28): smoothed Coulomb friction against obstacles, quasi-static
+(`solve_load_history`, friction lagged over increments) and in dynamics (`friction_forces`),
+against rigid-body Coulomb friction: a rod on a plane holds below ``mu W`` and slides above
+it; sliding, it decelerates at ``mu g`` and stops, and its energy never increases."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import cosserat_jax as cj
+from cosserat_jax._model.contact import barrier, slip_potential, slip_weight
+
+G = 9.81
+
+
+def test_slip_potential_is_c2_with_the_coulomb_force_as_its_slope():
+    eps = 1e-3
+    f0 = lambda u: slip_potential(jnp.dot(u, u), eps)
+    t = jnp.array([0.6, 0.8, 0.0])
+    for y in (0.0, 0.3e-3, 0.999e-3, 1.001e-3, 5e-3):
+        u = y * t
+        g = jax.grad(f0)(u)
+        # the force's magnitude is f1(y) = 2y/eps - y^2/eps^2 (<= 1), along the slip
+        f1 = min(2 * y / eps - (y / eps) ** 2, 1.0) if y < eps else 1.0
+        np.testing.assert_allclose(g, f1 * t, atol=1e-12)
+        np.testing.assert_allclose(slip_weight(y * y, eps) * u, g, atol=1e-12)
+        H = jax.hessian(f0)(u)
+        assert bool(jnp.all(jnp.isfinite(H)))
+    # a stick spring at zero slip, 2/eps, and C^2 through eps: the Hessian is continuous
+    np.testing.assert_allclose(jax.hessian(f0)(jnp.zeros(3)), 2 / eps * np.eye(3), rtol=1e-12)
+    below, above = (jax.hessian(f0)(y * t) for y in (eps * (1 - 1e-7), eps * (1 + 1e-7)))
+    np.testing.assert_allclose(below, above, atol=1e-3 / eps)  # jump <= 1e-3 of the stick stiffness 2/eps
+
+
+def _rod_on_plane(mu, n=8, L=1.0, H=0.01):
+    """A free straight rod resting on a plane (its normal +e1, gravity -e1) at the gap where
+    the barrier carries its weight, so the normal force is the weight from the start."""
+    ref = cj.straight_rod(n, L, H, H)
+    rod = cj.make_rod(ref, k=0.1)
+    d_hat, kappa = 1e-3, 1e5
+    q = float(rod.density * ref.section.area) * G  # weight per length [N/m]
+    # the resting gap: kappa |b'(g)| = q, by bisection on the barrier's slope
+    slope = jax.grad(barrier)
+    lo, hi = 1e-12, d_hat
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if -kappa * float(slope(mid, d_hat)) > q else (lo, mid)
+    plane = cj.Plane([-(H / 2 + lo), 0, 0], [1, 0, 0], friction=mu)
+    contact = cj.Contact(obstacles=(plane,), d_hat=d_hat, stiffness=kappa)
+    # (the rod's spin about its own axis moves no centroid: friction on the centroids does
+    # not hold it, so one node's section is held from turning)
+    b = cj.Boundary.free(ref).fix(0, "d1", [1], 0.0).gravity([-G, 0, 0]).with_contact(contact)
+    return rod, b, contact, q * L
+
+
+@pytest.mark.parametrize("ratio, holds", [(0.98, True), (1.02, False)])
+def test_a_rod_on_a_plane_holds_below_mu_w_and_slides_above(ratio, holds):
+    mu = 0.4
+    rod, b, contact, W = _rod_on_plane(mu)
+    b = b.load(-1, "d0", [0, 0, ratio * mu * W])
+    path = cj.solve_load_history(rod, [(b, lam) for lam in (0.25, 0.5, 0.75, 1.0)])
+    assert all(bool(s.converged) for s in path[:-1])
+    assert bool(path[-1].converged) == holds
+    if holds:
+        x = np.asarray(path[-1].X[:, 0])
+        assert float(cj.contact_report(rod, contact, path[-1].X).min_gap) > 0
+        # held: each increment creeps by less than eps_d = r/100 (the stick spring's reach)
+        eps_d = float(contact.smoothing(rod)[0])
+        slip = x[:, 2] - np.asarray(rod.reference.nodes[:, 0, 2])
+        assert np.all(np.abs(slip) < len(path) * eps_d)
+        # and friction carries the pull: the plane's tangential force is -ratio mu W
+        # (the residual 1e-10 of the scaled equations)
+        force = np.asarray(cj.contact_report(rod, contact, path[-1].X, start=path[-2].X).contact_force)
+        assert force[2] == pytest.approx(-ratio * mu * W, rel=1e-8)
+        assert force[0] == pytest.approx(W, rel=1e-8)
+    else:
+        # sliding: no equilibrium at the first increment already (the ratio of pull to
+        # weight is the same at every load factor); the failure is reported, not raised
+        assert len(path) == 1 and not bool(path[0].converged)
+    # solve_equilibrium takes the same path (Contact.increments) and raises without throw=False
+    if not holds:
+        with pytest.raises(Exception):
+            cj.solve_equilibrium(rod, b)
+
+
+def test_a_sliding_rod_decelerates_at_mu_g_stops_and_never_gains_energy():
+    mu, v0 = 0.3, 0.5
+    rod, b, contact, _ = _rod_on_plane(mu, n=4, L=0.2, H=0.02)
+    V0 = jnp.zeros_like(rod.reference.nodes).at[:, 0, 2].set(v0)
+    t_stop = v0 / (mu * G)  # 0.17 s
+    n = 26
+    tr = cj.simulate(rod, b, t1=0.25, dt0=1e-3, solver=cj.EnergyMomentum(), V0=V0, n_save=n)
+    assert bool(tr.completed)
+    ts = np.asarray(tr.ts[:n])
+    z = np.asarray(tr.X[:n, :, 0, 2]).mean(axis=1) - np.asarray(rod.reference.nodes[:, 0, 2]).mean()
+    sliding = ts < t_stop
+    exact = np.where(sliding, v0 * ts - 0.5 * mu * G * ts**2, 0.5 * v0 * t_stop)
+    # Coulomb's constant force is exact for |v| > eps_v = 1e-4 m/s; the smoothing acts only
+    # in the last eps_v / (mu g) = 3e-5 s of the slide (a displacement ~ eps_v^2/(mu g))
+    # and the step's second-order error on the stopping time, ~dt^2 mu g = 3e-6 m
+    np.testing.assert_allclose(z, exact, atol=1e-5)
+    # stopped, it creeps at less than eps_v (static friction's smoothing)
+    speed = np.abs(np.diff(z[ts > t_stop + 0.02])) / np.diff(ts[ts > t_stop + 0.02])
+    assert np.all(speed < 1e-4)
+    # the energy balance is exact up to Newton's tolerance (1e-10 on each step's scaled
+    # correction: ~1e-10 of the energy per step, over 250 steps) and the mechanical energy
+    # only falls
+    total = np.asarray(tr.total[:n])
+    mech = total - np.asarray(tr.dissipated[:n])
+    assert np.max(np.abs(total - total[0])) < 1e-8 * mech[0]
+    assert np.all(np.diff(mech) <= 1e-12 * mech[0])
+    assert mech[-1] < 0.01 * mech[0]  # the kinetic energy went into friction
+    gaps = jax.vmap(lambda X: cj.contact_report(rod, contact, X).min_gap)(tr.X[:n])
+    assert float(jnp.min(gaps)) > 0
