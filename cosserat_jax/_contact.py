@@ -357,10 +357,10 @@ class FrictionLag(eqx.Module):
     a contact is measured from the increment's start, in a contact frame held fixed while
     the increment is solved, so friction is the term ``mu N (f0(|P_n u|) - eps_d/3)``
     (`slip_potential`) of the state.  The normal force ``N`` is the barrier's at the
-    current state: its value enters the forces exactly, while the tangent leaves out its
-    derivative (Newton's iteration then converges linearly where friction is active, and
-    needs no fixed point over increments on ``N``, which a load path raises: a normal force
-    lagged from an increment's start would underrate the friction that holds its end).
+    current state, not lagged (a normal force lagged from an increment's start would
+    underrate the friction that holds its end, where a load path raises it); the term's
+    derivative leaves ``N`` out (`_coulomb_slip`), so its gradient is Coulomb's force and
+    the Newton tangent is that force's exact, unsymmetric Jacobian.
 
     Attributes:
         x: (N+1, 3) the centroids at the increment's start [m].
@@ -415,13 +415,31 @@ def friction_lag(rod: Rod, contact: Contact, X_start: Directors, X_now: Director
     return jax.lax.stop_gradient(FrictionLag(x=X_start[:, 0], obstacles=tuple(obstacles), pairs=pairs))
 
 
+@jax.custom_jvp
+def _coulomb_slip(mu_n, slip_sq, eps_d):
+    """``mu N (f0(y) - eps_d/3)`` [J] from ``mu N`` and ``y^2`` (`slip_potential`), whose
+    derivative leaves ``N`` out: its gradient is the Coulomb force ``mu N f0'(y)`` at the
+    current normal force, and the derivative of that gradient (the Newton tangent, by
+    forward over reverse mode) has the normal force's own change in it -- the exact,
+    unsymmetric Jacobian of friction's force, which no potential has."""
+    return mu_n * (slip_potential(slip_sq, eps_d) - eps_d / 3.0)
+
+
+@_coulomb_slip.defjvp
+def _coulomb_slip_jvp(primals, tangents):
+    mu_n, slip_sq, eps_d = primals
+    d_slip_sq = tangents[1]
+    # d f0 / d(y^2) = f1(y) / (2 y)
+    return _coulomb_slip(mu_n, slip_sq, eps_d), 0.5 * mu_n * slip_weight(slip_sq, eps_d) * d_slip_sq
+
+
 def _slip_energy(mu, c, n, force, u, eps_d):
-    """``mu N (f0(|P_n u_c|) - eps_d/3)`` [J] of one contact: ``u`` (points, 3) the
-    displacements of its centroids since the increment's start, ``c`` their weights, ``N``
-    (`force`) held out of the derivatives (`FrictionLag`)."""
+    """``mu N (f0(|P_n u_c|) - eps_d/3)`` [J] of one contact (`_coulomb_slip`): ``u``
+    (points, 3) the displacements of its centroids since the increment's start, ``c`` their
+    weights, ``N`` (`force`) the current normal force."""
     uc = jnp.einsum("a,ak->k", c, u)
     ut = uc - jnp.dot(uc, n) * n
-    return mu * jax.lax.stop_gradient(force) * (slip_potential(jnp.dot(ut, ut), eps_d) - eps_d / 3.0)
+    return _coulomb_slip(mu * force, jnp.dot(ut, ut), eps_d)
 
 
 def obstacle_terms(rod: Rod, contact: Contact) -> list:

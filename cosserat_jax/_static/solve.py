@@ -78,24 +78,21 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
     ``tangent="structured"``: `optimistix.Newton` with the tangent recovered block by block
     from 27 coloured Jacobian-vector products (`BlockTridiagonal`), O(N); needs the `boundary`.
     With contact on the `boundary`, every Newton step is shortened to keep the gaps positive
-    (`masked_step_fraction`); with friction it is also backtracked on the residual norm
-    (`backtracked`: smoothed friction's tangent nearly vanishes as a contact starts to slide).
+    (`masked_step_fraction`).
     """
-    contact = None if boundary is None else boundary.contact
-    limit = masked_step_fraction if contact is not None else None
-    search = contact is not None and contact.has_friction
+    limit = masked_step_fraction if boundary is not None and boundary.contact is not None else None
     pairs = boundary is not None and requires_dense_tangent(boundary)
     if pairs and tangent not in ("dense", "hessian"):
         raise ValueError(f"tangent={tangent!r} is block tridiagonal, and self-contact or contact between rods "
                          "couples distant nodes: use tangent='hessian' (with the pairs' coupling), 'dense' or 'auto'")
     if tangent == "dense":
-        return DenseNewton(rtol=rtol, atol=atol, limit=limit, line_search=search)
+        return DenseNewton(rtol=rtol, atol=atol, limit=limit)
     if tangent == "hessian":
         # element pairs in contact couple distant nodes: their Hessians enter by Woodbury
         return BlockNewton(rtol=rtol, atol=atol, blocks=masked_tangent_blocks, limit=limit,
-                           coupling=masked_pair_coupling if pairs else None, line_search=search)
+                           coupling=masked_pair_coupling if pairs else None)
     if tangent == "probes":
-        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_probe_blocks, limit=limit, line_search=search)
+        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_probe_blocks, limit=limit)
     if tangent == "structured":
         if limit is not None:
             raise ValueError("tangent='structured' (optimistix.Newton) cannot limit its steps for contact: "

@@ -21,7 +21,7 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
      ["load_steps": 10],
      ["obstacles": [OBSTACLE, ...]],
      ["contact": {["self": false], ["d_hat": r/10], ["stiffness": max(E I/L^3, rho A g0)/d_hat],
-                  ["radius": contact_radius], ["friction": 0]}],
+                  ["radius": contact_radius], ["friction": 0], ["eps_d": r/100], ["eps_v": 1e-4]}],
      ["dynamics": DYNAMICS]}                    read by `simulate FILE` only
 
     OBSTACLE = {"kind": "plane", "point": [x, y, z], "normal": [nx, ny, nz], ["friction": 0]}
@@ -74,8 +74,11 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
   history's factor (default 1).
 
 * ``obstacles``, ``contact`` (`Contact`, issue 28): rigid obstacles and self-contact by a
-  barrier in the potential; lengths in m, ``stiffness`` in N/m^2.  ``friction`` is accepted
-  only as 0 (friction is not modelled yet).  An obstacle overlapping the file's geometry,
+  barrier in the potential; lengths in m, ``stiffness`` in N/m^2.  ``friction`` (``mu >= 0``,
+  on an obstacle: against it; in ``contact``: between elements) is smoothed Coulomb
+  friction, over ``eps_d`` [m] of slip in statics (default r/100; the solve then takes
+  ``load_steps`` quasi-static increments, `solve_load_history`) and ``eps_v`` [m/s] of
+  velocity in dynamics (default 1e-4).  An obstacle overlapping the file's geometry,
   or a rod interpenetrating itself or another, is an error.  ``solve`` reports
   ``min_gap`` [m], ``active_contacts``, ``contact_force`` [N] and ``rod_contact_force``
   [N]; with several rods also ``rods: [{"tip", "centerline"}, ...]``.
@@ -109,7 +112,7 @@ from .._postprocess import end_reactions, section_forces
 from .._solution import StaticSolution
 from .._solver.load_stepping import LoadStepping
 from .._system import join_rods
-from .._static import solve_equilibrium
+from .._static import solve_equilibrium, solve_load_history
 from ._record import StreamingRecord
 
 __all__ = [
@@ -362,8 +365,6 @@ def _friction(value, path):
     mu = _number(value, path)
     if mu < 0:
         _fail(path, f"expected a number >= 0, got {value!r}")
-    if mu > 0:
-        _fail(path, f"friction is not modelled yet: only 0 (frictionless) is accepted, got {value!r}")
     return mu
 
 
@@ -378,10 +379,10 @@ def _obstacles(items) -> tuple:
             _fail(f"{path}.kind", f"expected one of {sorted(_OBSTACLES)}, got {kind!r}")
         keys, cls = _OBSTACLES[kind]
         _object(ob, path, keys | {"kind"}, {"friction"})
-        if "friction" in ob:
-            _friction(ob["friction"], f"{path}.friction")
         args = {key: (_number(ob[key], f"{path}.{key}", positive=True) if key == "radius"
                       else _vector(ob[key], f"{path}.{key}")) for key in sorted(keys)}
+        if "friction" in ob:
+            args["friction"] = _friction(ob["friction"], f"{path}.friction")
         try:
             out.append(cls(**args))
         except ValueError as e:
@@ -390,19 +391,22 @@ def _obstacles(items) -> tuple:
 
 
 def _contact(spec: dict, several: bool):
-    """The file's `Contact` (None without ``obstacles``, ``contact`` and several rods)."""
+    """The file's `Contact` (None without ``obstacles``, ``contact`` and several rods);
+    friction's quasi-static increments are the file's ``load_steps``."""
     if "obstacles" not in spec and "contact" not in spec and not several:
         return None
     obstacles = _obstacles(spec.get("obstacles", []))
-    block = _object(spec.get("contact", {}), "contact", set(), {"self", "d_hat", "friction", "stiffness", "radius"})
+    block = _object(spec.get("contact", {}), "contact", set(),
+                    {"self", "d_hat", "friction", "stiffness", "radius", "eps_d", "eps_v"})
     self_contact = block.get("self", False)
     if not isinstance(self_contact, bool):
         _fail("contact.self", f"expected true or false, got {self_contact!r}")
-    if "friction" in block:
-        _friction(block["friction"], "contact.friction")
     opts = {key: _number(block[key], f"contact.{key}", positive=True)
-            for key in ("d_hat", "stiffness", "radius") if key in block}
-    return Contact(obstacles=obstacles, self_contact=self_contact, **opts)
+            for key in ("d_hat", "stiffness", "radius", "eps_d", "eps_v") if key in block}
+    if "friction" in block:
+        opts["friction"] = _friction(block["friction"], "contact.friction")
+    steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
+    return Contact(obstacles=obstacles, self_contact=self_contact, increments=steps, **opts)
 
 
 def parse_problem(spec: dict, base=None) -> Problem:
@@ -594,8 +598,18 @@ def solve_problem(problem: Problem) -> tuple[StaticSolution, dict]:
         and moment [N m] at each held node, and ``section_forces``: the resultant force and
         moment on every section, (143), (144)).
     """
-    sol = solve_equilibrium(problem.rod, problem.boundary, load=1.0, stepping=LoadStepping(steps=problem.load_steps),
-                            throw=False)
+    contact = problem.boundary.contact
+    start = None
+    if contact is not None and contact.has_friction:
+        # friction depends on the path: `load_steps` quasi-static increments, and the last
+        # one's start, from which the obstacles' friction forces are measured
+        n = contact.increments
+        path = solve_load_history(problem.rod, [(problem.boundary, k / n) for k in range(1, n + 1)])
+        sol = eqx.tree_at(lambda s: s.iterations, path[-1], jnp.asarray(sum(int(p.iterations) for p in path)))
+        start = path[-2].X if len(path) > 1 else problem.rod.reference.nodes
+    else:
+        sol = solve_equilibrium(problem.rod, problem.boundary, load=1.0,
+                                stepping=LoadStepping(steps=problem.load_steps), throw=False)
     X = np.asarray(sol.X)
     energy = float(jnp.sum(element_energies(problem.rod, sol.X)))
     report = {
@@ -613,8 +627,8 @@ def solve_problem(problem: Problem) -> tuple[StaticSolution, dict]:
         "reactions": end_reactions(problem.rod, problem.boundary, X, 1.0),
         "section_forces": section_forces(problem.rod, X, problem.boundary.body_force),
     }
-    if problem.boundary.contact is not None:
-        report.update(contact_report(problem.rod, problem.boundary.contact, sol.X).to_json())
+    if contact is not None:
+        report.update(contact_report(problem.rod, contact, sol.X, start).to_json())
     if problem.rods:
         report["rods"] = [{"tip": X[b - 1, 0].tolist(), "centerline": X[a:b, 0].tolist()} for a, b in problem.rods]
     return sol, report

@@ -41,6 +41,22 @@ def test_solve_reports_the_contact_state_and_balances_the_weight(tmp_path, capsy
     assert code == 0 and "min_gap" not in plain
 
 
+def test_friction_on_the_floor_enters_the_reported_contact_force(tmp_path, capsys):
+    # the sagging cantilever slides along the floor as it touches down: friction resists
+    floor = [dict(PLANE["obstacles"][0], friction=0.3)]
+    code, out = _solve(dict(PLANE, obstacles=floor), tmp_path, capsys)
+    assert code == 0 and out["converged"] and out["min_gap"] > 0
+    weight = 74.2 * 7800.0 * 1e-4 * 1.0
+    clamp = out["reactions"][0]["force"]
+    # the floor's force now has a tangential (friction) part, which the clamp balances:
+    # exact up to the 1e-10 residual of the last increment's solve
+    assert abs(out["contact_force"][2]) > 1e-3 * weight
+    assert clamp[2] + out["contact_force"][2] == pytest.approx(0.0, abs=1e-9 * weight)
+    assert clamp[0] + out["contact_force"][0] == pytest.approx(weight, rel=1e-9)
+    # and |friction| <= mu x the normal force (Coulomb's bound, smoothed from below)
+    assert abs(out["contact_force"][2]) <= 0.3 * out["contact_force"][0] * (1 + 1e-9)
+
+
 def test_several_rods_in_a_file_are_one_system(tmp_path, capsys):
     # two legs 2 cm apart, clamped at the top, tips pushed towards each other (in plane)
     def leg(x, f):
@@ -67,7 +83,7 @@ BAD = [  # (change to the plane file, the key path the one-line message must nam
     ({"contact": {"d_hat": 0.0}}, "contact.d_hat"),
     ({"contact": {"self": "yes"}}, "contact.self"),
     ({"contact": {"friction": -0.1}}, "contact.friction"),
-    ({"contact": {"friction": 0.3}}, "contact.friction"),
+    ({"contact": {"eps_d": 0.0}}, "contact.eps_d"),
     ({"obstacles": [{"kind": "plane", "point": [-0.055, 0, 0], "normal": [1, 0, 0], "friction": -1}]},
      "obstacles[0].friction"),
     ({"obstacles": [{"kind": "cone"}]}, "obstacles[0].kind"),

@@ -69,11 +69,11 @@ def test_a_rod_on_a_plane_holds_below_mu_w_and_slides_above(ratio, holds):
         eps_d = float(contact.smoothing(rod)[0])
         slip = x[:, 2] - np.asarray(rod.reference.nodes[:, 0, 2])
         assert np.all(np.abs(slip) < len(path) * eps_d)
-        # and friction carries the pull: the plane's tangential force is -ratio mu W
-        # (the residual 1e-10 of the scaled equations)
+        # and friction carries the pull: the plane's tangential force is -ratio mu W, to
+        # the solve's tolerance (1e-10 on the residual scaled by E V / L = 1e6 N: 1e-4 N)
         force = np.asarray(cj.contact_report(rod, contact, path[-1].X, start=path[-2].X).contact_force)
-        assert force[2] == pytest.approx(-ratio * mu * W, rel=1e-8)
-        assert force[0] == pytest.approx(W, rel=1e-8)
+        assert force[2] == pytest.approx(-ratio * mu * W, abs=1e-4)
+        assert force[0] == pytest.approx(W, abs=1e-4)
     else:
         # sliding: no equilibrium at the first increment already (the ratio of pull to
         # weight is the same at every load factor); the failure is reported, not raised
@@ -109,7 +109,8 @@ def test_a_sliding_rod_decelerates_at_mu_g_stops_and_never_gains_energy():
     total = np.asarray(tr.total[:n])
     mech = total - np.asarray(tr.dissipated[:n])
     assert np.max(np.abs(total - total[0])) < 1e-8 * mech[0]
-    assert np.all(np.diff(mech) <= 1e-12 * mech[0])
+    rise = np.diff(mech)
+    assert np.all(rise <= 1e-8 * mech[0])  # the same Newton-tolerance bound as the balance
     assert mech[-1] < 0.01 * mech[0]  # the kinetic energy went into friction
     gaps = jax.vmap(lambda X: cj.contact_report(rod, contact, X).min_gap)(tr.X[:n])
     assert float(jnp.min(gaps)) > 0

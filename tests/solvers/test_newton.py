@@ -42,3 +42,33 @@ def test_dense_newton_takes_optimistix_newtons_iterations(y0):
 def test_dense_newton_refuses_a_non_vector_unknown():
     with pytest.raises(ValueError, match="DenseNewton"):
         optx.root_find(lambda y, _: y - 1.0, cj.DenseNewton(rtol=1e-10, atol=1e-10), jnp.ones((2, 2)), throw=False)
+
+
+def test_line_search_on_the_residual_norm_rescues_a_diverging_newton():
+    # Newton on arctan from y0 = 2 overshoots without end (|y| grows: the classic
+    # divergence for |y0| > 1.39); halving each step until |R| falls converges to the root,
+    # and where the whole step already reduces |R| the iterates are plain Newton's
+    from cosserat_jax._solver.newton import BlockNewton, DenseNewton
+    f = lambda y, args: jnp.arctan(y)
+    y0 = jnp.full(18, 2.0)
+    plain = optx.root_find(f, DenseNewton(rtol=1e-10, atol=1e-10), y0, max_steps=30, throw=False)
+    assert not bool(jnp.all(jnp.abs(plain.value) < 1.0))
+    for solver in (DenseNewton(rtol=1e-10, atol=1e-10, line_search=True),
+                   BlockNewton(rtol=1e-10, atol=1e-10, line_search=True,
+                               blocks=lambda y, a: _diag_blocks(1.0 / (1.0 + y**2)))):
+        sol = optx.root_find(f, solver, y0, max_steps=30, throw=False)
+        assert sol.result == optx.RESULTS.successful
+        np.testing.assert_allclose(sol.value - sol.state.diff, 0.0, atol=1e-12)
+    near = jnp.full(18, 0.5)  # inside Newton's basin: whole steps
+    a = optx.root_find(f, DenseNewton(rtol=1e-12, atol=1e-12), near, max_steps=30)
+    b = optx.root_find(f, DenseNewton(rtol=1e-12, atol=1e-12, line_search=True), near, max_steps=30)
+    assert a.stats["num_steps"] == b.stats["num_steps"]
+    np.testing.assert_array_equal(a.value, b.value)
+
+
+def _diag_blocks(d):
+    from cosserat_jax._solver.block_tridiagonal import TangentBlocks
+    n = d.shape[0] // 9
+    diag = jax.vmap(jnp.diag)(d.reshape(n, 9))
+    zero = jnp.zeros((n - 1, 9, 9))
+    return TangentBlocks(diag=diag, upper=zero, lower=zero)

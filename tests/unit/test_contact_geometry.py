@@ -169,8 +169,12 @@ def test_contact_inputs_are_checked():
         Cylinder([0, 0, 0], [0, 0, float("nan")], 1.0)
     with pytest.raises(ValueError, match="friction must be finite and >= 0"):
         Plane([0, 0, 0], [0, 0, 1], friction=-0.1)
-    with pytest.raises(ValueError, match="friction is not modelled yet"):
-        Plane([0, 0, 0], [0, 0, 1], friction=0.3)
+    with pytest.raises(ValueError, match="contact friction must be finite and >= 0"):
+        Contact(friction=-0.3)
+    with pytest.raises(ValueError, match="contact eps_d must be finite and > 0"):
+        Contact(eps_d=0.0)
+    with pytest.raises(ValueError, match="contact increments"):
+        Contact(increments=0)
     with pytest.raises(ValueError, match="contact d_hat must be finite and > 0"):
         Contact(d_hat=0.0)
     with pytest.raises(TypeError, match="obstacles must be a tuple"):
