@@ -24,8 +24,14 @@ tangent (it reaches 12 times that at ``d_hat / 10``); self-contact pairs are tho
 (nearest ends), which a rod cannot bring into contact without bending tighter than its
 radius, and whose gap at rest (straight) is ``2 r > d_hat``.
 
-Not yet: friction, several rods and joints, finite cylinders, meshes, a broad phase (pairs
-are all pairs of the rod, O(N^2): fine to a few hundred elements), dynamics with contact.
+Friction is IPC's smoothed Coulomb friction against obstacles and between elements: in
+statics a term of the potential per contact with its slip measured from a quasi-static
+increment's start (`FrictionLag`, `solve_load_history`), in dynamics a force against the
+tangential velocity (`friction_forces`); both with the barrier's normal force at the
+current state.
+
+Not yet: joints, finite cylinders, meshes, a broad phase (pairs are all pairs of the rod,
+O(N^2): fine to a few hundred elements).
 """
 
 import dataclasses

@@ -488,7 +488,9 @@ def solve_equilibrium(
             a rod of N elements shares one compilation.  Its `Contact` (obstacles,
             self-contact, contact between joined rods) is a barrier in the potential; every
             Newton step and predictor is then shortened to keep the gaps positive, and the
-            start `X0` must be free of contact (a `ValueError` otherwise).
+            start `X0` must be free of contact (a `ValueError` otherwise).  With friction
+            the load is reached in `Contact.increments` quasi-static increments
+            (`solve_load_history`; `DirectSolve`: one), with concrete loads only.
         load: target load factor (a JAX scalar is fine: one compilation serves all loads,
             and `jax.vmap` over it batches load cases).
         X0: initial state (N+1, 3, 3); defaults to the reference.  With `DirectSolve` it is
