@@ -192,7 +192,7 @@ class Contact(eqx.Module):
             between their nearest ends [m] (default ``4 r``).
         friction: Coulomb coefficient ``mu >= 0`` between elements (self-contact and
             between rods; static; the obstacles carry their own).
-        eps_d: quasi-static friction's smoothing slip [m] (default ``r / 100``): within an
+        eps_d: quasi-static friction's smoothing slip [m] (default ``r / 10``): within an
             increment a contact sticks as a spring until it has slipped ``eps_d``, so a held
             contact creeps by less than ``eps_d`` per increment.
         eps_v: dynamic friction's smoothing velocity [m/s] (default ``1e-4``): a held
@@ -241,7 +241,7 @@ class Contact(eqx.Module):
     def smoothing(self, rod: Rod):
         """``(eps_d, eps_v)`` for `rod` (the defaults filled in)."""
         r = self.settings(rod)[0]
-        eps_d = 0.01 * r if self.eps_d is None else jnp.asarray(self.eps_d)
+        eps_d = 0.1 * r if self.eps_d is None else jnp.asarray(self.eps_d)
         eps_v = jnp.asarray(1e-4 if self.eps_v is None else self.eps_v)
         return eps_d, eps_v
 

@@ -533,7 +533,7 @@ def _alpha_blocks(x, args) -> TangentBlocks:
     ua = (1.0 - af) * x * terms.scale + af * u
     X = problem.X(terms.free_part(ua), ta)
     k_diag, k_upper = in_local_components(b.frames_at(problem.motion(ta)),
-                                          *stiffness_blocks(problem.rod, b, X, problem.load(ta)))
+                                          *stiffness_blocks(problem.rod, b, X, problem.load(ta))[:2])
     keep = terms.free.reshape(n, 9).astype(jnp.float64)
     k_diag = k_diag * keep[:, :, None] * keep[:, None, :]
     k_upper = k_upper * keep[:-1, :, None] * keep[1:, None, :]

@@ -54,23 +54,25 @@ def _moment_hessians(rod, boundary, X):
 
 def stiffness_blocks(rod, boundary, X, lam):
     """The Hessian of the potential ``Pi`` at ``(X, lam)`` in global components, every
-    component free: ``(diag (N+1, 9, 9), upper (N, 9, 9))`` [J per unit^2] (the lower
-    blocks are the transposes).  Element Hessians plus the end moments' work and the
-    obstacles' barrier (`obstacle_hessians`; self-contact is not block tridiagonal:
+    component free: ``(diag (N+1, 9, 9), upper (N, 9, 9), lower (N, 9, 9))`` [J per
+    unit^2].  Element Hessians plus the end moments' work and the obstacles' barrier and
+    friction (`obstacle_hessians`; friction's Jacobian is unsymmetric, so ``lower`` is not
+    always ``upper``'s transpose; self-contact is not block tridiagonal:
     `requires_dense_tangent`)."""
     n = boundary.n_nodes
     He = _element_hessians(rod, X)
     Hm = _moment_hessians(rod, boundary, X)
     diag = (jnp.zeros((n, 9, 9)).at[:-1].add(He[:, :9, :9]).at[1:].add(He[:, 9:, 9:])
             - lam * Hm)
-    upper = He[:, :9, 9:]
+    upper, lower = He[:, :9, 9:], He[:, 9:, :9]
     if boundary.contact is not None and boundary.contact.obstacles:
         H_node, H_elem = obstacle_hessians(rod, boundary.contact, X)
         # only the centroids d0* (components 0..2 of a node's 9) touch the obstacles
         diag = (diag.at[:, :3, :3].add(H_node).at[:-1, :3, :3].add(H_elem[:, :3, :3])
                 .at[1:, :3, :3].add(H_elem[:, 3:, 3:]))
         upper = upper.at[:, :3, :3].add(H_elem[:, :3, 3:])
-    return diag, upper
+        lower = lower.at[:, :3, :3].add(H_elem[:, 3:, :3])
+    return diag, upper, lower
 
 
 def requires_dense_tangent(boundary) -> bool:
@@ -80,16 +82,20 @@ def requires_dense_tangent(boundary) -> bool:
     return boundary.contact is not None and boundary.contact.pairs
 
 
-def in_local_components(frames, diag, upper):
-    """Blocks of a Hessian in global components (``diag`` (n, 9, 9), ``upper`` (n-1, 9, 9))
-    carried to the per-node components ``w`` with ``X[n, j, b] = sum_a frames[n, j, a, b]
-    w[n, j, a]`` (`Boundary.full`; ``frames`` (n, 3, 3, 3) may carry a component scale):
-    ``G K G^T`` with ``G[n, (j a), (j b)] = frames[n, j, a, b]``, the per-node ``dX/dw``."""
+def in_local_components(frames, diag, upper, lower=None):
+    """Blocks of a Hessian in global components (``diag`` (n, 9, 9), ``upper`` (n-1, 9, 9),
+    optionally ``lower``) carried to the per-node components ``w`` with ``X[n, j, b] =
+    sum_a frames[n, j, a, b] w[n, j, a]`` (`Boundary.full`; ``frames`` (n, 3, 3, 3) may carry
+    a component scale): ``G K G^T`` with ``G[n, (j a), (j b)] = frames[n, j, a, b]``, the
+    per-node ``dX/dw``; ``(diag, upper)``, and ``lower`` too where it was given."""
     n = frames.shape[0]
     G = jnp.zeros((n, 3, 3, 3, 3)).at[:, jnp.arange(3), :, jnp.arange(3), :].set(
         jnp.moveaxis(frames, 1, 0)).reshape(n, 9, 9)
-    return (jnp.einsum("nab,nbc,ndc->nad", G, diag, G),
-            jnp.einsum("nab,nbc,ndc->nad", G[:-1], upper, G[1:]))
+    out = (jnp.einsum("nab,nbc,ndc->nad", G, diag, G),
+           jnp.einsum("nab,nbc,ndc->nad", G[:-1], upper, G[1:]))
+    if lower is None:
+        return out
+    return out + (jnp.einsum("nab,nbc,ndc->nad", G[1:], lower, G[:-1]),)
 
 
 def masked_tangent_blocks(u, args) -> TangentBlocks:
@@ -103,15 +109,15 @@ def masked_tangent_blocks(u, args) -> TangentBlocks:
     rod, boundary, lam, scales, free = args
     n = boundary.n_nodes
     X = masked_state(boundary, scales, free, u, lam)
-    diag, upper = stiffness_blocks(rod, boundary, X, lam)
+    diag, upper, lower = stiffness_blocks(rod, boundary, X, lam)
     # the scaled unknowns: frames[n, j, a, b] s[n, j, a] (s zero at the prescribed ones)
     s = (component_scale(boundary, scales) * free).reshape(n, 3, 3)
-    diag, upper = in_local_components(boundary.frames_at(lam) * s[..., None], diag, upper)
+    diag, upper, lower = in_local_components(boundary.frames_at(lam) * s[..., None], diag, upper, lower)
     scale = 1.0 / scales.energy
-    diag, upper = diag * scale, upper * scale
+    diag, upper, lower = diag * scale, upper * scale, lower * scale
     fixed = 1.0 - free.reshape(n, 9).astype(diag.dtype)
     diag = diag + jax.vmap(jnp.diag)(fixed)
-    return TangentBlocks(diag=diag, upper=upper, lower=jnp.swapaxes(upper, 1, 2))
+    return TangentBlocks(diag=diag, upper=upper, lower=lower)
 
 
 def masked_pair_coupling(u, args):

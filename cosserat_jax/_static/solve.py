@@ -594,7 +594,9 @@ def solve_load_history(rod: Rod, history, *, X0: Directors | None = None, max_ne
             pairs, of one structure (the same prescribed components and `Contact`).
         X0: the state the history starts from (default the reference); free of contact.
         max_newton: Newton iterations allowed per solve.
-        **options: ``solver``, ``check``, ``scales``, ``tangent`` of `solve_equilibrium`.
+        **options: ``solver``, ``check``, ``scales``, ``tangent`` of `solve_equilibrium`
+            (``check`` applies without friction only: friction's tangent is unsymmetric,
+            so a frictional increment has no eigen-check, and its `min_eigenvalues` are NaN).
 
     Returns:
         The `StaticSolution` of every increment solved, in order, up to and including the
@@ -609,17 +611,20 @@ def solve_load_history(rod: Rod, history, *, X0: Directors | None = None, max_ne
         raise ValueError("history must hold at least one Boundary")
     X = rod.reference.nodes if X0 is None else jnp.asarray(X0, jnp.float64)
     out = []
+    frictional_options = dict(options, check=None)
     for boundary, lam in entries:
         if not isinstance(boundary, Boundary):
             raise TypeError(f"history entries must be a Boundary or (Boundary, load), got {type(boundary).__name__}")
         contact = boundary.contact
         frictional = contact is not None and contact.has_friction
         lag = friction_lag(rod, contact, X) if frictional else None
+        # friction's tangent is unsymmetric (no potential is at a minimum): no eigen-check
+        increment_options = frictional_options if frictional else options
         iterations = 0
         for k in range((contact.lag_iterations if frictional else 0) + 1):
             b = boundary.with_contact(dataclasses.replace(contact, lag=lag)) if frictional else boundary
             sol = solve_equilibrium(rod, b, load=lam, X0=sol.X if k else X, stepping=DirectSolve(max_newton),
-                                    pad=False, throw=False, **options)
+                                    pad=False, throw=False, **increment_options)
             iterations += int(sol.iterations)
             import os
             if os.environ.get("CJ_DEBUG"):

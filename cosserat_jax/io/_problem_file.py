@@ -21,7 +21,7 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
      ["load_steps": 10],
      ["obstacles": [OBSTACLE, ...]],
      ["contact": {["self": false], ["d_hat": r/10], ["stiffness": max(E I/L^3, rho A g0)/d_hat],
-                  ["radius": contact_radius], ["friction": 0], ["eps_d": r/100], ["eps_v": 1e-4]}],
+                  ["radius": contact_radius], ["friction": 0], ["eps_d": r/10], ["eps_v": 1e-4]}],
      ["dynamics": DYNAMICS]}                    read by `simulate FILE` only
 
     OBSTACLE = {"kind": "plane", "point": [x, y, z], "normal": [nx, ny, nz], ["friction": 0]}
@@ -76,7 +76,7 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
 * ``obstacles``, ``contact`` (`Contact`, issue 28): rigid obstacles and self-contact by a
   barrier in the potential; lengths in m, ``stiffness`` in N/m^2.  ``friction`` (``mu >= 0``,
   on an obstacle: against it; in ``contact``: between elements) is smoothed Coulomb
-  friction, over ``eps_d`` [m] of slip in statics (default r/100; the solve then takes
+  friction, over ``eps_d`` [m] of slip in statics (default r/10; the solve then takes
   ``load_steps`` quasi-static increments, `solve_load_history`) and ``eps_v`` [m/s] of
   velocity in dynamics (default 1e-4).  An obstacle overlapping the file's geometry,
   or a rod interpenetrating itself or another, is an error.  ``solve`` reports

@@ -9,7 +9,7 @@ import pytest
 cb = pytest.importorskip("cosseratbench")  # the dev extra installs it; the package does not need it
 from cosseratbench import registry
 from cosseratbench.experiment import UNSUPPORTED, run, score
-from cosseratbench.solver import Solver
+from cosseratbench.solver import Diverged, Solver
 from cosseratbench.trajectory import Trajectory
 
 from cosserat_jax.contrib.cosseratbench import _adapter as adapter
@@ -23,7 +23,8 @@ def solver():
 def test_adapter_is_a_solver_found_through_the_entry_point(solver):
     assert isinstance(solver, adapter.CosseratJaxSolver) and isinstance(solver, Solver)
     assert solver.name == "cosserat-jax"
-    assert {c.value for c in solver.capabilities} == {"stretch", "shear", "rod_contact", "plane_contact"}
+    assert {c.value for c in solver.capabilities} == {"stretch", "shear", "rod_contact", "plane_contact",
+                                                      "cylinder_contact", "rod_friction"}
     assert "cosserat-jax" in solver.backend_version and "jax" in solver.backend_version
     scenario = registry.load_experiment("cantilever").scenario
     json.dumps(solver.settings(scenario, n_elements=20, n_frames=11))
@@ -72,12 +73,34 @@ def test_trajectories_pass_the_suites_shape_checks(cantilever):
     assert tr.times[0] == 0.0 and tr.times[-1] == pytest.approx(exp.scenario.duration)
 
 
-def test_friction_is_reported_unsupported_not_run(solver):
-    exp = registry.load_experiment("capstan")  # a rope on a cylinder, with friction
+@pytest.mark.parametrize("overhang, holds", [(0.98, True), (1.02, False)])
+def test_capstan_holds_below_and_slides_above_the_heavy_rope_capstan_law(solver, overhang, holds):
+    # A rope over the top half-turn of a cylinder with friction 0.3, its heavy side
+    # `overhang` times the longest that holds, h2* = e^(mu pi) h1 + R (2 mu/(1 + mu^2))
+    # (e^(mu pi) + 1) (the rope's weight on the cylinder counted), from the suite's
+    # pre-stretched drape.  Within 2 % of h2*, our static friction holds below and finds no
+    # equilibrium above.  Discretisation: at 60 elements per metre (N ~ 45) the rope already
+    # slid at 0.98; at 120 per metre (N = 90, 19 elements on the wrap) it holds at 0.98 and
+    # slides at 1.0 (measured).  Bending (r = 1 mm, sqrt(EI/T)/R = 0.14) moves the limit by
+    # less than the 2 %.
+    from cosseratbench.experiments import capstan
+    scenario = capstan.build(overhang, 0.3)
+    if holds:
+        tr = solver.run(scenario, n_elements=90, n_frames=3)
+        # held: the light end rises by the settling of the lifted drape and then creeps
+        # by less than eps_d = r/10 = 1e-4 m per increment
+        rise = np.asarray(tr.positions[0][:, 0, 2]) - tr.positions[0][0, 0, 2]
+        assert capstan.slide(scenario, tr) < 1e-3
+        assert abs(rise[2] - rise[1]) < 1e-4
+    else:
+        with pytest.raises(Diverged, match="friction cannot hold the rod"):
+            solver.run(scenario, n_elements=90, n_frames=3)
+
+
+def test_friction_in_self_contact_is_reported_unsupported_not_run(solver):
+    exp = registry.load_experiment("pile")  # a rope fed onto a floor: self-contact with friction
     r = run(exp, solver, n_elements=10, n_frames=3)
     assert r.outcome == UNSUPPORTED and r.trajectory is None
-    with pytest.raises(NotImplementedError, match="friction"):
-        solver.run(exp.scenario, n_elements=10, n_frames=3)
 
 
 def test_catenary_and_a_short_swing(solver):

@@ -65,7 +65,7 @@ def test_a_rod_on_a_plane_holds_below_mu_w_and_slides_above(ratio, holds):
     if holds:
         x = np.asarray(path[-1].X[:, 0])
         assert float(cj.contact_report(rod, contact, path[-1].X).min_gap) > 0
-        # held: each increment creeps by less than eps_d = r/100 (the stick spring's reach)
+        # held: each increment creeps by less than eps_d = r/10 (the stick spring's reach)
         eps_d = float(contact.smoothing(rod)[0])
         slip = x[:, 2] - np.asarray(rod.reference.nodes[:, 0, 2])
         assert np.all(np.abs(slip) < len(path) * eps_d)

@@ -69,7 +69,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..._boundary import Boundary
-from ..._contact import Contact, Plane
+from ..._contact import Contact, Cylinder, Plane, contact_gaps
 from ..._dynamics.simulation import RIGID_MODE_RATIO
 from ..._damping import Rayleigh
 from ..._dynamics import GeneralizedAlpha, PiecewiseLinear, TripleJump, simulate
@@ -81,7 +81,7 @@ from ..._model.rod import make_rod
 from ..._model.section import Section
 from ..._solver.load_stepping import DirectSolve, LoadStepping
 from ..._solver.tangent_check import TangentCheck
-from ..._static import solve_equilibrium
+from ..._static import solve_equilibrium, solve_load_history
 from ..._system import join_rods
 from ..._vibration import free_matrices, natural_frequencies
 
@@ -257,6 +257,42 @@ class _RodProblem:
         return b
 
 
+def _obstacle(o, X0):
+    """The suite's plane or cylinder as ours; a finite cylinder only where the rod's nodes
+    stay between its ends (its closed ends are then never touched)."""
+    if o.kind == "plane":
+        return Plane(o.point, o.normal, friction=o.friction)
+    if o.kind != "cylinder":
+        raise NotImplementedError(f"cosserat-jax has no {o.kind!r} obstacle")
+    a = o.unit_axis
+    along = (np.asarray(X0)[:, 0] - np.asarray(o.center)) @ a
+    if np.max(np.abs(along)) >= 0.5 * o.length:
+        raise NotImplementedError("cosserat-jax models infinite cylinders: the rod reaches past this finite "
+                                  "cylinder's ends")
+    return Cylinder(o.center, a, o.radius, friction=o.friction)
+
+
+def _lifted(rod, contact: Contact, X0, gap: float, iterations: int = 20) -> np.ndarray:
+    """``X0`` with its centroids pushed off the obstacles along the gaps' gradients until
+    every gap is at least `gap` [m] (a drape given by points on the surface has chords that
+    cut into a cylinder).  Sections move with their centroids."""
+    X = np.array(X0)
+
+    def gaps(x):
+        return jnp.concatenate([g for g, _ in contact_gaps(rod, contact, x, exact=True).obstacle])
+
+    deficit = jax.jit(lambda x: jnp.sum(jnp.square(jnp.minimum(gaps(x) - gap, 0.0))))
+    for _ in range(iterations):
+        g = np.asarray(gaps(jnp.asarray(X[:, 0])))
+        if np.min(g[np.isfinite(g)]) >= gap * (1.0 - 1e-6):
+            break
+        # a Gauss-Newton step on the squared deficits
+        x = jnp.asarray(X[:, 0])
+        grad = np.asarray(jax.grad(deficit)(x))
+        X[:, 0] -= 0.5 * float(deficit(x)) / max(float(np.sum(grad**2)), 1e-300) * grad * 2.0
+    return X
+
+
 def _stacked_references(problems, scenario, k: float, margin: float = 0.05) -> None:
     """Place the straight stress-free references of rods that touch (in place).
 
@@ -379,7 +415,7 @@ class CosseratJaxSolver:
 
     name = "cosserat-jax"
     capabilities = frozenset({Capability.STRETCH, Capability.SHEAR, Capability.ROD_CONTACT,
-                              Capability.PLANE_CONTACT})
+                              Capability.PLANE_CONTACT, Capability.CYLINDER_CONTACT, Capability.ROD_FRICTION})
 
     def __init__(self, time_step_scale: float = 1.0, *, k: float = HOURGLASS_CONTROL_K,
                  bulk_ratio: float = INCOMPRESSIBLE_BULK_RATIO, relax_sections: bool = True,
@@ -428,13 +464,12 @@ class CosseratJaxSolver:
     def run(self, scenario, *, n_elements: int, n_frames: int) -> Trajectory:
         """Simulate ``scenario`` with ``n_elements`` elements per rod; ``n_frames`` frames
         from t = 0 to ``scenario.duration``."""
-        if any(r.friction > 0 for r in scenario.rods) or any(o.friction > 0 for o in scenario.obstacles):
-            raise NotImplementedError("cosserat-jax does not model friction")
-        if any(o.kind != "plane" for o in scenario.obstacles):
-            raise NotImplementedError("cosserat-jax models infinite cylinders only, not the suite's finite ones")
+        frictional = any(r.friction > 0 for r in scenario.rods) or any(o.friction > 0 for o in scenario.obstacles)
         times = np.linspace(0.0, scenario.duration, n_frames)
         problems = [_RodProblem(r, n_elements, scenario.gravity, self.k, self.bulk_ratio) for r in scenario.rods]
-        if scenario.obstacles or scenario.self_contact or len(problems) > 1:
+        if frictional or any(o.kind != "plane" for o in scenario.obstacles):
+            states = [self._on_obstacles(problems, scenario, times)]
+        elif scenario.obstacles or scenario.self_contact or len(problems) > 1:
             states = self._in_contact(problems, scenario, times)
         else:
             states = [self._rod(p, scenario, times) for p in problems]
@@ -468,6 +503,33 @@ class CosseratJaxSolver:
         w = np.minimum(1.0, np.arange(n) / max(n - 2, 1))[:, None, None, None]
         frames = (1.0 - w) * X0 + w * np.asarray(sol.X)
         return [part.swapaxes(0, 1) for part in system.split(frames.swapaxes(0, 1))]  # (frames, nodes, 3, 3)
+
+    def _on_obstacles(self, problems, scenario, times) -> np.ndarray:
+        """One rod on obstacles with friction, or on cylinders (the capstan), in
+        quasi-static increments from the scenario's initial state (`solve_load_history`:
+        friction lagged over each, `Contact`'s default smoothing ``eps_d = r / 10``): frame
+        ``k`` is the state after ``k`` increments at the full load, so a held rope creeps
+        by less than ``eps_d`` a frame.  The initial state is lifted off the obstacles to a
+        gap of a quarter of ``d_hat`` where its chords cut in (`_lifted`) and its sections
+        relaxed.  A finite cylinder is taken as infinite where the rod stays between its
+        ends.  An increment with no equilibrium -- friction cannot hold the rod: it slides
+        off -- raises `Diverged` at that frame's time."""
+        if len(problems) > 1 or scenario.self_contact or not scenario.quasi_static:
+            raise NotImplementedError("cosserat-jax models friction for one rod on obstacles in quasi-static "
+                                      "scenarios only (not between rods, in self-contact or in dynamics here)")
+        p = problems[0]
+        if p.drive is not None:
+            raise NotImplementedError("cosserat-jax models friction without driven ends here")
+        contact = Contact(obstacles=tuple(_obstacle(o, p.X0) for o in scenario.obstacles),
+                          d_hat=CONTACT_D_HAT * p.spec.radius)
+        p.X0 = _lifted(p.rod, contact, p.X0, 0.25 * CONTACT_D_HAT * p.spec.radius)
+        p.X0 = p.relaxed_sections()
+        b = p._held_spin(p.boundary(ramp=False)).with_contact(contact)
+        path = solve_load_history(p.rod, [b] * (len(times) - 1), X0=jnp.asarray(p.X0))
+        if not bool(path[-1].converged):
+            raise Diverged(f"cosserat-jax: no static equilibrium at increment {len(path)}: friction cannot hold "
+                           f"the rod (it slides): {path[-1].reason}", float(times[len(path)]))
+        return np.stack([p.X0] + [np.asarray(sol.X) for sol in path])
 
     def _rod(self, p: _RodProblem, scenario, times) -> np.ndarray:
         if scenario.quasi_static and not (p.drive is not None and self.driven_quasi_static == "dynamics"):
