@@ -52,10 +52,14 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
 * contact (capabilities ``rod_contact``, ``plane_contact``): scenarios with several rods,
   self-contact or planes are solved together (`join_rods`) with the barrier of `Contact`,
   in statics (`CosseratJaxSolver._in_contact`); the crossing experiment.
+* friction and cylinders (``rod_friction``, ``cylinder_contact``): one rod on frictional
+  obstacles or cylinders, in quasi-static increments from the scenario's initial state
+  (`CosseratJaxSolver._on_obstacles`); the capstan experiment.  A rope that friction cannot
+  hold has no equilibrium: `Diverged`, with the reason.
 
-Not modelled, raising `NotImplementedError` (reported "unsupported"): friction (the capstan
-and pile experiments), the suite's finite cylinders, dynamics in contact, motions that do
-not follow one time profile.
+Not modelled, raising `NotImplementedError` (reported "unsupported"): friction between rods
+or in self-contact (the pile experiment), finite cylinders whose ends the rod reaches,
+dynamics in contact, motions that do not follow one time profile.
 A numerical breakdown raises the suite's `Diverged` with the time.
 """
 
@@ -459,7 +463,8 @@ class CosseratJaxSolver:
                 "bulk_ratio": self.bulk_ratio, "method": method,
                 "damping_rate": 2.0 * scenario.slowest_frequency() if damped else 0.0,
                 "relax_sections": self.relax_sections and (damped or not scenario.quasi_static),
-                "contact": f"IPC barrier, d_hat {CONTACT_D_HAT:g} x radius, frictionless (statics only)"}
+                "contact": f"IPC barrier, d_hat {CONTACT_D_HAT:g} x radius (statics only); smoothed Coulomb "
+                           "friction over eps_d = radius / 10 of slip, quasi-static increments (one rod)"}
 
     def run(self, scenario, *, n_elements: int, n_frames: int) -> Trajectory:
         """Simulate ``scenario`` with ``n_elements`` elements per rod; ``n_frames`` frames
