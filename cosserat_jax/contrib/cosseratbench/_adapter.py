@@ -261,6 +261,10 @@ class _RodProblem:
         return b
 
 
+# quasi-static increments of a frictional scenario (`CosseratJaxSolver._on_obstacles`)
+FRICTION_INCREMENTS = 8
+
+
 def _obstacle(o, X0):
     """The suite's plane or cylinder as ours; a finite cylinder only where the rod's nodes
     stay between its ends (its closed ends are then never touched)."""
@@ -511,14 +515,15 @@ class CosseratJaxSolver:
 
     def _on_obstacles(self, problems, scenario, times) -> np.ndarray:
         """One rod on obstacles with friction, or on cylinders (the capstan), in
-        quasi-static increments from the scenario's initial state (`solve_load_history`:
-        friction lagged over each, `Contact`'s default smoothing ``eps_d = r / 10``): frame
-        ``k`` is the state after ``k`` increments at the full load, so a held rope creeps
-        by less than ``eps_d`` a frame.  The initial state is lifted off the obstacles to a
-        gap of a quarter of ``d_hat`` where its chords cut in (`_lifted`) and its sections
-        relaxed.  A finite cylinder is taken as infinite where the rod stays between its
-        ends.  An increment with no equilibrium -- friction cannot hold the rod: it slides
-        off -- raises `Diverged` at that frame's time."""
+        quasi-static increments at the full load from the scenario's initial state
+        (`solve_load_history`: friction lagged over each, `Contact`'s default smoothing
+        ``eps_d = r / 10``, so a held rope creeps by less than ``eps_d`` an increment).  At
+        most `FRICTION_INCREMENTS` increments, spread evenly over the frames.  The initial
+        state is lifted off the obstacles to a gap of a quarter of ``d_hat`` where its
+        chords cut in (`_lifted`) and its sections relaxed.  A finite cylinder is taken as
+        infinite where the rod stays between its ends.  An increment with no equilibrium
+        -- friction cannot hold the rod: it slides off -- raises `Diverged` at its frame's
+        time."""
         if len(problems) > 1 or scenario.self_contact or not scenario.quasi_static:
             raise NotImplementedError("cosserat-jax models friction for one rod on obstacles in quasi-static "
                                       "scenarios only (not between rods, in self-contact or in dynamics here)")
@@ -530,11 +535,16 @@ class CosseratJaxSolver:
         p.X0 = _lifted(p.rod, contact, p.X0, 0.25 * CONTACT_D_HAT * p.spec.radius)
         p.X0 = p.relaxed_sections()
         b = p._held_spin(p.boundary(ramp=False)).with_contact(contact)
-        path = solve_load_history(p.rod, [b] * (len(times) - 1), X0=jnp.asarray(p.X0))
+        n = min(len(times) - 1, FRICTION_INCREMENTS)
+        # frame k shows the state after round(k n / (frames - 1)) increments
+        frame_of = np.rint(np.arange(len(times)) * n / max(len(times) - 1, 1)).astype(int)
+        path = solve_load_history(p.rod, [b] * n, X0=jnp.asarray(p.X0))
         if not bool(path[-1].converged):
             raise Diverged(f"cosserat-jax: no static equilibrium at increment {len(path)}: friction cannot hold "
-                           f"the rod (it slides): {path[-1].reason}", float(times[len(path)]))
-        return np.stack([p.X0] + [np.asarray(sol.X) for sol in path])
+                           f"the rod (it slides): {path[-1].reason}",
+                           float(times[np.searchsorted(frame_of, len(path))]))
+        states = np.stack([p.X0] + [np.asarray(sol.X) for sol in path])
+        return states[frame_of]
 
     def _rod(self, p: _RodProblem, scenario, times) -> np.ndarray:
         if scenario.quasi_static and not (p.drive is not None and self.driven_quasi_static == "dynamics"):
