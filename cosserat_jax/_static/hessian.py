@@ -64,15 +64,20 @@ def stiffness_blocks(rod, boundary, X, lam):
     Hm = _moment_hessians(rod, boundary, X)
     diag = (jnp.zeros((n, 9, 9)).at[:-1].add(He[:, :9, :9]).at[1:].add(He[:, 9:, 9:])
             - lam * Hm)
-    upper, lower = He[:, :9, 9:], He[:, 9:, :9]
-    if boundary.contact is not None and boundary.contact.obstacles:
-        H_node, H_elem = obstacle_hessians(rod, boundary.contact, X)
+    upper = He[:, :9, 9:]
+    contact = boundary.contact
+    if contact is not None and contact.obstacles:
+        H_node, H_elem = obstacle_hessians(rod, contact, X)
         # only the centroids d0* (components 0..2 of a node's 9) touch the obstacles
         diag = (diag.at[:, :3, :3].add(H_node).at[:-1, :3, :3].add(H_elem[:, :3, :3])
                 .at[1:, :3, :3].add(H_elem[:, 3:, 3:]))
+        if contact.lag is not None and contact.has_friction:
+            lower = jnp.swapaxes(upper, 1, 2).at[:, :3, :3].add(H_elem[:, 3:, :3])
+            return diag, upper.at[:, :3, :3].add(H_elem[:, :3, 3:]), lower
         upper = upper.at[:, :3, :3].add(H_elem[:, :3, 3:])
-        lower = lower.at[:, :3, :3].add(H_elem[:, 3:, :3])
-    return diag, upper, lower
+    # a Hessian: the lower blocks are the upper's transposes exactly (the eigen-checks
+    # count zero eigenvalues at round-off)
+    return diag, upper, jnp.swapaxes(upper, 1, 2)
 
 
 def requires_dense_tangent(boundary) -> bool:

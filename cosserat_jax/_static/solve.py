@@ -620,17 +620,15 @@ def solve_load_history(rod: Rod, history, *, X0: Directors | None = None, max_ne
         lag = friction_lag(rod, contact, X) if frictional else None
         # friction's tangent is unsymmetric (no potential is at a minimum): no eigen-check
         increment_options = frictional_options if frictional else options
-        iterations = 0
-        for k in range((contact.lag_iterations if frictional else 0) + 1):
+        iterations, start = 0, X
+        for _ in range((contact.lag_iterations if frictional else 0) + 1):
             b = boundary.with_contact(dataclasses.replace(contact, lag=lag)) if frictional else boundary
-            sol = solve_equilibrium(rod, b, load=lam, X0=sol.X if k else X, stepping=DirectSolve(max_newton),
+            sol = solve_equilibrium(rod, b, load=lam, X0=start, stepping=DirectSolve(max_newton),
                                     pad=False, throw=False, **increment_options)
             iterations += int(sol.iterations)
-            import os
-            if os.environ.get("CJ_DEBUG"):
-                print("  increment", lam, "lag it", k, bool(sol.converged), int(sol.iterations), float(sol.residual))
             if not bool(sol.converged):
                 break
+            start = sol.X
             if frictional:
                 lag = friction_lag(rod, contact, X, sol.X)
         out.append(eqx.tree_at(lambda s: s.iterations, sol, jnp.asarray(iterations, sol.iterations.dtype)))

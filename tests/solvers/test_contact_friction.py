@@ -114,3 +114,68 @@ def test_a_sliding_rod_decelerates_at_mu_g_stops_and_never_gains_energy():
     assert mech[-1] < 0.01 * mech[0]  # the kinetic energy went into friction
     gaps = jax.vmap(lambda X: cj.contact_report(rod, contact, X).min_gap)(tr.X[:n])
     assert float(jnp.min(gaps)) > 0
+
+
+def _rods_crossing(mu, gap):
+    """Two one-element rods joined in a system: A along e1 at the origin, B along e2 over
+    its middle, their surfaces `gap` apart (inside d_hat)."""
+    H = 0.01
+    ref_a = cj.sampled_rod(np.array([[-0.1, 0, 0], [0.1, 0, 0]]), np.array([[0, 0, 1.0]] * 2), H, H)
+    ref_b = cj.sampled_rod(np.array([[0, -0.1, H + gap], [0, 0.1, H + gap]]), np.array([[0, 0, 1.0]] * 2), H, H)
+    rods = [cj.make_rod(r, k=0.1) for r in (ref_a, ref_b)]
+    contact = cj.Contact(d_hat=1e-3, stiffness=1e5, friction=mu)
+    system = cj.join_rods(rods, [cj.Boundary.free(r.reference) for r in rods], contact)
+    return system
+
+
+def test_friction_between_rods_opposes_their_relative_sliding_and_balances():
+    mu, v = 0.4, 0.3  # |v| >> eps_v: Coulomb's full force
+    system = _rods_crossing(mu, gap=2e-4)
+    rod, contact = system.rod, system.boundary.contact
+    X = system.rod.reference.nodes
+    nodes_a, nodes_b = (np.arange(*system.nodes[k]) for k in (0, 1))
+    Xdot = jnp.zeros_like(X).at[nodes_b, 0, 0].set(v)  # B slides along e1 over A
+    f, rate = cj.friction_forces(rod, contact, X, Xdot)
+    f = np.asarray(f[:, 0])
+    # the normal force of the one pair in contact, from its barrier
+    n_force = float(cj.contact_report(rod, contact, X).rod_contact_force)
+    assert n_force > 0
+    np.testing.assert_allclose(f[nodes_b].sum(axis=0), [-mu * n_force, 0, 0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(f[nodes_a].sum(axis=0), [mu * n_force, 0, 0], rtol=1e-12, atol=1e-15)
+    assert float(rate) == pytest.approx(mu * n_force * v, rel=1e-12)  # the power it dissipates
+
+
+@pytest.mark.parametrize("ratio, holds", [(0.9, True), (1.02, False)])
+def test_a_rod_on_a_held_rod_holds_below_mu_w_and_slides_above(ratio, holds):
+    # friction between rods: the upper rod rests on the lower (held in place, a "floor"
+    # made of elements) and is pulled along it; the pairs' normal forces carry its weight
+    # W, so Coulomb friction would hold it up to mu W, as on a plane.  Measured: it holds at
+    # 0.95 mu W and finds no equilibrium at 0.98 (on a plane it holds at 0.98): the element
+    # pairs fall 2-5 % short of mu W, a gap not yet explained (issue 28's note), so the
+    # holding side is checked at 0.9
+    mu, n, L, H, G_ = 0.4, 4, 0.4, 0.01, 9.81
+    gap = 2.0e-4  # surfaces inside d_hat = 1e-3 from the start
+    lower = cj.sampled_rod(np.stack([np.zeros(n + 1), np.zeros(n + 1), np.linspace(0, L, n + 1)], 1),
+                           np.tile([0, 1.0, 0], (n + 1, 1)), H, H)
+    upper = cj.sampled_rod(np.stack([np.full(n + 1, H + gap), np.zeros(n + 1), np.linspace(0, L, n + 1)], 1),
+                           np.tile([0, 1.0, 0], (n + 1, 1)), H, H)
+    rods = [cj.make_rod(r, k=0.1) for r in (lower, upper)]
+    W = float(jnp.sum(rods[1].mass)) * G_
+    held = cj.Boundary.free(lower)
+    for i in range(n + 1):
+        held = held.clamp(i)
+    pulled = (cj.Boundary.free(upper).fix(0, "d1", [2], 0.0).gravity([-G_, 0, 0])
+              .load(-1, "d0", [0, 0, ratio * mu * W]))
+    contact = cj.Contact(d_hat=1e-3, stiffness=1e5, friction=mu)
+    system = cj.join_rods(rods, [held.gravity([-G_, 0, 0]), pulled], contact)
+    path = cj.solve_load_history(system.rod, [(system.boundary, lam) for lam in (0.5, 1.0)])
+    assert bool(path[-1].converged) == holds
+    if holds:
+        rep = cj.contact_report(system.rod, system.boundary.contact, path[-1].X)
+        assert float(rep.min_gap) > 0
+        # the pairs carry the weight, and their normal forces bound the pull: mu sum N
+        # covers it (measured: the sum is 0.44 % below W, not yet explained, like the
+        # capacity above)
+        assert ratio * mu * W < mu * float(rep.rod_contact_force) < mu * W
+    else:
+        assert not bool(path[0].converged)  # no equilibrium at any load factor
