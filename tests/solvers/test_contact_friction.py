@@ -179,3 +179,10 @@ def test_a_rod_on_a_held_rod_holds_below_mu_w_and_slides_above(ratio, holds):
         assert ratio * mu * W < mu * float(rep.rod_contact_force) < mu * W
     else:
         assert not bool(path[0].converged)  # no equilibrium at any load factor
+
+
+def test_a_frictional_load_path_under_vmap_is_refused_clearly():
+    # friction is solved increment by increment (the path matters): a traced load cannot be
+    rod, b, _, _ = _rod_on_plane(0.4)
+    with pytest.raises(ValueError, match="must be concrete numbers"):
+        jax.vmap(lambda lam: cj.solve_equilibrium(rod, b, load=lam, throw=False).X)(jnp.array([0.5, 1.0]))
