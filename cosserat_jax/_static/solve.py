@@ -651,9 +651,13 @@ def _frictional_path(rod: Rod, boundary: Boundary, load, X0, load_start, options
     if isinstance(options.get("stepping"), DirectSolve):  # the paper's procedure: one increment
         n = 1
     options = {k: v for k, v in options.items() if k != "stepping"}
-    path = solve_load_history(rod, [(boundary, lam) for lam in lam0 + (lam1 - lam0) * np.arange(1, n + 1) / n],
-                              X0=X0, **options)
+    loads = lam0 + (lam1 - lam0) * np.arange(1, n + 1) / n
+    path = solve_load_history(rod, [(boundary, lam) for lam in loads], X0=X0, **options)
     sol = path[-1]
-    return eqx.tree_at(lambda s: (s.target, s.iterations, s.load_steps), sol,
-                       (jnp.asarray(lam1), jnp.asarray(sum(int(p.iterations) for p in path), sol.iterations.dtype),
-                        jnp.asarray(sum(bool(p.converged) for p in path), sol.load_steps.dtype)))
+    held = sum(bool(p.converged) for p in path)
+    # a failed increment returns the state it started from: the load factor held there
+    reached = loads[held - 1] if held else lam0
+    return eqx.tree_at(lambda s: (s.target, s.load_factor, s.iterations, s.load_steps), sol,
+                       (jnp.asarray(lam1), jnp.asarray(reached, sol.load_factor.dtype),
+                        jnp.asarray(sum(int(p.iterations) for p in path), sol.iterations.dtype),
+                        jnp.asarray(held, sol.load_steps.dtype)))

@@ -78,10 +78,14 @@ def test_a_rod_on_a_plane_holds_below_mu_w_and_slides_above(ratio, holds):
         # sliding: no equilibrium at the first increment already (the ratio of pull to
         # weight is the same at every load factor); the failure is reported, not raised
         assert len(path) == 1 and not bool(path[0].converged)
-    # solve_equilibrium takes the same path (Contact.increments) and raises without throw=False
+    # solve_equilibrium takes the same path (Contact.increments) and raises without
+    # throw=False; with it, the state and load factor last held (none: the start, 0)
     if not holds:
         with pytest.raises(Exception):
             cj.solve_equilibrium(rod, b)
+        sol = cj.solve_equilibrium(rod, b, throw=False)
+        assert not bool(sol.converged) and float(sol.load_factor) == 0.0 and float(sol.target) == 1.0
+        np.testing.assert_array_equal(np.asarray(sol.X), np.asarray(rod.reference.nodes))
 
 
 def test_a_sliding_rod_decelerates_at_mu_g_stops_and_never_gains_energy():
