@@ -294,10 +294,11 @@ def _lifted(rod, contact: Contact, X0, gap: float, iterations: int = 20) -> np.n
         g = np.asarray(gaps(jnp.asarray(X[:, 0])))
         if np.min(g[np.isfinite(g)]) >= gap * (1.0 - 1e-6):
             break
-        # a Gauss-Newton step on the squared deficits
+        # a Gauss-Newton step on the sum D of the squared deficits, D / |grad D|^2 grad D:
+        # it removes half of a lone deficit, so the lift converges geometrically
         x = jnp.asarray(X[:, 0])
         grad = np.asarray(jax.grad(deficit)(x))
-        X[:, 0] -= 0.5 * float(deficit(x)) / max(float(np.sum(grad**2)), 1e-300) * grad * 2.0
+        X[:, 0] -= float(deficit(x)) / max(float(np.sum(grad**2)), 1e-300) * grad
     return X
 
 
