@@ -29,7 +29,6 @@ class _DenseNewtonState(eqx.Module):
     tangent: Float[Array, "n n"]  # dR/dy at it
     f: Float[Array, " n"]  # R at the current iterate
     diff: Float[Array, " n"]  # the Newton step from it, applied by the next step
-    fraction: Float[Array, ""]  # the part of the Newton step the line search kept
 
 
 class KeptTangentNewton(optx.AbstractRootFinder):
@@ -87,8 +86,7 @@ class DenseNewton(KeptTangentNewton):
             raise ValueError(f"DenseNewton solves R: (n,) -> (n,); got y {y.shape} and R {f_struct.shape}")
         n = y.shape[0]
         return _DenseNewtonState(y=y, tangent=jnp.zeros((n, n), y.dtype),
-                                 f=jnp.full(f_struct.shape, jnp.inf, y.dtype), diff=jnp.zeros_like(y),
-                                 fraction=jnp.ones((), y.dtype))
+                                 f=jnp.full(f_struct.shape, jnp.inf, y.dtype), diff=jnp.zeros_like(y))
 
     def step(self, fn, y, args, options, state: _DenseNewtonState, tags):
         del options, tags
@@ -100,8 +98,9 @@ class DenseNewton(KeptTangentNewton):
 
         K, (f, aux) = jax.jacfwd(value, has_aux=True)(y)
         diff = limited_step(self.limit, y, jnp.linalg.solve(K, f), args)
-        diff, fraction = backtracked(fn, y, f, diff, args) if self.line_search else (diff, jnp.ones((), y.dtype))
-        return y, _DenseNewtonState(y=y, tangent=K, f=f, diff=diff, fraction=fraction), aux
+        if self.line_search:
+            diff = backtracked(fn, y, f, diff, args)
+        return y, _DenseNewtonState(y=y, tangent=K, f=f, diff=diff), aux
 
 
 def limited_step(limit, y, diff, args):
@@ -118,9 +117,9 @@ ARMIJO = 1e-4
 
 
 def backtracked(fn, y, f, diff, args):
-    """``(alpha diff, alpha)``: the step ``diff`` (applied as ``y - diff``) halved until the
-    squared residual norm falls by Armijo's fraction, at most `LINE_SEARCH_HALVINGS` times;
-    if no halving makes it fall, the whole step is taken (plain Newton: a first step from a
+    """The step ``diff`` (applied as ``y - diff``) halved until the squared residual norm
+    falls by Armijo's fraction, at most `LINE_SEARCH_HALVINGS` times; if no halving makes it
+    fall, the whole step is taken (plain Newton: a first step from a
     straight rod raises the residual before Newton's quadratic convergence sets in, at every
     step length).  The residual norm, not an energy, is the merit, so the search reaches
     unstable equilibria (saddles) as well as minima; it keeps Newton from overshooting where
@@ -138,8 +137,7 @@ def backtracked(fn, y, f, diff, args):
     one = jnp.ones((), y.dtype)
     a, _, ok = jax.lax.while_loop(lambda c: ~c[2] & (c[1] < LINE_SEARCH_HALVINGS), halve,
                                   (one, jnp.zeros((), jnp.int32), decreases(one)))
-    a = jnp.where(ok, a, one)
-    return a * diff, a
+    return jnp.where(ok, a, one) * diff
 
 
 
@@ -155,7 +153,6 @@ class _BlockNewtonState(eqx.Module):
     factor: BlockTridiagonalFactor | CoupledFactor  # its elimination (for further solves with it)
     f: Float[Array, " n"]
     diff: Float[Array, " n"]
-    fraction: Float[Array, ""]  # as `_DenseNewtonState`'s
 
 
 class BlockNewton(KeptTangentNewton):
@@ -202,7 +199,7 @@ class BlockNewton(KeptTangentNewton):
             raise ValueError(f"BlockNewton solves R: (9 n,) -> (9 n,); got y {y.shape} and R {f_struct.shape}")
         blocks, factor = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(self.factor_at, y, args))
         return _BlockNewtonState(y=y, blocks=blocks, factor=factor, f=jnp.full(f_struct.shape, jnp.inf, y.dtype),
-                                 diff=jnp.zeros_like(y), fraction=jnp.ones((), y.dtype))
+                                 diff=jnp.zeros_like(y))
 
     def step(self, fn, y, args, options, state: _BlockNewtonState, tags):
         del options, tags
@@ -211,6 +208,7 @@ class BlockNewton(KeptTangentNewton):
         K, factor = self.factor_at(y, args)
         n = K.diag.shape[0]
         diff = limited_step(self.limit, y, factor.solve(f.reshape(n, BLOCK, 1)).reshape(-1), args)
-        diff, fraction = backtracked(fn, y, f, diff, args) if self.line_search else (diff, jnp.ones((), y.dtype))
-        return y, _BlockNewtonState(y=y, blocks=K, factor=factor, f=f, diff=diff, fraction=fraction), aux
+        if self.line_search:
+            diff = backtracked(fn, y, f, diff, args)
+        return y, _BlockNewtonState(y=y, blocks=K, factor=factor, f=f, diff=diff), aux
 
