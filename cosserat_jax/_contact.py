@@ -299,11 +299,21 @@ def self_pairs(rod: Rod, exclude, *, within: bool = True, across: bool = False):
     return i, j, real[i] & real[j] & checked
 
 
-def _pair_distances(x, i, j, on, distance):
-    # pairs left out get a far, well-posed configuration: their (masked) distance and its
-    # derivative stay finite (a padding element is a zero-length segment)
+def _contact_pairs(rod: Rod, contact: Contact):
+    """`self_pairs` of `contact`: within the rod with self-contact, across rods between rods."""
+    return self_pairs(rod, contact.settings(rod)[3], within=contact.self_contact, across=contact.between_rods)
+
+
+def _pair_points(x, i, j, on):
+    """The end centroids ``(x_i, x_{i+1}, x_j, x_{j+1})`` of each pair (pairs, 4, 3); pairs
+    left out get a far, well-posed configuration, so that their (masked) distance and its
+    derivative stay finite (a padding element is a zero-length segment)."""
     pts = jnp.stack([x[i], x[i + 1], x[j], x[j + 1]], axis=1)
-    pts = jnp.where(on[:, None, None], pts, _FAR)
+    return jnp.where(on[:, None, None], pts, _FAR)
+
+
+def _pair_distances(x, i, j, on, distance):
+    pts = _pair_points(x, i, j, on)
     return jax.vmap(distance)(pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3])
 
 
@@ -319,7 +329,7 @@ def contact_gaps(rod: Rod, contact: Contact, x: Float[Array, "nodes 3"], *, exac
     """The surface gaps of centroids ``x`` (N+1, 3) (`ContactGaps`); ``exact``: the exact
     segment distance for self-contact instead of the mollified one the barrier uses.
     Entries that do not count (padding, excluded pairs) have weight 0 and gap ``inf``."""
-    r, _, _, exclude = contact.settings(rod)
+    r = contact.settings(rod)[0]
     out = []
     for points, gap, w in _obstacle_gaps(rod, contact):
         p = local_points(x, points)
@@ -327,7 +337,7 @@ def contact_gaps(rod: Rod, contact: Contact, x: Float[Array, "nodes 3"], *, exac
     pairs = ()
     if contact.pairs:
         Le, _ = _weights(rod)
-        i, j, on = self_pairs(rod, exclude, within=contact.self_contact, across=contact.between_rods)
+        i, j, on = _contact_pairs(rod, contact)
         d = _pair_distances(x, i, j, on, segment_distance if exact else mollified_segment_distance)
         pairs = (jnp.where(on, d - 2.0 * r, jnp.inf), jnp.where(on, 0.5 * (Le[i] + Le[j]), 0.0))
     return ContactGaps(obstacle=tuple(out), pairs=pairs)
@@ -387,6 +397,11 @@ def _normal_force(g, w, kappa, d_hat):
     return -jax.grad(_weighted_barrier)(g, w, kappa, d_hat)
 
 
+def _normal_forces(g, w, kappa, d_hat):
+    """`_normal_force` of every gap ``g`` with its weight ``w``."""
+    return jax.vmap(_normal_force, in_axes=(0, 0, None, None))(g, w, kappa, d_hat)
+
+
 def _obstacle_points(rod: Rod, x, points):
     # the term's centroids; a padding element (zero length) gets a well-posed stand-in
     p = local_points(x, points)
@@ -394,12 +409,6 @@ def _obstacle_points(rod: Rod, x, points):
         Le, _ = _weights(rod)
         p = p.at[:, 1].set(jnp.where((Le > 0)[:, None], p[:, 1], p[:, 0] + jnp.array([1.0, 0.0, 0.0])))
     return p
-
-
-def _pair_points(rod: Rod, contact: Contact, x):
-    i, j, on = self_pairs(rod, contact.settings(rod)[3], within=contact.self_contact, across=contact.between_rods)
-    pts = jnp.stack([x[i], x[i + 1], x[j], x[j + 1]], axis=1)
-    return jnp.where(on[:, None, None], pts, _FAR)
 
 
 def _pair_frames(pts):
@@ -417,7 +426,7 @@ def friction_lag(rod: Rod, contact: Contact, X_start: Directors, X_now: Director
     obstacles = []
     for ob, (points, _, _) in zip(contact.obstacles, _obstacle_gaps(rod, contact)):
         obstacles.append(jax.vmap(ob.frame)(_obstacle_points(rod, x, points)))
-    pairs = _pair_frames(_pair_points(rod, contact, x)) if contact.pairs and contact.friction > 0 else ()
+    pairs = _pair_frames(_pair_points(x, *_contact_pairs(rod, contact))) if contact.pairs and contact.friction > 0 else ()
     return jax.lax.stop_gradient(FrictionLag(x=X_start[:, 0], obstacles=tuple(obstacles), pairs=pairs))
 
 
@@ -495,9 +504,10 @@ def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Arr
         total = total + jnp.sum(_weighted_barrier(g, w, kappa, d_hat))
         if contact.lag is not None and contact.lag.pairs:
             c, n = contact.lag.pairs
-            u = _pair_points(rod, contact, x) - _pair_points(rod, contact, contact.lag.x)
+            pairs = _contact_pairs(rod, contact)
+            u = _pair_points(x, *pairs) - _pair_points(contact.lag.x, *pairs)
             eps_d = contact.smoothing(rod)[0]
-            N = jax.vmap(_normal_force, in_axes=(0, 0, None, None))(g, w, kappa, d_hat)
+            N = _normal_forces(g, w, kappa, d_hat)
             total = total + jnp.sum(jax.vmap(_slip_energy, in_axes=(None, 0, 0, 0, 0, None))(
                 contact.friction, c, n, N, u, eps_d))
     return total
@@ -511,8 +521,8 @@ def pair_hessians(rod: Rod, contact: Contact, X: Directors):
     contact and contact between rods add, outside the block tridiagonal (`CoupledFactor`);
     pairs inside ``d_hat`` beyond the ``k`` nearest leave it (Newton then converges, more
     slowly, on the tangent without them)."""
-    r, d_hat, kappa, exclude = contact.settings(rod)
-    i, j, on = self_pairs(rod, exclude, within=contact.self_contact, across=contact.between_rods)
+    r, d_hat, kappa, _ = contact.settings(rod)
+    i, j, on = _contact_pairs(rod, contact)
     Le, _ = _weights(rod)
     x = X[:, 0]
     g = jnp.where(on, _pair_distances(x, i, j, on, mollified_segment_distance) - 2.0 * r, jnp.inf)
@@ -593,18 +603,18 @@ def friction_forces(rod: Rod, contact: Contact | None, X: Directors, Xdot: Direc
         p = _obstacle_points(rod, x, points)
         c, n = jax.vmap(ob.frame)(p)
         g = jnp.where(w > 0, jax.vmap(gap)(p, jnp.arange(p.shape[0])), jnp.inf)
-        N = jax.vmap(_normal_force, in_axes=(0, 0, None, None))(g, w, kappa, d_hat)
+        N = _normal_forces(g, w, kappa, d_hat)
         fp = jax.vmap(point_force, in_axes=(None, 0, 0, 0, 0))(ob.friction, c, n, N, local_points(v, points))
         fx = fx.at[:fp.shape[0]].add(fp[:, 0])
         if points == 2:
             fx = fx.at[1:].add(fp[:, 1])
     if contact.pairs and contact.friction > 0:
-        i, j, on = self_pairs(rod, contact.settings(rod)[3], within=contact.self_contact, across=contact.between_rods)
-        c, n = _pair_frames(_pair_points(rod, contact, x))
+        i, j, on = _contact_pairs(rod, contact)
+        c, n = _pair_frames(_pair_points(x, i, j, on))
         g, w = contact_gaps(rod, contact, x).pairs
         vp = jnp.where(on[:, None, None], jnp.stack([v[i], v[i + 1], v[j], v[j + 1]], axis=1), 0.0)
-        N = jax.vmap(_normal_force, in_axes=(0, 0, None, None))(g, w, kappa, d_hat)
-        fp = jax.vmap(point_force, in_axes=(None, 0, 0, 0, 0))(contact.friction, c, n, N, vp)
+        fp = jax.vmap(point_force, in_axes=(None, 0, 0, 0, 0))(contact.friction, c, n,
+                                                              _normal_forces(g, w, kappa, d_hat), vp)
         for a, idx in enumerate((i, i + 1, j, j + 1)):
             fx = fx.at[idx].add(fp[:, a])
     f = f.at[:, 0].set(fx)
@@ -627,11 +637,9 @@ def feasible_fraction(rod: Rod, contact: Contact | None, x0: Float[Array, "nodes
         return jnp.ones(())
     dx = x1 - x0
     real = ~rod.reference.elements.inert
-    exclude = contact.settings(rod)[3]
     move = jnp.linalg.norm(dx, axis=-1)
     elem_move = jnp.where(real, jnp.maximum(move[:-1], move[1:]), 0.0)
-    pair_index = (self_pairs(rod, exclude, within=contact.self_contact, across=contact.between_rods)
-                  if contact.pairs else None)
+    pair_index = _contact_pairs(rod, contact) if contact.pairs else None
 
     def allowed(t):
         # the fraction of the remaining move (1 - t) each gap allows from x0 + t dx
@@ -712,8 +720,7 @@ def contact_report(rod: Rod, contact: Contact, X: Directors, start: Directors | 
     if gaps.pairs:
         # each pair's normal force: the derivative of its barrier term in its (mollified) gap
         g, w = contact_gaps(rod, contact, x).pairs
-        normal = jax.vmap(jax.grad(_weighted_barrier), in_axes=(0, 0, None, None))(g, w, kappa, d_hat)
-        rod_force = jnp.sum(jnp.abs(normal))
+        rod_force = jnp.sum(_normal_forces(g, w, kappa, d_hat))
     return ContactReport(min_gap=min_gap, active_contacts=active, contact_force=force, rod_contact_force=rod_force)
 
 
@@ -732,8 +739,7 @@ def check_feasible(rod: Rod, contact: Contact | None, X: Directors, what: str = 
     if gaps.pairs:
         v = concrete(gaps.pairs[0])
         if v is not None and np.min(v) <= 0:
-            i, j, _ = self_pairs(rod, contact.settings(rod)[3], within=contact.self_contact,
-                                 across=contact.between_rods)
+            i, j, _ = _contact_pairs(rod, contact)
             p = int(np.argmin(v))
             raise ValueError(f"elements {int(i[p])} and {int(j[p])} interpenetrate in {what} (self-contact or "
                              f"contact between rods): their gap is {float(v[p])!r} m")

@@ -18,6 +18,7 @@ from .solve import (
     attach_equilibrium as attach_equilibrium,
     choose_solver as choose_solver,
     default_solver as default_solver,
+    frictional_path as frictional_path,
     solve_equilibrium as solve_equilibrium,
     solve_load_history as solve_load_history,
 )

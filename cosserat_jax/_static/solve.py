@@ -546,8 +546,8 @@ def solve_equilibrium(
     check_feasible(rod, boundary.contact, X0, "the start state X0")
     contact = boundary.contact
     if contact is not None and contact.has_friction and contact.lag is None:
-        sol = _frictional_path(rod, boundary, load, X0, load_start,
-                               dict(stepping=stepping, solver=solver, check=check, scales=scales, tangent=tangent))
+        sol, _ = frictional_path(rod, boundary, load, X0, load_start,
+                                 dict(stepping=stepping, solver=solver, check=check, scales=scales, tangent=tangent))
         if throw:
             sol = eqx.tree_at(lambda s: s.X, sol, sol.result.error_if(sol.X, ~sol.converged))
         return sol
@@ -638,10 +638,15 @@ def solve_load_history(rod: Rod, history, *, X0: Directors | None = None, max_ne
     return out
 
 
-def _frictional_path(rod: Rod, boundary: Boundary, load, X0, load_start, options: dict) -> StaticSolution:
+def frictional_path(rod: Rod, boundary: Boundary, load, X0, load_start, options: dict):
     """`solve_equilibrium` with friction: `Contact.increments` equal increments of the load
-    factor from `load_start` to `load` (`solve_load_history`); the last increment's
-    solution, with the iterations and increments of the whole path."""
+    factor from `load_start` to `load` (`solve_load_history`).
+
+    Returns:
+        ``(solution, start)``: the last increment's `StaticSolution` with the iterations
+        and increments of the whole path (failed: the state and load factor last held), and
+        the state its increment started from (from which `contact_report` measures the
+        obstacles' friction)."""
     lam0, lam1 = concrete(load_start), concrete(load)
     if lam0 is None or lam1 is None:
         raise ValueError("with friction the load path is solved increment by increment: load and load_start "
@@ -657,7 +662,8 @@ def _frictional_path(rod: Rod, boundary: Boundary, load, X0, load_start, options
     held = sum(bool(p.converged) for p in path)
     # a failed increment returns the state it started from: the load factor held there
     reached = loads[held - 1] if held else lam0
-    return eqx.tree_at(lambda s: (s.target, s.load_factor, s.iterations, s.load_steps), sol,
-                       (jnp.asarray(lam1), jnp.asarray(reached, sol.load_factor.dtype),
-                        jnp.asarray(sum(int(p.iterations) for p in path), sol.iterations.dtype),
-                        jnp.asarray(held, sol.load_steps.dtype)))
+    sol = eqx.tree_at(lambda s: (s.target, s.load_factor, s.iterations, s.load_steps), sol,
+                      (jnp.asarray(lam1), jnp.asarray(reached, sol.load_factor.dtype),
+                       jnp.asarray(sum(int(p.iterations) for p in path), sol.iterations.dtype),
+                       jnp.asarray(held, sol.load_steps.dtype)))
+    return sol, (path[-2].X if len(path) > 1 else X0)

@@ -112,7 +112,7 @@ from .._postprocess import end_reactions, section_forces
 from .._solution import StaticSolution
 from .._solver.load_stepping import LoadStepping
 from .._system import join_rods
-from .._static import solve_equilibrium, solve_load_history
+from .._static import frictional_path, solve_equilibrium
 from ._record import StreamingRecord
 
 __all__ = [
@@ -390,9 +390,9 @@ def _obstacles(items) -> tuple:
     return tuple(out)
 
 
-def _contact(spec: dict, several: bool):
+def _contact(spec: dict, several: bool, steps: int):
     """The file's `Contact` (None without ``obstacles``, ``contact`` and several rods);
-    friction's quasi-static increments are the file's ``load_steps``."""
+    friction's quasi-static increments are the file's ``load_steps`` (`steps`)."""
     if "obstacles" not in spec and "contact" not in spec and not several:
         return None
     obstacles = _obstacles(spec.get("obstacles", []))
@@ -405,7 +405,6 @@ def _contact(spec: dict, several: bool):
             for key in ("d_hat", "stiffness", "radius", "eps_d", "eps_v") if key in block}
     if "friction" in block:
         opts["friction"] = _friction(block["friction"], "contact.friction")
-    steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
     return Contact(obstacles=obstacles, self_contact=self_contact, increments=steps, **opts)
 
 
@@ -417,15 +416,18 @@ def parse_problem(spec: dict, base=None) -> Problem:
     _object(spec, "(top level)", _REQUIRED_TOP, _TOP - _REQUIRED_TOP)
     rod, b, motions, loads = _rod_spec(spec, base)
     reference = rod.reference
-    contact = _contact(spec, False)
+    steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
+    contact = _contact(spec, False, steps)
     if contact is not None:
         _check_start(rod, contact)
         b = b.with_contact(contact)
-    steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
     dyn = _dynamics_settings(spec["dynamics"], reference, base) if "dynamics" in spec else None
     if dyn is not None and dyn["method"] == "energy-conserving" and "end_moment" in loads:
         _fail("dynamics.method", "energy-conserving integrates dead loads only, and loads.end_moment is given "
                                  "(use generalized-alpha or triple-jump)")
+    if dyn is not None and contact is not None and contact.has_friction and dyn["method"] == "symplectic-euler":
+        _fail("dynamics.method", "symplectic-euler integrates undamped runs only, and friction dissipates "
+                                 "(use generalized-alpha, energy-conserving, triple-jump or tsit5)")
     if dyn is not None and contact is not None and contact.pairs and dyn["method"] not in ("tsit5",):
         _fail("dynamics.method", "self-contact in dynamics needs method 'tsit5' (the implicit integrators' tangent "
                                  "is block tridiagonal; obstacles work with every method)")
@@ -472,14 +474,14 @@ def _parse_system(spec: dict, base) -> Problem:
             _fail(f"rods[{k}].ends", "a motion applies to dynamics, which several rods do not support yet")
         rods.append(rod)
         boundaries.append(b)
-    contact = _contact(spec, len(rods) > 1)
+    steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
+    contact = _contact(spec, len(rods) > 1, steps)
     try:
         system = join_rods(rods, boundaries, contact)
     except ValueError as e:
         _fail("rods", str(e))
     if system.boundary.contact is not None:
         _check_start(system.rod, system.boundary.contact)
-    steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
     return Problem(rod=system.rod, boundary=system.boundary, load_steps=steps, spec=spec, rods=system.nodes)
 
 
@@ -603,10 +605,7 @@ def solve_problem(problem: Problem) -> tuple[StaticSolution, dict]:
     if contact is not None and contact.has_friction:
         # friction depends on the path: `load_steps` quasi-static increments, and the last
         # one's start, from which the obstacles' friction forces are measured
-        n = contact.increments
-        path = solve_load_history(problem.rod, [(problem.boundary, k / n) for k in range(1, n + 1)])
-        sol = eqx.tree_at(lambda s: s.iterations, path[-1], jnp.asarray(sum(int(p.iterations) for p in path)))
-        start = path[-2].X if len(path) > 1 else problem.rod.reference.nodes
+        sol, start = frictional_path(problem.rod, problem.boundary, 1.0, problem.rod.reference.nodes, 0.0, {})
     else:
         sol = solve_equilibrium(problem.rod, problem.boundary, load=1.0,
                                 stepping=LoadStepping(steps=problem.load_steps), throw=False)

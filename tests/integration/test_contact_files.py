@@ -92,6 +92,9 @@ BAD = [  # (change to the plane file, the key path the one-line message must nam
     # the plane cuts the rod where the file puts it
     ({"obstacles": [{"kind": "plane", "point": [0.001, 0, 0], "normal": [1, 0, 0]}]}, "obstacles"),
     ({"joints": []}, "(top level)"),
+    # friction dissipates: the undamped symplectic integrator refuses it
+    ({"obstacles": [{"kind": "plane", "point": [-0.055, 0, 0], "normal": [1, 0, 0], "friction": 0.3}],
+      "dynamics": {"t1": 0.1, "dt": 1e-3, "method": "symplectic-euler"}}, "dynamics.method"),
 ]
 
 
