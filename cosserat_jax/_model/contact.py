@@ -40,9 +40,7 @@ def barrier(gap, d_hat):
 def point_segment_distance(x, a, b):
     """Distance [m] of the point ``x`` (3,) from the segment ``[a, b]`` (C^1 in all three
     away from zero distance: the closest point is unique)."""
-    e = b - a
-    t = jnp.clip(jnp.dot(x - a, e) / jnp.dot(e, e), 0.0, 1.0)
-    return _norm(x - a - t * e)
+    return _norm(x - a - point_segment_parameter(x, a, b) * (b - a))
 
 
 def _norm(v):
@@ -52,23 +50,22 @@ def _norm(v):
     return jnp.where(safe, jnp.sqrt(jnp.where(safe, sq, 1.0)), 0.0)
 
 
+def _crossing(d1, d2):
+    # whether segments along d1, d2 are not parallel (their closest points are unique)
+    a, e, b = jnp.dot(d1, d1), jnp.dot(d2, d2), jnp.dot(d1, d2)
+    return a * e - b * b > 1e-14 * a * e
+
+
 def segment_distance(p0, p1, q0, q1):
     """Exact smallest distance [m] between the segments ``[p0, p1]`` and ``[q0, q1]`` (3,):
     the minimum of ``|p(s) - q(t)|`` over the unit square, by clamped closest points
     (Ericson, Real-Time Collision Detection, 5.1.9); for parallel segments, where the
     minimiser need not be unique, the least of the four end-point distances (one of the
     minimisers is an end point)."""
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a, e, f = jnp.dot(d1, d1), jnp.dot(d2, d2), jnp.dot(d2, r)
-    b, c = jnp.dot(d1, d2), jnp.dot(d1, r)
-    den = a * e - b * b
-    general = den > 1e-14 * a * e
-    s = jnp.clip((b * f - c * e) / jnp.where(general, den, 1.0), 0.0, 1.0)
-    t = (b * s + f) / e
-    # t outside [0, 1]: clamp it and recompute s for that end
-    t_c = jnp.clip(t, 0.0, 1.0)
-    s = jnp.where(t == t_c, s, jnp.clip((b * t_c - c) / a, 0.0, 1.0))
-    crossing = _norm(p0 + s * d1 - q0 - t_c * d2)
+    d1, d2 = p1 - p0, q1 - q0
+    general = _crossing(d1, d2)
+    s, t = segment_closest_parameters(p0, p1, q0, q1)
+    crossing = _norm(p0 + s * d1 - q0 - t * d2)
     ends = jnp.min(jnp.stack([point_segment_distance(p0, q0, q1), point_segment_distance(p1, q0, q1),
                               point_segment_distance(q0, p0, p1), point_segment_distance(q1, p0, p1)]))
     return jnp.where(general, crossing, ends)
@@ -115,11 +112,8 @@ def line_segment_distance(point, axis, a, b, eps=PARALLEL_EPS):
     there every point of the segment is equally far)."""
     perp = lambda v: v - jnp.dot(v, axis) * axis
     pa, pe = perp(a - point), perp(b - a)
-    e2 = jnp.dot(b - a, b - a)
-    x = jnp.dot(pe, pe) / e2  # sin^2 of the angle between segment and axis
-    general = x > 1e-14
-    s = jnp.clip(jnp.where(general, -jnp.dot(pa, pe) / jnp.where(general, jnp.dot(pe, pe), 1.0), 0.0), 0.0, 1.0)
-    exact = _norm(pa + s * pe)
+    x = jnp.dot(pe, pe) / jnp.dot(b - a, b - a)  # sin^2 of the angle between segment and axis
+    exact = _norm(pa + line_segment_parameter(point, axis, a, b) * pe)
     parallel = _norm(pa + 0.5 * pe)
     m = _mollifier(x, eps)
     return jnp.where(x < eps, m * exact + (1.0 - m) * parallel, exact)
@@ -141,17 +135,18 @@ def contact_radius(section) -> jax.Array:
 def segment_closest_parameters(p0, p1, q0, q1):
     """Parameters ``(s, t)`` in [0, 1] of closest points ``p0 + s (p1 - p0)`` and
     ``q0 + t (q1 - q0)`` of two segments (`segment_distance`'s clamped minimiser; for
-    parallel segments the middle of their overlap, or the nearest ends).  Piecewise smooth:
-    used only for lagged friction frames, never differentiated."""
+    parallel segments the middle of their overlap, or the nearest ends).  Piecewise smooth;
+    `segment_distance` differentiates it where the segments are not parallel."""
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
     a, e, f = jnp.dot(d1, d1), jnp.dot(d2, d2), jnp.dot(d2, r)
     b, c = jnp.dot(d1, d2), jnp.dot(d1, r)
     den = a * e - b * b
-    general = den > 1e-14 * a * e
+    general = _crossing(d1, d2)
     # parallel: the projection of q's midpoint onto p, clamped (the middle of an overlap)
     s_par = jnp.clip(jnp.dot(0.5 * (q0 + q1) - p0, d1) / a, 0.0, 1.0)
     s = jnp.where(general, jnp.clip((b * f - c * e) / jnp.where(general, den, 1.0), 0.0, 1.0), s_par)
     t = (b * s + f) / e
+    # t outside [0, 1]: clamp it and recompute s for that end
     t_c = jnp.clip(t, 0.0, 1.0)
     s = jnp.where(t == t_c, s, jnp.clip((b * t_c - c) / a, 0.0, 1.0))
     return s, t_c
