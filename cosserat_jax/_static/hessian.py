@@ -54,10 +54,10 @@ def _moment_hessians(rod, boundary, X):
 
 def stiffness_blocks(rod, boundary, X, lam):
     """The Hessian of the potential ``Pi`` at ``(X, lam)`` in global components, every
-    component free: ``(diag (N+1, 9, 9), upper (N, 9, 9), lower (N, 9, 9))`` [J per
-    unit^2].  Element Hessians plus the end moments' work and the obstacles' barrier and
-    friction (`obstacle_hessians`; friction's Jacobian is unsymmetric, so ``lower`` is not
-    always ``upper``'s transpose; self-contact is not block tridiagonal:
+    component free: ``(diag (N+1, 9, 9), upper (N, 9, 9), lower)`` [J per unit^2], with
+    ``lower`` (N, 9, 9) only where friction makes the Jacobian unsymmetric (None: the
+    transposes of ``upper``).  Element Hessians plus the end moments' work and the
+    obstacles' barrier and friction (`obstacle_hessians`; self-contact is not block tridiagonal:
     `requires_dense_tangent`)."""
     n = boundary.n_nodes
     He = _element_hessians(rod, X)
@@ -75,9 +75,7 @@ def stiffness_blocks(rod, boundary, X, lam):
             lower = jnp.swapaxes(upper, 1, 2).at[:, :3, :3].add(H_elem[:, 3:, :3])
             return diag, upper.at[:, :3, :3].add(H_elem[:, :3, 3:]), lower
         upper = upper.at[:, :3, :3].add(H_elem[:, :3, 3:])
-    # a Hessian: the lower blocks are the upper's transposes exactly (the eigen-checks
-    # count zero eigenvalues at round-off)
-    return diag, upper, jnp.swapaxes(upper, 1, 2)
+    return diag, upper, None
 
 
 def requires_dense_tangent(boundary) -> bool:
@@ -117,9 +115,12 @@ def masked_tangent_blocks(u, args) -> TangentBlocks:
     diag, upper, lower = stiffness_blocks(rod, boundary, X, lam)
     # the scaled unknowns: frames[n, j, a, b] s[n, j, a] (s zero at the prescribed ones)
     s = (component_scale(boundary, scales) * free).reshape(n, 3, 3)
-    diag, upper, lower = in_local_components(boundary.frames_at(lam) * s[..., None], diag, upper, lower)
+    local = in_local_components(boundary.frames_at(lam) * s[..., None], diag, upper, lower)
     scale = 1.0 / scales.energy
-    diag, upper, lower = diag * scale, upper * scale, lower * scale
+    diag, upper = local[0] * scale, local[1] * scale
+    # a Hessian's lower blocks are exactly the upper's transposes (the eigen-checks count
+    # zero eigenvalues at round-off); friction's Jacobian has its own
+    lower = jnp.swapaxes(upper, 1, 2) if lower is None else local[2] * scale
     fixed = 1.0 - free.reshape(n, 9).astype(diag.dtype)
     diag = diag + jax.vmap(jnp.diag)(fixed)
     return TangentBlocks(diag=diag, upper=upper, lower=lower)
