@@ -81,8 +81,9 @@ from ._contact import (
     contact_report as contact_report,
     friction_forces as friction_forces,
     friction_lag as friction_lag,
+    neighbour_overflow as neighbour_overflow,
 )
-from ._model.contact import barrier as barrier, contact_radius as contact_radius
+from ._model.contact import barrier as barrier, contact_radius as contact_radius, sweep_and_prune as sweep_and_prune
 from ._system import RodSystem as RodSystem, join_rods as join_rods
 from ._damping import (
     Damping as Damping,

@@ -30,8 +30,16 @@ increment's start (`FrictionLag`, `solve_load_history`), in dynamics a force aga
 tangential velocity (`friction_forces`); both with the barrier's normal force at the
 current state.
 
-Not yet: joints, finite cylinders, meshes, a broad phase (pairs are all pairs of the rod,
-O(N^2): fine to a few hundred elements).
+Candidate element pairs come from a broad phase (`Contact.broad_phase`): all pairs, O(N^2),
+up to `ALL_PAIRS_LIMIT` elements, and above it sweep and prune (`sweep_and_prune`): each
+element's bounding sphere, padded by half the distance at which a pair's barrier starts
+(``r + d_hat / 2``), sorted along the axis of largest spread, with `Contact.neighbours`
+candidates kept per element, O(N log N).  It is rebuilt from the state at every evaluation
+(no list goes stale); a Newton step's continuous collision check builds it from the spheres
+swept by the step, halving the step until they fit.  A state where more pairs may touch than
+the list holds is reported (`neighbour_overflow`): its solve does not count as converged.
+
+Not yet: joints, finite cylinders, meshes.
 """
 
 import dataclasses
@@ -47,7 +55,8 @@ from ._misc.arrays import to_jax
 from ._misc.validate import check_int_at_least, check_nonnegative, check_positive, concrete
 from ._model.contact import (barrier, contact_radius, line_segment_distance, line_segment_parameter,
                              mollified_segment_distance, point_segment_distance, point_segment_parameter,
-                             segment_closest_parameters, segment_distance, slip_potential, slip_weight)
+                             segment_closest_parameters, segment_distance, slip_potential, slip_weight,
+                             sweep_and_prune)
 from ._model.rod import Rod
 
 # conservative advancement keeps this fraction of each gap (IPC's 0.9 of the time of impact)
@@ -57,6 +66,12 @@ STANDARD_GRAVITY = 9.80665  # m/s^2, the load scale of the default barrier stiff
 # the fraction reached (the step is then cut there: Newton's next iteration goes on)
 ADVANCE_ITERATIONS = 100
 STALL = 1e-3
+# above this many elements the "auto" broad phase sweeps and prunes instead of taking all
+# pairs (benchmarks/bench_contact.py: the pairs' step cost of the two is alike at ~2 x 64)
+ALL_PAIRS_LIMIT = 128
+BROAD_PHASES = ("auto", "all", "sweep")
+# a swept candidate list that overflows is rebuilt for half the step, at most this often
+SWEEP_HALVINGS = 30
 
 
 def _unit(v, name):
@@ -203,6 +218,11 @@ class Contact(eqx.Module):
             solution (static; 0: those of its start).
         lag: the lagged state of the increment being solved (`friction_lag`; set by
             `solve_equilibrium`), or None: no friction in the potential.
+        broad_phase: how element pairs are found (static): ``"all"`` every pair, O(N^2);
+            ``"sweep"`` sweep and prune, O(N log N) (module docstring); ``"auto"`` (default)
+            all pairs up to `ALL_PAIRS_LIMIT` elements, sweep above.
+        neighbours: the sweep's candidates per element (static, default 32); a state with
+            more is reported (`neighbour_overflow`).
     """
 
     obstacles: tuple = ()
@@ -219,6 +239,8 @@ class Contact(eqx.Module):
     increments: int = eqx.field(static=True, default=16)
     lag_iterations: int = eqx.field(static=True, default=1)
     lag: "FrictionLag | None" = None
+    broad_phase: str = eqx.field(static=True, default="auto")
+    neighbours: int = eqx.field(static=True, default=32)
 
     def __check_init__(self):
         if not isinstance(self.obstacles, tuple) or not all(isinstance(o, OBSTACLES) for o in self.obstacles):
@@ -230,6 +252,9 @@ class Contact(eqx.Module):
         check_nonnegative("contact friction", self.friction)
         check_int_at_least("contact increments", self.increments, 1)
         check_int_at_least("contact lag_iterations", self.lag_iterations, 0)
+        check_int_at_least("contact neighbours", self.neighbours, 1)
+        if self.broad_phase not in BROAD_PHASES:
+            raise ValueError(f"contact broad_phase must be one of {BROAD_PHASES}, got {self.broad_phase!r}")
         if self.lag is not None and not isinstance(self.lag, FrictionLag):
             raise TypeError(f"contact lag must be a FrictionLag or None, got {type(self.lag).__name__}")
 
@@ -250,6 +275,11 @@ class Contact(eqx.Module):
         """Whether element pairs are checked (self-contact or contact between rods): the
         tangent then couples nodes that are not neighbours."""
         return self.self_contact or self.between_rods
+
+    def sweeps(self, rod: Rod) -> bool:
+        """Whether element pairs of `rod` come from sweep and prune (`broad_phase`)."""
+        return self.pairs and (self.broad_phase == "sweep"
+                               or (self.broad_phase == "auto" and rod.n_elements > ALL_PAIRS_LIMIT))
 
     def settings(self, rod: Rod):
         """``(r, d_hat, kappa, exclude)`` for `rod` (the defaults filled in)."""
@@ -281,13 +311,20 @@ def _weights(rod: Rod):
 _FAR = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 10.0, 1.0]])
 
 
-def self_pairs(rod: Rod, exclude, *, within: bool = True, across: bool = False):
+def self_pairs(rod: Rod, exclude, *, within: bool = True, across: bool = False, candidates=None):
     """The element pairs ``(i, j)`` (i < j - 1, static) and which of them contact checks:
     both real (not padding or the links of a `RodSystem`), and either of one rod and at
     least `exclude` apart in reference arclength (`within`) or of two rods (`across`).
-    The rods of a joined system are the runs of real elements between inert ones."""
+    The rods of a joined system are the runs of real elements between inert ones.
+    ``candidates``: ``(i, j, maybe)`` of a broad phase (`sweep_and_prune`) instead of all
+    pairs; only its ``maybe`` pairs of non-neighbours are checked."""
     n = rod.n_elements
-    i, j = np.triu_indices(n, k=2)
+    if candidates is None:
+        i, j = np.triu_indices(n, k=2)
+        maybe = True
+    else:
+        i, j, maybe = candidates
+        maybe = maybe & (j - i >= 2)
     Le, _ = _weights(rod)
     s = jnp.concatenate([jnp.zeros(1), jnp.cumsum(Le)])
     between = s[j] - s[i + 1]
@@ -296,12 +333,54 @@ def self_pairs(rod: Rod, exclude, *, within: bool = True, across: bool = False):
     rod_id = jnp.cumsum(inert.astype(jnp.int32))
     same = rod_id[i] == rod_id[j]
     checked = jnp.where(same, within & (between >= exclude), across)
-    return i, j, real[i] & real[j] & checked
+    return i, j, real[i] & real[j] & checked & maybe
 
 
-def _contact_pairs(rod: Rod, contact: Contact):
-    """`self_pairs` of `contact`: within the rod with self-contact, across rods between rods."""
-    return self_pairs(rod, contact.settings(rod)[3], within=contact.self_contact, across=contact.between_rods)
+def _element_spheres(rod: Rod, contact: Contact, x, x_to=None, pad=0.0):
+    """Per element a sphere ``(centres (N, 3), radii (N,))`` around its segment at ``x``
+    (and all along the straight move to ``x_to``), padded by ``r + d_hat / 2 + pad``: two
+    elements whose barrier is on (or comes on during the move) have overlapping spheres."""
+    r, d_hat, _, _ = contact.settings(rod)
+
+    def spheres(y):
+        return 0.5 * (y[:-1] + y[1:]), 0.5 * jnp.linalg.norm(y[1:] - y[:-1], axis=-1)
+
+    m, h = spheres(x)
+    if x_to is not None:
+        # a point of the moving segment stays within |m1 - m0| + max(h0, h1) of m0 (its
+        # midpoint moves on a line, its half length is convex in the move's parameter)
+        m1, h1 = spheres(x_to)
+        h = jnp.maximum(h, h1) + jnp.linalg.norm(m1 - m, axis=-1)
+    return m, h + r + 0.5 * d_hat + pad
+
+
+def _swept_candidates(rod: Rod, contact: Contact, x, x_to=None, pad=0.0):
+    """`sweep_and_prune` of the element spheres: ``((i, j, maybe), overflow)``."""
+    m, radii = _element_spheres(rod, contact, x, x_to, pad)
+    i, j, maybe, overflow = sweep_and_prune(m, radii, contact.neighbours, skip=rod.reference.elements.inert)
+    return (i, j, maybe), overflow
+
+
+def _contact_pairs(rod: Rod, contact: Contact, x=None, candidates=None):
+    """`self_pairs` of `contact`: within the rod with self-contact, across rods between
+    rods; from the broad phase at centroids ``x`` where it sweeps (or the `candidates` given)."""
+    exclude = contact.settings(rod)[3]
+    if candidates is None and contact.sweeps(rod):
+        candidates = _swept_candidates(rod, contact, x)[0]
+    return self_pairs(rod, exclude, within=contact.self_contact, across=contact.between_rods,
+                      candidates=candidates)
+
+
+def neighbour_overflow(rod: Rod, contact: Contact | None, X: Directors) -> jax.Array:
+    """Whether the broad phase at state ``X`` (N+1, 3, 3) holds fewer candidates than may
+    touch (more than `Contact.neighbours` per element): pairs may then be missed, and a
+    solve that ends there does not count as converged.  False without sweeping."""
+    if contact is None or not contact.sweeps(rod):
+        return jnp.array(False)
+    overflow = _swept_candidates(rod, contact, X[:, 0])[1]
+    if contact.lag is not None and contact.lag.pairs:
+        overflow = overflow | contact.lag.pairs[3]
+    return overflow
 
 
 def _pair_points(x, i, j, on):
@@ -325,22 +404,30 @@ class ContactGaps(eqx.Module):
     pairs: tuple  # (gaps (pairs,), weights) or ()
 
 
-def contact_gaps(rod: Rod, contact: Contact, x: Float[Array, "nodes 3"], *, exact: bool = False) -> ContactGaps:
+def contact_gaps(rod: Rod, contact: Contact, x: Float[Array, "nodes 3"], *, exact: bool = False,
+                 pairs=None) -> ContactGaps:
     """The surface gaps of centroids ``x`` (N+1, 3) (`ContactGaps`); ``exact``: the exact
-    segment distance for self-contact instead of the mollified one the barrier uses.
+    segment distance for self-contact instead of the mollified one the barrier uses;
+    ``pairs``: the element pairs ``(i, j, on)`` to take (default `_contact_pairs` at ``x``).
     Entries that do not count (padding, excluded pairs) have weight 0 and gap ``inf``."""
-    r = contact.settings(rod)[0]
     out = []
     for points, gap, w in _obstacle_gaps(rod, contact):
         p = local_points(x, points)
         out.append((jnp.where(w > 0, jax.vmap(gap)(p, jnp.arange(p.shape[0])), jnp.inf), w))
-    pairs = ()
-    if contact.pairs:
-        Le, _ = _weights(rod)
-        i, j, on = _contact_pairs(rod, contact)
-        d = _pair_distances(x, i, j, on, segment_distance if exact else mollified_segment_distance)
-        pairs = (jnp.where(on, d - 2.0 * r, jnp.inf), jnp.where(on, 0.5 * (Le[i] + Le[j]), 0.0))
-    return ContactGaps(obstacle=tuple(out), pairs=pairs)
+    if not contact.pairs:
+        return ContactGaps(obstacle=tuple(out), pairs=())
+    pairs = _contact_pairs(rod, contact, x) if pairs is None else pairs
+    return ContactGaps(obstacle=tuple(out), pairs=_pair_gaps(rod, contact, x, pairs, exact))
+
+
+def _pair_gaps(rod: Rod, contact: Contact, x, pairs, exact: bool = False):
+    """``(gaps, weights)`` of the element pairs ``(i, j, on)`` at centroids ``x``
+    (`contact_gaps`: ``inf`` and 0 where not ``on``)."""
+    r = contact.settings(rod)[0]
+    Le, _ = _weights(rod)
+    i, j, on = pairs
+    d = _pair_distances(x, i, j, on, segment_distance if exact else mollified_segment_distance)
+    return jnp.where(on, d - 2.0 * r, jnp.inf), jnp.where(on, 0.5 * (Le[i] + Le[j]), 0.0)
 
 
 def _obstacle_gaps(rod: Rod, contact: Contact) -> list:
@@ -382,9 +469,12 @@ class FrictionLag(eqx.Module):
         x: (N+1, 3) the centroids at the increment's start [m].
         obstacles: per obstacle ``(weights (terms, points), normals (terms, 3))``: the
             contact point's weights on the term's centroids and the unit normal.
-        pairs: ``(weights (pairs, 4), normals (pairs, 3))`` of the element pairs (the
-            weights give ``q_i - q_j`` from ``(x_i, x_{i+1}, x_j, x_{j+1})``), or ``()``
-            without friction between elements.
+        pairs: ``(weights (pairs, 4), normals (pairs, 3), (i, j, on), overflow)`` of the
+            element pairs in contact at the lag (the weights give ``q_i - q_j`` from
+            ``(x_i, x_{i+1}, x_j, x_{j+1})``; the pairs are all pairs, or the broad phase's
+            with a margin of ``r``, whose ``overflow`` flag is kept), or ``()`` without
+            friction between elements.  Friction acts between the pairs of this list (IPC's
+            lagged contact set); the barrier between those of the current state.
     """
 
     x: Float[Array, "nodes 3"]
@@ -426,7 +516,14 @@ def friction_lag(rod: Rod, contact: Contact, X_start: Directors, X_now: Director
     obstacles = []
     for ob, (points, _, _) in zip(contact.obstacles, _obstacle_gaps(rod, contact)):
         obstacles.append(jax.vmap(ob.frame)(_obstacle_points(rod, x, points)))
-    pairs = _pair_frames(_pair_points(x, *_contact_pairs(rod, contact))) if contact.pairs and contact.friction > 0 else ()
+    pairs = ()
+    if contact.pairs and contact.friction > 0:
+        overflow, candidates = jnp.array(False), None
+        if contact.sweeps(rod):
+            # the pairs that may touch from either state, with a margin of r
+            candidates, overflow = _swept_candidates(rod, contact, X_start[:, 0], x, pad=contact.settings(rod)[0])
+        index = _contact_pairs(rod, contact, candidates=candidates)
+        pairs = _pair_frames(_pair_points(x, *index)) + (tuple(jnp.asarray(a) for a in index), overflow)
     return jax.lax.stop_gradient(FrictionLag(x=X_start[:, 0], obstacles=tuple(obstacles), pairs=pairs))
 
 
@@ -503,11 +600,10 @@ def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Arr
         g, w = contact_gaps(rod, contact, x).pairs
         total = total + jnp.sum(_weighted_barrier(g, w, kappa, d_hat))
         if contact.lag is not None and contact.lag.pairs:
-            c, n = contact.lag.pairs
-            pairs = _contact_pairs(rod, contact)
+            c, n, pairs, _ = contact.lag.pairs
             u = _pair_points(x, *pairs) - _pair_points(contact.lag.x, *pairs)
             eps_d = contact.smoothing(rod)[0]
-            N = _normal_forces(g, w, kappa, d_hat)
+            N = _normal_forces(*_pair_gaps(rod, contact, x, pairs), kappa, d_hat)
             total = total + jnp.sum(jax.vmap(_slip_energy, in_axes=(None, 0, 0, 0, 0, None))(
                 contact.friction, c, n, N, u, eps_d))
     return total
@@ -520,36 +616,54 @@ def pair_hessians(rod: Rod, contact: Contact, X: Directors):
     zero for a pair outside ``d_hat`` or not checked.  The part of the tangent that self-
     contact and contact between rods add, outside the block tridiagonal (`CoupledFactor`);
     pairs inside ``d_hat`` beyond the ``k`` nearest leave it (Newton then converges, more
-    slowly, on the tangent without them)."""
+    slowly, on the tangent without them).  With friction between elements and the swept
+    broad phase, the friction terms of the lag's pairs (`FrictionLag`) add ``k`` more."""
     r, d_hat, kappa, _ = contact.settings(rod)
-    i, j, on = _contact_pairs(rod, contact)
-    Le, _ = _weights(rod)
     x = X[:, 0]
-    g = jnp.where(on, _pair_distances(x, i, j, on, mollified_segment_distance) - 2.0 * r, jnp.inf)
-    k = min(contact.coupled_pairs, i.shape[0])
-    _, top = jax.lax.top_k(-g, k)
-    nodes = jnp.stack([jnp.asarray(i)[top], jnp.asarray(i)[top] + 1, jnp.asarray(j)[top], jnp.asarray(j)[top] + 1], 1)
-    live = on[top] & (g[top] < d_hat)
-    w = jnp.where(live, 0.5 * (Le[jnp.asarray(i)[top]] + Le[jnp.asarray(j)[top]]), 0.0)
-    pts = jnp.where(live[:, None, None], x[nodes], _FAR)
-    lag = contact.lag
-    slipping = lag is not None and bool(lag.pairs)
-    if slipping:
-        c, n = (a[top] for a in lag.pairs)
-        pts0 = jnp.where(live[:, None, None], lag.x[nodes], _FAR)
-    else:
-        c = n = pts0 = jnp.zeros(k)
     eps_d = contact.smoothing(rod)[0]
 
-    def term(p, wk, ck, nk, p0):
-        g = mollified_segment_distance(p[0], p[1], p[2], p[3]) - 2.0 * r
-        e = _weighted_barrier(g, wk, kappa, d_hat)
-        if slipping:
-            e = e + _slip_energy(contact.friction, ck, nk, _normal_force(g, wk, kappa, d_hat), p - p0, eps_d)
-        return e
+    def nearest(index):
+        # the k pairs of `index` with the smallest gaps: their end nodes, whether inside
+        # d_hat, their weights and their end points (far where not)
+        i, j, _ = index
+        g, w = _pair_gaps(rod, contact, x, index)
+        k = min(contact.coupled_pairs, g.shape[0])
+        _, top = jax.lax.top_k(-g, k)
+        i, j = jnp.asarray(i)[top], jnp.asarray(j)[top]
+        nodes = jnp.stack([i, i + 1, j, j + 1], 1)
+        live = g[top] < d_hat  # (g is inf for pairs not checked)
+        return top, nodes, live, jnp.where(live, w[top], 0.0), jnp.where(live[:, None, None], x[nodes], _FAR)
 
-    H = jax.vmap(jax.hessian(term))(pts, w, c, n, pts0).reshape(k, 12, 12)
-    return nodes, jnp.where(live[:, None, None], H, 0.0)
+    def gap(p):
+        return mollified_segment_distance(p[0], p[1], p[2], p[3]) - 2.0 * r
+
+    def barrier_term(p, wk):
+        return _weighted_barrier(gap(p), wk, kappa, d_hat)
+
+    def slip_term(p, wk, ck, nk, p0):
+        return _slip_energy(contact.friction, ck, nk, _normal_force(gap(p), wk, kappa, d_hat), p - p0, eps_d)
+
+    def hessians(term, nodes, live, *args):
+        H = jax.vmap(jax.hessian(term))(*args).reshape(nodes.shape[0], 12, 12)
+        return jnp.where(live[:, None, None], H, 0.0)
+
+    lag = contact.lag
+    slipping = lag is not None and bool(lag.pairs)
+    index = _contact_pairs(rod, contact, x)
+    top, nodes, live, w, pts = nearest(index)
+    if not slipping:
+        return nodes, hessians(barrier_term, nodes, live, pts, w)
+    c, n, lag_index, _ = lag.pairs
+    if not contact.sweeps(rod):
+        # all pairs: the lag's are the current ones, and each of the k nearest carries both
+        pts0 = jnp.where(live[:, None, None], lag.x[nodes], _FAR)
+        return nodes, hessians(lambda p, wk, ck, nk, p0: barrier_term(p, wk) + slip_term(p, wk, ck, nk, p0),
+                               nodes, live, pts, w, c[top], n[top], pts0)
+    H = hessians(barrier_term, nodes, live, pts, w)
+    top_f, nodes_f, live_f, w_f, pts_f = nearest(lag_index)
+    pts0 = jnp.where(live_f[:, None, None], lag.x[nodes_f], _FAR)
+    H_f = hessians(slip_term, nodes_f, live_f, pts_f, w_f, c[top_f], n[top_f], pts0)
+    return jnp.concatenate([nodes, nodes_f]), jnp.concatenate([H, H_f])
 
 
 def _without_pairs(contact: Contact) -> Contact:
@@ -609,9 +723,9 @@ def friction_forces(rod: Rod, contact: Contact | None, X: Directors, Xdot: Direc
         if points == 2:
             fx = fx.at[1:].add(fp[:, 1])
     if contact.pairs and contact.friction > 0:
-        i, j, on = _contact_pairs(rod, contact)
+        i, j, on = index = _contact_pairs(rod, contact, x)
         c, n = _pair_frames(_pair_points(x, i, j, on))
-        g, w = contact_gaps(rod, contact, x).pairs
+        g, w = _pair_gaps(rod, contact, x, index)
         vp = jnp.where(on[:, None, None], jnp.stack([v[i], v[i + 1], v[j], v[j + 1]], axis=1), 0.0)
         fp = jax.vmap(point_force, in_axes=(None, 0, 0, 0, 0))(contact.friction, c, n,
                                                               _normal_forces(g, w, kappa, d_hat), vp)
@@ -631,20 +745,34 @@ def feasible_fraction(rod: Rod, contact: Contact | None, x0: Float[Array, "nodes
     cylinder, and two elements' distance, change at most by the largest motion of their end
     points, so each advancement by ``SAFETY x gap / bound`` is safe; it is repeated from the
     point reached (up to `ADVANCE_ITERATIONS` times, until it stalls) to approach the time
-    of impact.
+    of impact.  With the swept broad phase the element pairs are those whose spheres swept
+    by the move overlap; where they overflow the list the move is halved until they fit
+    (0 if even the state ``x0`` overflows it: `neighbour_overflow`).
     """
     if contact is None:
         return jnp.ones(())
     dx = x1 - x0
     real = ~rod.reference.elements.inert
+    pair_index, part = None, jnp.ones(())
+    if contact.sweeps(rod):
+        def overflows(c):
+            return _swept_candidates(rod, contact, x0, x0 + c[0] * dx)[1] & (c[1] < SWEEP_HALVINGS)
+
+        part, _ = jax.lax.while_loop(overflows, lambda c: (0.5 * c[0], c[1] + 1),
+                                     (jnp.ones(()), jnp.zeros((), jnp.int32)))
+        candidates, overflow = _swept_candidates(rod, contact, x0, x0 + part * dx)
+        part = jnp.where(overflow, 0.0, part)
+        dx = part * dx
+        pair_index = _contact_pairs(rod, contact, candidates=candidates)
+    elif contact.pairs:
+        pair_index = _contact_pairs(rod, contact)
     move = jnp.linalg.norm(dx, axis=-1)
     elem_move = jnp.where(real, jnp.maximum(move[:-1], move[1:]), 0.0)
-    pair_index = _contact_pairs(rod, contact) if contact.pairs else None
 
     def allowed(t):
         # the fraction of the remaining move (1 - t) each gap allows from x0 + t dx
         x = x0 + t * dx
-        gaps = contact_gaps(rod, contact, x, exact=True)
+        gaps = contact_gaps(rod, contact, x, exact=True, pairs=pair_index)
         frac = jnp.ones(())
         for ob, (g, _) in zip(contact.obstacles, gaps.obstacle):
             if isinstance(ob, Plane):
@@ -674,7 +802,7 @@ def feasible_fraction(rod: Rod, contact: Contact | None, x0: Float[Array, "nodes
     t, _, _ = jax.lax.while_loop(going, advance, (zero, jnp.ones(()), jnp.zeros((), jnp.int32)))
     # each advancement keeps (1 - SAFETY) of the gap it starts from; a move certified to 1
     # is taken whole
-    return jnp.where(t >= 1.0, 1.0, SAFETY * t)
+    return part * jnp.where(t >= 1.0, 1.0, SAFETY * t)
 
 
 class ContactReport(eqx.Module):
@@ -726,9 +854,14 @@ def contact_report(rod: Rod, contact: Contact, X: Directors, start: Directors | 
 
 def check_feasible(rod: Rod, contact: Contact | None, X: Directors, what: str = "the initial state") -> None:
     """Raise `ValueError` if a concrete state ``X`` has a gap <= 0 (an obstacle overlapping
-    the rod, or the rod interpenetrating itself)."""
+    the rod, or the rod interpenetrating itself), or more element pairs may touch than the
+    broad phase keeps (`neighbour_overflow`)."""
     if contact is None:
         return
+    overflow = concrete(neighbour_overflow(rod, contact, jnp.asarray(X)))
+    if overflow is not None and bool(overflow):
+        raise ValueError(f"contact neighbours={contact.neighbours} is too few for {what}: more element pairs may "
+                         "touch per element than the broad phase keeps; raise Contact.neighbours")
     gaps = contact_gaps(rod, contact, jnp.asarray(X)[:, 0], exact=True)
     for k, (ob, (g, _)) in enumerate(zip(contact.obstacles, gaps.obstacle)):
         v = concrete(g)
@@ -739,7 +872,7 @@ def check_feasible(rod: Rod, contact: Contact | None, X: Directors, what: str = 
     if gaps.pairs:
         v = concrete(gaps.pairs[0])
         if v is not None and np.min(v) <= 0:
-            i, j, _ = _contact_pairs(rod, contact)
+            i, j, _ = _contact_pairs(rod, contact, jnp.asarray(X)[:, 0])
             p = int(np.argmin(v))
             raise ValueError(f"elements {int(i[p])} and {int(j[p])} interpenetrate in {what} (self-contact or "
                              f"contact between rods): their gap is {float(v[p])!r} m")

@@ -33,6 +33,10 @@ class RESULTS(optx.RESULTS):  # pyright: ignore
     limit_point = "A limit point (fold) of the load path was met before the target load."
     nonfinite_state = "The solver produced a non-finite state."
     search_failed = "The scalar search around the equilibrium solves did not converge."
+    neighbour_overflow = (
+        "The contact broad phase overflowed: more element pairs may touch than Contact.neighbours "
+        "per element holds, so some may have been missed; raise Contact.neighbours."
+    )
 
 
 class StaticSolution(eqx.Module):

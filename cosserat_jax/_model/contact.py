@@ -194,3 +194,48 @@ def slip_weight(slip_sq, eps):
     pos = y2 > 0
     y = jnp.where(pos, jnp.sqrt(jnp.where(pos, y2, 1.0)), 0.0)
     return jnp.where(small, 2.0 / eps - y / eps**2, 1.0 / jnp.sqrt(jnp.where(small, eps**2, slip_sq)))
+
+
+def sweep_and_prune(centers, radii, window: int, skip=None):
+    """Candidate pairs of spheres that may overlap, by sweep and prune along one axis.
+
+    The spheres' shadows ``[c - r, c + r]`` on the axis of the centres' largest spread are
+    sorted by their lower ends; a sphere's candidates are the next `window` in that order
+    whose shadows overlap its own and whose spheres overlap (``|c_e - c_f| <= r_e + r_f``).
+    Two overlapping spheres always have overlapping shadows, and the shadows that overlap a
+    given one's from above are a contiguous run of the sorted order, so the pairs are all
+    the overlapping pairs unless a run is longer than `window`: ``overflow`` says so.
+    O(n log n) (the sort) plus O(n window); static shapes, so it jits and rebuilds per call.
+
+    Arguments:
+        centers: (n, 3) sphere centres [m].
+        radii: (n,) sphere radii [m].
+        window: candidates kept per sphere (static; at most ``n - 1`` are used).
+        skip: optional (n,) bool, spheres that take part in no pair.
+
+    Returns:
+        ``(i, j, maybe, overflow)``: sphere indices (n w,) with ``i < j`` where ``maybe``,
+        whether the pair's spheres overlap (n w,), and whether some sphere had more
+        overlapping shadows above it than `window` ('' , bool).
+    """
+    n = centers.shape[0]
+    w = max(1, min(int(window), n - 1))
+    axis = jnp.argmax(jnp.max(centers, axis=0) - jnp.min(centers, axis=0))
+    c = jnp.take(centers, axis, axis=1)
+    lo, hi = c - radii, c + radii
+    if skip is not None:
+        # skipped spheres sort last and overlap nothing (lo > hi)
+        lo, hi = jnp.where(skip, jnp.inf, lo), jnp.where(skip, -jnp.inf, hi)
+    order = jnp.argsort(lo)
+    lo_s, hi_s = lo[order], hi[order]
+    rank = jnp.arange(n)
+    partner = rank[:, None] + jnp.arange(1, w + 1)[None, :]
+    inside = partner < n
+    partner = jnp.minimum(partner, n - 1)
+    e = jnp.broadcast_to(order[:, None], partner.shape)
+    f = order[partner]
+    gap = jnp.linalg.norm(centers[e] - centers[f], axis=-1)
+    maybe = inside & (lo_s[partner] <= hi_s[:, None]) & (gap <= radii[e] + radii[f])
+    beyond = rank + w
+    overflow = jnp.any((beyond < n) & (lo_s[jnp.minimum(beyond, n - 1)] <= hi_s))
+    return jnp.minimum(e, f).reshape(-1), jnp.maximum(e, f).reshape(-1), maybe.reshape(-1), overflow

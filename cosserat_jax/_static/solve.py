@@ -28,7 +28,7 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float
 
 from .._boundary import Boundary
-from .._contact import check_feasible, friction_lag
+from .._contact import check_feasible, friction_lag, neighbour_overflow
 from .._custom_types import Directors
 from .._misc.options import warn_shorthand
 from .._misc.validate import concrete, require_x64
@@ -358,12 +358,15 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     res_norm = jnp.max(jnp.abs(r)) if r.size else jnp.array(0.0)
     finite = jnp.all(jnp.isfinite(X)) & jnp.isfinite(res_norm)
 
-    converged = loop_ok & finite & ~singular
+    # the swept broad phase may have missed pairs where it overflowed
+    overflow = neighbour_overflow(rod_c, boundary_c.contact, jax.lax.stop_gradient(X))
+    converged = loop_ok & finite & ~singular & ~overflow
     # The state's own defects explain the outcome only where the load path was completed;
     # a failed path keeps its reason (its last state is the start of the failed increment,
     # whose tangent may be meaningless: from a residual that is NaN, jacfwd gives zeros).
     code = RESULTS.where(loop_ok & ~finite, RESULTS.nonfinite_state, path.code)
     code = RESULTS.where(loop_ok & singular, RESULTS.singular_tangent, code)
+    code = RESULTS.where(overflow, RESULTS.neighbour_overflow, code)
     return StaticSolution(
         X=X,
         load_factor=lam_f,

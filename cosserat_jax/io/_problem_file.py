@@ -21,7 +21,8 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
      ["load_steps": 10],
      ["obstacles": [OBSTACLE, ...]],
      ["contact": {["self": false], ["d_hat": r/10], ["stiffness": max(E I/L^3, rho A g0)/d_hat],
-                  ["radius": contact_radius], ["friction": 0], ["eps_d": r/10], ["eps_v": 1e-4]}],
+                  ["radius": contact_radius], ["friction": 0], ["eps_d": r/10], ["eps_v": 1e-4],
+                  ["broad_phase": "auto"], ["neighbours": 32]}],
      ["dynamics": DYNAMICS]}                    read by `simulate FILE` only
 
     OBSTACLE = {"kind": "plane", "point": [x, y, z], "normal": [nx, ny, nz], ["friction": 0]}
@@ -78,7 +79,9 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
   on an obstacle: against it; in ``contact``: between elements) is smoothed Coulomb
   friction, over ``eps_d`` [m] of slip in statics (default r/10; the solve then takes
   ``load_steps`` quasi-static increments, `solve_load_history`) and ``eps_v`` [m/s] of
-  velocity in dynamics (default 1e-4).  An obstacle overlapping the file's geometry,
+  velocity in dynamics (default 1e-4).  ``broad_phase`` (``"all"``, ``"sweep"``, ``"auto"``:
+  all element pairs up to 128 elements, sweep and prune above) and ``neighbours`` (the
+  sweep's candidates per element) choose how element pairs are found.  An obstacle overlapping the file's geometry,
   or a rod interpenetrating itself or another, is an error.  ``solve`` reports
   ``min_gap`` [m], ``active_contacts``, ``contact_force`` [N] and ``rod_contact_force``
   [N]; with several rods also ``rods: [{"tip", "centerline"}, ...]``.
@@ -98,7 +101,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._boundary import Boundary
-from .._contact import Contact, Cylinder, Plane, Sphere, check_feasible, contact_report
+from .._contact import BROAD_PHASES, Contact, Cylinder, Plane, Sphere, check_feasible, contact_report
 from .._damping import Damping
 from .._dynamics import METHODS, ClampedMotion, GeneralizedAlpha, PiecewiseLinear, simulate, solver_named
 from .._dynamics.simulation import _method_name, resolve_solver
@@ -397,7 +400,8 @@ def _contact(spec: dict, several: bool, steps: int):
         return None
     obstacles = _obstacles(spec.get("obstacles", []))
     block = _object(spec.get("contact", {}), "contact", set(),
-                    {"self", "d_hat", "friction", "stiffness", "radius", "eps_d", "eps_v"})
+                    {"self", "d_hat", "friction", "stiffness", "radius", "eps_d", "eps_v", "broad_phase",
+                     "neighbours"})
     self_contact = block.get("self", False)
     if not isinstance(self_contact, bool):
         _fail("contact.self", f"expected true or false, got {self_contact!r}")
@@ -405,6 +409,12 @@ def _contact(spec: dict, several: bool, steps: int):
             for key in ("d_hat", "stiffness", "radius", "eps_d", "eps_v") if key in block}
     if "friction" in block:
         opts["friction"] = _friction(block["friction"], "contact.friction")
+    if "broad_phase" in block:
+        if block["broad_phase"] not in BROAD_PHASES:
+            _fail("contact.broad_phase", f"expected one of {list(BROAD_PHASES)}, got {block['broad_phase']!r}")
+        opts["broad_phase"] = block["broad_phase"]
+    if "neighbours" in block:
+        opts["neighbours"] = _integer(block["neighbours"], "contact.neighbours", 1)
     return Contact(obstacles=obstacles, self_contact=self_contact, increments=steps, **opts)
 
 
@@ -453,7 +463,9 @@ def _check_start(rod, contact, what="the file's geometry"):
     try:
         check_feasible(rod, contact, rod.reference.nodes, what)
     except ValueError as e:
-        _fail("obstacles" if str(e).startswith("obstacles") else "contact", str(e))
+        msg = str(e)
+        _fail("obstacles" if msg.startswith("obstacles") else
+              "contact.neighbours" if msg.startswith("contact neighbours") else "contact", msg)
 
 
 def _parse_system(spec: dict, base) -> Problem:

@@ -3,6 +3,8 @@ elastica shot by scipy, two legs pressed together by self-contact against one le
 symmetry plane, Newton's iterates never leaving the feasible set, the obstacles' Hessian
 blocks against the probes, and implicit gradients through an equilibrium in contact."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -116,15 +118,14 @@ def _hairpin(nl=12, nc=8, ell=0.3, rho=0.01):
     return np.concatenate([np.stack([0 * z, 0 * z, z], 1), arc, np.stack([0 * z + 2 * rho, 0 * z, z[::-1]], 1)])
 
 
-def test_legs_pressed_together_by_self_contact_equal_one_leg_on_the_symmetry_plane():
-    nl, nc, ell, rho = 12, 8, 0.3, 0.01
+def _pressed_hairpin(nl=12, nc=8, ell=0.3, rho=0.01, **contact_options):
+    """The hairpin's legs pressed together by tip forces (rod, boundary, contact, F)."""
     pts = _hairpin(nl, nc, ell, rho)
     d1 = np.tile([0, 1.0, 0], (len(pts), 1))
     rod = cj.make_rod(cj.sampled_rod(pts, d1, H, H), k=0.1)
     EI = float(cj.bending_stiffness(rod))
     F = 24 * EI * rho / ell**2  # each leg alone would swing 2.4 rho: the tips meet at 0.5 rho
-    d_hat = 1e-4
-    contact = cj.Contact(self_contact=True, d_hat=d_hat)
+    contact = cj.Contact(self_contact=True, d_hat=1e-4, **contact_options)
     b = cj.Boundary.free(rod.reference)
     for i in range(nl, nl + nc + 1):  # the bend held: two cantilevers 2 rho apart
         b = b.clamp(i)
@@ -132,7 +133,16 @@ def test_legs_pressed_together_by_self_contact_equal_one_leg_on_the_symmetry_pla
     # eigenvalue there, which the load stepping stops at)
     for i in range(rod.n_elements + 1):
         b = b.fix(i, "d0", "y")
-    b = b.load(0, "d0", [F, 0, 0]).load(-1, "d0", [-F, 0, 0]).with_contact(contact)
+    return rod, b.load(0, "d0", [F, 0, 0]).load(-1, "d0", [-F, 0, 0]).with_contact(contact), contact, F
+
+
+def test_legs_pressed_together_by_self_contact_equal_one_leg_on_the_symmetry_plane():
+    nl, nc, ell, rho = 12, 8, 0.3, 0.01
+    pts = _hairpin(nl, nc, ell, rho)
+    d1 = np.tile([0, 1.0, 0], (len(pts), 1))
+    rod, b, contact, F = _pressed_hairpin(nl, nc, ell, rho)
+    EI = float(cj.bending_stiffness(rod))
+    d_hat = float(contact.d_hat)
     sol = cj.solve_equilibrium(rod, b)
     rep = cj.contact_report(rod, contact, sol.X)
     assert bool(sol.converged) and int(sol.negative_eigenvalues) == 0 and float(rep.min_gap) > 0
@@ -160,6 +170,27 @@ def test_legs_pressed_together_by_self_contact_equal_one_leg_on_the_symmetry_pla
     # ~2 %: nonlinear corrections ~1e-4) and the contact the rest
     carried = 3 * EI * (rho - R_TUBE) / ell**3
     assert float(rep.rod_contact_force) == pytest.approx(F - carried, rel=1e-2)
+
+
+def test_the_swept_broad_phase_finds_the_all_pairs_equilibrium():
+    rod, b, contact, _ = _pressed_hairpin()
+    ref = cj.solve_equilibrium(rod, b)
+    # sweep and prune with a window of 16 per element: the bend's eight short elements all
+    # lie within each other's spheres, and with the legs' top ends they need 12
+    swept = dataclasses.replace(contact, broad_phase="sweep", neighbours=16)
+    sol = cj.solve_equilibrium(rod, b.with_contact(swept))
+    assert bool(ref.converged) and bool(sol.converged) and not bool(cj.neighbour_overflow(rod, swept, sol.X))
+    # the same iterates up to the order of summation: round-off of the scaled Newton solve
+    np.testing.assert_allclose(np.asarray(sol.X), np.asarray(ref.X), atol=1e-12)
+    assert int(sol.iterations) == int(ref.iterations)
+    rep, rep_ref = cj.contact_report(rod, swept, sol.X), cj.contact_report(rod, contact, ref.X)
+    assert float(rep.min_gap) == pytest.approx(float(rep_ref.min_gap), rel=1e-9) and float(rep.min_gap) > 0
+    assert float(rep.rod_contact_force) == pytest.approx(float(rep_ref.rod_contact_force), rel=1e-9)
+    # a window of 8 cannot hold the bend: refused before solving
+    narrow = dataclasses.replace(contact, broad_phase="sweep", neighbours=8)
+    assert bool(cj.neighbour_overflow(rod, narrow, rod.reference.nodes))
+    with pytest.raises(ValueError, match="neighbours=8 is too few for the start state"):
+        cj.solve_equilibrium(rod, b.with_contact(narrow))
 
 
 def test_obstacle_hessian_blocks_equal_the_probes_in_contact():

@@ -2,6 +2,8 @@
 mollifier's smoothness through parallel segments, the barrier's derivatives against finite
 differences, and conservative advancement never crossing a gap."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -133,6 +135,54 @@ def _near_rod():
     obstacles = (Plane([-0.03, 0, 0], [1, 0, 0]), Sphere([0.0, 0.06, 0.5], 0.04),
                  Cylinder([0.05, 0.0, 0.0], [0, 1, 0], 0.03))
     return rod, Contact(obstacles=obstacles, self_contact=True, d_hat=0.005)
+
+
+def test_sweep_and_prune_finds_every_overlapping_pair_or_says_it_overflowed():
+    rng = np.random.default_rng(5)
+    n = 60
+    brute = lambda c, r: {(a, b) for a in range(n) for b in range(a + 1, n)
+                          if np.linalg.norm(c[a] - c[b]) <= r[a] + r[b]}
+    found = lambda out: {(int(a), int(b)) for a, b, m in zip(*out[:3]) if m}
+    for trial in range(6):
+        # spread along a random direction, so the sweep axis varies
+        c = rng.uniform(0, 1, (n, 3)) * rng.permutation([1.0, 0.3, 0.1])
+        r = rng.uniform(0.005, 0.05, n)
+        want = brute(c, r)
+        out = cj.sweep_and_prune(jnp.asarray(c), jnp.asarray(r), n - 1)  # a window of all
+        assert not bool(out[3]) and found(out) == want and len(want) > 10
+        # a window too small: the candidates it keeps are real, and it says it overflowed
+        small = cj.sweep_and_prune(jnp.asarray(c), jnp.asarray(r), 1)
+        assert found(small) <= want
+        assert bool(small[3]) or found(small) == want
+    # spheres that take part in nothing are left out
+    c, r = rng.uniform(0, 0.1, (n, 3)), np.full(n, 0.2)  # all overlap
+    skip = np.arange(n) % 2 == 0
+    out = cj.sweep_and_prune(jnp.asarray(c), jnp.asarray(r), n - 1, skip=jnp.asarray(skip))
+    assert found(out) == {(a, b) for a, b in brute(c, r) if not (skip[a] or skip[b])}
+
+
+def test_swept_advancement_keeps_every_gap_of_all_pairs_positive():
+    rod, contact = _near_rod()
+    # a window of 4 per element: large moves overflow it and are halved until they fit
+    sweep = dataclasses.replace(contact, broad_phase="sweep", neighbours=4)
+    x0 = rod.reference.nodes[:, 0]
+    frac = jax.jit(lambda a, b: feasible_fraction(rod, sweep, a, b))
+    # the oracle: every pair (all pairs)
+    min_gap = jax.jit(lambda x: jnp.min(jnp.concatenate(
+        [g for g, _ in contact_gaps(rod, contact, x, exact=True).obstacle]
+        + [contact_gaps(rod, contact, x, exact=True).pairs[0]])))
+    rng = np.random.default_rng(2)
+    cut = 0
+    for k in range(30):
+        dx = jnp.asarray(rng.normal(scale=0.05 * (1 + k % 4), size=x0.shape))
+        a = float(frac(x0, x0 + dx))
+        assert 0 < a <= 1
+        cut += a < 1
+        for t in np.linspace(0, a, 41):
+            assert float(min_gap(x0 + t * dx)) > 0
+    assert cut > 15
+    away = jnp.zeros_like(x0).at[:, 0].set(0.001)
+    assert float(frac(x0, x0 + away)) == 1.0
 
 
 def test_conservative_advancement_never_crosses_a_gap():
