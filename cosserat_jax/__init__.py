@@ -84,7 +84,7 @@ from ._contact import (
     neighbour_overflow as neighbour_overflow,
 )
 from ._model.contact import barrier as barrier, contact_radius as contact_radius, sweep_and_prune as sweep_and_prune
-from ._system import RodSystem as RodSystem, join_rods as join_rods
+from ._system import Joint as Joint, RodSystem as RodSystem, join_rods as join_rods
 from ._damping import (
     Damping as Damping,
     Rayleigh as Rayleigh,

@@ -117,6 +117,13 @@ class Boundary(eqx.Module):
         body_force: (3,) body force per unit mass at load factor 1 [m/s^2].
         free_index: (n_free,) flat indices of the free local components.
         contact: what the rod may touch (`Contact`: obstacles, self-contact) or None.
+        ties: joints between nodes (static; `join_rods` sets them): ``(follower, leader,
+            kind)`` with kind ``"centroid"`` (the follower's ``d0*`` is the leader's) or
+            ``"directors"`` (its ``d1*, d2*`` follow the leader's section: `tied`).  A
+            follower's tied components are not unknowns (they count as prescribed in
+            `mask`); its loads act through the leader.
+        tie_maps: (director ties, 3, 2) per ``"directors"`` tie, in order, the follower's
+            reference ``D_1*, D_2*`` in the leader's reference section frame.
     """
 
     mask: tuple = eqx.field(static=True)
@@ -129,6 +136,8 @@ class Boundary(eqx.Module):
     body_force: Float[Array, "3"]
     free_index: Int[Array, " free"]
     contact: Contact | None = None
+    ties: tuple = eqx.field(static=True, default=())
+    tie_maps: Float[Array, "ties 3 2"] | None = None
 
     @classmethod
     def free(cls, reference: ReferenceRod) -> "Boundary":
@@ -295,7 +304,26 @@ class Boundary(eqx.Module):
         local = self.prescribed_at(lam)
         flat = local.reshape(-1).at[self.free_index].set(u)
         local = flat.reshape(self.start.shape)
-        return jnp.einsum("njab,nja->njb", self.frames_at(lam), local)
+        return self.tied(jnp.einsum("njab,nja->njb", self.frames_at(lam), local))
+
+    def tied(self, X: Float[Array, "nodes 3 3"]) -> Float[Array, "nodes 3 3"]:
+        """``X`` with the `ties` applied: a pinned or welded follower's centroid set to its
+        leader's, and a welded follower's ``d1*, d2*`` to ``sum_k C_k^alpha e_k`` with ``e``
+        the leader's ``(d1*, d2*, n)``, ``n`` the unit normal of its section and ``C`` the
+        tie's map (`tie_maps`): the follower's section is carried as the leader's is, so
+        two coincident sections stay one (``d* = d*`` of the leader, stretch and shear
+        included) and sections at an angle keep it."""
+        k = 0
+        for follower, leader, kind in self.ties:
+            if kind == "centroid":
+                X = X.at[follower, 0].set(X[leader, 0])
+                continue
+            a1, a2 = X[leader, 1], X[leader, 2]
+            n = jnp.cross(a1, a2)
+            frame = jnp.stack([a1, a2, n / jnp.linalg.norm(n)])
+            X = X.at[follower, 1:].set(self.tie_maps[k].T @ frame)
+            k += 1
+        return X
 
     def reduce(self, X: Float[Array, "nodes 3 3"], lam) -> Float[Array, " free"]:
         """Full ``X`` -> its free local components at load factor ``lam``."""
@@ -308,6 +336,12 @@ class Boundary(eqx.Module):
         prescribed as a traced mask, so one compiled program serves them all)."""
         size = self.start.size
         return dataclasses.replace(self, mask=(False,) * size, free_index=jnp.arange(size))
+
+    def refuse_joints(self, what: str) -> None:
+        """Raise `ValueError` where `what` does not take joints (`ties`) yet."""
+        if self.ties:
+            raise ValueError(f"{what} does not take joints yet (the boundary ties nodes: join_rods' joints); "
+                             "statics, stability, continuation and gradients do")
 
     def check(self, reference: ReferenceRod) -> None:
         """Raise `ValueError` if the boundary does not fit the reference rod."""

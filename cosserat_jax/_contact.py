@@ -39,7 +39,7 @@ candidates kept per element, O(N log N).  It is rebuilt from the state at every 
 swept by the step, halving the step until they fit.  A state where more pairs may touch than
 the list holds is reported (`neighbour_overflow`): its solve does not count as converged.
 
-Not yet: joints, finite cylinders, meshes.
+Not yet: finite cylinders with closed ends, meshes.
 """
 
 import dataclasses
@@ -223,6 +223,9 @@ class Contact(eqx.Module):
             all pairs up to `ALL_PAIRS_LIMIT` elements, sweep above.
         neighbours: the sweep's candidates per element (static, default 32); a state with
             more is reported (`neighbour_overflow`).
+        joined: node pairs whose centroids a joint ties (static; `join_rods` sets them):
+            pairs of elements that are together closer than ``exclude`` to such a joint,
+            in reference arclength along their rods, are left out, as along one rod.
     """
 
     obstacles: tuple = ()
@@ -241,6 +244,7 @@ class Contact(eqx.Module):
     lag: "FrictionLag | None" = None
     broad_phase: str = eqx.field(static=True, default="auto")
     neighbours: int = eqx.field(static=True, default=32)
+    joined: tuple = eqx.field(static=True, default=())
 
     def __check_init__(self):
         if not isinstance(self.obstacles, tuple) or not all(isinstance(o, OBSTACLES) for o in self.obstacles):
@@ -311,13 +315,16 @@ def _weights(rod: Rod):
 _FAR = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 10.0, 1.0]])
 
 
-def self_pairs(rod: Rod, exclude, *, within: bool = True, across: bool = False, candidates=None):
+def self_pairs(rod: Rod, exclude, *, within: bool = True, across: bool = False, candidates=None, joined=()):
     """The element pairs ``(i, j)`` (i < j - 1, static) and which of them contact checks:
     both real (not padding or the links of a `RodSystem`), and either of one rod and at
     least `exclude` apart in reference arclength (`within`) or of two rods (`across`).
     The rods of a joined system are the runs of real elements between inert ones.
     ``candidates``: ``(i, j, maybe)`` of a broad phase (`sweep_and_prune`) instead of all
-    pairs; only its ``maybe`` pairs of non-neighbours are checked."""
+    pairs; only its ``maybe`` pairs of non-neighbours are checked.  ``joined``: node pairs
+    ``(p, q)`` a joint ties (`Contact.joined`): a pair of elements is left out where its
+    reference arclengths to ``p`` and ``q`` (along their own rods) add up to less than
+    `exclude`, as if the joint joined the two rods into one."""
     n = rod.n_elements
     if candidates is None:
         i, j = np.triu_indices(n, k=2)
@@ -333,6 +340,18 @@ def self_pairs(rod: Rod, exclude, *, within: bool = True, across: bool = False, 
     rod_id = jnp.cumsum(inert.astype(jnp.int32))
     same = rod_id[i] == rod_id[j]
     checked = jnp.where(same, within & (between >= exclude), across)
+    if joined:
+        # a node's rod: that of its element on the right, or on the left at a rod's end
+        node_rod = jnp.concatenate([jnp.where(real, rod_id, jnp.roll(rod_id, 1)), rod_id[-1:]])
+
+        def along(e, node):
+            # arclength from element e's nearer end to the node, on the node's rod only
+            d = jnp.maximum(0.0, jnp.maximum(s[e] - s[node], s[node] - s[e + 1]))
+            return jnp.where(rod_id[e] == node_rod[node], d, jnp.inf)
+
+        for p, q in joined:
+            near = (along(i, p) + along(j, q) < exclude) | (along(i, q) + along(j, p) < exclude)
+            checked = checked & ~near
     return i, j, real[i] & real[j] & checked & maybe
 
 
@@ -368,7 +387,7 @@ def _contact_pairs(rod: Rod, contact: Contact, x=None, candidates=None):
     if candidates is None and contact.sweeps(rod):
         candidates = _swept_candidates(rod, contact, x)[0]
     return self_pairs(rod, exclude, within=contact.self_contact, across=contact.between_rods,
-                      candidates=candidates)
+                      candidates=candidates, joined=contact.joined)
 
 
 def neighbour_overflow(rod: Rod, contact: Contact | None, X: Directors) -> jax.Array:

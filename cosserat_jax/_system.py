@@ -11,8 +11,15 @@ different rods are told apart by the links (`self_pairs`).
 
 The rods of one system share the material, the density and the section (the joined rod
 has one of each: `Rod.material`, `ReferenceRod.section`); their geometry, constitutive
-constants (``k``), element counts and boundaries are their own.  Joints between rod ends
-are not modelled yet.
+constants (``k``), element counts and boundaries are their own.
+
+Joints (`Joint`) tie rod ends by elimination: a *pinned* joint makes one end's centroid the
+other's, a *welded* one its section directors too (`Boundary.tied`); the follower's tied
+components are no unknowns, so the equilibrium satisfies the joint exactly and its forces
+are the Lagrange multipliers' without any being introduced.  A joint couples nodes that are
+not neighbours in the joined chain, so a problem with joints takes the dense tangent
+(`requires_dense_tangent`): statics, stability and the implicit gradients; continuation,
+vibration and dynamics refuse joints for now.
 """
 
 import dataclasses
@@ -26,6 +33,36 @@ from ._boundary import Boundary
 from ._contact import Contact
 from ._misc.arrays import to_jax
 from ._model.rod import Rod
+
+
+JOINT_KINDS = ("welded", "pinned")
+ENDS = ("start", "end")
+
+
+class Joint(eqx.Module):
+    """A rigid joint between two rod ends of a `RodSystem`.
+
+    Attributes:
+        kind: ``"welded"`` (centroid and section tied: the ends move as one rigid section)
+            or ``"pinned"`` (centroid tied, the sections free to turn).
+        a: ``(rod, end)``: the rod's index (from 0) and ``"start"`` or ``"end"``.
+        b: the other end, the same way.
+    """
+
+    kind: str = eqx.field(static=True)
+    a: tuple = eqx.field(static=True)
+    b: tuple = eqx.field(static=True)
+
+    def __check_init__(self):
+        if self.kind not in JOINT_KINDS:
+            raise ValueError(f"joint kind must be one of {JOINT_KINDS}, got {self.kind!r}")
+        for name in ("a", "b"):
+            end = getattr(self, name)
+            if (not isinstance(end, tuple) or len(end) != 2 or isinstance(end[0], bool)
+                    or not isinstance(end[0], (int, np.integer)) or end[1] not in ENDS):
+                raise ValueError(f"joint {name} must be (rod index, 'start' or 'end'), got {end!r}")
+        if self.a == self.b:
+            raise ValueError(f"a joint ties two different ends, got a = b = {self.a!r}")
 
 
 class RodSystem(eqx.Module):
@@ -65,7 +102,7 @@ def _concat(arrays):
     return to_jax(np.concatenate([np.asarray(a) for a in arrays], axis=0))
 
 
-def join_rods(rods, boundaries, contact: Contact | None = None) -> RodSystem:
+def join_rods(rods, boundaries, contact: Contact | None = None, joints=()) -> RodSystem:
     """Join rods and their boundaries into one `RodSystem`.
 
     Arguments:
@@ -74,7 +111,10 @@ def join_rods(rods, boundaries, contact: Contact | None = None) -> RodSystem:
         boundaries: one `Boundary` per rod (its ends, loads; one body force for all).
         contact: obstacles and contact settings for the system (`Contact`); the rods
             repel each other (``between_rods``) and, with ``self_contact``, themselves.
-            None: the rods do not interact at all.
+            None: the rods do not interact at all (except through `joints`).
+        joints: a sequence of `Joint` between rod ends (a rod's end may also be joined to
+            its own start: a ring).  Ends that joints tie together form one joint; at most
+            one of them may have the tied components prescribed, and it then leads.
 
     Returns:
         A `RodSystem`; solve it as one rod: ``solve_equilibrium(system.rod,
@@ -93,7 +133,14 @@ def join_rods(rods, boundaries, contact: Contact | None = None) -> RodSystem:
     _same("density", [r.density for r in rods])
     _same("section", [r.reference.section for r in rods])
     _same("body force (gravity)", [b.body_force for b in boundaries])
-    if len(rods) == 1:
+    joints = tuple(joints)
+    for k, joint in enumerate(joints):
+        if not isinstance(joint, Joint):
+            raise TypeError(f"joints[{k}] must be a Joint, got {type(joint).__name__}")
+        for end in (joint.a, joint.b):
+            if not 0 <= end[0] < len(rods):
+                raise ValueError(f"joints[{k}] names rod {end[0]}, and the system has rods 0 to {len(rods) - 1}")
+    if len(rods) == 1 and not joints:
         b = boundaries[0] if contact is None else boundaries[0].with_contact(contact)
         return RodSystem(rod=rods[0], boundary=b, nodes=((0, rods[0].n_elements + 1),))
 
@@ -131,10 +178,66 @@ def join_rods(rods, boundaries, contact: Contact | None = None) -> RodSystem:
            for name in ("start", "value", "frame", "rotation", "loads", "moments")},
         free_index=to_jax(np.flatnonzero(~np.array(mask, bool))),
     )
+    nodes = tuple((int(a), int(b)) for a, b in itertools.pairwise(ends))
+    joined, pinned = _with_joints(joined, np.asarray(reference.nodes), nodes, joints)
     if contact is not None:
-        contact = dataclasses.replace(contact, between_rods=True)
-    return RodSystem(rod=rod, boundary=joined.with_contact(contact),
-                     nodes=tuple((int(a), int(b)) for a, b in itertools.pairwise(ends)))
+        contact = dataclasses.replace(contact, between_rods=len(rods) > 1, joined=pinned)
+    return RodSystem(rod=rod, boundary=joined.with_contact(contact), nodes=nodes)
+
+
+def _with_joints(boundary: Boundary, X0: np.ndarray, nodes, joints):
+    """`boundary` with the joints' ties (`Boundary.ties`) and the node pairs whose centroids
+    they tie (for contact's exclusion)."""
+    if not joints:
+        return boundary, ()
+    node = lambda end: nodes[end[0]][0] if end[1] == "start" else nodes[end[0]][1] - 1
+    fixed = np.array(boundary.fixed)
+    ties, maps, pinned = [], [], []
+    # the ends a joint ties form sets: by centroid (every joint) and by section (welded)
+    for kind, which, comps in (("centroid", JOINT_KINDS, (0,)), ("directors", ("welded",), (1, 2))):
+        parent = {}
+
+        def root(v):
+            while parent.get(v, v) != v:
+                v = parent[v]
+            return v
+
+        for k, joint in enumerate(joints):
+            if joint.kind not in which:
+                continue
+            a, b = root(node(joint.a)), root(node(joint.b))
+            if a == b:
+                raise ValueError(f"joints[{k}] ties ends that other joints already tie (a loop of joints)")
+            parent[max(a, b)] = min(a, b)
+        groups = {}
+        for v in parent:
+            groups.setdefault(root(v), []).append(v)
+        for r, members in groups.items():
+            members = sorted(set(members) | {r})
+            held = [m for m in members if fixed[m, list(comps)].any()]
+            if len(held) > 1:
+                raise ValueError(f"a joint ties nodes {held}, and more than one of them has prescribed "
+                                 f"{'centroid' if kind == 'centroid' else 'section director'} components: "
+                                 "prescribe one end of a joint only")
+            leader = held[0] if held else members[0]
+            for m in members:
+                if m == leader:
+                    continue
+                fixed[m, list(comps)] = True
+                ties.append((int(m), int(leader), kind))
+                if kind == "centroid":
+                    pinned.append((int(leader), int(m)))
+                else:
+                    # the follower's reference section in the leader's reference frame
+                    d1, d2 = X0[leader, 1], X0[leader, 2]
+                    n = np.cross(d1, d2)
+                    frame = np.stack([d1, d2, n / np.linalg.norm(n)], axis=1)
+                    maps.append(np.linalg.solve(frame, X0[m, 1:].T))
+    # centroid ties first: a welded follower's section follows a leader whose centroid may
+    # itself follow another node (`Boundary.tied` applies them in order)
+    return dataclasses.replace(boundary, mask=tuple(bool(v) for v in fixed.reshape(-1)),
+                               free_index=to_jax(np.flatnonzero(~fixed)), ties=tuple(ties),
+                               tie_maps=to_jax(np.array(maps).reshape(-1, 3, 2))), tuple(pinned)
 
 
 def _joined_psi(rods, with_links):

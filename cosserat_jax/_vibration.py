@@ -100,6 +100,7 @@ def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0, *, modes: int 
     elements and one of 8 share it) and the eigen-analysis runs in NumPy; under a JAX
     transformation (`jit`, `vmap`) everything is traced.
     """
+    boundary.refuse_joints("natural_frequencies")
     if modes is not None:
         if int(modes) < 1 or int(modes) > boundary.n_free:
             raise ValueError(f"modes must be between 1 and the {boundary.n_free} free unknowns, got {modes}")

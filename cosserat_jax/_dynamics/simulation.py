@@ -396,6 +396,7 @@ def simulate(
     require_x64()
     meter = _progress_meter(progress)
     boundary.check(rod.reference)
+    boundary.refuse_joints("simulate")
     damping = Damping() if damping is None else damping
     rayleigh = Rayleigh() if rayleigh is None else rayleigh
     check_positive("density", rod.density)

@@ -80,9 +80,9 @@ def stiffness_blocks(rod, boundary, X, lam):
 
 def requires_dense_tangent(boundary) -> bool:
     """Whether the tangent couples nodes that are not neighbours (self-contact, contact
-    between rods), so that only the dense path (``tangent="dense"``, the dense eigen-check)
-    is exact."""
-    return boundary.contact is not None and boundary.contact.pairs
+    between rods, joints), so that only the dense path (``tangent="dense"``, the dense
+    eigen-check; for contact pairs also ``"hessian"`` with their coupling) is exact."""
+    return bool(boundary.ties) or (boundary.contact is not None and boundary.contact.pairs)
 
 
 def in_local_components(frames, diag, upper, lower=None):

@@ -79,7 +79,7 @@ def masked_state(boundary: Boundary, scales: Scales, free, u, lam) -> Directors:
     prescribed values elsewhere (so those entries of ``u`` never reach the energy)."""
     local = jnp.where(free, u * component_scale(boundary, scales), boundary.prescribed_at(lam).reshape(-1))
     local = local.reshape(boundary.start.shape)
-    return jnp.einsum("njab,nja->njb", boundary.frames_at(lam), local)
+    return boundary.tied(jnp.einsum("njab,nja->njb", boundary.frames_at(lam), local))
 
 
 def masked_unknowns(boundary: Boundary, scales: Scales, X, lam):

@@ -85,6 +85,9 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
     if pairs and tangent not in ("dense", "hessian"):
         raise ValueError(f"tangent={tangent!r} is block tridiagonal, and self-contact or contact between rods "
                          "couples distant nodes: use tangent='hessian' (with the pairs' coupling), 'dense' or 'auto'")
+    if boundary is not None and boundary.ties and tangent != "dense":
+        raise ValueError(f"tangent={tangent!r} assembles element blocks, and joints tie nodes that are not "
+                         "neighbours: use tangent='dense' or 'auto'")
     if tangent == "dense":
         return DenseNewton(rtol=rtol, atol=atol, limit=limit)
     if tangent == "hessian":
@@ -113,7 +116,8 @@ def choose_solver(boundary: Boundary, solver, tangent: str = "auto"):
             raise ValueError(f"tangent={tangent!r} chooses the default solver; it cannot apply to the solver given")
         return solver
     if tangent == "auto":
-        tangent = "hessian" if boundary.n_free > STRUCTURED_THRESHOLD else "dense"
+        # joints tie distant nodes: only the dense tangent is exact (`requires_dense_tangent`)
+        tangent = "hessian" if boundary.n_free > STRUCTURED_THRESHOLD and not boundary.ties else "dense"
     return default_solver(boundary=boundary, tangent=tangent)
 
 

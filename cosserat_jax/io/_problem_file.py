@@ -29,10 +29,14 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
              | {"kind": "sphere", "center": [x, y, z], "radius": R, ["friction": 0]}
              | {"kind": "cylinder", "point": [x, y, z], "axis": [ax, ay, az], "radius": R, ["friction": 0]}
 
-    Several rods: {"rods": [ROD, ...], ["obstacles"], ["contact"], ["load_steps"]}, each ROD
-    the keys geometry, section, material, [constants], elements, ends, [loads] of one rod
-    (one material, density, section and gravity for all: `join_rods`); the rods repel each
-    other.  (``joints`` and ``dynamics`` with several rods are refused: not modelled yet.)
+    Several rods: {"rods": [ROD, ...], ["joints": [JOINT, ...]], ["obstacles"], ["contact"],
+    ["load_steps"]}, each ROD the keys geometry, section, material, [constants], elements,
+    ends, [loads] of one rod (one material, density, section and gravity for all:
+    `join_rods`); the rods repel each other.  (``dynamics`` with several rods is refused:
+    not modelled yet.)
+
+    JOINT = {"kind": "welded" | "pinned", "a": [rod, "start" | "end"], "b": [rod, "start" | "end"]}
+            welded: centroid and section tied; pinned: centroid tied (rods indexed from 0)
 
     DYNAMICS = {"t1": T, "dt": h,                final time, the step (first step if adaptive) [s]
                 ["method": "auto"],              "auto" | "generalized-alpha" | "energy-conserving"
@@ -114,7 +118,7 @@ from .._model.section import Section
 from .._postprocess import end_reactions, section_forces
 from .._solution import StaticSolution
 from .._solver.load_stepping import LoadStepping
-from .._system import join_rods
+from .._system import JOINT_KINDS, Joint, join_rods
 from .._static import frictional_path, solve_equilibrium
 from ._record import StreamingRecord
 
@@ -321,9 +325,9 @@ def _material(mat):
                         _number(mat["nu"], "material.nu", low=-1.0, high=0.5))
 
 
-def _rod_spec(spec: dict, base):
+def _rod_spec(spec: dict, base, joined: bool = False):
     """``(rod, boundary, motions, loads)`` of one rod's keys (the top level of a one-rod
-    file, or an entry of ``rods``)."""
+    file, or an entry of ``rods``; `joined`: a joint holds it, so both ends may be free)."""
     section = _section(spec["section"])
     n = _integer(spec["elements"], "elements", 1)
     reference = _reference(spec["geometry"], section, n, base)
@@ -340,7 +344,7 @@ def _rod_spec(spec: dict, base):
     b = _end(Boundary.free(reference), 0, start, "ends.start")
     b = _end(b, -1, end, "ends.end")
     motions = tuple((node, rows) for node, rows in ((0, start_motion), (n, end_motion)) if rows is not None)
-    if start == "free" and end == "free":
+    if start == "free" and end == "free" and not joined:
         _fail("ends", "at least one end must be clamped or pinned (a free-free rod has rigid motions)")
     loads = _object(spec.get("loads", {}), "loads", set(), {"end_force", "end_moment", "gravity"})
     if "end_force" in loads:
@@ -471,17 +475,17 @@ def _check_start(rod, contact, what="the file's geometry"):
 def _parse_system(spec: dict, base) -> Problem:
     """A file with ``rods``: every rod's keys in its entry, solved together (`join_rods`)."""
     _object(spec, "(top level)", {"rods"}, {"obstacles", "contact", "load_steps", "joints", "dynamics"})
-    if "joints" in spec:
-        _fail("joints", "joints between rods are not modelled yet")
     if "dynamics" in spec:
         _fail("dynamics", "dynamics of several rods is not supported by problem files yet (solve only)")
     items = spec["rods"]
     if not isinstance(items, list) or not items:
         _fail("rods", "expected a non-empty list of rod objects")
+    joints = _joints(spec.get("joints", []), len(items))
+    joined = {end[0] for joint in joints for end in (joint.a, joint.b)}
     rods, boundaries = [], []
     for k, item in enumerate(items):
         _in_rod(k, _object, item, "(rod)", _REQUIRED_TOP, {"constants", "loads"})
-        rod, b, motions, _ = _in_rod(k, _rod_spec, item, base)
+        rod, b, motions, _ = _in_rod(k, _rod_spec, item, base, k in joined)
         if motions:
             _fail(f"rods[{k}].ends", "a motion applies to dynamics, which several rods do not support yet")
         rods.append(rod)
@@ -489,12 +493,36 @@ def _parse_system(spec: dict, base) -> Problem:
     steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
     contact = _contact(spec, len(rods) > 1, steps)
     try:
-        system = join_rods(rods, boundaries, contact)
+        system = join_rods(rods, boundaries, contact, joints)
     except ValueError as e:
-        _fail("rods", str(e))
+        _fail("joints" if "joint" in str(e) else "rods", str(e))
     if system.boundary.contact is not None:
         _check_start(system.rod, system.boundary.contact)
     return Problem(rod=system.rod, boundary=system.boundary, load_steps=steps, spec=spec, rods=system.nodes)
+
+
+def _joints(items, n_rods: int) -> list:
+    """The file's ``joints``: ``{"kind", "a": [rod, end], "b": [rod, end]}`` -> `Joint`."""
+    if not isinstance(items, list):
+        _fail("joints", "expected a list of joint objects")
+    out = []
+    for k, item in enumerate(items):
+        path = f"joints[{k}]"
+        _object(item, path, {"kind", "a", "b"}, set())
+        if item["kind"] not in JOINT_KINDS:
+            _fail(f"{path}.kind", f"expected one of {list(JOINT_KINDS)}, got {item['kind']!r}")
+        ends = []
+        for name in ("a", "b"):
+            end = item[name]
+            if (not isinstance(end, list) or len(end) != 2 or isinstance(end[0], bool) or not isinstance(end[0], int)
+                    or not 0 <= end[0] < n_rods or end[1] not in ("start", "end")):
+                _fail(f"{path}.{name}", f"expected [rod, \"start\" or \"end\"] with rod from 0 to {n_rods - 1}, "
+                                        f"got {end!r}")
+            ends.append((end[0], end[1]))
+        if ends[0] == ends[1]:
+            _fail(path, f"a and b are the same end {list(ends[0])}")
+        out.append(Joint(item["kind"], ends[0], ends[1]))
+    return out
 
 
 def _increasing(values, path, lo=None, hi=None):

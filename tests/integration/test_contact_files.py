@@ -79,6 +79,25 @@ def test_several_rods_in_a_file_are_one_system(tmp_path, capsys):
     np.testing.assert_allclose(np.asarray(sol.X[:7, 0]), np.array(out["rods"][0]["centerline"]), atol=1e-12)
 
 
+def test_welded_rods_in_a_file_are_one_rod(tmp_path, capsys):
+    # a cantilever of 8 elements, and the same as two rods of 4 welded end to start
+    load = {"end_force": [-2.0, 0.0, 0.0]}
+    one = dict(ROD, loads=load)
+    top = {"kind": "points", "points": [[0.0, 0.0, 0.5 + 0.125 * i] for i in range(5)],
+           "d1": [[1.0, 0.0, 0.0]] * 5}
+    halves = {"rods": [dict(ROD, geometry={"kind": "straight", "length": 0.5}, elements=4,
+                            ends={"start": "clamped", "end": "free"}),
+                       dict(ROD, geometry=top, elements=4, ends={"start": "free", "end": "free"}, loads=load)],
+              "joints": [{"kind": "welded", "a": [0, "end"], "b": [1, "start"]}]}
+    code, ref = _solve(one, tmp_path, capsys)
+    code2, out = _solve(halves, tmp_path, capsys)
+    assert code == 0 and code2 == 0 and ref["converged"] and out["converged"]
+    # one set of unknowns and energy, summed in another order: round-off
+    np.testing.assert_allclose(out["rods"][1]["tip"], ref["tip"], atol=1e-12)
+    line = out["rods"][0]["centerline"] + out["rods"][1]["centerline"][1:]
+    np.testing.assert_allclose(np.array(line), np.array(ref["centerline"]), atol=1e-12)
+
+
 BAD = [  # (change to the plane file, the key path the one-line message must name)
     ({"contact": {"d_hat": 0.0}}, "contact.d_hat"),
     ({"contact": {"self": "yes"}}, "contact.self"),
@@ -114,7 +133,15 @@ def test_bad_several_rod_files_name_the_key():
     other = dict(rod, material={"mu": 2e10, "nu": 0.25})
     for spec, key in (({"rods": [rod, other]}, "rods: the rods of a system share one material"),
                       ({"rods": [rod, dict(rod, elements=0)]}, "rods[1].elements"),
-                      ({"rods": [rod, rod], "joints": []}, "joints"),
+                      ({"rods": [rod, rod], "joints": [{"kind": "glued", "a": [0, "end"], "b": [1, "start"]}]},
+                       "joints[0].kind"),
+                      ({"rods": [rod, rod], "joints": [{"kind": "welded", "a": [0, "end"], "b": [2, "start"]}]},
+                       "joints[0].b"),
+                      ({"rods": [rod, rod], "joints": [{"kind": "welded", "a": [0, "end"], "b": [0, "end"]}]},
+                       "joints[0]: a and b are the same end"),
+                      # both rods clamped at their starts, and the joint ties those starts
+                      ({"rods": [rod, rod], "joints": [{"kind": "pinned", "a": [0, "start"], "b": [1, "start"]}]},
+                       "joints: a joint ties nodes"),
                       ({"rods": [rod, rod]}, "contact: elements"),  # the same place: interpenetrating
                       ({"rods": []}, "rods")):
         with pytest.raises(ProblemFileError, match=key.replace("[", r"\[").replace("]", r"\]")):
