@@ -216,7 +216,9 @@ def _with_joints(boundary: Boundary, X0: np.ndarray, nodes, joints):
             members = sorted(set(members) | {r})
             held = [m for m in members if fixed[m, list(comps)].any()]
             if len(held) > 1:
-                raise ValueError(f"a joint ties nodes {held}, and more than one of them has prescribed "
+                names = ", ".join(f"rod {k} {end}" for m in held for k, (a, b) in enumerate(nodes)
+                                  for end, v in (("start", a), ("end", b - 1)) if v == m)
+                raise ValueError(f"a joint ties {names}, and more than one of them has prescribed "
                                  f"{'centroid' if kind == 'centroid' else 'section director'} components: "
                                  "prescribe one end of a joint only")
             leader = held[0] if held else members[0]
