@@ -106,6 +106,10 @@ class CONTINUATION_RESULTS(optx.RESULTS):  # pyright: ignore
     turns_too_sharply = "The path turns too sharply to follow with the smallest arclength step ds_min."
     landing_failed = "The path could not be landed on lam_stop."
     max_points = "The maximum number of path points was reached before lam_stop."
+    infeasible_step = (
+        "Every step down to ds_min left the feasible set: the straight move from the last point "
+        "to the corrected one would bring a contact gap to zero (conservative advancement)."
+    )
 
 
 class DYNAMICS_RESULTS(diffrax.RESULTS):  # pyright: ignore

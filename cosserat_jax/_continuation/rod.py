@@ -9,6 +9,12 @@ path parameter; the load continuation and `continue_between` share one residual
 Above `STRUCTURED_THRESHOLD` free unknowns each passes its residual's tangent as element-
 Hessian blocks (the ``*_blocks`` functions beside the residuals), so the corrector, the
 path's tangent and the stability of every point are O(N) (`correct_bordered`).
+
+With contact on the boundary a corrected point is accepted only where the straight move to
+it from the last point keeps every gap positive (`feasible_fraction`, conservative
+advancement; a refused step is retried shorter), and the path carries the contact state of
+every point (`LoadPath.contact`).  Infeasible predictors and corrector iterates are refused
+by the barrier itself (infinite energy, a non-finite residual).
 """
 
 from collections.abc import Callable
@@ -19,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._boundary import Boundary
+from .._contact import ContactReport, contact_report, feasible_fraction
 from .._misc.arrays import pad_rows
 from .._misc.buckets import power_of_two_bucket
 from .._model.rod import Rod
@@ -93,6 +100,9 @@ class LoadPath(eqx.Module):
         stable: (n,) whether each state is stable.
         boundary: the problem's boundary.
         scales: the problem's scales (`state` maps path unknowns).
+        contact: with contact on the boundary, the `ContactReport` of every point (each
+            field with a leading point axis: ``min_gap`` (n,), ``rod_contact_force`` (n,),
+            ...); None without.
     """
 
     path: Path
@@ -105,6 +115,7 @@ class LoadPath(eqx.Module):
     stable: np.ndarray
     boundary: Boundary
     scales: object
+    contact: ContactReport | None = None
 
     @property
     def result(self) -> CONTINUATION_RESULTS:
@@ -149,7 +160,8 @@ def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, 
     path = pseudo_arclength(rod_residual, u0, lam0, load_residual_args(rod, boundary, scales), lam_stop=lam_stop,
                             solver=s, lam_scale=lam_scale or 1.0, direction=direction,
                             stop_at_first_fold=stop_at_first_fold,
-                            tangent_blocks=_blocks_for(boundary, rod_residual_blocks))
+                            tangent_blocks=_blocks_for(boundary, rod_residual_blocks),
+                            accept=_feasibility(rod, boundary, scales, lam_scale or 1.0))
     return _load_path(rod, boundary, scales, path, None)
 
 
@@ -185,7 +197,8 @@ def switch_branch(rod: Rod, boundary: Boundary, point: SpecialPoint, *, lam_stop
     t0 = jnp.concatenate([float(np.sign(side) or 1.0) * mode, jnp.zeros(1)])
     path = pseudo_arclength(rod_residual, u0, point.lam, load_residual_args(rod, boundary, scales), lam_stop=lam_stop,
                             solver=s, lam_scale=lam_scale or 1.0, tangent0=t0, stop_at_first_fold=stop_at_first_fold,
-                            tangent_blocks=_blocks_for(boundary, rod_residual_blocks))
+                            tangent_blocks=_blocks_for(boundary, rod_residual_blocks),
+                            accept=_feasibility(rod, boundary, scales, lam_scale or 1.0))
     return _load_path(rod, boundary, scales, path, None)
 
 
@@ -217,6 +230,32 @@ def _path_states(rod, boundary, scales, u, lam):
     return X, jax.vmap(lambda x: clamp_curvature(rod, x))(X), jax.vmap(hourglass_indicator)(X)
 
 
+@eqx.filter_jit
+def _move_is_feasible(rod, boundary, scales, u0, lam0, u1, lam1):
+    x0, x1 = (to_state(boundary, scales, u, lam)[:, 0] for u, lam in ((u0, lam0), (u1, lam1)))
+    return feasible_fraction(rod, boundary.contact, x0, x1) >= 1.0
+
+
+def _feasibility(rod, boundary, scales, lam_scale, state_lam=None):
+    """`pseudo_arclength`'s ``accept`` for a rod in contact (None without contact): the
+    straight move between two path points ``(u, lam / lam_scale)`` is certified collision
+    free; the states at the points' load factors (or at `state_lam`)."""
+    if boundary.contact is None:
+        return None
+    m = boundary.n_free
+
+    def accept(y0, y1):
+        lam0, lam1 = (state_lam if state_lam is not None else y[m] * lam_scale for y in (y0, y1))
+        return bool(_move_is_feasible(rod, boundary, scales, jnp.asarray(y0[:m]), jnp.asarray(lam0, jnp.float64),
+                                      jnp.asarray(y1[:m]), jnp.asarray(lam1, jnp.float64)))
+    return accept
+
+
+@eqx.filter_jit
+def _path_contact(rod, contact, X):
+    return jax.vmap(lambda x: contact_report(rod, contact, x))(X)
+
+
 def _load_path(rod, boundary, scales, path, state_lam):
     """`LoadPath` of a `Path`; states at load factor ``state_lam`` (None: the path's own)."""
     lam = np.asarray(path.lam, float) if state_lam is None else np.full(path.lam.shape, float(state_lam))
@@ -225,9 +264,13 @@ def _load_path(rod, boundary, scales, path, state_lam):
     size = power_of_two_bucket(m)
     X, k0, hg = (np.asarray(a)[:m] for a in _path_states(rod, boundary, scales, jnp.asarray(pad_rows(path.u, size)),
                                                           jnp.asarray(pad_rows(lam, size))))
+    contact = None
+    if boundary.contact is not None:
+        reports = _path_contact(rod, boundary.contact, jnp.asarray(pad_rows(X, size)))
+        contact = jax.tree_util.tree_map(lambda a: np.asarray(a)[:m], reports)
     return LoadPath(path=path, X=X, lam=path.lam, tip=X[:, -1, 0], kappa0=k0, hourglass=hg,
                     eigenvalues=path.eigenvalues, stable=path.eigenvalues[:, 0] > 0,
-                    boundary=boundary, scales=scales)
+                    boundary=boundary, scales=scales, contact=contact)
 
 
 def _blend(b0: Boundary, b1: Boundary, s) -> Boundary:
@@ -265,7 +308,8 @@ def continue_between(rod: Rod, start: Boundary, end: Boundary, *, X0, s_stop=1.0
     args = (rod, start, end, jnp.asarray(1.0), jnp.asarray(0.0), scales)
     path = pseudo_arclength(rod_residual, u0, 0.0, args, lam_stop=s_stop, solver=s, lam_scale=1.0,
                             direction=direction, stop_at_first_fold=stop_at_first_fold,
-                            tangent_blocks=_blocks_for(start, rod_residual_blocks))
+                            tangent_blocks=_blocks_for(start, rod_residual_blocks),
+                            accept=_feasibility(rod, start, scales, 1.0, state_lam=1.0))
     return _load_path(rod, start, scales, path, 1.0)
 
 

@@ -314,6 +314,7 @@ def pseudo_arclength(
     stop_at_first_fold=False,
     tangent0=None,
     tangent_blocks: Callable | None = None,
+    accept: Callable | None = None,
     **shorthand,
 ) -> Path:
     """Follow ``R(u, lam) = 0`` from the solution ``(u0, lam0)`` until ``lam`` reaches
@@ -340,6 +341,10 @@ def pseudo_arclength(
             solves its bordered system by block elimination and the eigenvalues come from
             `lowest_eigenpairs`, O(N) in all (`correct_bordered`); default the dense
             Jacobian (`correct`).  Pass one function object per family, as for `fun`.
+        accept: ``(y_from, y_to) -> bool`` on ``(u, lam / lam_scale)`` (m + 1,): whether a
+            corrected point may follow the last one (e.g. the straight move between them
+            keeps every contact gap positive); a refused step is retried shorter, and the
+            path ends with ``infeasible_step`` below ``ds_min``.  Default: every step.
         **shorthand: the fields of `PseudoArclength` as keywords (``ds=...``), kept for one
             release.
 
@@ -412,11 +417,17 @@ def pseudo_arclength(
                 result = CONTINUATION_RESULTS.turns_too_sharply
                 break
             continue
+        if accept is not None and not accept(y, y_new):
+            ds *= 0.5
+            if ds < s.ds_min:
+                result = CONTINUATION_RESULTS.infeasible_step
+                break
+            continue
         crossed_stop = (float(y_new[m]) - stop) * sense > 0
         if crossed_stop:
             # land exactly on lam_stop: solve for the arclength where lam = stop
             y_new, t_new, w_new, ok_end = _land(corrector, tangent_at, y, t, ds, stop, m)
-            if not ok_end:
+            if not ok_end or (accept is not None and not accept(y, y_new)):
                 result = CONTINUATION_RESULTS.landing_failed
                 break
         n_old, n_new = int(np.sum(ws[-1] < 0)), int(np.sum(w_new < 0))

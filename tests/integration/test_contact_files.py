@@ -141,7 +141,7 @@ def test_bad_several_rod_files_name_the_key():
                        "joints[0]: a and b are the same end"),
                       # both rods clamped at their starts, and the joint ties those starts
                       ({"rods": [rod, rod], "joints": [{"kind": "pinned", "a": [0, "start"], "b": [1, "start"]}]},
-                       "joints: a joint ties nodes"),
+                       "joints: a joint ties rod 0 start, rod 1 start"),
                       ({"rods": [rod, rod]}, "contact: elements"),  # the same place: interpenetrating
                       ({"rods": []}, "rods")):
         with pytest.raises(ProblemFileError, match=key.replace("[", r"\[").replace("]", r"\]")):

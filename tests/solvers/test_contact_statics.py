@@ -216,6 +216,18 @@ def test_obstacle_hessian_blocks_equal_the_probes_in_contact():
         u, (rod, b_all.with_contact(None), 1.0, scales, free)).diag[:, :3, :3]))) > 1e-6 * scale
 
 
+def test_load_continuation_onto_a_plane_stays_feasible_and_meets_the_solve():
+    rod, b, contact, *_ = heavy_rod_on_plane(8)
+    lp = cj.continue_load(rod, b, lam_stop=1.0)
+    assert lp.completed and lp.contact is not None
+    # every point checked, none with a non-positive gap; the rod did come down on the plane
+    assert np.all(lp.contact.min_gap > 0) and lp.contact.active_contacts[-1] > 0
+    assert lp.contact.active_contacts[0] == 0 and np.all(np.diff(lp.contact.contact_force[:, 0]) >= -1e-12)
+    sol = cj.solve_equilibrium(rod, b)
+    # two converged solves of one equilibrium: the corrector's and Newton's tolerances
+    np.testing.assert_allclose(lp.X[-1], np.asarray(sol.X), atol=1e-8)
+
+
 def test_implicit_gradient_through_an_equilibrium_in_contact():
     rod, b, *_ = heavy_rod_on_plane(8)
 

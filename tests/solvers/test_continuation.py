@@ -56,6 +56,17 @@ def test_arclength_passes_both_folds_of_the_two_bar_truss():
     assert not path.bifurcations
 
 
+def test_arclength_refuses_the_steps_accept_refuses():
+    # the truss path, with every point beyond w = 0.3 refused (a wall, say): the path stops
+    # there with its reason, and no accepted point passes it
+    wall = 0.3
+    path = pseudo_arclength(truss_residual, jnp.zeros(1), 0.0, lam_stop=2 * P_STAR, lam_scale=P_STAR,
+                            solver=cj.PseudoArclength(ds=0.05), accept=lambda y0, y1: float(y1[0]) <= wall)
+    assert not path.completed and path.result == cj.CONTINUATION_RESULTS.infeasible_step
+    assert np.max(path.u[:, 0]) <= wall and np.max(path.u[:, 0]) > wall - 0.05
+    assert "feasible set" in path.reason
+
+
 def _cantilever(n):
     rod = problems.paper_rod(n)
     unit = problems.load_unit(rod)  # P for P/(mu* A) = 1
