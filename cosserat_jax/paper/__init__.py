@@ -10,6 +10,7 @@ from ._branches import (
     branch_segment as branch_segment,
     cosserat_curled_branch as cosserat_curled_branch,
     curled_by_moment as curled_by_moment,
+    curled_in_contact as curled_in_contact,
     curled_sides as curled_sides,
     elastica_branches as elastica_branches,
     fig9_states as fig9_states,

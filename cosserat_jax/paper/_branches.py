@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._batch import SMALL_BATCH, solve_batch
+from .._contact import Contact
 from .._continuation import continue_between, continue_load
 from .._elastica import (
     branch_curves,
@@ -208,6 +209,42 @@ def cosserat_curled_branch(n_elements=32, top=0.05, kappa0_l=None, *, start="mom
     path = continue_load(rod, b, X0=X0, lam0=top, lam_stop=top * (1 + 1e-9), direction=-1.0, lam_scale=top,
                          solver=PseudoArclength(ds=0.02, ds_max=0.2, max_points=max_points))
     return path, X0
+
+
+def curled_in_contact(n_elements=8, branch="II", top=0.1, *, start=0.05, contact: Contact | None = None,
+                      k=HOURGLASS_CONTROL_K, slenderness=PAPER_SLENDERNESS, solver: PseudoArclength | None = None):
+    """Branch II or III of Figs. 9-10 continued in the load beyond the rod's first
+    self-contact, with the contact (issue 28), and without it for comparison.
+
+    Branch II's loop closes as the load rises: without contact its centre line passes
+    through itself (at ``P/(mu* A) ~ 0.052`` for N = 16, ``0.068`` for N = 8), and past
+    that the contact-free branch is not a physical state.  Both paths start from the
+    branch's state at `start` (`cosserat_curled_branch`, the paper's protocol) and go up to
+    `top` by pseudo-arclength continuation; the contact path carries self-contact
+    (`Contact(self_contact=True)` by default) and reports the contact state of every point
+    (`LoadPath.contact`: the smallest gap, the pairs in contact and the sum of their normal
+    forces [N]).  Every accepted point of it is feasible, and so is the straight move
+    between consecutive points (conservative advancement).
+
+    Returns:
+        ``(in_contact, free)``: the two `LoadPath`s (in `start`'s units, ``P/(mu* A)``).
+    """
+    if branch not in ("II", "III"):
+        raise ValueError(f"branch must be 'II' or 'III', got {branch!r}")
+    if not top > start:
+        raise ValueError(f"top must exceed start = {start}, got {top!r}")
+    lp, _ = cosserat_curled_branch(n_elements, start, k=k, slenderness=slenderness)
+    sides = curled_sides(lp)
+    if sides is None:
+        raise RuntimeError(f"the curled branches at N = {n_elements} could not be traced from P/(mu* A) = {start}")
+    lam, X = sides[branch]
+    rod = paper_rod(n_elements, slenderness, k=k)
+    b = cantilever_boundary(rod.reference, load_unit(rod), 90.0)
+    contact = Contact(self_contact=True) if contact is None else contact
+    solver = PseudoArclength(ds=0.02, ds_max=0.1) if solver is None else solver
+    paths = [continue_load(rod, bc, X0=X[-1], lam0=lam[-1], lam_stop=top, lam_scale=top, solver=solver)
+             for bc in (b.with_contact(contact), b)]
+    return tuple(paths)
 
 
 FIG9_LOADS = (0.02, 0.025, 0.03, 0.04, 0.05)

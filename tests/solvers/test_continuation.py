@@ -235,6 +235,32 @@ def test_branch_three_is_stable_in_plane_only(curled8):
         assert lam[0] >= curled8.limit_points[0] * (1 - 1e-9) and np.all(np.diff(lam) > 0)
 
 
+def test_branch_two_continued_beyond_its_first_self_contact(curled8):
+    # from 0.05 up to 0.1: without contact the loop closes through itself; with it the loop
+    # rests on itself, every point feasible, and the contact force grows with the load
+    rod = problems.paper_rod(8, k=KC)
+    touching, free = problems.curled_in_contact(8, "II", 0.1)
+    assert touching.completed and free.completed
+    c = touching.contact
+    assert np.all(c.min_gap > 0) and np.all(np.isfinite(c.min_gap))
+    free_gap = np.array([float(self_contact(rod, x)[1]) for x in free.X])
+    crossed = free.lam[np.argmax(free_gap < 0)]
+    assert np.any(free_gap < 0) and 0.05 < crossed < 0.1  # the free branch interpenetrates ...
+    # ... and the contact path carries a contact force from about there on, growing
+    on = c.active_contacts > 0
+    assert on[-1] and not on[0] and np.all(c.rod_contact_force[~on] == 0)
+    first = touching.lam[np.argmax(on)]
+    assert first < crossed  # the barrier acts before the surfaces would meet (within d_hat)
+    assert np.all(np.diff(c.rod_contact_force[on]) > 0)
+    # Before the barrier comes on the two problems are one: the barrier adds exact zeros
+    # beyond d_hat, so the two continuations take the same steps to the same points
+    i = int(np.argmax(on)) - 1
+    np.testing.assert_array_equal(touching.lam[:i], free.lam[:i])
+    np.testing.assert_allclose(touching.tip[:i], free.tip[:i], atol=1e-12)
+    # past it they part: at the top the free loop has passed through itself
+    assert np.linalg.norm(touching.tip[-1] - free.tip[-1]) > 1e-2 * float(rod.reference.total_length)
+
+
 def test_cli_cantilever_branch_three(curled8, capsys):
     code = main(["cantilever", "--elements", "8", "--load", "0.05", "--k", str(KC), "--branch", "III",
                  "--json"])
