@@ -11,7 +11,9 @@ is made first; the timed call is one more step from that state, after compilatio
   `Contact.coupled_pairs` (32) nearest pairs, solved by Woodbury on the block elimination
   (`CoupledFactor`: 384 block-tridiagonal solves).  The candidate pairs come from either
   broad phase: ``pairs-all`` (every pair, O(N^2)) or ``pairs-sweep`` (sweep and prune,
-  `Contact.broad_phase="sweep"`, O(N log N)).
+  `Contact.broad_phase="sweep"`, O(N log N), with the window
+  `Contact.suggested_neighbours` of the legs: 32 up to 2 x 256, more for finer elements,
+  whose padded spheres overlap more of their own leg's).
 
 Also the wall time of the whole solve from the straight rods, and its Newton iterations
 (up to ``--max-pairs`` elements per leg).  Above that, the step is timed at a constructed
@@ -20,11 +22,13 @@ up to ``--max-step`` per leg for the sweep and ``--max-all`` for all pairs (whos
 hold 2N^2 pairs).  "pair terms" is the contact part alone: the gradient of the barrier and
 the Hessians of the coupled pairs.  Times are the best of `--repeat` calls.
 
-Usage: python benchmarks/bench_contact.py [--max N] [--max-pairs N] [--max-step N]
-[--max-all N] [--repeat R]   (writes results/contact_scaling.json)
+Usage: python benchmarks/bench_contact.py [--max N] [--max-pairs N] [--max-step N] [--min-pairs N]
+[--max-all N] [--repeat R] [--only plane|pairs] [--merge]   (writes results/contact_scaling.json;
+--merge keeps its stored rows of the other cases)
 """
 
 import argparse
+import dataclasses
 import json
 import pathlib
 import platform
@@ -65,7 +69,11 @@ def pairs_problem(n, ell=0.3, rho=0.01, broad_phase="all"):
             b = b.fix(i, "d0", "y")
         bcs.append(b.load(-1, "d0", [f, 0, 0]))
     system = cj.join_rods(rods, bcs, cj.Contact(d_hat=1e-4, broad_phase=broad_phase))
-    return system.rod, system.boundary
+    contact = system.boundary.contact
+    if broad_phase == "sweep":
+        # the window two legs side by side need (fine elements: more than the default)
+        contact = dataclasses.replace(contact, neighbours=contact.suggested_neighbours(system.rod))
+    return system.rod, system.boundary.with_contact(contact)
 
 
 def pressed_state(rod, n, ell=0.3, rho=0.01, d_hat=1e-4):
@@ -115,7 +123,9 @@ def measure_step_only(kind, n, repeat):
     rod, b = pairs_problem(n, broad_phase=kind.split("-")[1])
     X = pressed_state(rod, n)
     rep = cj.contact_report(rod, b.contact, X)
+    assert not bool(cj.neighbour_overflow(rod, b.contact, X)), "the sweep's window overflowed"
     return {"problem": kind, "n_elements": n, "unknowns": 9 * (rod.n_elements + 1), "state": "constructed",
+            "neighbours": b.contact.neighbours if b.contact.sweeps(rod) else None,
             "converged": None, "iterations": None, "solve_first_s": None, "solve_warm_s": None,
             "newton_step_ms": 1e3 * timed_step(rod, b, X, repeat),
             "pair_terms_ms": pair_terms(rod, b.contact, X, repeat),
@@ -134,6 +144,7 @@ def measure(kind, n, repeat):
     rep = cj.contact_report(rod, b.contact, sol.X)
     terms = pair_terms(rod, b.contact, sol.X, repeat) if kind != "plane" else None
     return {"problem": kind, "n_elements": n, "unknowns": 9 * (rod.n_elements + 1), "state": "equilibrium",
+            "neighbours": b.contact.neighbours if b.contact.sweeps(rod) else None,
             "converged": bool(sol.converged), "iterations": int(sol.iterations),
             "solve_first_s": first, "solve_warm_s": warm, "newton_step_ms": 1e3 * best, "pair_terms_ms": terms,
             "min_gap": float(rep.min_gap), "active_contacts": int(rep.active_contacts)}
@@ -147,28 +158,33 @@ def main():
     ap.add_argument("--max-all", type=int, default=1024)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--only", choices=("plane", "pairs"), default=None)
+    ap.add_argument("--min-pairs", type=int, default=16, help="smallest legs measured")
+    ap.add_argument("--merge", action="store_true", help="keep the stored rows this run does not measure")
     a = ap.parse_args()
     rows = []
     print(f"{'problem':12s} {'N':>6s} {'unknowns':>9s} {'state':>11s} {'conv':>5s} {'its':>5s} {'step ms':>9s} "
           f"{'pairs ms':>9s} {'warm s':>8s} {'first s':>8s} {'min gap':>9s}", flush=True)
     cases = [("plane", n, measure) for n in (32, 128, 512, 2048, 4096) if n <= a.max and a.only != "pairs"]
     if a.only != "plane":
-        for n in (16, 64, 128, 256, 512, 1024, 2048, 4096):
+        for n in (m for m in (16, 64, 128, 256, 512, 1024, 2048, 4096) if m >= a.min_pairs):
             for kind in ("pairs-all", "pairs-sweep"):
                 if n <= a.max_pairs:
                     cases.append((kind, n, measure))
                 elif n <= (a.max_all if kind == "pairs-all" else a.max_step):
                     cases.append((kind, n, measure_step_only))
     fmt = lambda v, f: ("-" if v is None else format(v, f))
+    out = HERE / "results" / "contact_scaling.json"
+    if a.merge and out.exists():  # keep the rows this run does not measure
+        done = {(k, n) for k, n, _ in cases}
+        rows = [r for r in json.loads(out.read_text())["rows"] if (r["problem"], r["n_elements"]) not in done]
     for kind, n, how in cases:
         r = how(kind, n, a.repeat)
         rows.append(r)
+        out.write_text(json.dumps({"machine": platform.processor() or platform.machine(), "rows": rows}, indent=1))
         print(f"{kind:12s} {n:6d} {r['unknowns']:9d} {r['state']:>11s} {fmt(r['converged'], ''):>5s} "
               f"{fmt(r['iterations'], 'd'):>5s} {r['newton_step_ms']:9.2f} {fmt(r['pair_terms_ms'], '9.2f'):>9s} "
               f"{fmt(r['solve_warm_s'], '8.2f'):>8s} {fmt(r['solve_first_s'], '8.2f'):>8s} {r['min_gap']:9.2e}",
               flush=True)
-    out = HERE / "results" / "contact_scaling.json"
-    out.write_text(json.dumps({"machine": platform.processor() or platform.machine(), "rows": rows}, indent=1))
     print(f"wrote {out}")
 
 

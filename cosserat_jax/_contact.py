@@ -43,6 +43,7 @@ Not yet: finite cylinders with closed ends, meshes.
 """
 
 import dataclasses
+import math
 
 import equinox as eqx
 import jax
@@ -284,6 +285,20 @@ class Contact(eqx.Module):
         """Whether element pairs of `rod` come from sweep and prune (`broad_phase`)."""
         return self.pairs and (self.broad_phase == "sweep"
                                or (self.broad_phase == "auto" and rod.n_elements > ALL_PAIRS_LIMIT))
+
+    def suggested_neighbours(self, rod: Rod) -> int:
+        """A sweep window (`neighbours`) that holds two strands of `rod` lying side by side
+        along the sweep axis: ``2 ceil(2 R / L_e) + 8``, at least 32, with ``L_e`` the
+        shortest real element of the (concrete) rod and ``R = L_e / 2 + r + d_hat / 2`` its
+        padded sphere's radius (each element's sphere overlaps ``~2 R / L_e`` of its own
+        strand's further along the axis, and as many of a strand beside it).  A rope of
+        elements much shorter than its radius needs more than the default 32."""
+        r, d_hat, _, _ = self.settings(rod)
+        Le = concrete(jnp.where(rod.reference.elements.inert, jnp.inf, rod.reference.elements.length))
+        if Le is None:
+            raise ValueError("suggested_neighbours needs a concrete rod (not traced)")
+        L = float(np.min(Le))
+        return max(32, 2 * math.ceil(2.0 * (0.5 * L + float(r) + 0.5 * float(d_hat)) / L) + 8)
 
     def settings(self, rod: Rod):
         """``(r, d_hat, kappa, exclude)`` for `rod` (the defaults filled in)."""
@@ -880,7 +895,8 @@ def check_feasible(rod: Rod, contact: Contact | None, X: Directors, what: str = 
     overflow = concrete(neighbour_overflow(rod, contact, jnp.asarray(X)))
     if overflow is not None and bool(overflow):
         raise ValueError(f"contact neighbours={contact.neighbours} is too few for {what}: more element pairs may "
-                         "touch per element than the broad phase keeps; raise Contact.neighbours")
+                         "touch per element than the broad phase keeps; raise Contact.neighbours (two strands "
+                         f"side by side need {contact.suggested_neighbours(rod)}: Contact.suggested_neighbours)")
     gaps = contact_gaps(rod, contact, jnp.asarray(X)[:, 0], exact=True)
     for k, (ob, (g, _)) in enumerate(zip(contact.obstacles, gaps.obstacle)):
         v = concrete(g)

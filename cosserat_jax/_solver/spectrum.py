@@ -120,6 +120,34 @@ def block_ldl(blocks: TangentBlocks, free: Bool[Array, "n b"], sigma=0.0, pivmin
     return BlockLDL(pivots=d, inverse=S_inv, multipliers=M)
 
 
+def coupled_count_below(blocks: TangentBlocks, free: Bool[Array, "n b"], index, H, sigma=0.0,
+                        pivmin=None) -> Int[Array, ""]:
+    """`count_below` of ``K = T + E H E^T``: a block-tridiagonal ``T`` (`blocks`) plus a
+    coupling ``H`` (m, m, symmetric, possibly singular) at the flat components `index` (m,)
+    (``E`` the identity's columns there; the pairs' coupling of contact, `CoupledFactor`), in
+    O(n m) block solves and an m x m eigen-decomposition.
+
+    Haynsworth's inertia additivity on the bordered matrix ``B = [[T - sigma, W], [W^T,
+    -L^{-1}]]`` with ``H = V L V^T`` (its nonzero eigenvalues ``L``, ``W = E V``): the Schur
+    complements of its two diagonal blocks give ``In(B) = In(T - sigma) + In(-C) =
+    In(-L^{-1}) + In(K - sigma)`` with ``C = L^{-1} + W^T (T - sigma)^{-1} W``, so the count
+    below `sigma` is ``neg(T - sigma) + pos(C) - pos(L)``.  A zero eigenvalue of ``H`` enters
+    as a column of ``W`` that is zero with ``L^{-1} = 1``: it adds one to both ``pos(C)``
+    and ``pos(L)``.  Needs ``T - sigma`` nonsingular (generic away from its eigenvalues).
+    """
+    ldl = block_ldl(blocks, free, sigma, pivmin)
+    lam, V = jnp.linalg.eigh(0.5 * (H + H.T))
+    nonzero = jnp.abs(lam) > 1e-13 * jnp.max(jnp.abs(lam), initial=0.0)
+    n, b = free.shape
+    m = index.shape[0]
+    W = jnp.zeros((n * b, m), H.dtype).at[index].add(V) * nonzero
+    Z = ldl.solve(W.reshape(n, b, m)).reshape(n * b, m)
+    C = jnp.diag(jnp.where(nonzero, 1.0 / jnp.where(nonzero, lam, 1.0), 1.0)) + W.T @ Z
+    positive_C = jnp.sum(jnp.linalg.eigvalsh(0.5 * (C + C.T)) > 0)
+    positive_L = jnp.sum(jnp.where(nonzero, lam > 0, True))
+    return ldl.negative() + positive_C - positive_L
+
+
 def gershgorin_bound(blocks: TangentBlocks, free: Bool[Array, "n b"]) -> Float[Array, ""]:
     """``max_i sum_j |K_ij|`` over the free rows: a bound on the free block's ``|lambda|``."""
     rows = (jnp.sum(jnp.abs(blocks.diag), axis=-1)

@@ -11,7 +11,7 @@ import pytest
 import cosserat_jax as cj
 from cosserat_jax import paper
 from cosserat_jax._solver.block_tridiagonal import TangentBlocks
-from cosserat_jax._solver.spectrum import count_below, lowest_eigenpairs
+from cosserat_jax._solver.spectrum import count_below, coupled_count_below, lowest_eigenpairs
 from cosserat_jax._static import EIGEN_THRESHOLD
 from cosserat_jax._static.spectrum import tangent_blocks_at
 
@@ -47,6 +47,31 @@ def test_count_below_is_the_dense_inertia(seed):
     mids = 0.5 * (w[1:] + w[:-1])
     for s in np.concatenate([[w[0] - 1.0], mids[::5], [w[-1] + 1.0]]):
         assert int(count_jit(blocks, free, s)) == int(np.sum(w < s))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_coupled_count_is_the_dense_inertia_of_the_coupled_matrix(seed):
+    # T plus a rank-deficient, indefinite coupling between distant free components (as
+    # contact pairs couple distant nodes; a barrier's 12 x 12 Hessian has rank 1 to 3), with
+    # a component coupled twice: Haynsworth's count equals the dense one at every shift
+    blocks, free, _ = _random_blocks(seed, n=9)
+    rng = np.random.default_rng(10 + seed)
+    flat_free = np.flatnonzero(np.asarray(free).reshape(-1))
+    index = np.concatenate([rng.choice(flat_free, 11, replace=False), flat_free[:1]])
+    G = rng.normal(size=(index.size, 3))
+    H = G @ np.diag([4.0, -2.0, 1.5]) @ G.T  # rank 3 of 12, two signs
+    K = np.asarray(blocks.as_dense())
+    np.add.at(K, (index[:, None], index[None, :]), H)
+    sel = np.asarray(free).reshape(-1)
+    w = np.linalg.eigvalsh(K[np.ix_(sel, sel)])
+    count = jax.jit(coupled_count_below)
+    mids = 0.5 * (w[1:] + w[:-1])
+    for sigma in np.concatenate([[w[0] - 1.0, 0.0], mids[::4], [w[-1] + 1.0]]):
+        # (away from the eigenvalues of K and of T: gaps >> the round-off ~1e-13 of both)
+        assert int(count(blocks, free, jnp.asarray(index), jnp.asarray(H), sigma)) == int(np.sum(w < sigma))
+    # the coupling changed the inertia somewhere (the test can tell them apart)
+    wT = np.linalg.eigvalsh(np.asarray(blocks.as_dense())[np.ix_(sel, sel)])
+    assert any(np.sum(w < t) != np.sum(wT < t) for t in mids)
 
 
 def test_lowest_eigenpairs_equal_the_dense_ones_with_a_double_eigenvalue():
