@@ -90,7 +90,7 @@ nav:
       - Dynamics and choosing an integrator: guides/dynamics.md
       - Gradients and fitting: guides/gradients.md
       - Sweeps on many devices and hosts: guides/sweeps.md
-      - Contact and several rods: guides/contact.md
+      - Contact, several rods and joints: guides/contact.md
       - Problem files: guides/problem_files.md
       - 3-D rods and export to ParaView: guides/export.md
       - cosseratbench: guides/cosseratbench.md
