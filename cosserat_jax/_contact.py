@@ -68,7 +68,8 @@ STANDARD_GRAVITY = 9.80665  # m/s^2, the load scale of the default barrier stiff
 ADVANCE_ITERATIONS = 100
 STALL = 1e-3
 # above this many elements the "auto" broad phase sweeps and prunes instead of taking all
-# pairs (benchmarks/bench_contact.py: the pairs' step cost of the two is alike at ~2 x 64)
+# pairs (benchmarks/bench_contact.py: the two steps cost alike at 2 x 16 elements, the
+# sweep's is 1.5x faster at 2 x 64 and 3.4x at 2 x 256)
 ALL_PAIRS_LIMIT = 128
 BROAD_PHASES = ("auto", "all", "sweep")
 # a swept candidate list that overflows is rebuilt for half the step, at most this often

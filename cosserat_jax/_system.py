@@ -18,7 +18,7 @@ other's, a *welded* one its section directors too (`Boundary.tied`); the followe
 components are no unknowns, so the equilibrium satisfies the joint exactly and its forces
 are the Lagrange multipliers' without any being introduced.  A joint couples nodes that are
 not neighbours in the joined chain, so a problem with joints takes the dense tangent
-(`requires_dense_tangent`): statics, stability and the implicit gradients; continuation,
+(`requires_dense_tangent`): statics, stability, continuation and the implicit gradients;
 vibration and dynamics refuse joints for now.
 """
 

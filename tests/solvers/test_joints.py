@@ -34,6 +34,11 @@ def test_a_welded_chain_is_one_rod():
     # the clamp's reaction balances the load on the other rod
     react = np.asarray(cj.section_forces(system.rod, sol.X)["force"])[0]
     np.testing.assert_allclose(react, force, rtol=1e-8, atol=1e-10 * EI)
+    # continuation in the load takes the joint too (the dense corrector): it ends on the
+    # same equilibrium, to the corrector's and Newton's tolerances
+    path = cj.continue_load(system.rod, system.boundary, lam_stop=1.0)
+    assert path.completed
+    np.testing.assert_allclose(path.X[-1], np.asarray(sol.X), atol=1e-8)
 
 
 def test_a_pinned_hinge_carries_half_a_midspan_load_and_no_moment():
