@@ -103,6 +103,8 @@ BAD = [  # (change to the plane file, the key path the one-line message must nam
     ({"contact": {"self": "yes"}}, "contact.self"),
     ({"contact": {"friction": -0.1}}, "contact.friction"),
     ({"contact": {"eps_d": 0.0}}, "contact.eps_d"),
+    ({"contact": {"broad_phase": "grid"}}, "contact.broad_phase"),
+    ({"contact": {"neighbours": 0}}, "contact.neighbours"),
     ({"obstacles": [{"kind": "plane", "point": [-0.055, 0, 0], "normal": [1, 0, 0], "friction": -1}]},
      "obstacles[0].friction"),
     ({"obstacles": [{"kind": "cone"}]}, "obstacles[0].kind"),
@@ -143,6 +145,9 @@ def test_bad_several_rod_files_name_the_key():
                       ({"rods": [rod, rod], "joints": [{"kind": "pinned", "a": [0, "start"], "b": [1, "start"]}]},
                        "joints: a joint ties rod 0 start, rod 1 start"),
                       ({"rods": [rod, rod]}, "contact: elements"),  # the same place: interpenetrating
+                      # a sweep window of one cannot hold the start (checked before the gaps)
+                      ({"rods": [rod, rod], "contact": {"broad_phase": "sweep", "neighbours": 1}},
+                       "contact.neighbours: contact neighbours=1 is too few"),
                       ({"rods": []}, "rods")):
         with pytest.raises(ProblemFileError, match=key.replace("[", r"\[").replace("]", r"\]")):
             parse_problem(spec)
