@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from .._misc.validate import check_positive
 
 
-CHECK_METHODS = ("auto", "dense", "structured")
+CHECK_METHODS = ("auto", "dense", "structured", "coupled")
 
 
 class TangentCheck(eqx.Module):
@@ -26,8 +26,11 @@ class TangentCheck(eqx.Module):
             modes stay at round-off (`SINGULAR_TOL_N`).
         method: ``"dense"`` (``eigh`` of the dense tangent, O(n^3)), ``"structured"`` (the
             inertia and lowest eigenpairs of the block-tridiagonal tangent, O(N):
-            `lowest_eigenpairs`), or ``"auto"``: dense up to `EIGEN_THRESHOLD` free
-            unknowns, structured above.
+            `lowest_eigenpairs`), ``"coupled"`` (element-pair contact: the inertia of the
+            block tridiagonal plus the pairs' coupling by Haynsworth, `coupled_count_below`,
+            O(N); no eigenpairs: `min_eigenvalues` NaN), or ``"auto"``: dense up to
+            `EIGEN_THRESHOLD` free unknowns, structured above; with element-pair contact
+            dense up to `COUPLED_THRESHOLD`, coupled above.
     """
 
     singular_tol: float = 1e-11

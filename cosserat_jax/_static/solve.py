@@ -39,7 +39,7 @@ from .._solution import RESULTS, StaticSolution
 from .._solver.block_tridiagonal import BlockTridiagonal, negative_parity
 from .._solver.load_stepping import DirectSolve, LoadStepping, StepSettings, step_load
 from .._solver.newton import BlockNewton, DenseNewton, newton_answer
-from .._solver.spectrum import block_ldl, lowest_eigenpairs
+from .._solver.spectrum import block_ldl, coupled_count_below, gershgorin_bound, lowest_eigenpairs
 from .._solver.tangent_check import TangentCheck, tangent_eigen_check
 from .hessian import (coupled_dense_tangent, masked_pair_coupling, masked_probe_blocks, masked_tangent_blocks,
                       requires_dense_tangent)
@@ -64,6 +64,10 @@ SINGULAR_TOL_N = 64
 # O(n^3) cost stays below that of the solve it checks); above, it is the O(N) spectrum of
 # the block-tridiagonal tangent (`_solver.spectrum`).
 EIGEN_THRESHOLD = 200
+# Free unknowns up to which the check of a problem with element-pair contact is dense (a
+# dense eigh of 2000 unknowns is ~1 s here); above, the inertia by Haynsworth on the block
+# tridiagonal plus the pairs' coupling (`coupled_count_below`, O(N), no eigenpairs)
+COUPLED_THRESHOLD = 2000
 
 
 def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tangent: str = "dense"):
@@ -184,16 +188,23 @@ class SolveSettings(eqx.Module):
         return cls(stepping.settings(), jnp.asarray(check is not None), jnp.asarray(tol, jnp.float64))
 
 
-def check_method(check: TangentCheck | None, n_free: int, dense_only: bool = False) -> str:
-    """``"dense"`` or ``"structured"``: how `check` analyses the tangent of `n_free` free
-    unknowns (``"auto"``: dense up to `EIGEN_THRESHOLD`, and always with `dense_only`: a
-    tangent that is not block tridiagonal, `requires_dense_tangent`)."""
+def check_method(check: TangentCheck | None, n_free: int, dense_only: bool = False, pairs: bool = False) -> str:
+    """``"dense"``, ``"structured"`` or ``"coupled"``: how `check` analyses the tangent of
+    `n_free` free unknowns (``"auto"``: dense up to `EIGEN_THRESHOLD`, and with `dense_only`
+    -- a tangent that is not block tridiagonal, `requires_dense_tangent` -- dense, except
+    that element-pair contact alone (`pairs`) takes the coupled inertia above
+    `COUPLED_THRESHOLD`)."""
     method = "auto" if check is None else check.method
     if method == "auto":
+        if pairs and n_free > COUPLED_THRESHOLD:
+            return "coupled"
         return "dense" if n_free <= EIGEN_THRESHOLD or dense_only else "structured"
     if dense_only and method == "structured":
         raise ValueError("TangentCheck(method='structured') needs a block-tridiagonal tangent, and self-contact "
                          "couples distant nodes: use method='dense' or 'auto'")
+    if method == "coupled" and not pairs:
+        raise ValueError("TangentCheck(method='coupled') is for element-pair contact (self-contact or contact "
+                         "between rods) without joints: use 'dense', 'structured' or 'auto'")
     return method
 
 
@@ -209,7 +220,9 @@ def solve_arguments(rod: Rod, boundary: Boundary, solver, X0=None, scales: Scale
     free = jnp.asarray(~boundary.fixed.reshape(-1))
     b_all = boundary.all_free()
     return (b_all, free, X0, scales, _full_space_solver(solver, b_all), stepping.max_newton,
-            SolveSettings.build(stepping, check), check_method(check, boundary.n_free, requires_dense_tangent(boundary)))
+            SolveSettings.build(stepping, check),
+            check_method(check, boundary.n_free, requires_dense_tangent(boundary),
+                         pairs=boundary.contact is not None and boundary.contact.pairs and not boundary.ties))
 
 
 @eqx.filter_jit
@@ -349,8 +362,24 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         nan = jnp.full((n_modes,) + boundary.start.shape, jnp.nan)
         return u, jnp.array(False), jnp.array(jnp.nan), jnp.full((n_modes,), jnp.nan), nan, jnp.array(-1)
 
+    def checked_coupled(u):
+        # element-pair contact above COUPLED_THRESHOLD: the inertia of the blocks plus the
+        # pairs' coupling by Haynsworth (O(N)); eigenvalues in [-tol, tol) count as zero.
+        # No eigenpairs (NaN); BlockNewton's answer is already its last step.
+        blocks = solver.blocks(u, args_c)
+        index, H = solver.coupling(u, args_c)
+        free_nb = free_c.reshape(boundary_c.start.shape[0], 9)
+        scale = gershgorin_bound(blocks, free_nb)
+        tol = singular_tol * scale
+        negative = coupled_count_below(blocks, free_nb, index, H, -tol)
+        zero = coupled_count_below(blocks, free_nb, index, H, tol) > negative
+        nan = jnp.full((n_modes,) + boundary.start.shape, jnp.nan)
+        return u, zero, scale, jnp.full((n_modes,), jnp.nan), nan, negative
+
     # traced: a check is one program with the unchecked solve (the eigen-analysis compiles once)
-    check_fn = checked_structured if check_method == "structured" else checked
+    if check_method == "coupled" and not (keeps_blocks and solver.coupling is not None):
+        check_method = "dense"  # a dense or user-given solver: its tangent is checked densely
+    check_fn = {"structured": checked_structured, "coupled": checked_coupled}.get(check_method, checked)
     u, singular, scale, min_eigs, modes, negative = jax.lax.cond(settings.check, check_fn, unchecked, u)
 
     # The state reached carries the implicit-function derivative: nothing of the load

@@ -14,7 +14,9 @@ from scipy.optimize import fsolve
 
 import cosserat_jax as cj
 from cosserat_jax._contact import contact_gaps
-from cosserat_jax._static.hessian import masked_probe_blocks, masked_tangent_blocks
+from cosserat_jax._solver.spectrum import coupled_count_below
+from cosserat_jax._static.hessian import (coupled_dense_tangent, masked_pair_coupling, masked_probe_blocks,
+                                          masked_tangent_blocks)
 from cosserat_jax._static.scaling import masked_residual, masked_state, masked_unknowns
 from cosserat_jax._static.solve import choose_solver, default_solver, solve_arguments
 
@@ -191,6 +193,35 @@ def test_the_swept_broad_phase_finds_the_all_pairs_equilibrium():
     assert bool(cj.neighbour_overflow(rod, narrow, rod.reference.nodes))
     with pytest.raises(ValueError, match="neighbours=8 is too few for the start state"):
         cj.solve_equilibrium(rod, b.with_contact(narrow))
+
+
+def test_the_coupled_inertia_of_a_contact_tangent_is_the_dense_one():
+    rod, b, contact, _ = _pressed_hairpin()
+    ref = cj.solve_equilibrium(rod, b)
+    # the tangent at the equilibrium in contact: its blocks and the pairs' coupling
+    b_all, free, _, scales, *_ = solve_arguments(rod, b, choose_solver(b, None, "hessian"))
+    args = (rod, b_all, jnp.asarray(1.0), scales, free)
+    u = masked_unknowns(b_all, scales, ref.X, 1.0)
+    blocks = masked_tangent_blocks(u, args)
+    index, Hc = masked_pair_coupling(u, args)
+    assert float(jnp.max(jnp.abs(Hc))) > 0  # the pressed pairs couple
+    K = np.asarray(coupled_dense_tangent(blocks, index, Hc))
+    sel = np.asarray(free)
+    w = np.linalg.eigvalsh(K[np.ix_(sel, sel)])
+    free_nb = free.reshape(-1, 9)
+    count = jax.jit(coupled_count_below)
+    # Sylvester counts at zero and at shifts between eigenvalues (the two legs' modes come
+    # in near-equal pairs: only gaps >> the round-off of the elimination, 1e-9 of the scale)
+    gaps = np.flatnonzero(np.diff(w) > 1e-9 * np.max(np.abs(w)))[:40:5]
+    assert len(gaps) >= 6
+    for sigma in [0.0] + list(0.5 * (w[gaps] + w[gaps + 1])):
+        assert int(count(blocks, free_nb, index, Hc, sigma)) == int(np.sum(w < sigma))
+    # the solve's check by it: the count of the dense check, no eigenpairs
+    sol = cj.solve_equilibrium(rod, b, check=cj.TangentCheck(method="coupled"))
+    assert bool(sol.converged) and int(sol.negative_eigenvalues) == int(ref.negative_eigenvalues) == 0
+    assert np.all(np.isnan(np.asarray(sol.min_eigenvalues)))
+    with pytest.raises(ValueError, match="method='coupled'. is for element-pair contact"):
+        cj.solve_equilibrium(rod, b.with_contact(None), check=cj.TangentCheck(method="coupled"))
 
 
 def test_obstacle_hessian_blocks_equal_the_probes_in_contact():
