@@ -501,6 +501,17 @@ def _parse_system(spec: dict, base) -> Problem:
     return Problem(rod=system.rod, boundary=system.boundary, load_steps=steps, spec=spec, rods=system.nodes)
 
 
+def _stable(sol):
+    """Whether a solution is stable: its lowest eigenvalue positive, or, where the check
+    counted without eigenpairs (`TangentCheck(method="coupled")`), no negative eigenvalue;
+    None where it was not checked."""
+    w = float(np.asarray(sol.min_eigenvalues)[0])
+    if np.isfinite(w):
+        return w > 0
+    negative = int(sol.negative_eigenvalues)
+    return negative == 0 if negative >= 0 and not bool(np.isnan(float(sol.tangent_scale))) else None
+
+
 def _joints(items, n_rods: int) -> list:
     """The file's ``joints``: ``{"kind", "a": [rod, end], "b": [rod, end]}`` -> `Joint`."""
     if not isinstance(items, list):
@@ -660,8 +671,7 @@ def solve_problem(problem: Problem) -> tuple[StaticSolution, dict]:
         "centerline": X[:, 0].tolist(),
         "reason": sol.reason,
         "residual": float(sol.residual),
-        "stable": bool(np.asarray(sol.min_eigenvalues)[0] > 0)
-        if np.isfinite(np.asarray(sol.min_eigenvalues)[0]) else None,
+        "stable": _stable(sol),
         "negative_eigenvalues": int(sol.negative_eigenvalues) if int(sol.negative_eigenvalues) >= 0 else None,
         "reactions": end_reactions(problem.rod, problem.boundary, X, 1.0),
         "section_forces": section_forces(problem.rod, X, problem.boundary.body_force),
