@@ -125,3 +125,34 @@ def test_joints_refuse_what_they_cannot_do():
         cj.simulate(system.rod, system.boundary, t1=1e-3)
     with pytest.raises(ValueError, match="natural_frequencies does not take joints yet"):
         cj.natural_frequencies(system.rod, system.boundary, system.rod.reference.nodes)
+
+
+def test_a_ring_welded_end_to_start_pinched_converges_to_the_closed_form():
+    # a full circle joined to itself, held at node 0 and pulled at the opposite point by
+    # P (in its plane): the linear ring's diametral stretch is P R^3 / EI (pi/4 - 2/pi)
+    R, P_rel = 1.0, 1e-4
+
+    def stretch(n):
+        ref = cj.arc_rod(n, R, 2 * np.pi, H, H)
+        rod = cj.make_rod(ref, k=0.1)
+        EI = float(cj.bending_stiffness(rod))
+        b = cj.Boundary.free(ref).load(n // 2, "d0", [P_rel * EI / R**2, 0, 0]).fix(0, "d0").fix(0, "d1", "y")
+        for i in range(1, n):
+            b = b.fix(i, "d0", "z")
+        ring = cj.join_rods([rod], [b], joints=[cj.Joint("welded", (0, "end"), (0, "start"))])
+        sol = cj.solve_equilibrium(ring.rod, ring.boundary)
+        assert bool(sol.converged) and int(sol.negative_eigenvalues) == 0
+        X = np.asarray(sol.X)
+        # closed: one section (to the round-off 2e-16 of the reference circle's closure,
+        # which the weld's map carries)
+        np.testing.assert_allclose(X[-1], X[0], atol=1e-14)
+        return X[n // 2, 0, 0] - 2 * R
+
+    exact = P_rel * R * (np.pi / 4 - 2 / np.pi)
+    d16, d32 = stretch(16), stretch(32)
+    # second order in the element length (chords of the circle): the error falls ~4x
+    ratio = (exact - d16) / (exact - d32)
+    assert 3.5 < ratio < 4.7
+    # Richardson's extrapolation removes the h^2 term: the rest (the next order, ~ the
+    # square of the 13 % error at N = 16, and shear and extension ~ (H/R)^2) measured 0.3 %
+    assert (d32 + (d32 - d16) / 3) == pytest.approx(exact, rel=1e-2)
