@@ -161,53 +161,42 @@ def test_sweep_and_prune_finds_every_overlapping_pair_or_says_it_overflowed():
     assert found(out) == {(a, b) for a, b in brute(c, r) if not (skip[a] or skip[b])}
 
 
+def _advancement_keeps_the_gaps(rod, contact, checked, moves, min_cut):
+    """`feasible_fraction` under `checked` on `moves` large random moves (up to 10x the
+    gaps, some folding the rod onto itself) from the straight rod: every fraction in
+    (0, 1], every state along it with a positive gap of all pairs and obstacles (the
+    oracle, `contact`), more than `min_cut` moves cut, and a move away taken whole."""
+    x0 = rod.reference.nodes[:, 0]
+    frac = jax.jit(lambda a, b: feasible_fraction(rod, checked, a, b))
+    min_gap = jax.jit(lambda x: jnp.min(jnp.concatenate(
+        [g for g, _ in contact_gaps(rod, contact, x, exact=True).obstacle]
+        + [contact_gaps(rod, contact, x, exact=True).pairs[0]])))
+    rng = np.random.default_rng(2)
+    cut = 0
+    for k in range(moves):
+        dx = jnp.asarray(rng.normal(scale=0.05 * (1 + k % 4), size=x0.shape))
+        a = float(frac(x0, x0 + dx))
+        assert 0 < a <= 1
+        cut += a < 1
+        for t in np.linspace(0, a, 41):
+            assert float(min_gap(x0 + t * dx)) > 0
+    assert cut > min_cut
+    away = jnp.zeros_like(x0).at[:, 0].set(0.001)
+    assert float(frac(x0, x0 + away)) == 1.0
+
+
 def test_swept_advancement_keeps_every_gap_of_all_pairs_positive():
     rod, contact = _near_rod()
     # a window of 4 per element: large moves overflow it and are halved until they fit
     sweep = dataclasses.replace(contact, broad_phase="sweep", neighbours=4)
-    x0 = rod.reference.nodes[:, 0]
-    frac = jax.jit(lambda a, b: feasible_fraction(rod, sweep, a, b))
-    # the oracle: every pair (all pairs)
-    min_gap = jax.jit(lambda x: jnp.min(jnp.concatenate(
-        [g for g, _ in contact_gaps(rod, contact, x, exact=True).obstacle]
-        + [contact_gaps(rod, contact, x, exact=True).pairs[0]])))
-    rng = np.random.default_rng(2)
-    cut = 0
-    for k in range(30):
-        dx = jnp.asarray(rng.normal(scale=0.05 * (1 + k % 4), size=x0.shape))
-        a = float(frac(x0, x0 + dx))
-        assert 0 < a <= 1
-        cut += a < 1
-        for t in np.linspace(0, a, 41):
-            assert float(min_gap(x0 + t * dx)) > 0
-    assert cut > 15
-    away = jnp.zeros_like(x0).at[:, 0].set(0.001)
-    assert float(frac(x0, x0 + away)) == 1.0
+    _advancement_keeps_the_gaps(rod, contact, sweep, moves=30, min_cut=15)
 
 
 def test_conservative_advancement_never_crosses_a_gap():
     rod, contact = _near_rod()
-    x0 = rod.reference.nodes[:, 0]
-    gaps0 = contact_gaps(rod, contact, x0, exact=True)
+    gaps0 = contact_gaps(rod, contact, rod.reference.nodes[:, 0], exact=True)
     assert min(float(jnp.min(g)) for g, _ in gaps0.obstacle) > 0
-    rng = np.random.default_rng(2)
-    frac = jax.jit(lambda a, b: feasible_fraction(rod, contact, a, b))
-    min_gap = jax.jit(lambda x: jnp.min(jnp.concatenate(
-        [g for g, _ in contact_gaps(rod, contact, x, exact=True).obstacle]
-        + [contact_gaps(rod, contact, x, exact=True).pairs[0]])))
-    cut = 0
-    for k in range(40):
-        # large random moves (up to 10x the gaps), some folding the rod onto itself
-        dx = jnp.asarray(rng.normal(scale=0.05 * (1 + k % 4), size=x0.shape))
-        a = float(frac(x0, x0 + dx))
-        assert 0 < a <= 1
-        cut += a < 1
-        for t in np.linspace(0, a, 41):
-            assert float(min_gap(x0 + t * dx)) > 0
-    assert cut > 20  # most of the moves were cut
-    # a move away from everything is taken whole
-    away = jnp.zeros_like(x0).at[:, 0].set(0.001)
-    assert float(frac(x0, x0 + away)) == 1.0
+    _advancement_keeps_the_gaps(rod, contact, contact, moves=40, min_cut=20)  # most moves cut
 
 
 def test_contact_inputs_are_checked():
