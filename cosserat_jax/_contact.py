@@ -790,12 +790,14 @@ def feasible_fraction(rod: Rod, contact: Contact | None, x0: Float[Array, "nodes
     real = ~rod.reference.elements.inert
     pair_index, part = None, jnp.ones(())
     if contact.sweeps(rod):
-        def overflows(c):
-            return _swept_candidates(rod, contact, x0, x0 + c[0] * dx)[1] & (c[1] < SWEEP_HALVINGS)
+        def halve(c):
+            part, k, _, _ = c
+            return (0.5 * part, k + 1) + _swept_candidates(rod, contact, x0, x0 + 0.5 * part * dx)
 
-        part, _ = jax.lax.while_loop(overflows, lambda c: (0.5 * c[0], c[1] + 1),
-                                     (jnp.ones(()), jnp.zeros((), jnp.int32)))
-        candidates, overflow = _swept_candidates(rod, contact, x0, x0 + part * dx)
+        # the candidates of the part of the move that fits, carried out of the loop
+        part, _, candidates, overflow = jax.lax.while_loop(
+            lambda c: c[3] & (c[1] < SWEEP_HALVINGS), halve,
+            (jnp.ones(()), jnp.zeros((), jnp.int32)) + _swept_candidates(rod, contact, x0, x1))
         part = jnp.where(overflow, 0.0, part)
         dx = part * dx
         pair_index = _contact_pairs(rod, contact, candidates=candidates)

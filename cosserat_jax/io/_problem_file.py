@@ -508,8 +508,8 @@ def _stable(sol):
     w = float(np.asarray(sol.min_eigenvalues)[0])
     if np.isfinite(w):
         return w > 0
-    negative = int(sol.negative_eigenvalues)
-    return negative == 0 if negative >= 0 and not bool(np.isnan(float(sol.tangent_scale))) else None
+    negative = int(sol.negative_eigenvalues)  # -1 where unchecked
+    return negative == 0 if negative >= 0 else None
 
 
 def _joints(items, n_rods: int) -> list:
