@@ -49,6 +49,7 @@ from ._model.material import (
     INCOMPRESSIBLE_BULK_RATIO as INCOMPRESSIBLE_BULK_RATIO,
     AbstractMaterial as AbstractMaterial,
     AbstractShearPoissonMaterial as AbstractShearPoissonMaterial,
+    ElementMaterials as ElementMaterials,
     MooneyRivlin as MooneyRivlin,
     NeoHookean as NeoHookean,
     StVenantKirchhoff as StVenantKirchhoff,

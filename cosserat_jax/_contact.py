@@ -204,7 +204,8 @@ class Contact(eqx.Module):
             (static; `pair_hessians`).
         d_hat: the barrier's activation distance [m] (default ``r / 10``).
         stiffness: the barrier's ``kappa`` [N/m^2] (default ``max(E I / L^3, rho A g0) / d_hat``).
-        radius: the tube radius ``r`` [m] (default `contact_radius` of the section).
+        radius: the tube radius ``r`` of every element [m] (default: each element's own,
+            `ElementReference.radius`, the `contact_radius` of its rod's section).
         exclude: self-contact leaves out pairs closer than this in reference arclength
             between their nearest ends [m] (default ``4 r``).
         friction: Coulomb coefficient ``mu >= 0`` between elements (self-contact and
@@ -301,23 +302,33 @@ class Contact(eqx.Module):
         L = float(np.min(Le))
         return max(32, 2 * math.ceil(2.0 * (0.5 * L + float(r) + 0.5 * float(d_hat)) / L) + 8)
 
+    def radii(self, rod: Rod) -> Float[Array, " elements"]:
+        """The tube radius of every element (N,) [m]: `radius`, or each element's own."""
+        el = rod.reference.elements
+        return el.radius if self.radius is None else jnp.broadcast_to(jnp.asarray(self.radius), el.radius.shape)
+
     def settings(self, rod: Rod):
-        """``(r, d_hat, kappa, exclude)`` for `rod` (the defaults filled in)."""
-        r = contact_radius(rod.reference.section) if self.radius is None else jnp.asarray(self.radius)
+        """``(r, d_hat, kappa, exclude)`` for `rod` (the defaults filled in), ``r`` the
+        largest tube radius (that of every element for one rod)."""
+        r = jnp.asarray(self.radius) if self.radius is not None else jnp.max(rod.reference.elements.radius)
         d_hat = 0.1 * r if self.d_hat is None else jnp.asarray(self.d_hat)
         if self.stiffness is None:
-            sec = rod.reference.section
             L = jnp.sum(jnp.where(rod.reference.elements.inert, 0.0, rod.reference.elements.length))
-            # the larger of the bending scale and the weight per length under standard
-            # gravity: a rope (E I / L^3 ~ 1e-4 of its weight) then still rests on a
-            # barrier of a sensible stiffness
-            load = jnp.maximum(rod.material.young * jnp.minimum(sec.I1, sec.I2) / L**3,
-                               rod.density * sec.area * STANDARD_GRAVITY)
-            kappa = load / d_hat
+            kappa = default_stiffness(rod.material.young, rod.reference.section, rod.density, L) / d_hat
         else:
             kappa = jnp.asarray(self.stiffness)
         exclude = 4.0 * r if self.exclude is None else jnp.asarray(self.exclude)
         return r, d_hat, kappa, exclude
+
+
+def default_stiffness(young, section, density, length):
+    """The line load [N/m] the default barrier balances at ``g ~ d_hat / 2`` (module
+    docstring): the larger of the bending scale ``E I / L^3`` (``I`` the smaller second
+    moment) and the weight per length under standard gravity -- a rope (``E I / L^3 ~
+    1e-4`` of its weight) then still rests on a barrier of a sensible stiffness.  With
+    several materials (`ElementMaterials`) or densities, the largest."""
+    return jnp.maximum(jnp.max(young) * jnp.minimum(section.I1, section.I2) / length**3,
+                       jnp.max(density) * section.area * STANDARD_GRAVITY)
 
 
 def _weights(rod: Rod):
@@ -375,7 +386,8 @@ def _element_spheres(rod: Rod, contact: Contact, x, x_to=None, pad=0.0):
     """Per element a sphere ``(centres (N, 3), radii (N,))`` around its segment at ``x``
     (and all along the straight move to ``x_to``), padded by ``r + d_hat / 2 + pad``: two
     elements whose barrier is on (or comes on during the move) have overlapping spheres."""
-    r, d_hat, _, _ = contact.settings(rod)
+    d_hat = contact.settings(rod)[1]
+    r = contact.radii(rod)
 
     def spheres(y):
         return 0.5 * (y[:-1] + y[1:]), 0.5 * jnp.linalg.norm(y[1:] - y[:-1], axis=-1)
@@ -458,28 +470,31 @@ def contact_gaps(rod: Rod, contact: Contact, x: Float[Array, "nodes 3"], *, exac
 def _pair_gaps(rod: Rod, contact: Contact, x, pairs, exact: bool = False):
     """``(gaps, weights)`` of the element pairs ``(i, j, on)`` at centroids ``x``
     (`contact_gaps`: ``inf`` and 0 where not ``on``)."""
-    r = contact.settings(rod)[0]
+    r = contact.radii(rod)
     Le, _ = _weights(rod)
     i, j, on = pairs
     d = _pair_distances(x, i, j, on, segment_distance if exact else mollified_segment_distance)
-    return jnp.where(on, d - 2.0 * r, jnp.inf), jnp.where(on, 0.5 * (Le[i] + Le[j]), 0.0)
+    return jnp.where(on, d - r[i] - r[j], jnp.inf), jnp.where(on, 0.5 * (Le[i] + Le[j]), 0.0)
 
 
 def _obstacle_gaps(rod: Rod, contact: Contact) -> list:
     """Per obstacle ``(points, gap, weights)``: a plane's gap per node (``points`` 1), a
     sphere's or cylinder's per element (2: its end centroids); ``gap(p (points, 3), i)`` [m]
     of node or element ``i``, and the barrier's weights (0 for padding) [m]."""
-    r = contact.settings(rod)[0]
+    r = contact.radii(rod)
     Le, w_node = _weights(rod)
+    # a node's tube is the larger of its real elements' (the rods of a system differ)
+    r_real = jnp.where(Le > 0, r, 0.0)
+    r_node = jnp.maximum(jnp.concatenate([r_real[:1], r_real]), jnp.concatenate([r_real, r_real[-1:]]))
     out = []
     for ob in contact.obstacles:
         if isinstance(ob, Plane):
-            out.append((1, lambda p, i, ob=ob: ob.node_distances(p)[0] - r, w_node))
+            out.append((1, lambda p, i, ob=ob: ob.node_distances(p)[0] - r_node[i], w_node))
         else:
             def element(p, i, ob=ob):
                 # a padding element is a zero-length segment: a well-posed stand-in instead
                 b = jnp.where(Le[i] > 0, p[1], p[0] + jnp.array([1.0, 0.0, 0.0]))
-                return ob.segment_distance(p[0], b) - r
+                return ob.segment_distance(p[0], b) - r[i]
             out.append((2, element, Le))
     return out
 
@@ -653,7 +668,8 @@ def pair_hessians(rod: Rod, contact: Contact, X: Directors):
     pairs inside ``d_hat`` beyond the ``k`` nearest leave it (Newton then converges, more
     slowly, on the tangent without them).  With friction between elements and the swept
     broad phase, the friction terms of the lag's pairs (`FrictionLag`) add ``k`` more."""
-    r, d_hat, kappa, _ = contact.settings(rod)
+    _, d_hat, kappa, _ = contact.settings(rod)
+    r = contact.radii(rod)
     x = X[:, 0]
     eps_d = contact.smoothing(rod)[0]
 
@@ -667,16 +683,18 @@ def pair_hessians(rod: Rod, contact: Contact, X: Directors):
         i, j = jnp.asarray(i)[top], jnp.asarray(j)[top]
         nodes = jnp.stack([i, i + 1, j, j + 1], 1)
         live = g[top] < d_hat  # (g is inf for pairs not checked)
-        return top, nodes, live, jnp.where(live, w[top], 0.0), jnp.where(live[:, None, None], x[nodes], _FAR)
+        # the pair's radii as part of its weights: (w, r_i + r_j)
+        wr = jnp.stack([jnp.where(live, w[top], 0.0), r[i] + r[j]], axis=1)
+        return top, nodes, live, wr, jnp.where(live[:, None, None], x[nodes], _FAR)
 
-    def gap(p):
-        return mollified_segment_distance(p[0], p[1], p[2], p[3]) - 2.0 * r
+    def gap(p, wr):
+        return mollified_segment_distance(p[0], p[1], p[2], p[3]) - wr[1]
 
-    def barrier_term(p, wk):
-        return _weighted_barrier(gap(p), wk, kappa, d_hat)
+    def barrier_term(p, wr):
+        return _weighted_barrier(gap(p, wr), wr[0], kappa, d_hat)
 
-    def slip_term(p, wk, ck, nk, p0):
-        return _slip_energy(contact.friction, ck, nk, _normal_force(gap(p), wk, kappa, d_hat), p - p0, eps_d)
+    def slip_term(p, wr, ck, nk, p0):
+        return _slip_energy(contact.friction, ck, nk, _normal_force(gap(p, wr), wr[0], kappa, d_hat), p - p0, eps_d)
 
     def hessians(term, nodes, live, *args):
         H = jax.vmap(jax.hessian(term))(*args).reshape(nodes.shape[0], 12, 12)

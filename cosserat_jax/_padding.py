@@ -23,6 +23,7 @@ from ._boundary import Boundary
 from ._custom_types import Directors
 from ._misc.arrays import to_jax, traced
 from ._misc.buckets import padded_elements
+from ._model.material import material_axis
 from ._model.rod import Rod
 
 
@@ -59,8 +60,12 @@ def pad_rod(rod: Rod, m: int) -> Rod:
     reference = eqx.tree_at(lambda r: (r.nodes, r.elements), rod.reference,
                             (_repeat_last(rod.reference.nodes, extra), el))
     # every psi leaf has a leading element axis (PaperPsi.k, QuadraticPsi.K)
+    # so are an `ElementMaterials`' and a per-element density's (a `RodSystem` of rods of
+    # different materials)
+    material = per_element(rod.material) if material_axis(rod.material) == 0 else rod.material
+    density = _repeat_last(rod.density, extra) if jnp.ndim(rod.density) else rod.density
     return dataclasses.replace(rod, reference=reference, psi=per_element(rod.psi),
-                               inertia=_repeat_last(rod.inertia, extra))
+                               inertia=_repeat_last(rod.inertia, extra), material=material, density=density)
 
 
 def pad_boundary(boundary: Boundary, padded_reference_nodes: Directors) -> Boundary:

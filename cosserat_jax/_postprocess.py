@@ -12,9 +12,9 @@ import numpy as np
 
 from ._boundary import Boundary
 from ._contact import Contact, contact_energy, contact_gaps
-from ._model.contact import contact_radius
 from ._custom_types import Directors
 from ._model.energy import element_energy, strain_energy
+from ._model.material import material_axis
 from ._model.kinematics import element_directors, rod_kinematics
 from ._model.rod import Rod
 from ._potential import external_work
@@ -24,13 +24,13 @@ def _element_node_gradients(rod: Rod, X: Directors, g=None):
     """d(m Sigma - body-force work)/d(X_I, X_{I+1}) of every element: (N, 2, 3, 3)."""
     g = jnp.zeros(3) if g is None else g
 
-    def energy_of_pair(pair, eref, psi_e, m, y0):
+    def energy_of_pair(pair, eref, material, psi_e, m, y0):
         d = element_directors(pair, eref.length[None])[0]
-        return element_energy(d, eref, rod.material, psi_e) - m * jnp.einsum("i,ik,k->", y0, d, g)
+        return element_energy(d, eref, material, psi_e) - m * jnp.einsum("i,ik,k->", y0, d, g)
 
     pairs = jnp.stack([X[:-1], X[1:]], axis=1)
-    return jax.vmap(jax.grad(energy_of_pair))(
-        pairs, rod.reference.elements, rod.psi, rod.mass, rod.inertia[:, 0, :]
+    return jax.vmap(jax.grad(energy_of_pair), in_axes=(0, 0, material_axis(rod.material), 0, 0, 0))(
+        pairs, rod.reference.elements, rod.material, rod.psi, rod.mass, rod.inertia[:, 0, :]
     )
 
 
@@ -172,9 +172,9 @@ def self_contact(rod: Rod, X: Directors, *, thickness=None, exclude=None):
         ``(touching, gap)``: a bool and the smallest ``distance - thickness`` [m] over the
         checked pairs (negative: the surfaces overlap).
     """
-    r_section = contact_radius(rod.reference.section)
-    r = r_section if thickness is None else 0.5 * jnp.asarray(thickness)
-    ex = 4.0 * r_section if exclude is None else exclude
+    # each element's own tube (`ElementReference.radius`: the rods of a system differ)
+    r = None if thickness is None else 0.5 * jnp.asarray(thickness)
+    ex = 4.0 * jnp.max(rod.reference.elements.radius) if exclude is None else exclude
     gaps = contact_gaps(rod, Contact(self_contact=True, radius=r, exclude=ex), jnp.asarray(X)[:, 0], exact=True)
     gap = jnp.min(gaps.pairs[0]) if gaps.pairs[0].size else jnp.array(jnp.inf)
     return gap < 0, gap

@@ -9,9 +9,13 @@ contact between the rods (`Contact.between_rods`, set here) and self-contact cou
 nodes, and then the dense tangent is used (`requires_dense_tangent`).  The element pairs of
 different rods are told apart by the links (`self_pairs`).
 
-The rods of one system share the material, the density and the section (the joined rod
-has one of each: `Rod.material`, `ReferenceRod.section`); their geometry, constitutive
-constants (``k``), element counts and boundaries are their own.
+Each rod keeps its own geometry, section, material, density, constitutive constants
+(``k``), element count and boundary: the joined rod's per-element arrays carry them (the
+reference constants, `Rod.psi`, `Rod.inertia`; the contact tube `ElementReference.radius`),
+rods of different materials an `ElementMaterials` and of different densities a density per
+element.  The joined `ReferenceRod.section` is the first rod's (the joined rod's plots and
+records draw every rod with it).  The materials must be of one class (e.g. all
+`MooneyRivlin`), and the rods share one body force.
 
 Joints (`Joint`) tie rod ends by elimination: a *pinned* joint makes one end's centroid the
 other's, a *welded* one its section directors too (`Boundary.tied`); the follower's tied
@@ -30,8 +34,9 @@ import jax
 import numpy as np
 
 from ._boundary import Boundary
-from ._contact import Contact
+from ._contact import Contact, default_stiffness
 from ._misc.arrays import to_jax
+from ._model.material import ElementMaterials, material_axis
 from ._model.rod import Rod
 
 
@@ -89,13 +94,31 @@ class RodSystem(eqx.Module):
         return [X[a:b] for a, b in self.nodes]
 
 
-def _same(name, values):
+def _equal(values) -> bool:
+    """Whether the pytrees `values` are all alike (structure and leaves)."""
     first = jax.tree_util.tree_leaves(values[0])
-    for k, v in enumerate(values[1:], 1):
-        leaves = jax.tree_util.tree_leaves(v)
-        if (jax.tree_util.tree_structure(v) != jax.tree_util.tree_structure(values[0])
-                or not all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(first, leaves))):
+    return all(jax.tree_util.tree_structure(v) == jax.tree_util.tree_structure(values[0])
+               and all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(first, jax.tree_util.tree_leaves(v)))
+               for v in values[1:])
+
+
+def _same(name, values):
+    for k in range(1, len(values)):
+        if not _equal([values[0], values[k]]):
             raise ValueError(f"the rods of a system share one {name}; rod {k}'s differs from rod 0's")
+
+
+def _system_stiffness(rods, joined: Rod, contact: Contact):
+    """The barrier stiffness of a system whose rods differ in section, material or
+    density: the largest of the rods' defaults (`default_stiffness`, with the system's
+    ``d_hat`` and length); `contact`'s own, or None (the default of the joined rod), else."""
+    if contact.stiffness is not None or _equal([(r.reference.section, r.material, r.density) for r in rods]):
+        return contact.stiffness
+    _, d_hat, _, _ = dataclasses.replace(contact, stiffness=1.0).settings(joined)
+    el = joined.reference.elements
+    L = np.sum(np.where(np.asarray(el.inert), 0.0, np.asarray(el.length)))
+    load = max(float(default_stiffness(r.material.young, r.reference.section, r.density, L)) for r in rods)
+    return to_jax(np.asarray(load / float(d_hat)))
 
 
 def _concat(arrays):
@@ -106,8 +129,7 @@ def join_rods(rods, boundaries, contact: Contact | None = None, joints=()) -> Ro
     """Join rods and their boundaries into one `RodSystem`.
 
     Arguments:
-        rods: a sequence of `Rod` (concrete, not traced; one material, density and
-            section).
+        rods: a sequence of `Rod` (concrete, not traced; materials of one class).
         boundaries: one `Boundary` per rod (its ends, loads; one body force for all).
         contact: obstacles and contact settings for the system (`Contact`); the rods
             repel each other (``between_rods``) and, with ``self_contact``, themselves.
@@ -129,9 +151,10 @@ def join_rods(rods, boundaries, contact: Contact | None = None, joints=()) -> Ro
         b.check(rod.reference)
         if b.contact is not None:
             raise ValueError(f"boundaries[{k}] has its own contact: give the system's as contact=")
-    _same("material", [r.material for r in rods])
-    _same("density", [r.density for r in rods])
-    _same("section", [r.reference.section for r in rods])
+    for k, r in enumerate(rods):
+        if material_axis(r.material) is not None or np.ndim(r.density):
+            raise ValueError(f"rods[{k}] has a material or density per element (a joined system's rod?): "
+                             "join the rods it was made of instead")
     _same("body force (gravity)", [b.body_force for b in boundaries])
     joints = tuple(joints)
     for k, joint in enumerate(joints):
@@ -167,8 +190,14 @@ def join_rods(rods, boundaries, contact: Contact | None = None, joints=()) -> Ro
     elements = dataclasses.replace(el0, **values)
     reference = eqx.tree_at(lambda r: (r.nodes, r.elements), rods[0].reference,
                             (_concat([r.reference.nodes for r in rods]), elements))
+    # the link before rod k takes rod k-1's material and density (it is inert)
+    counts = [r.n_elements + (k < len(rods) - 1) for k, r in enumerate(rods)]
+    material = rods[0].material if _equal([r.material for r in rods]) else \
+        ElementMaterials.of([r.material for r in rods], counts)
+    density = rods[0].density if _equal([r.density for r in rods]) else \
+        to_jax(np.repeat([float(r.density) for r in rods], counts))
     rod = dataclasses.replace(rods[0], reference=reference, psi=_joined_psi(rods, with_links),
-                              inertia=with_links(lambda r: r.inertia))
+                              inertia=with_links(lambda r: r.inertia), material=material, density=density)
     b0 = boundaries[0]
     mask = sum((tuple(b.mask) for b in boundaries), ())
     joined = dataclasses.replace(
@@ -181,7 +210,8 @@ def join_rods(rods, boundaries, contact: Contact | None = None, joints=()) -> Ro
     nodes = tuple((int(a), int(b)) for a, b in itertools.pairwise(ends))
     joined, pinned = _with_joints(joined, np.asarray(reference.nodes), nodes, joints)
     if contact is not None:
-        contact = dataclasses.replace(contact, between_rods=len(rods) > 1, joined=pinned)
+        contact = dataclasses.replace(contact, between_rods=len(rods) > 1, joined=pinned,
+                                      stiffness=_system_stiffness(rods, rod, contact))
     return RodSystem(rod=rod, boundary=joined.with_contact(contact), nodes=nodes)
 
 

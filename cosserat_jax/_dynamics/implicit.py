@@ -55,6 +55,7 @@ from .._mass import local_mass_blocks, mass_operator
 from .._misc.linalg import det3
 from .._misc.validate import check_positive
 from .._model.energy import element_energy
+from .._model.material import material_axis
 from .._model.kinematics import element_directors
 from .._model.rod import Rod
 from .._solver.block_tridiagonal import BLOCK, BlockTridiagonal, TangentBlocks, default_probe_batch, tangent_blocks
@@ -618,7 +619,8 @@ def discrete_gradient(rod: Rod, Xa: Directors, Xb: Directors) -> Directors:
     as ``Xb -> Xa``.  NaN where an element has ``J <= 0`` at either state."""
     el = rod.reference.elements
     da, db = element_directors(Xa, el.length), element_directors(Xb, el.length)
-    t = jax.vmap(_element_discrete_couples, in_axes=(0, 0, 0, None, 0))(da, db, el, rod.material, rod.psi)
+    t = jax.vmap(_element_discrete_couples, in_axes=(0, 0, 0, material_axis(rod.material), 0))(
+        da, db, el, rod.material, rod.psi)
     _, pullback = jax.vjp(lambda Y: element_directors(Y, el.length), Xa)
     return pullback(t)[0]
 

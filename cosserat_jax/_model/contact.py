@@ -19,6 +19,8 @@ weight is IPC's mollifier ``m(x) = 2 x/eps - x^2/eps^2`` (x < eps, else 1) of
 import jax
 import jax.numpy as jnp
 
+from .._misc.arrays import as_float, namespace
+
 # sin^2 of the angle below which two segments count as nearly parallel (angle < 1e-4 rad):
 # inside, the mollified and the exact distance differ by at most ~ angle x segment length
 PARALLEL_EPS = 1e-8
@@ -129,7 +131,8 @@ def contact_radius(section) -> jax.Array:
     overlap by at most ``(sqrt(2) - 1) max(H, W)/2``; give `Contact`'s ``radius`` (e.g. the
     circumscribed ``sqrt(H^2 + W^2)/2``) for a strictly conservative tube.
     """
-    return 0.5 * jnp.maximum(jnp.asarray(section.height), jnp.asarray(section.width))
+    xp = namespace(section.height, section.width)  # NumPy for a concrete section: no compilation
+    return 0.5 * xp.maximum(as_float(xp, section.height), as_float(xp, section.width))
 
 
 def segment_closest_parameters(p0, p1, q0, q1):

@@ -14,6 +14,7 @@ from jaxtyping import Array, Float
 
 from .._custom_types import Directors
 from .kinematics import element_directors, element_kinematics
+from .material import material_axis
 from .rod import Rod
 
 
@@ -38,7 +39,7 @@ def element_energy(d: Float[Array, "6 3"], eref, material, psi_e) -> Float[Array
 def element_energies(rod: Rod, X: Directors) -> Float[Array, " elements"]:
     """Strain energy of every element (N,) [J]."""
     d = element_directors(X, rod.reference.elements.length)
-    return jax.vmap(element_energy, in_axes=(0, 0, None, 0))(
+    return jax.vmap(element_energy, in_axes=(0, 0, material_axis(rod.material), 0))(
         d, rod.reference.elements, rod.material, rod.psi
     )
 
@@ -66,7 +67,8 @@ def element_couples(rod: Rod, X: Directors) -> Float[Array, "elements 6 3"]:
     """
     d = element_directors(X, rod.reference.elements.length)
     grad = jax.grad(element_energy)
-    return jax.vmap(grad, in_axes=(0, 0, None, 0))(d, rod.reference.elements, rod.material, rod.psi)
+    return jax.vmap(grad, in_axes=(0, 0, material_axis(rod.material), 0))(
+        d, rod.reference.elements, rod.material, rod.psi)
 
 
 @eqx.filter_jit

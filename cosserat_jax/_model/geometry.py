@@ -28,6 +28,7 @@ from jaxtyping import Array, Float
 from .._misc.arrays import as_float, namespace, to_jax
 from .._misc.validate import check_int_at_least, check_positive, concrete, require_x64
 from .paper_values import PAPER_HEIGHT, PAPER_LENGTH
+from .contact import contact_radius
 from .section import Section
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
@@ -49,6 +50,8 @@ class ElementReference(eqx.Module):
         volume: ``V`` (N,) with ``D^{1/2} V`` the reference volume [m^3] (C.9).
         v_alpha: ``V^1, V^2`` (N, 2, 3) of Eq. (C.12) [m].
         inertia: integrated ``y^{ij}`` (N, 6, 6) of Eq. (B.1) (ratios to m).
+        radius: the tube radius (N,) that stands for the element's section in contact
+            (`contact_radius`) [m]: per element, so the rods of a `RodSystem` keep their own.
     """
 
     length: Float[Array, " elements"]
@@ -58,6 +61,7 @@ class ElementReference(eqx.Module):
     volume: Float[Array, " elements"]
     v_alpha: Float[Array, "elements 2 3"]
     inertia: Float[Array, "elements 6 6"]
+    radius: Float[Array, " elements"]
 
     @property
     def inert(self):
@@ -172,6 +176,7 @@ class ReferenceRod(eqx.Module):
             volume=volume,
             v_alpha=v_alpha,
             inertia=inertia,
+            radius=to_jax(namespace(length, section).full(length.shape, contact_radius(section))),
         )
         for name, arr, msg in (
             ("element length L", length, "> 0 (coincident reference centroids)"),

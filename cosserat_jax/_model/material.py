@@ -10,11 +10,12 @@ and `bulk`, from which the constitutive constants of Section 8 and (D.10) are bu
 import abc
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._misc.arrays import as_float, namespace
+from .._misc.arrays import as_float, namespace, to_jax
 from .._misc.linalg import det3
 from .._misc.validate import check_open_interval, check_positive
 from .paper_values import PAPER_MU, PAPER_NU
@@ -150,3 +151,61 @@ class StVenantKirchhoff(AbstractShearPoissonMaterial):
     def __call__(self, C):
         E = 0.5 * (C - jnp.eye(3))
         return 0.5 * self.lame * jnp.trace(E) ** 2 + self.mu * jnp.sum(E * E)
+
+
+class ElementMaterials(AbstractMaterial):
+    """A material per element: one material class whose parameters carry a leading element
+    axis (N,), as `join_rods` builds for rods of different materials.
+
+    The element code maps over the elements with this module's leaves (`material_axis`),
+    so inside the map each element calls the material of its own parameters; outside it,
+    `young`, `shear` and `bulk` are arrays (N,).  Build it with `ElementMaterials.of`.
+
+    Attributes:
+        materials: the stacked material (an `AbstractMaterial` whose leaves are (N,)).
+    """
+
+    materials: AbstractMaterial
+
+    @classmethod
+    def of(cls, materials, counts) -> "ElementMaterials":
+        """``materials[k]`` for ``counts[k]`` consecutive elements (one class, the same
+        parameters by name).
+
+        Raises:
+            ValueError: the materials are of different classes.
+        """
+        materials = list(materials)
+        first = materials[0]
+        tree = jax.tree_util.tree_structure(first)
+        for k, m in enumerate(materials[1:], 1):
+            if type(m) is not type(first) or jax.tree_util.tree_structure(m) != tree:
+                raise ValueError(f"materials of one system must be of one class: materials[{k}] is "
+                                 f"{type(m).__name__}, materials[0] {type(first).__name__}")
+        if len(counts) != len(materials):
+            raise ValueError(f"give one count per material: {len(materials)} materials, {len(counts)} counts")
+        leaves = [jax.tree_util.tree_leaves(m) for m in materials]
+        stacked = [to_jax(np.concatenate([np.full(int(c), float(np.asarray(ls[i]))) for ls, c in zip(leaves, counts)]))
+                   for i in range(len(leaves[0]))]
+        return cls(materials=jax.tree_util.tree_unflatten(tree, stacked))
+
+    def __call__(self, C):
+        return self.materials(C)  # inside the map over elements: the element's own material
+
+    @property
+    def young(self):
+        return self.materials.young
+
+    @property
+    def shear(self):
+        return self.materials.shear
+
+    @property
+    def bulk(self):
+        return self.materials.bulk
+
+
+def material_axis(material: AbstractMaterial):
+    """The axis of `material`'s leaves to map over elements: 0 for `ElementMaterials`,
+    None (one material for all) otherwise."""
+    return 0 if isinstance(material, ElementMaterials) else None

@@ -24,6 +24,7 @@ import numpy as np
 from .._boundary import moment_work
 from .._contact import obstacle_hessians, pair_hessians
 from .._model.energy import element_energy
+from .._model.material import material_axis
 from .._model.kinematics import element_directors
 from .._solver.block_tridiagonal import TangentBlocks, default_probe_batch, tangent_blocks
 from .scaling import component_scale, masked_residual, masked_state, masked_unknowns, to_state
@@ -34,12 +35,13 @@ def _element_hessians(rod, X):
     (``[node I (9), node I+1 (9)]``, each ``d0*, d1*, d2*`` in xyz) [J per unit^2]."""
     el = rod.reference.elements
 
-    def energy(pair, length, eref, psi_e):
+    def energy(pair, length, eref, material, psi_e):
         d = element_directors(pair.reshape(2, 3, 3), length[None])[0]
-        return element_energy(d, eref, rod.material, psi_e)
+        return element_energy(d, eref, material, psi_e)
 
     pairs = jnp.concatenate([X[:-1], X[1:]], axis=1).reshape(-1, 18)
-    return jax.vmap(jax.hessian(energy), in_axes=(0, 0, 0, 0))(pairs, el.length, el, rod.psi)
+    return jax.vmap(jax.hessian(energy), in_axes=(0, 0, 0, material_axis(rod.material), 0))(
+        pairs, el.length, el, rod.material, rod.psi)
 
 
 def _moment_hessians(rod, boundary, X):

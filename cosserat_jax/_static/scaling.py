@@ -31,7 +31,9 @@ def default_scales(rod: Rod) -> Scales:
     el = rod.reference.elements
     return Scales(
         length=rod.reference.total_length,
-        energy=rod.material.young * jnp.sum(el.dhalf * el.volume),
+        # rods of different materials (`ElementMaterials`): Young's modulus per element
+        energy=(rod.material.young * jnp.sum(el.dhalf * el.volume) if jnp.ndim(rod.material.young) == 0
+                else jnp.sum(rod.material.young * el.dhalf * el.volume)),
     )
 
 

@@ -31,8 +31,8 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
 
     Several rods: {"rods": [ROD, ...], ["joints": [JOINT, ...]], ["obstacles"], ["contact"],
     ["load_steps"]}, each ROD the keys geometry, section, material, [constants], elements,
-    ends, [loads] of one rod (one material, density, section and gravity for all:
-    `join_rods`); the rods repel each other.  (``dynamics`` with several rods is refused:
+    ends, [loads] of one rod (each rod its own section, material and density; one gravity
+    for all: `join_rods`); the rods repel each other.  (``dynamics`` with several rods is refused:
     not modelled yet.)
 
     JOINT = {"kind": "welded" | "pinned", "a": [rod, "start" | "end"], "b": [rod, "start" | "end"]}

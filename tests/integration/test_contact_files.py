@@ -98,6 +98,31 @@ def test_welded_rods_in_a_file_are_one_rod(tmp_path, capsys):
     np.testing.assert_allclose(np.array(line), np.array(ref["centerline"]), atol=1e-12)
 
 
+def test_the_rods_of_a_file_keep_their_own_section_and_material(tmp_path, capsys):
+    # the welded halves again, the outer one thinner, stiffer and lighter: the file's
+    # system is the one `join_rods` builds from the two rods
+    load = {"end_force": [-2.0, 0.0, 0.0]}
+    top = {"kind": "points", "points": [[0.0, 0.0, 0.5 + 0.125 * i] for i in range(5)],
+           "d1": [[1.0, 0.0, 0.0]] * 5}
+    outer = dict(ROD, geometry=top, elements=4, ends={"start": "free", "end": "free"}, loads=load,
+                 section={"height": 0.008, "width": 0.008}, material={"mu": 3e10, "nu": 0.3, "density": 1200.0})
+    spec = {"rods": [dict(ROD, geometry={"kind": "straight", "length": 0.5}, elements=4), outer],
+            "joints": [{"kind": "welded", "a": [0, "end"], "b": [1, "start"]}]}
+    code, out = _solve(spec, tmp_path, capsys)
+    assert code == 0 and out["converged"]
+    inner = cj.make_rod(cj.straight_rod(4, 0.5, 0.01, 0.01), cj.MooneyRivlin(mu=1e10, nu=0.25), k=0.1)
+    pts = np.array(top["points"])
+    rod = cj.make_rod(cj.sampled_rod(pts, np.tile([1.0, 0.0, 0.0], (5, 1)), 0.008, 0.008),
+                      cj.MooneyRivlin(mu=3e10, nu=0.3), k=0.1, density=1200.0)
+    system = cj.join_rods([inner, rod], [cj.Boundary.free(inner.reference).clamp(0),
+                                         cj.Boundary.free(rod.reference).load(-1, "d0", load["end_force"])],
+                          joints=[cj.Joint("welded", (0, "end"), (1, "start"))])
+    sol = cj.solve_equilibrium(system.rod, system.boundary, stepping=cj.LoadStepping(steps=10))
+    # the same system and solver: round-off
+    np.testing.assert_allclose(out["rods"][1]["tip"], np.asarray(sol.X[-1, 0]), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(system.rod.density)[[0, -1]], [7800.0, 1200.0])
+
+
 BAD = [  # (change to the plane file, the key path the one-line message must name)
     ({"contact": {"d_hat": 0.0}}, "contact.d_hat"),
     ({"contact": {"self": "yes"}}, "contact.self"),
@@ -132,9 +157,7 @@ def test_bad_contact_input_exits_2_naming_the_key(change, key, tmp_path, capsys)
 
 def test_bad_several_rod_files_name_the_key():
     rod = dict(ROD, loads={"end_force": [-1.0, 0, 0]})
-    other = dict(rod, material={"mu": 2e10, "nu": 0.25})
-    for spec, key in (({"rods": [rod, other]}, "rods: the rods of a system share one material"),
-                      ({"rods": [rod, dict(rod, elements=0)]}, "rods[1].elements"),
+    for spec, key in (({"rods": [rod, dict(rod, elements=0)]}, "rods[1].elements"),
                       ({"rods": [rod, rod], "joints": [{"kind": "glued", "a": [0, "end"], "b": [1, "start"]}]},
                        "joints[0].kind"),
                       ({"rods": [rod, rod], "joints": [{"kind": "welded", "a": [0, "end"], "b": [2, "start"]}]},
