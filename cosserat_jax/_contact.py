@@ -54,7 +54,7 @@ from jaxtyping import Array, Float
 from ._custom_types import Directors
 from ._misc.arrays import to_jax
 from ._misc.validate import check_int_at_least, check_nonnegative, check_positive, concrete
-from ._model.contact import (barrier, contact_radius, line_segment_distance, line_segment_parameter,
+from ._model.contact import (barrier, line_segment_distance, line_segment_parameter,
                              mollified_segment_distance, point_segment_distance, point_segment_parameter,
                              segment_closest_parameters, segment_distance, slip_potential, slip_weight,
                              sweep_and_prune)
