@@ -659,6 +659,56 @@ def contact_energy(rod: Rod, contact: Contact | None, X: Directors) -> Float[Arr
     return total
 
 
+def _nearest_pairs(rod: Rod, contact: Contact, x, index):
+    """The `Contact.coupled_pairs` pairs of `index` ``(i, j, on)`` with the smallest gaps
+    at centroids ``x``: ``(top, nodes (k, 4), live (k,), wr (k, 2), points (k, 4, 3))`` --
+    their positions in `index`, end nodes, whether inside ``d_hat``, weight and radius sum
+    ``(w, r_i + r_j)``, and end points (far where not live)."""
+    d_hat = contact.settings(rod)[1]
+    r = contact.radii(rod)
+    i, j, _ = index
+    g, w = _pair_gaps(rod, contact, x, index)
+    k = min(contact.coupled_pairs, g.shape[0])
+    _, top = jax.lax.top_k(-g, k)
+    i, j = jnp.asarray(i)[top], jnp.asarray(j)[top]
+    nodes = jnp.stack([i, i + 1, j, j + 1], 1)
+    live = g[top] < d_hat  # (g is inf for pairs not checked)
+    wr = jnp.stack([jnp.where(live, w[top], 0.0), r[i] + r[j]], axis=1)
+    return top, nodes, live, wr, jnp.where(live[:, None, None], x[nodes], _FAR)
+
+
+def pair_friction_jacobians(rod: Rod, contact: Contact, X: Directors, Xdot: Directors):
+    """The Jacobians of dynamic friction's force between elements (`friction_forces`) on
+    the `Contact.coupled_pairs` nearest pairs: ``(nodes (k, 4), d f / d x, d f / d v)``,
+    each (k, 12, 12) in the pairs' end centroids and their velocities (global components)
+    [N/m, N s/m]; zero for a pair outside ``d_hat``.  The implicit integrators' tangent
+    part from friction between rods (`implicit._alpha_coupling`)."""
+    _, d_hat, kappa, _ = contact.settings(rod)
+    eps_v = contact.smoothing(rod)[1]
+    x, v = X[:, 0], Xdot[:, 0]
+    _, nodes, live, wr, pts = _nearest_pairs(rod, contact, x, _contact_pairs(rod, contact, x))
+    vp = jnp.where(live[:, None, None], v[nodes], 0.0)
+
+    def force(p, vq, wr_k):
+        c, n = _pair_frames(p[None])
+        g = mollified_segment_distance(p[0], p[1], p[2], p[3]) - wr_k[1]
+        return _pair_point_force(contact.friction, c[0], n[0], _normal_force(g, wr_k[0], kappa, d_hat), vq, eps_v)
+
+    k = nodes.shape[0]
+    Jx = jax.vmap(jax.jacfwd(force, argnums=0))(pts, vp, wr).reshape(k, 12, 12)
+    Jv = jax.vmap(jax.jacfwd(force, argnums=1))(pts, vp, wr).reshape(k, 12, 12)
+    live = live[:, None, None]
+    return nodes, jnp.where(live, Jx, 0.0), jnp.where(live, Jv, 0.0)
+
+
+def _pair_point_force(mu, c, n, N, vp, eps_v):
+    """Smoothed Coulomb friction ``-mu N f1(|v_t|) v_t / |v_t|`` of one contact point on its
+    centroids (points, 3), from their velocities ``vp``, weights ``c`` and unit normal ``n``."""
+    vc = jnp.einsum("a,ak->k", c, vp)
+    vt = vc - jnp.dot(vc, n) * n
+    return -mu * N * slip_weight(jnp.dot(vt, vt), eps_v) * c[:, None] * vt
+
+
 def pair_hessians(rod: Rod, contact: Contact, X: Directors):
     """The `Contact.coupled_pairs` element pairs with the smallest gaps and the Hessians of
     their barrier terms: ``(nodes (k, 4), H (k, 12, 12))``, ``nodes`` the two elements' end
@@ -669,23 +719,10 @@ def pair_hessians(rod: Rod, contact: Contact, X: Directors):
     slowly, on the tangent without them).  With friction between elements and the swept
     broad phase, the friction terms of the lag's pairs (`FrictionLag`) add ``k`` more."""
     _, d_hat, kappa, _ = contact.settings(rod)
-    r = contact.radii(rod)
     x = X[:, 0]
     eps_d = contact.smoothing(rod)[0]
 
-    def nearest(index):
-        # the k pairs of `index` with the smallest gaps: their end nodes, whether inside
-        # d_hat, their weights and their end points (far where not)
-        i, j, _ = index
-        g, w = _pair_gaps(rod, contact, x, index)
-        k = min(contact.coupled_pairs, g.shape[0])
-        _, top = jax.lax.top_k(-g, k)
-        i, j = jnp.asarray(i)[top], jnp.asarray(j)[top]
-        nodes = jnp.stack([i, i + 1, j, j + 1], 1)
-        live = g[top] < d_hat  # (g is inf for pairs not checked)
-        # the pair's radii as part of its weights: (w, r_i + r_j)
-        wr = jnp.stack([jnp.where(live, w[top], 0.0), r[i] + r[j]], axis=1)
-        return top, nodes, live, wr, jnp.where(live[:, None, None], x[nodes], _FAR)
+    nearest = lambda index: _nearest_pairs(rod, contact, x, index)
 
     def gap(p, wr):
         return mollified_segment_distance(p[0], p[1], p[2], p[3]) - wr[1]
@@ -759,10 +796,7 @@ def friction_forces(rod: Rod, contact: Contact | None, X: Directors, Xdot: Direc
     x, v = X[:, 0], Xdot[:, 0]
     fx = jnp.zeros_like(x)
 
-    def point_force(mu, c, n, N, vp):
-        vc = jnp.einsum("a,ak->k", c, vp)
-        vt = vc - jnp.dot(vc, n) * n
-        return -mu * N * slip_weight(jnp.dot(vt, vt), eps_v) * c[:, None] * vt
+    point_force = lambda mu, c, n, N, vp: _pair_point_force(mu, c, n, N, vp, eps_v)
 
     for ob, (points, gap, w) in zip(contact.obstacles, _obstacle_gaps(rod, contact)):
         if ob.friction == 0:

@@ -36,6 +36,7 @@ Gradients: the Newton solve is `optimistix.root_find`, differentiated by the imp
 function theorem with the same block-tridiagonal solver.
 """
 
+import dataclasses
 from collections.abc import Callable
 from typing import ClassVar
 
@@ -44,15 +45,16 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
+import lineax as lx
 import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float, Int
 
 from .._boundary import rotation_matrix
-from .._contact import feasible_fraction, local_points, obstacle_terms
+from .._contact import feasible_fraction, local_points, obstacle_terms, pair_friction_jacobians, pair_hessians
 from .._custom_types import Directors
 from .._mass import local_mass_blocks, mass_operator
-from .._misc.linalg import det3
+from .._misc.linalg import block_diagonal, det3
 from .._misc.validate import check_positive
 from .._model.energy import element_energy
 from .._model.material import material_axis
@@ -211,10 +213,12 @@ class _StepNewton(optx.AbstractRootFinder):
     blocks: Callable = eqx.field(static=True)
     norm: Callable = eqx.field(static=True, default=optx.max_norm)
     limit: Callable | None = eqx.field(static=True, default=None)  # `BlockNewton`'s step limit
+    coupling: Callable | None = eqx.field(static=True, default=None)  # `BlockNewton`'s (element pairs)
 
     @property
     def _newton(self):
-        return BlockNewton(rtol=self.rtol, atol=self.atol, blocks=self.blocks, norm=self.norm, limit=self.limit)
+        return BlockNewton(rtol=self.rtol, atol=self.atol, blocks=self.blocks, norm=self.norm, limit=self.limit,
+                           coupling=self.coupling)
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
         inner = self._newton.init(fn, y, args, options, f_struct, aux_struct, tags)
@@ -240,12 +244,15 @@ class _StepNewton(optx.AbstractRootFinder):
         return y, aux, {}
 
 
-def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes, blocks=None, limit=None, start=None):
+def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes, blocks=None, limit=None, start=None,
+                  coupling=None):
     """Solve ``residual(x, args) = 0`` (``(9 n,) -> (9 n,)``, with aux) by `_StepNewton`
     on its exact block tangent: ``blocks(x, args)`` when given, else 27 coloured JVPs of the
     residual.  With ``limit`` (contact) each correction, and the move from ``start`` (the
     step's initial state) to the predictor ``x0``, is shortened to keep the gaps positive.
-    Returns ``(x, aux at x, iterations, converged)``."""
+    ``coupling(x, args) -> (index, H)``: the tangent's part outside the block tridiagonal
+    (element pairs in contact), by Woodbury (`BlockNewton`); the blocks must then leave it
+    out.  Returns ``(x, aux at x, iterations, converged)``."""
     if limit is not None:
         x0 = start + limit(start, x0, args) * (x0 - start)
 
@@ -256,8 +263,11 @@ def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes, blocks=None,
 
     blocks = probe_blocks if blocks is None else blocks
 
-    solver = _StepNewton(rtol=tol, atol=tol, blocks=blocks, limit=limit)
-    linear = BlockTridiagonal(free_index=jnp.arange(x0.shape[0]), mask=(False,) * x0.shape[0], n_nodes=n_nodes)
+    solver = _StepNewton(rtol=tol, atol=tol, blocks=blocks, limit=limit, coupling=coupling)
+    # the implicit derivative: the pairs couple distant nodes, which the block-tridiagonal
+    # solver's coloured probes would alias (a dense solve: small N)
+    linear = (lx.AutoLinearSolver(well_posed=None) if coupling is not None else
+              BlockTridiagonal(free_index=jnp.arange(x0.shape[0]), mask=(False,) * x0.shape[0], n_nodes=n_nodes))
     sol = optx.root_find(residual, solver, x0, args=args, has_aux=True, max_steps=max_iterations, throw=False,
                          adjoint=optx.ImplicitAdjoint(linear_solver=linear))
     x = sol.value - sol.state.inner.diff
@@ -415,11 +425,14 @@ def _newmark_step(terms: MechanicalTerm, coefficients, tol, max_iterations, t0, 
 
     args = (terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row))
     x0 = _predictor(terms, u, v, t0, h)
-    limit = _alpha_limit if terms.problem.boundary.contact is not None else None
+    contact = terms.problem.boundary.contact
+    limit = _alpha_limit if contact is not None else None
+    pairs = contact is not None and contact.pairs
+    blocks = _alpha_blocks if _hessian_tangent(terms.problem) else _alpha_probe_blocks if pairs else None
     x, (a1, v1, rate), its, ok = _newton_solve(_alpha_residual, x0, args, tol, max_iterations,
-                                                terms.problem.boundary.n_nodes,
-                                                blocks=_alpha_blocks if _hessian_tangent(terms.problem) else None,
-                                                limit=limit, start=_scaled(terms, u))
+                                                terms.problem.boundary.n_nodes, blocks=blocks,
+                                                limit=limit, start=_scaled(terms, u),
+                                                coupling=_alpha_coupling if pairs else None)
     u1 = terms.free_part(x * terms.scale)
     return (u1, terms.free_part(v1), e + h * rate), terms.free_part(a1), its, ok
 
@@ -547,6 +560,52 @@ def _alpha_blocks(x, args) -> TangentBlocks:
     upper = (cm * m.upper + ck * k_upper) * rinv[:-1, :, None] * col[1:, None, :]
     lower = (cm * m.lower + ck * jnp.swapaxes(k_upper, 1, 2)) * rinv[1:, :, None] * col[:-1, None, :]
     return TangentBlocks(diag=diag, upper=upper, lower=lower)
+
+
+def _alpha_probe_blocks(x, args) -> TangentBlocks:
+    """The blocks of ``d _alpha_residual / d x`` from 27 coloured probes of the residual
+    without the element pairs' contact (barrier and friction), which couple distant nodes
+    and enter by `_alpha_coupling` instead (the probes would alias them)."""
+    terms = args[0]
+    problem = terms.problem
+    contact = dataclasses.replace(problem.boundary.contact, self_contact=False, between_rods=False)
+    alone = dataclasses.replace(terms, problem=dataclasses.replace(problem,
+                                                                   boundary=problem.boundary.with_contact(contact)))
+    local = (alone,) + tuple(args[1:])
+    n = problem.boundary.n_nodes
+    jvp = lambda t: jax.jvp(lambda z: _alpha_residual(z, local)[0], (x,), (t,))[1]
+    return tangent_blocks(jvp, n, np.arange(x.shape[0]), np.zeros((n, 3, 3), bool), default_probe_batch())
+
+
+def _alpha_coupling(x, args):
+    """The element pairs' part of ``d _alpha_residual / d x`` as ``(index (m,), H (m, m))``
+    (`BlockNewton`'s coupling, ``E H E^T``): the `pair_hessians` of the barrier (and, with
+    friction between elements, the Jacobians of its force in the pair's positions and
+    velocities, ``d v_{n+1} / d u_{n+1} = gamma / (beta h)``) at the ``1 - af`` state,
+    carried to the local components, scaled like the residual's rows and columns, zero at
+    the prescribed components."""
+    terms, (am, af, beta, gamma), (u, v, a, uhat, vhat, ta, h, row) = args
+    problem, b = terms.problem, terms.problem.boundary
+    u1 = x * terms.scale
+    v1 = vhat + gamma * h * (u1 - uhat) / (beta * h * h)
+    ua, va = (1.0 - af) * u1 + af * u, (1.0 - af) * v1 + af * v
+    X, Xdot, _ = problem.X_and_rate(terms.free_part(ua), terms.free_part(va), ta)
+    nodes, H = pair_hessians(problem.rod, b.contact, X)
+    k = nodes.shape[0]
+    H = H.reshape(k, 12, 12)
+    if b.contact.friction > 0:
+        fn, Jx, Jv = pair_friction_jacobians(problem.rod, b.contact, X, Xdot)
+        nodes = jnp.concatenate([nodes, fn])
+        # the force acts against the residual's forces: minus its Jacobian
+        H = jnp.concatenate([H, -(Jx + gamma / (beta * h) * Jv)])
+        k = nodes.shape[0]
+    F = b.frames_at(problem.motion(ta))[:, 0][nodes]  # (k, 4, 3, 3): X[n, 0, c] = F[n, a, c] u[n, a]
+    H = jnp.einsum("kpab,kpbqd,kqcd->kpaqc", F, H.reshape(k, 4, 3, 4, 3), F).reshape(k, 12, 12)
+    index = (nodes[:, :, None] * 9 + jnp.arange(3)).reshape(-1)
+    free = terms.free.astype(jnp.float64)
+    rows = ((1.0 - af) * free / row)[index].reshape(k, 12, 1)
+    cols = (free * terms.scale)[index].reshape(k, 1, 12)
+    return index, block_diagonal(H * rows * cols)
 
 
 def _cholesky3(G):

@@ -454,10 +454,11 @@ def simulate(
         if contact.has_friction and symplectic:
             raise ValueError("SemiImplicitEuler integrates undamped runs only, and friction dissipates: use "
                              "GeneralizedAlpha, EnergyMomentum or a diffrax solver")
-        if contact.pairs and implicit:
-            raise ValueError(f"{type(solver).__name__} solves its steps with a block-tridiagonal tangent, and "
-                             "self-contact and contact between rods couple distant nodes: use solver=diffrax.Tsit5() "
-                             "(obstacles alone work with every integrator)")
+        if contact.pairs and isinstance(solver, EnergyMomentum):
+            # its discrete gradient covers the obstacles' local terms only
+            raise ValueError("EnergyMomentum has no discrete gradient of self-contact or contact between rods: use "
+                             "GeneralizedAlpha, TripleJump or a diffrax solver (obstacles alone work with every "
+                             "integrator)")
     if (symplectic or implicit) and dt0 is None:
         raise ValueError(f"dt0 is required for the fixed-step {type(solver).__name__}")
     if symplectic and problem.rayleigh_damped:

@@ -158,3 +158,9 @@ def generalized_eigh(K, M, xp):
     A = Li @ K @ Li.T
     w2, V = xp.linalg.eigh(0.5 * (A + A.T))
     return w2, Li.T @ V
+
+
+def block_diagonal(blocks: Float[Array, "k b b"]) -> Float[Array, "kb kb"]:
+    """The (k b, k b) block-diagonal matrix of the blocks (k, b, b)."""
+    k, b, _ = blocks.shape
+    return jnp.einsum("pq,pab->paqb", jnp.eye(k), blocks).reshape(k * b, k * b)

@@ -23,9 +23,10 @@ import numpy as np
 
 from .._boundary import moment_work
 from .._contact import obstacle_hessians, pair_hessians
+from .._misc.linalg import block_diagonal
 from .._model.energy import element_energy
-from .._model.material import material_axis
 from .._model.kinematics import element_directors
+from .._model.material import material_axis
 from .._solver.block_tridiagonal import TangentBlocks, default_probe_batch, tangent_blocks
 from .scaling import component_scale, masked_residual, masked_state, masked_unknowns, to_state
 
@@ -145,14 +146,7 @@ def masked_pair_coupling(u, args):
     H = H.reshape(k, 4, 3, 4, 3)
     H = jnp.einsum("kpab,kpbqd,kqcd->kpaqc", Gp, H, Gp).reshape(k, 12, 12) / scales.energy
     index = (nodes[:, :, None] * 9 + jnp.arange(3)).reshape(-1)
-    return index, _block_diagonal(H)
-
-
-def _block_diagonal(blocks):
-    """(k, b, b) -> the (k b, k b) block-diagonal matrix."""
-    k, b, _ = blocks.shape
-    eye = jnp.eye(k)
-    return jnp.einsum("pq,pab->paqb", eye, blocks).reshape(k * b, k * b)
+    return index, block_diagonal(H)
 
 
 def coupled_dense_tangent(blocks: TangentBlocks, index, H):

@@ -32,8 +32,10 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
     Several rods: {"rods": [ROD, ...], ["joints": [JOINT, ...]], ["obstacles"], ["contact"],
     ["load_steps"]}, each ROD the keys geometry, section, material, [constants], elements,
     ends, [loads] of one rod (each rod its own section, material and density; one gravity
-    for all: `join_rods`); the rods repel each other.  (``dynamics`` with several rods is refused:
-    not modelled yet.)
+    for all: `join_rods`); the rods repel each other.  With ``dynamics`` (no joints), a
+    rod's entry may also carry ``initial_velocity`` (the form of the dynamics block's,
+    which then takes none) and a rod may have both ends free (``solve`` refuses it);
+    ``simulate`` reports ``rods: [{"tip", "tip_history"}, ...]``.
 
     JOINT = {"kind": "welded" | "pinned", "a": [rod, "start" | "end"], "b": [rod, "start" | "end"]}
             welded: centroid and section tied; pinned: centroid tied (rods indexed from 0)
@@ -197,6 +199,7 @@ class Problem(eqx.Module):
     spec: dict
     dynamics: dict | None = None  # the parsed ``dynamics`` block (`_dynamics_settings`)
     rods: tuple = eqx.field(static=True, default=())  # several rods: each one's (first, stop) nodes
+    floating: tuple = eqx.field(static=True, default=())  # key paths of free-free rods (dynamics only)
 
 
 def _samples(geo, base):
@@ -325,9 +328,11 @@ def _material(mat):
                         _number(mat["nu"], "material.nu", low=-1.0, high=0.5))
 
 
-def _rod_spec(spec: dict, base, joined: bool = False):
+def _rod_spec(spec: dict, base, joined: bool = False, dynamics: bool = False):
     """``(rod, boundary, motions, loads)`` of one rod's keys (the top level of a one-rod
-    file, or an entry of ``rods``; `joined`: a joint holds it, so both ends may be free)."""
+    file, or an entry of ``rods``; `joined`: a joint holds it, so both ends may be free;
+    `dynamics`: the file has a dynamics block, in which a free rod may fly, so both ends may
+    be free, and `solve_problem` refuses it)."""
     section = _section(spec["section"])
     n = _integer(spec["elements"], "elements", 1)
     reference = _reference(spec["geometry"], section, n, base)
@@ -343,8 +348,9 @@ def _rod_spec(spec: dict, base, joined: bool = False):
     (start, start_motion), (end, end_motion) = (_end_kind(ends[k], f"ends.{k}") for k in ("start", "end"))
     b = _end(Boundary.free(reference), 0, start, "ends.start")
     b = _end(b, -1, end, "ends.end")
-    motions = tuple((node, rows) for node, rows in ((0, start_motion), (n, end_motion)) if rows is not None)
-    if start == "free" and end == "free" and not joined:
+    motions = tuple((node, rows, f"ends.{which}.motion") for node, rows, which in
+                    ((0, start_motion, "start"), (n, end_motion, "end")) if rows is not None)
+    if start == "free" and end == "free" and not (joined or dynamics):
         _fail("ends", "at least one end must be clamped or pinned (a free-free rod has rigid motions)")
     loads = _object(spec.get("loads", {}), "loads", set(), {"end_force", "end_moment", "gravity"})
     if "end_force" in loads:
@@ -428,39 +434,51 @@ def parse_problem(spec: dict, base=None) -> Problem:
     if isinstance(spec, dict) and "rods" in spec:
         return _parse_system(spec, base)
     _object(spec, "(top level)", _REQUIRED_TOP, _TOP - _REQUIRED_TOP)
-    rod, b, motions, loads = _rod_spec(spec, base)
+    rod, b, motions, loads = _rod_spec(spec, base, dynamics="dynamics" in spec)
     reference = rod.reference
+    floating = ("ends",) if spec["ends"] == {"start": "free", "end": "free"} else ()
     steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
     contact = _contact(spec, False, steps)
     if contact is not None:
         _check_start(rod, contact)
         b = b.with_contact(contact)
     dyn = _dynamics_settings(spec["dynamics"], reference, base) if "dynamics" in spec else None
-    if dyn is not None and dyn["method"] == "energy-conserving" and "end_moment" in loads:
-        _fail("dynamics.method", "energy-conserving integrates dead loads only, and loads.end_moment is given "
+    if dyn is not None:
+        _check_dynamics(dyn, contact, motions, "loads.end_moment" if "end_moment" in loads else None, floating)
+    return Problem(rod=rod, boundary=b, load_steps=steps, spec=spec, dynamics=dyn, floating=floating)
+
+
+def _check_dynamics(dyn: dict, contact, motions, moment, floating=()):
+    """Refuse what the dynamics block's method cannot integrate, and set
+    ``dyn["end_motion"]`` from the clamped ends' `motions` ``((node, rows, key path),
+    ...)`` (nodes of the joined rod); `moment`: the key path of an end moment; `floating`:
+    those of the free-free rods."""
+    if floating and dyn["start"] == "equilibrium":
+        _fail("dynamics.start", f"'equilibrium' needs every rod held, and {floating[0]} has both ends free "
+                                "(start from the reference)")
+    if moment is not None and dyn["method"] == "energy-conserving":
+        _fail("dynamics.method", f"energy-conserving integrates dead loads only, and {moment} is given "
                                  "(use generalized-alpha or triple-jump)")
-    if dyn is not None and contact is not None and contact.has_friction and dyn["method"] == "symplectic-euler":
+    if contact is not None and contact.has_friction and dyn["method"] == "symplectic-euler":
         _fail("dynamics.method", "symplectic-euler integrates undamped runs only, and friction dissipates "
                                  "(use generalized-alpha, energy-conserving, triple-jump or tsit5)")
-    if dyn is not None and contact is not None and contact.pairs and dyn["method"] not in ("tsit5",):
-        _fail("dynamics.method", "self-contact in dynamics needs method 'tsit5' (the implicit integrators' tangent "
-                                 "is block tridiagonal; obstacles work with every method)")
-    if dyn is not None and motions:
+    if contact is not None and contact.pairs and dyn["method"] == "energy-conserving":
+        _fail("dynamics.method", "energy-conserving has no discrete gradient of self-contact or contact between rods "
+                                 "(use generalized-alpha, triple-jump or tsit5; obstacles work with every method)")
+    if motions:
         if dyn["method"] in ("energy-conserving", "symplectic-euler"):
             _fail("dynamics.method", f"{dyn['method']} integrates fixed ends only, and an end has a motion "
                                      "(use generalized-alpha, triple-jump or tsit5)")
         if dyn["start"] == "equilibrium":
-            for node, rows in motions:
+            for _, rows, path in motions:
                 at0 = np.array([np.interp(0.0, [r[0] for r in rows], [r[j] for r in rows]) for j in range(1, 7)])
                 if np.any(at0 != 0.0):
-                    _fail(f"ends.{'start' if node == 0 else 'end'}.motion",
-                          "with dynamics.start 'equilibrium' the motion must be zero at t = 0 (the equilibrium "
-                          "holds the end where the file's geometry puts it)")
+                    _fail(path, "with dynamics.start 'equilibrium' the motion must be zero at t = 0 (the "
+                                "equilibrium holds the end where the file's geometry puts it)")
         dyn["end_motion"] = tuple(ClampedMotion(node=node, ts=jnp.asarray([r[0] for r in rows]),
                                                 translation=jnp.asarray([r[1:4] for r in rows]),
                                                 rotation=jnp.asarray([r[4:7] for r in rows]))
-                                  for node, rows in motions)
-    return Problem(rod=rod, boundary=b, load_steps=steps, spec=spec, dynamics=dyn)
+                                  for node, rows, _ in motions)
 
 
 def _check_start(rod, contact, what="the file's geometry"):
@@ -473,23 +491,36 @@ def _check_start(rod, contact, what="the file's geometry"):
 
 
 def _parse_system(spec: dict, base) -> Problem:
-    """A file with ``rods``: every rod's keys in its entry, solved together (`join_rods`)."""
+    """A file with ``rods``: every rod's keys in its entry, solved together (`join_rods`);
+    with ``dynamics``, each entry may carry its own ``initial_velocity``."""
     _object(spec, "(top level)", {"rods"}, {"obstacles", "contact", "load_steps", "joints", "dynamics"})
-    if "dynamics" in spec:
-        _fail("dynamics", "dynamics of several rods is not supported by problem files yet (solve only)")
     items = spec["rods"]
     if not isinstance(items, list) or not items:
         _fail("rods", "expected a non-empty list of rod objects")
+    dynamics = "dynamics" in spec
     joints = _joints(spec.get("joints", []), len(items))
+    if dynamics and joints:
+        _fail("joints", "dynamics with joints is not supported yet (the integrators' mass and tangent do not tie "
+                        "ends): solve only, or leave the joints out")
     joined = {end[0] for joint in joints for end in (joint.a, joint.b)}
-    rods, boundaries = [], []
+    rods, boundaries, motions, velocities, floating = [], [], [], [], []
+    first = 0
     for k, item in enumerate(items):
-        _in_rod(k, _object, item, "(rod)", _REQUIRED_TOP, {"constants", "loads"})
-        rod, b, motions, _ = _in_rod(k, _rod_spec, item, base, k in joined)
-        if motions:
-            _fail(f"rods[{k}].ends", "a motion applies to dynamics, which several rods do not support yet")
+        _in_rod(k, _object, item, "(rod)", _REQUIRED_TOP, {"constants", "loads", "initial_velocity"})
+        rod, b, rod_motions, _ = _in_rod(k, _rod_spec, item, base, k in joined, dynamics)
+        if "initial_velocity" in item and not dynamics:
+            _fail(f"rods[{k}].initial_velocity", "applies to dynamics, and the file has no dynamics block")
+        velocities.append(None if "initial_velocity" not in item else
+                          _in_rod(k, _initial_velocity, item["initial_velocity"], rod.reference, base,
+                                  "initial_velocity"))
+        motions += [(first + node, rows, f"rods[{k}].{path}") for node, rows, path in rod_motions]
+        if item["ends"] == {"start": "free", "end": "free"} and k not in joined:
+            floating.append(f"rods[{k}].ends")
         rods.append(rod)
         boundaries.append(b)
+        first += rod.n_elements + 1
+    if motions and not dynamics:
+        _fail(motions[0][2], "a motion applies to dynamics, and the file has no dynamics block")
     steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
     contact = _contact(spec, len(rods) > 1, steps)
     try:
@@ -498,7 +529,18 @@ def _parse_system(spec: dict, base) -> Problem:
         _fail("joints" if "joint" in str(e) else "rods", str(e))
     if system.boundary.contact is not None:
         _check_start(system.rod, system.boundary.contact)
-    return Problem(rod=system.rod, boundary=system.boundary, load_steps=steps, spec=spec, rods=system.nodes)
+    dyn = None
+    if dynamics:
+        if isinstance(spec["dynamics"], dict) and "initial_velocity" in spec["dynamics"]:
+            _fail("dynamics.initial_velocity", "with several rods, give each rod's as rods[k].initial_velocity")
+        dyn = _dynamics_settings(spec["dynamics"], system.rod.reference, base)
+        if any(v is not None for v in velocities):
+            dyn["velocity"] = np.concatenate([np.zeros(np.shape(r.reference.nodes)) if v is None else v
+                                              for r, v in zip(rods, velocities)])
+        moments = [f"rods[{k}].loads.end_moment" for k, item in enumerate(items) if "end_moment" in item.get("loads", {})]
+        _check_dynamics(dyn, system.boundary.contact, motions, moments[0] if moments else None, tuple(floating))
+    return Problem(rod=system.rod, boundary=system.boundary, load_steps=steps, spec=spec, rods=system.nodes,
+                   dynamics=dyn, floating=tuple(floating))
 
 
 def _stable(sol):
@@ -592,22 +634,22 @@ def _dynamics_settings(dyn, reference, base) -> dict:
                 start=start, velocity=velocity)
 
 
-def _initial_velocity(iv, reference, base):
-    """Nodal director rates (N+1, 3, 3) of an ``initial_velocity`` entry."""
+def _initial_velocity(iv, reference, base, path="dynamics.initial_velocity"):
+    """Nodal director rates (N+1, 3, 3) of an ``initial_velocity`` entry (at key `path`)."""
     X = np.asarray(reference.nodes)
     if not isinstance(iv, dict):
-        _fail("dynamics.initial_velocity", f"expected an object, got {type(iv).__name__}")
+        _fail(path, f"expected an object, got {type(iv).__name__}")
     if "file" in iv:
-        _object(iv, "dynamics.initial_velocity", {"file"})
-        path = iv["file"]
-        full = path if os.path.isabs(path) or base is None else os.path.join(base, path)
+        _object(iv, path, {"file"})
+        name = iv["file"]
+        full = name if os.path.isabs(name) or base is None else os.path.join(base, name)
         try:
             v = np.load(full) if full.endswith(".npy") else np.loadtxt(full, comments="#", delimiter=None,
                                                                         ndmin=2)
         except (OSError, ValueError) as e:
-            _fail("dynamics.initial_velocity.file", f"cannot read {path!r}: {e}")
+            _fail(f"{path}.file", f"cannot read {name!r}: {e}")
         if v.shape != (X.shape[0], 3) or not np.all(np.isfinite(v)):
-            _fail("dynamics.initial_velocity.file", f"expected {X.shape[0]} finite rows 'vx vy vz', got shape {v.shape}")
+            _fail(f"{path}.file", f"expected {X.shape[0]} finite rows 'vx vy vz', got shape {v.shape}")
         # the rigid rotation that follows the centre line: w = t x dv/ds (no twist rate)
         x = X[:, 0]
         t = np.gradient(x, axis=0)
@@ -619,9 +661,9 @@ def _initial_velocity(iv, reference, base):
         V[:, 0] = v
         V[:, 1:] = np.cross(w[:, None, :], X[:, 1:])
         return V
-    _object(iv, "dynamics.initial_velocity", set(), {"translation", "rotation"})
-    vt = np.asarray(_vector(iv.get("translation", [0.0, 0.0, 0.0]), "dynamics.initial_velocity.translation"))
-    w = np.asarray(_vector(iv.get("rotation", [0.0, 0.0, 0.0]), "dynamics.initial_velocity.rotation"))
+    _object(iv, path, set(), {"translation", "rotation"})
+    vt = np.asarray(_vector(iv.get("translation", [0.0, 0.0, 0.0]), f"{path}.translation"))
+    w = np.asarray(_vector(iv.get("rotation", [0.0, 0.0, 0.0]), f"{path}.rotation"))
     V = np.zeros_like(X)
     V[:, 0] = vt + np.cross(w, X[:, 0] - X[0, 0])
     V[:, 1:] = np.cross(w, X[:, 1:])
@@ -651,6 +693,9 @@ def solve_problem(problem: Problem) -> tuple[StaticSolution, dict]:
         and moment [N m] at each held node, and ``section_forces``: the resultant force and
         moment on every section, (143), (144)).
     """
+    if problem.floating:
+        raise ProblemFileError(f"problem file: {problem.floating[0]}: a rod with both ends free has rigid motions and "
+                               "no equilibrium to solve for (simulate runs it)")
     contact = problem.boundary.contact
     start = None
     if contact is not None and contact.has_friction:
@@ -740,11 +785,19 @@ def _resolved(problem: Problem, X0):
     return solver, dt
 
 
-def _report(traj, keep, wall, rows=None, **totals):
+def _tip_nodes(problem: Problem):
+    """The last node of every rod of a system (None for one rod)."""
+    return np.asarray([b - 1 for _, b in problem.rods], int) if problem.rods else None
+
+
+def _report(traj, keep, wall, rows=None, tip_nodes=None, **totals):
     """The CLI contract's report of saved rows ``keep`` of ``traj`` (or the whole record's
-    ``rows`` with the run's ``totals``)."""
+    ``rows`` with the run's ``totals``); with several rods (`tip_nodes`, their last nodes)
+    also ``rods: [{"tip", "tip_history"}, ...]``."""
     if rows is None:
         rows = {"t": np.asarray(traj.ts)[keep], "tip": np.asarray(traj.X)[keep, -1, 0]}
+        if tip_nodes is not None:
+            rows["tips"] = np.asarray(traj.X)[keep][:, tip_nodes, 0]
         for key in ("kinetic", "strain", "load_potential", "dissipated", "total"):
             rows[key] = np.asarray(getattr(traj, key))[keep]
         totals = {"completed": bool(traj.completed), "t_reached": float(traj.t_reached), "reason": traj.reason,
@@ -753,8 +806,13 @@ def _report(traj, keep, wall, rows=None, **totals):
     energy = {"t": rows["t"].tolist()}
     for key in ("kinetic", "strain", "load_potential", "dissipated", "total"):
         energy[key] = rows[key].tolist()
-    return {**totals, "wall_s": wall,
-            "tip_history": [[float(a), *map(float, x)] for a, x in zip(rows["t"], rows["tip"])], "energy": energy}
+    history = lambda tips: [[float(a), *map(float, x)] for a, x in zip(rows["t"], tips)]
+    out = {**totals, "wall_s": wall, "tip_history": history(rows["tip"]), "energy": energy}
+    if tip_nodes is not None:
+        tips = np.asarray(rows["tips"]).reshape(-1, len(tip_nodes), 3)
+        out["rods"] = [{"tip": tips[-1, r].tolist() if tips.shape[0] else None, "tip_history": history(tips[:, r])}
+                       for r in range(len(tip_nodes))]
+    return out
 
 
 def simulate_problem(problem: Problem, *, progress: bool = False, record=None, resume: bool = False,
@@ -803,7 +861,7 @@ def simulate_problem(problem: Problem, *, progress: bool = False, record=None, r
                         end_motion=d.get("end_motion"), progress=progress, throw=False)
         wall = time.perf_counter() - t
         keep = _report_rows(traj, len(d["save_times"]))
-        report = _report(traj, keep, wall)
+        report = _report(traj, keep, wall, tip_nodes=_tip_nodes(problem))
         if problem.boundary.contact is not None and keep.size:
             report.update(_contact_summary(problem, np.asarray(traj.X)[keep]))
         return traj, report
@@ -829,6 +887,8 @@ def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
         raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
     d, rod, b = problem.dynamics, problem.rod, problem.boundary
     ref = rod.reference
+    tip_nodes = _tip_nodes(problem)
+    rows_kept = _ROWS + (("tips",) if tip_nodes is not None else ())  # several rods: each one's tip
     t_start = time.perf_counter()
     contact_keys = {}  # the contact keys of the report (a resumed run's cover its new rows)
     store = None if record is None else StreamingRecord(record, float(ref.height), float(ref.width),
@@ -843,7 +903,7 @@ def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
         method = _method_name(solver)
         totals = {"steps": 0, "newton_iterations": 0}
         state = {"completed": False, "t_reached": 0.0, "reason": ""}
-        table = {key: [] for key in _ROWS}
+        table = {key: [] for key in rows_kept}
         if store is not None:
             store.start()
     else:
@@ -855,7 +915,7 @@ def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
         solver, dt = _solver_of(d, method), d["dt"]
         totals = {"steps": int(meta["steps"]), "newton_iterations": int(meta["newton_iterations"])}
         state = {"completed": bool(meta["completed"]), "t_reached": t0, "reason": meta["reason"]}
-        table = {key: [v] for key, v in store.rows(_ROWS).items()}
+        table = {key: [v] for key, v in store.rows(rows_kept, tip_nodes).items()}
     state.update(method=method, dt=float(dt))
     ahead = save if first else save[save > t0 + 1e-12 * t1]
     traj = None
@@ -879,8 +939,9 @@ def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
         if keep.size:
             if problem.boundary.contact is not None:
                 contact_keys = _contact_summary(problem, rows["X"], contact_keys.get("min_gap") or np.inf)
-            for key in _ROWS:
-                table[key].append(rows["ts"] if key == "t" else rows["X"][:, -1, 0] if key == "tip" else rows[key])
+            for key in rows_kept:
+                table[key].append(rows["ts"] if key == "t" else rows["X"][:, -1, 0] if key == "tip"
+                                  else rows["X"][:, tip_nodes, 0] if key == "tips" else rows[key])
             if on_chunk is not None:
                 on_chunk(rows_done, rows["ts"], rows["X"])
             if store is not None:
@@ -897,8 +958,9 @@ def _simulate_in_chunks(problem, progress, record, resume, chunk, on_chunk):
     if store is not None:
         store.meta.update(state)
         store.finish()
-    table = {key: np.concatenate(v) if v else np.zeros((0, 3) if key == "tip" else 0) for key, v in table.items()}
-    report = _report(None, None, time.perf_counter() - t_start, rows=table, **state, **totals)
+    table = {key: np.concatenate(v) if v else np.zeros((0, 3) if key == "tip" else (0, len(tip_nodes), 3)
+                                                          if key == "tips" else 0) for key, v in table.items()}
+    report = _report(None, None, time.perf_counter() - t_start, rows=table, tip_nodes=tip_nodes, **state, **totals)
     return traj, {**report, **contact_keys}
 
 

@@ -165,12 +165,14 @@ class StreamingRecord:
             raise RecordError(f"{self.path}: the record belongs to another problem (its problem_sha256 "
                               f"{str(meta.get('problem_sha256'))[:12]}... is not this file's {self.sha[:12]}...)")
 
-    def rows(self, keys) -> dict:
+    def rows(self, keys, tip_nodes=None) -> dict:
         """The per-row arrays ``keys`` of the whole record (small ones: ``t``, energies;
-        ``tip`` is the last node's centroid), chunk by chunk."""
+        ``tip`` is the last node's centroid, ``tips`` those of the nodes `tip_nodes`: the
+        rods' last nodes of a system), chunk by chunk."""
         out = {key: [] for key in keys}
         for f in self.chunk_files():
             with np.load(f) as z:
                 for key in keys:
-                    out[key].append(z["centroids"][:, -1] if key == "tip" else z[key])
+                    out[key].append(z["centroids"][:, -1] if key == "tip" else
+                                    z["centroids"][:, tip_nodes] if key == "tips" else z[key])
         return {key: np.concatenate(v) for key, v in out.items()}

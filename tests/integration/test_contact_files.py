@@ -123,6 +123,41 @@ def test_the_rods_of_a_file_keep_their_own_section_and_material(tmp_path, capsys
     np.testing.assert_allclose(np.asarray(system.rod.density)[[0, -1]], [7800.0, 1200.0])
 
 
+def test_simulate_runs_several_rods_each_with_its_own_velocity(tmp_path, capsys):
+    # two free rods 5 cm apart fall under gravity, the second thrown sideways with its own
+    # initial velocity: a rigid motion under a uniform field strains nothing, so each
+    # rod's tip follows x0 + v t + g t^2 / 2, which Tsit5 (fourth order) integrates exactly.
+    # Rubber (mu = 0.1 MPa): the explicit step is not bound by stiff section modes
+    g, v = np.array([0.0, 0.0, -9.81]), np.array([0.0, 0.3, 0.0])
+
+    def rod(x):
+        return {"geometry": {"kind": "points", "points": [[x, 0.0, 0.1 * i] for i in range(4)],
+                             "d1": [[0.0, 1.0, 0.0]] * 4},
+                "section": {"height": 0.01, "width": 0.01}, "material": {"mu": 1e5, "nu": 0.25},
+                "constants": {"k": 0.1}, "elements": 3, "ends": {"start": "free", "end": "free"},
+                "loads": {"gravity": g.tolist()}}
+
+    spec = {"rods": [rod(0.0), dict(rod(0.05), initial_velocity={"translation": v.tolist()})],
+            "dynamics": {"t1": 0.05, "dt": 1e-3, "method": "tsit5", "save_dt": 0.01}}
+    path = tmp_path / "fall.json"
+    path.write_text(json.dumps(spec))
+    assert main(["simulate", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["completed"] and len(out["rods"]) == 2
+    for r, (x0, v0) in enumerate(((np.array([0.0, 0.0, 0.3]), np.zeros(3)), (np.array([0.05, 0.0, 0.3]), v))):
+        hist = np.asarray(out["rods"][r]["tip_history"])
+        t = hist[:, 0]
+        # round-off of a few thousand steps' sums on the 0.3 m scale
+        np.testing.assert_allclose(hist[:, 1:], x0 + np.outer(t, v0) + 0.5 * np.outer(t**2, g), atol=1e-12)
+        assert out["rods"][r]["tip"] == hist[-1, 1:].tolist()
+    assert out["tip_history"] == out["rods"][1]["tip_history"]  # the system's tip is the last rod's
+    assert out["min_gap"] > 0
+    # a free-free rod has no equilibrium: solve refuses the file, naming the rod's ends
+    assert main(["solve", str(path), "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "rods[0].ends" in err and "Traceback" not in err
+
+
 BAD = [  # (change to the plane file, the key path the one-line message must name)
     ({"contact": {"d_hat": 0.0}}, "contact.d_hat"),
     ({"contact": {"self": "yes"}}, "contact.self"),
@@ -157,7 +192,25 @@ def test_bad_contact_input_exits_2_naming_the_key(change, key, tmp_path, capsys)
 
 def test_bad_several_rod_files_name_the_key():
     rod = dict(ROD, loads={"end_force": [-1.0, 0, 0]})
+    beside = dict(rod, geometry={"kind": "points", "points": [[0.05, 0.0, 0.125 * i] for i in range(9)],
+                                 "d1": [[1.0, 0.0, 0.0]] * 9})
+    dyn = {"t1": 0.01, "dt": 1e-3, "method": "tsit5"}
+    moving = dict(beside, ends={"start": {"kind": "clamped", "motion": [[0, 0, 0, 0, 0, 0, 0], [1, 0.1, 0, 0, 0, 0, 0]]},
+                                "end": "free"})
     for spec, key in (({"rods": [rod, dict(rod, elements=0)]}, "rods[1].elements"),
+                      ({"rods": [rod, dict(beside, initial_velocity={"translation": [0, 0, 0]})]},
+                       "rods[1].initial_velocity: applies to dynamics"),
+                      ({"rods": [rod, dict(beside, initial_velocity={"translation": [0, 0]})], "dynamics": dyn},
+                       "rods[1].initial_velocity.translation"),
+                      ({"rods": [rod, beside], "dynamics": dict(dyn, initial_velocity={"translation": [0, 0, 0]})},
+                       "dynamics.initial_velocity: with several rods"),
+                      ({"rods": [rod, beside], "dynamics": dict(dyn, method="energy-conserving")},
+                       "dynamics.method: energy-conserving has no discrete gradient"),
+                      ({"rods": [rod, moving]}, "rods[1].ends.start.motion"),
+                      ({"rods": [rod, dict(beside, ends={"start": "free", "end": "free"})],
+                        "dynamics": dict(dyn, start="equilibrium")}, "dynamics.start"),
+                      ({"rods": [rod, beside], "dynamics": dyn,
+                        "joints": [{"kind": "pinned", "a": [0, "end"], "b": [1, "end"]}]}, "joints: dynamics with joints"),
                       ({"rods": [rod, rod], "joints": [{"kind": "glued", "a": [0, "end"], "b": [1, "start"]}]},
                        "joints[0].kind"),
                       ({"rods": [rod, rod], "joints": [{"kind": "welded", "a": [0, "end"], "b": [2, "start"]}]},

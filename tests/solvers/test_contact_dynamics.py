@@ -1,6 +1,8 @@
 """Contact in dynamics (issue 28): a free rod dropped on a plane bounces off it with the
 energy-momentum method conserving the total energy (barrier included) to the Newton
-tolerance, and never touching it; what dynamics with contact refuses."""
+tolerance, and never touching it; two free rods collide under generalized-alpha (the pairs'
+coupling by Woodbury), keeping their total momentum, with and without friction between
+them; what dynamics with contact refuses."""
 
 import diffrax
 import jax
@@ -45,8 +47,54 @@ def test_a_dropped_rod_bounces_off_a_plane_conserving_energy():
 def test_dynamics_with_contact_refuses_what_it_cannot_do():
     rod, b, _ = _dropped_rod()
     selfish = b.with_contact(cj.Contact(self_contact=True))
-    with pytest.raises(ValueError, match="contact between rods couple distant nodes"):
-        cj.simulate(rod, selfish, t1=0.01, dt0=1e-3, solver=cj.GeneralizedAlpha())
+    with pytest.raises(ValueError, match="EnergyMomentum has no discrete gradient of self-contact"):
+        cj.simulate(rod, selfish, t1=0.01, dt0=1e-3, solver=cj.EnergyMomentum())
     low = b.with_contact(cj.Contact(obstacles=(cj.Plane([0.0, 0, 0], [1, 0, 0]),)))
     with pytest.raises(ValueError, match=r"obstacles\[0\] \(plane\) overlaps the initial state"):
         cj.simulate(rod, low, t1=0.01, dt0=1e-3, solver=diffrax.Tsit5())
+
+
+def _colliding_rods(friction=0.0):
+    # two free rubber rods 2 cm apart side by side (their surfaces 1 cm apart); rod A is
+    # thrown at rod B at 0.5 m/s, and along its axis at 0.3 m/s (a sliding contact)
+    def rod(y):
+        pts = np.array([[0.0, y, 0.1 * i] for i in range(N + 1)])
+        return cj.make_rod(cj.sampled_rod(pts, np.tile([1.0, 0, 0], (N + 1, 1)), 0.01, 0.01),
+                           cj.MooneyRivlin(mu=1e5, nu=0.25), k=0.1)
+
+    a, b = rod(0.0), rod(0.02)
+    system = cj.join_rods([a, b], [cj.Boundary.free(a.reference), cj.Boundary.free(b.reference)],
+                          cj.Contact(d_hat=1e-3, friction=friction))
+    V0 = np.zeros(system.rod.reference.nodes.shape)
+    V0[: N + 1, 0] = [0.0, 0.5, 0.3]
+    tr = cj.simulate(system.rod, system.boundary, t1=0.06, V0=jnp.asarray(V0), ts=jnp.linspace(0, 0.06, 31),
+                     dt0=2e-4, solver=cj.GeneralizedAlpha())
+    P = np.asarray(jax.vmap(lambda V: cj.linear_momentum(system.rod, V))(tr.V))
+    rods = [np.asarray(jax.vmap(lambda V, r=r: cj.linear_momentum(r, V))(tr.V[:, first:stop]))
+            for r, (first, stop) in zip((a, b), system.nodes)]
+    gaps = jax.vmap(lambda X: cj.contact_report(system.rod, system.boundary.contact, X).min_gap)(tr.X)
+    return tr, P, rods, gaps
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.5])
+def test_two_rods_collide_under_generalized_alpha_keeping_their_momentum(friction):
+    tr, P, (Pa, Pb), gaps = _colliding_rods(friction)
+    assert bool(tr.completed)
+    assert float(jnp.min(gaps)) > 0  # no saved state interpenetrates
+    # the barrier and friction between the rods are internal forces (each pair's terms
+    # depend on their relative positions and velocities): the total momentum is kept to
+    # the Newton tolerance's residual (measured 3.5e-13 of it)
+    np.testing.assert_allclose(P, np.broadcast_to(P[0], P.shape), atol=1e-10 * np.abs(P[0]).max())
+    # the collision passed the sideways momentum on: B leaves with most of it (equal rods)
+    assert Pb[-1, 1] > 0.8 * P[0, 1] and Pa[-1, 1] < 0.2 * P[0, 1]
+    # friction drags B along A's axis; without it the contact pushes (nearly) sideways:
+    # the mollified distance of near-parallel segments tilts its gradient a little
+    # (measured 5.3e-5 of A's axial momentum)
+    if friction:
+        # mu = 0.5 stops the slip during the contact (measured 0.4968): the rods then share
+        # the axial momentum, and friction, which only opposes the slip, passes on no more
+        assert 0.4 * P[0, 2] < Pb[-1, 2] < (0.5 + 1e-3) * P[0, 2]
+    else:
+        assert abs(Pb[-1, 2]) < 5e-4 * P[0, 2]
+    # the pairs' coupling keeps Newton quadratic: ~2 iterations a step (measured 1.7)
+    assert int(tr.newton_iterations) < 3 * int(tr.steps)

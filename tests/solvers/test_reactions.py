@@ -9,7 +9,6 @@ included).  Tolerance 1e-10 relative: the balance is exact up to the free residu
 Newton (about 1e-13 of the load here) and float64 round-off in sums over the nodes.
 """
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
