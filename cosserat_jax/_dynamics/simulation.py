@@ -65,6 +65,8 @@ class Trajectory(eqx.Module):
         saved: (n,) rows that were reached.
         t_reached: time reached [s] (``t1`` when successful).
         steps: accepted time steps.
+        rejected_steps: steps tried and retried shorter (an implicit step whose Newton
+            iteration failed; an adaptive solver's step over its tolerance).
         result: a `RESULTS` code (`RESULTS[result]` or `reason` explains it).
         completed: True when ``t1`` was reached with a valid state.
         newton_iterations: Newton iterations of the accepted steps (implicit solvers; 0
@@ -93,6 +95,7 @@ class Trajectory(eqx.Module):
     newton_iterations: Int[Array, ""]
     dt: Float[Array, ""]
     method: str = eqx.field(static=True)
+    rejected_steps: Int[Array, ""] = eqx.field(default_factory=lambda: jnp.zeros((), jnp.int32))
 
     @property
     def reason(self) -> str:
@@ -214,7 +217,7 @@ def _simulate(problem, u0, v0, t0, t1, ts, dt0, solver, controller, max_steps, m
     completed = (sol.result == diffrax.RESULTS.successful) & (t_reached == t1)
     return Trajectory(
         ts=sol.ts, saved=saved, t_reached=t_reached, steps=sol.stats["num_accepted_steps"],
-        result=code, completed=completed, newton_iterations=iterations,
+        rejected_steps=sol.stats["num_rejected_steps"], result=code, completed=completed, newton_iterations=iterations,
         dt=jnp.asarray(jnp.nan if dt0 is None else dt0, jnp.float64), method=_method_name(solver), **diag,
     )
 

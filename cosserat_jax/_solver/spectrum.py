@@ -187,16 +187,17 @@ def _bisect(count_of, lo, hi, target, steps, G):
     return jax.lax.fori_loop(0, steps, body, (lo, hi))
 
 
-def _largest_magnitude(blocks, mask, steps=40):
-    """The largest ``|eigenvalue|`` of the free block by `steps` Lanczos steps from a fixed
-    start (extreme eigenvalues converge first; no reorthogonalisation is needed for them)."""
+def _largest_magnitude(apply, mask, steps=40):
+    """The largest ``|eigenvalue|`` of the free block of the operator `apply` (``(n, b, k)
+    -> (n, b, k)``) by `steps` Lanczos steps from a fixed start (extreme eigenvalues
+    converge first; no reorthogonalisation is needed for them)."""
     n, b = mask.shape[:2]
-    q = jax.random.normal(jax.random.PRNGKey(1), (n, b, 1), blocks.diag.dtype) * mask
+    q = jax.random.normal(jax.random.PRNGKey(1), (n, b, 1), mask.dtype) * mask
     q = q / jnp.linalg.norm(q)
 
     def body(c, _):
         q, q_prev, beta = c
-        w = matvec(blocks, q) * mask
+        w = apply(q) * mask
         alpha = jnp.sum(w * q)
         w = w - alpha * q - beta * q_prev
         beta_new = jnp.linalg.norm(w)
@@ -256,10 +257,39 @@ class Spectrum(eqx.Module):
     iterations: Int[Array, ""]
 
 
+class _Coupled(eqx.Module):
+    """``(K - sigma I)^{-1}`` of ``K = T + E H E^T`` by Woodbury on ``T``'s `BlockLDL`
+    (`CoupledFactor`'s identity, for the symmetric shifted matrix)."""
+
+    ldl: BlockLDL
+    index: jax.Array
+    H: jax.Array
+    Z: jax.Array
+    S: jax.Array  # I + H E^T Z
+
+    def solve(self, rhs):
+        x0 = self.ldl.solve(rhs)
+        flat = x0.reshape(-1, rhs.shape[-1])
+        y = jnp.linalg.solve(self.S, self.H @ flat[self.index])
+        return (flat - self.Z @ y).reshape(rhs.shape)
+
+
+def _coupled_solver(blocks, free, index, H, sigma, pivmin) -> _Coupled:
+    ldl = block_ldl(blocks, free, sigma, pivmin)
+    n, b = free.shape
+    m = index.shape[0]
+    E = jnp.zeros((n * b, m), H.dtype).at[index, jnp.arange(m)].set(1.0)
+    Z = ldl.solve(E.reshape(n, b, m)).reshape(n * b, m)
+    return _Coupled(ldl=ldl, index=index, H=H, Z=Z, S=jnp.eye(m) + H @ Z[index])
+
+
 def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *, extra: int = 12,
-                      iterations: int = 300, tol: float = 1e-11, bisections: int = 32) -> Spectrum:
+                      iterations: int = 300, tol: float = 1e-11, bisections: int = 32,
+                      coupling=None) -> Spectrum:
     """The `k` lowest eigenpairs of the symmetric block-tridiagonal `blocks` on its free
-    components, in O(N) time and memory.
+    components, in O(N) time and memory; with ``coupling = (index (m,), H (m, m))``, of
+    ``T + E H E^T`` (element-pair contact: `coupled_count_below` counts, the shifted
+    solves by Woodbury), in O(N m) more.
 
     1. ``|lambda|_max`` (the scale) by Lanczos steps on ``K``.
     2. ``lambda_1`` and ``lambda_k`` bracketed by bisection on the count (spectrum
@@ -284,15 +314,28 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
     """
     n, b = free.shape
     G = gershgorin_bound(blocks, free)
+    if coupling is None:
+        count = lambda s: count_below(blocks, free, s, pivmin)
+        factor = lambda s: block_ldl(blocks, free, s, pivmin)
+        apply = lambda x: matvec(blocks, x)
+    else:
+        index, H = coupling
+        H = 0.5 * (H + H.T)
+        G = G + jnp.max(jnp.sum(jnp.abs(H), axis=1), initial=0.0)  # |T + E H E^T| <= |T| + |H|
+        count = lambda s: coupled_count_below(blocks, free, index, H, s, pivmin)
+        factor = lambda s: _coupled_solver(blocks, free, index, H, s, pivmin)
+
+        def apply(x):
+            flat = x.reshape(n * b, -1)
+            return (matvec(blocks, x).reshape(n * b, -1).at[index].add(H @ flat[index])).reshape(x.shape)
     pivmin = jnp.finfo(blocks.diag.dtype).eps * G
-    count = lambda s: count_below(blocks, free, s, pivmin)
     n_free = jnp.sum(free)
     mask = free[:, :, None].astype(blocks.diag.dtype)
-    scale = jnp.maximum(_largest_magnitude(blocks, mask), jnp.finfo(G.dtype).tiny)
+    scale = jnp.maximum(_largest_magnitude(apply, mask), jnp.finfo(G.dtype).tiny)
     # The common case first: no eigenvalue below -1e-12 G (a stable state; |lambda| below
     # that is a zero mode to the eigen-check), where this factorisation is positive
     # definite, the one to iterate with, and there is no negative eigenvalue to count.
-    ldl_pd = block_ldl(blocks, free, -1e-12 * G, pivmin)
+    ldl_pd = factor(-1e-12 * G)
 
     def bracketed(_):
         x1_lo, x1_hi = _bisect(count, -1.0, 1.0, 1, bisections, G)
@@ -300,16 +343,16 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
         lo1, hi_k = _sigma(x1_lo, G), _sigma(xk_hi, G)
         # below lambda_1 (count(lo1) = 0) by half the width of the wanted eigenvalues
         shift = lo1 - jnp.maximum(0.5 * (hi_k - lo1), 1e-14 * G)
-        return count(-2.0 * pivmin), block_ldl(blocks, free, shift, pivmin)
+        return count(-2.0 * pivmin), factor(shift)
 
-    below = ldl_pd.negative()
+    below = count(-1e-12 * G) if coupling is not None else ldl_pd.negative()
     negative, ldl = jax.lax.cond(below == 0, lambda _: (jnp.zeros_like(below), ldl_pd), bracketed, None)
     p = k + extra
 
     def rayleigh_ritz(Y):
         Q, _ = jnp.linalg.qr(Y.reshape(n * b, p))
         Q = Q.reshape(n, b, p) * mask
-        KQ = matvec(blocks, Q)
+        KQ = apply(Q)
         H = jnp.einsum("nbi,nbj->ij", Q, KQ)
         theta, W = jnp.linalg.eigh(0.5 * (H + H.T))
         V = jnp.einsum("nbi,ij->nbj", Q, W)

@@ -28,7 +28,8 @@ class TangentCheck(eqx.Module):
             inertia and lowest eigenpairs of the block-tridiagonal tangent, O(N):
             `lowest_eigenpairs`), ``"coupled"`` (element-pair contact: the inertia of the
             block tridiagonal plus the pairs' coupling by Haynsworth, `coupled_count_below`,
-            O(N); no eigenpairs: `min_eigenvalues` NaN), or ``"auto"``: dense up to
+            and its lowest eigenpairs by shift-invert with Woodbury's solves, O(N)), or
+            ``"auto"``: dense up to
             `EIGEN_THRESHOLD` free unknowns, structured above; with element-pair contact
             dense up to `COUPLED_THRESHOLD`, coupled above.
     """

@@ -39,7 +39,7 @@ from .._solution import RESULTS, StaticSolution
 from .._solver.block_tridiagonal import BlockTridiagonal, negative_parity
 from .._solver.load_stepping import DirectSolve, LoadStepping, StepSettings, step_load
 from .._solver.newton import BlockNewton, DenseNewton, newton_answer
-from .._solver.spectrum import block_ldl, coupled_count_below, gershgorin_bound, lowest_eigenpairs
+from .._solver.spectrum import block_ldl, lowest_eigenpairs
 from .._solver.tangent_check import TangentCheck, tangent_eigen_check
 from .hessian import (coupled_dense_tangent, masked_pair_coupling, masked_probe_blocks, masked_tangent_blocks,
                       requires_dense_tangent)
@@ -65,8 +65,9 @@ SINGULAR_TOL_N = 64
 # the block-tridiagonal tangent (`_solver.spectrum`).
 EIGEN_THRESHOLD = 200
 # Free unknowns up to which the check of a problem with element-pair contact is dense (a
-# dense eigh of 2000 unknowns is ~1 s here); above, the inertia by Haynsworth on the block
-# tridiagonal plus the pairs' coupling (`coupled_count_below`, O(N), no eigenpairs)
+# dense eigh of 2000 unknowns is ~1 s here); above, the block tridiagonal plus the pairs'
+# coupling: the inertia by Haynsworth, the lowest eigenpairs by shift-invert with Woodbury's
+# solves (`lowest_eigenpairs(coupling=)`), O(N)
 COUPLED_THRESHOLD = 2000
 
 
@@ -363,18 +364,16 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         return u, jnp.array(False), jnp.array(jnp.nan), jnp.full((n_modes,), jnp.nan), nan, jnp.array(-1)
 
     def checked_coupled(u):
-        # element-pair contact above COUPLED_THRESHOLD: the inertia of the blocks plus the
-        # pairs' coupling by Haynsworth (O(N)); eigenvalues in [-tol, tol) count as zero.
-        # No eigenpairs (NaN); BlockNewton's answer is already its last step.
+        # element-pair contact above COUPLED_THRESHOLD: the blocks plus the pairs' coupling,
+        # the inertia by Haynsworth and the lowest eigenpairs by shift-invert subspace
+        # iteration with Woodbury's solves (`lowest_eigenpairs(coupling=)`), O(N); BlockNewton's
+        # answer is already its last step
         blocks = solver.blocks(u, args_c)
-        index, H = solver.coupling(u, args_c)
+        coupling = solver.coupling(u, args_c)
         free_nb = free_c.reshape(boundary_c.start.shape[0], 9)
-        scale = gershgorin_bound(blocks, free_nb)
-        tol = singular_tol * scale
-        negative = coupled_count_below(blocks, free_nb, index, H, -tol)
-        zero = coupled_count_below(blocks, free_nb, index, H, tol) > negative
-        nan = jnp.full((n_modes,) + boundary.start.shape, jnp.nan)
-        return u, zero, scale, jnp.full((n_modes,), jnp.nan), nan, negative
+        spec = lowest_eigenpairs(blocks, free_nb, n_modes, coupling=coupling)
+        zero = jnp.abs(spec.values) <= singular_tol * spec.scale
+        return u, jnp.any(zero), spec.scale, spec.values, _modes(spec.vectors.reshape(n_modes, -1)), spec.negative
 
     # traced: a check is one program with the unchecked solve (the eigen-analysis compiles once)
     if check_method == "coupled" and not (keeps_blocks and solver.coupling is not None):

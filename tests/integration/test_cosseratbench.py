@@ -103,6 +103,22 @@ def test_friction_in_self_contact_is_reported_unsupported_not_run(solver):
     assert r.outcome == UNSUPPORTED and r.trajectory is None
 
 
+def test_a_rope_lowered_onto_a_frictionless_floor_in_dynamics(solver):
+    # the pile's rope and feed without friction, its first 0.3 s: dynamics in contact
+    # (the floor and self-contact) by generalized-alpha with the pairs' coupling.  The
+    # rope's end reaches the floor about 0.05 s in and is held off it: no node's centroid
+    # comes within the radius of the floor (a gap <= 0), and the fed rope lies on it
+    from cosseratbench.experiments import pile
+
+    scenario = dataclasses.replace(pile.build(speed=0.4, friction=0.0, youngs_modulus=1e6), duration=0.3)
+    tr = solver.run(scenario, n_elements=10, n_frames=4)
+    z = np.asarray(tr.positions[0])[..., 2]  # (frames, nodes)
+    assert np.all(z > pile.RADIUS)
+    # by 0.3 s the clamp has fed 0.12 m onto the floor: the lowest node lies on it,
+    # within the barrier's reach d_hat = 0.1 r plus the element's sag between nodes
+    assert z[-1].min() < 2.0 * pile.RADIUS
+
+
 def test_catenary_and_a_short_swing(solver):
     # Catenary (pins, gravity, a bent start that is not stress-free): the elastic-catenary
     # reference ignores bending stiffness; at N = 20 the shape is within 2e-3 rod lengths

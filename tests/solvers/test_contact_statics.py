@@ -216,10 +216,14 @@ def test_the_coupled_inertia_of_a_contact_tangent_is_the_dense_one():
     assert len(gaps) >= 6
     for sigma in [0.0] + list(0.5 * (w[gaps] + w[gaps + 1])):
         assert int(count(blocks, free_nb, index, Hc, sigma)) == int(np.sum(w < sigma))
-    # the solve's check by it: the count of the dense check, no eigenpairs
+    # the solve's check by it: the count of the dense check, and the lowest eigenvalues of
+    # this dense tangent by shift-invert with Woodbury's solves (subspace iteration to a
+    # residual of 1e-11 of the scale: the eigenvalues to about that)
     sol = cj.solve_equilibrium(rod, b, check=cj.TangentCheck(method="coupled"))
     assert bool(sol.converged) and int(sol.negative_eigenvalues) == int(ref.negative_eigenvalues) == 0
-    assert np.all(np.isnan(np.asarray(sol.min_eigenvalues)))
+    lowest = np.asarray(sol.min_eigenvalues)
+    np.testing.assert_allclose(lowest, w[: lowest.size], rtol=1e-6, atol=1e-10 * np.max(np.abs(w)))
+    np.testing.assert_allclose(lowest, np.asarray(ref.min_eigenvalues), rtol=1e-6, atol=1e-10 * np.max(np.abs(w)))
     with pytest.raises(ValueError, match="method='coupled'. is for element-pair contact"):
         cj.solve_equilibrium(rod, b.with_contact(None), check=cj.TangentCheck(method="coupled"))
 

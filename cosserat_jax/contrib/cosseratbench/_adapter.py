@@ -57,9 +57,13 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
   (`CosseratJaxSolver._on_obstacles`); the capstan experiment.  A rope that friction cannot
   hold has no equilibrium: `Diverged`, with the reason.
 
-Not modelled, raising `NotImplementedError` (reported "unsupported"): friction between rods
-or in self-contact (the pile experiment), finite cylinders whose ends the rod reaches,
-dynamics in contact, motions that do not follow one time profile.
+* dynamics in contact (a driven end, or a scenario that is not quasi-static, with obstacles,
+  several rods or self-contact): `CosseratJaxSolver._dynamic_contact`, frictionless.
+
+Not modelled, raising `NotImplementedError` (reported "unsupported"): frictional contact in
+dynamics (the pile experiment: its implicit steps fail to converge where the rope meets
+the floor), friction between rods in statics, finite cylinders whose ends the rod reaches,
+motions that do not follow one time profile.
 A numerical breakdown raises the suite's `Diverged` with the time.
 """
 
@@ -468,8 +472,9 @@ class CosseratJaxSolver:
                 "bulk_ratio": self.bulk_ratio, "method": method,
                 "damping_rate": 2.0 * scenario.slowest_frequency() if damped else 0.0,
                 "relax_sections": self.relax_sections and (damped or not scenario.quasi_static),
-                "contact": f"IPC barrier, d_hat {CONTACT_D_HAT:g} x radius (statics only); smoothed Coulomb "
-                           "friction over eps_d = radius / 10 of slip, quasi-static increments (one rod)"}
+                "contact": f"IPC barrier, d_hat {CONTACT_D_HAT:g} x radius (statics; dynamics frictionless, "
+                           "generalized-alpha with the pairs' coupling); smoothed Coulomb friction over eps_d = "
+                           "radius / 10 of slip, quasi-static increments (one rod)"}
 
     def run(self, scenario, *, n_elements: int, n_frames: int) -> Trajectory:
         """Simulate ``scenario`` with ``n_elements`` elements per rod; ``n_frames`` frames
@@ -477,7 +482,11 @@ class CosseratJaxSolver:
         frictional = any(r.friction > 0 for r in scenario.rods) or any(o.friction > 0 for o in scenario.obstacles)
         times = np.linspace(0.0, scenario.duration, n_frames)
         problems = [_RodProblem(r, n_elements, scenario.gravity, self.k, self.bulk_ratio) for r in scenario.rods]
-        if frictional or any(o.kind != "plane" for o in scenario.obstacles):
+        touching = bool(scenario.obstacles) or bool(scenario.self_contact) or len(problems) > 1
+        driven = any(p.drive is not None for p in problems)
+        if touching and (driven or not scenario.quasi_static):
+            states = self._dynamic_contact(problems, scenario, times)
+        elif frictional or any(o.kind != "plane" for o in scenario.obstacles):
             states = [self._on_obstacles(problems, scenario, times)]
         elif scenario.obstacles or scenario.self_contact or len(problems) > 1:
             states = self._in_contact(problems, scenario, times)
@@ -492,9 +501,6 @@ class CosseratJaxSolver:
         stress-free shapes (`_stacked_references`), ends moved to their places and loads
         applied together; frame 0 the initial state, the last two the equilibrium, the
         frames between drawn by linear interpolation."""
-        if not scenario.quasi_static or any(p.drive is not None for p in problems):
-            raise NotImplementedError("cosserat-jax models contact in statics here; dynamics of rods in contact "
-                                      "needs a tangent beyond the block-tridiagonal one (not yet)")
         radius = min(p.spec.radius for p in problems)
         planes = tuple(Plane(o.point, o.normal) for o in scenario.obstacles)
         contact = Contact(obstacles=planes, self_contact=bool(scenario.self_contact), d_hat=CONTACT_D_HAT * radius)
@@ -513,6 +519,57 @@ class CosseratJaxSolver:
         w = np.minimum(1.0, np.arange(n) / max(n - 2, 1))[:, None, None, None]
         frames = (1.0 - w) * X0 + w * np.asarray(sol.X)
         return [part.swapaxes(0, 1) for part in system.split(frames.swapaxes(0, 1))]  # (frames, nodes, 3, 3)
+
+    def _dynamic_contact(self, problems, scenario, times) -> list:
+        """Rods in frictionless contact in dynamics: the rods together (`join_rods`) with
+        the barrier against the obstacles, between the rods and, with the scenario's
+        ``self_contact``, within each (``d_hat`` `CONTACT_D_HAT` x the thinnest radius), by
+        `GeneralizedAlpha` with the pairs' coupling in its tangent.  A driven end as in
+        `_driven` (``rho_inf`` `DRIVEN_RHO_INF`, `DRIVEN_STEPS_PER_PERIOD` steps per lowest
+        elastic period at the initial state, the rods' common drive profile), and a
+        quasi-static scenario with mass-proportional damping critical for its slowest mode,
+        as the peers reach the rest state; otherwise undamped, `STEPS_PER_PERIOD` steps per
+        period and ``rho_inf = 1``.  The sections start relaxed."""
+        if any(r.friction > 0 for r in scenario.rods) or any(o.friction > 0 for o in scenario.obstacles):
+            # measured on the pile at N = 30, its first 0.2 s: 240 steps rejected for 253
+            # accepted (Newton fails where the rope is fed onto the frictional floor, also
+            # with eps_v = 1e-2, 40 iterations or a residual line search), 150 s warm
+            raise NotImplementedError("cosserat-jax does not run frictional contact in dynamics through the suite "
+                                      "yet: its implicit steps fail to converge where the rope meets the floor")
+        drives = [p.drive for p in problems if p.drive is not None]
+        if any(not (np.array_equal(d[1], drives[0][1]) and np.array_equal(d[2], drives[0][2])) for d in drives):
+            raise NotImplementedError("cosserat-jax drives the ends of several rods with one time profile")
+        for p in problems:
+            p.X0 = p.relaxed_sections()
+        X0 = np.concatenate([p.X0 for p in problems])
+        radius = min(p.spec.radius for p in problems)
+        contact = Contact(obstacles=tuple(_obstacle(o, X0) for o in scenario.obstacles),
+                          self_contact=bool(scenario.self_contact), d_hat=CONTACT_D_HAT * radius)
+        bs = [p.boundary(ramp=False) for p in problems]
+        try:
+            system = join_rods([p.rod for p in problems], bs, contact)
+            free = join_rods([p.rod for p in problems], bs)  # the periods: without the barrier
+        except ValueError as e:
+            raise NotImplementedError(f"cosserat-jax: {e}") from None
+        X0 = jnp.asarray(X0)
+        T = 2.0 * np.pi / lowest_elastic_frequency(free.rod, free.boundary, X0)
+        damping = 2.0 * scenario.slowest_frequency() if scenario.quasi_static else 0.0
+        kwargs = {}
+        if drives:
+            _, mt, prof = drives[0][:3]
+            kwargs["motion"] = PiecewiseLinear(ts=jnp.asarray(mt, jnp.float64), values=jnp.asarray(prof, jnp.float64))
+            per_period, rho = DRIVEN_STEPS_PER_PERIOD, DRIVEN_RHO_INF
+        else:
+            per_period, rho = STEPS_PER_PERIOD, 1.0
+        dt = min(T * self.time_step_scale / per_period, float(times[1] - times[0]))
+        traj = simulate(system.rod, system.boundary, t1=float(times[-1]), X0=X0,
+                        ts=jnp.asarray(_save_times(times)), dt0=dt, solver=GeneralizedAlpha(rho_inf=rho),
+                        rayleigh=Rayleigh(alpha=damping), throw=False, **kwargs)
+        if not bool(traj.completed):
+            raise Diverged(f"cosserat-jax: stopped at t = {float(traj.t_reached):.6g} s: "
+                           f"{traj.reason or 'the step budget was exhausted'}", float(traj.t_reached))
+        frames = np.asarray(traj.X)[: len(times)]
+        return [part.swapaxes(0, 1) for part in system.split(frames.swapaxes(0, 1))]
 
     def _on_obstacles(self, problems, scenario, times) -> np.ndarray:
         """One rod on obstacles with friction, or on cylinders (the capstan), in
