@@ -57,8 +57,8 @@ from .._mass import local_mass_blocks, mass_operator
 from .._misc.linalg import block_diagonal, det3
 from .._misc.validate import check_positive
 from .._model.energy import element_energy
-from .._model.material import material_axis
 from .._model.kinematics import element_directors
+from .._model.material import material_axis
 from .._model.rod import Rod
 from .._solver.block_tridiagonal import BLOCK, BlockTridiagonal, TangentBlocks, default_probe_batch, tangent_blocks
 from .._solver.newton import BlockNewton

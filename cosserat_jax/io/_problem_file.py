@@ -436,7 +436,7 @@ def parse_problem(spec: dict, base=None) -> Problem:
     _object(spec, "(top level)", _REQUIRED_TOP, _TOP - _REQUIRED_TOP)
     rod, b, motions, loads = _rod_spec(spec, base, dynamics="dynamics" in spec)
     reference = rod.reference
-    floating = ("ends",) if spec["ends"] == {"start": "free", "end": "free"} else ()
+    floating = ("ends",) if not np.any(b.fixed) else ()  # both ends free (dynamics only)
     steps = _integer(spec.get("load_steps", 10), "load_steps", 1)
     contact = _contact(spec, False, steps)
     if contact is not None:
@@ -514,7 +514,7 @@ def _parse_system(spec: dict, base) -> Problem:
                           _in_rod(k, _initial_velocity, item["initial_velocity"], rod.reference, base,
                                   "initial_velocity"))
         motions += [(first + node, rows, f"rods[{k}].{path}") for node, rows, path in rod_motions]
-        if item["ends"] == {"start": "free", "end": "free"} and k not in joined:
+        if not np.any(b.fixed) and k not in joined:  # both ends free (dynamics only)
             floating.append(f"rods[{k}].ends")
         rods.append(rod)
         boundaries.append(b)

@@ -152,6 +152,12 @@ def test_simulate_runs_several_rods_each_with_its_own_velocity(tmp_path, capsys)
         assert out["rods"][r]["tip"] == hist[-1, 1:].tolist()
     assert out["tip_history"] == out["rods"][1]["tip_history"]  # the system's tip is the last rod's
     assert out["min_gap"] > 0
+    # streamed to a record in chunks: the same rods' histories (a piece restarts Tsit5 from
+    # the chunk's last state: its steps differ, the exact quadratic does not)
+    assert main(["simulate", str(path), "--json", "--npz", str(tmp_path / "fall.npz")]) == 0
+    streamed = json.loads(capsys.readouterr().out)
+    for r in range(2):
+        np.testing.assert_allclose(streamed["rods"][r]["tip_history"], out["rods"][r]["tip_history"], atol=1e-12)
     # a free-free rod has no equilibrium: solve refuses the file, naming the rod's ends
     assert main(["solve", str(path), "--json"]) == 2
     err = capsys.readouterr().err
