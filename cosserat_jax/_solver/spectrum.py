@@ -26,6 +26,7 @@ import math
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg
 from jaxtyping import Array, Bool, Float, Int
 
 from .block_tridiagonal import TangentBlocks
@@ -265,12 +266,13 @@ class _Coupled(eqx.Module):
     index: jax.Array
     H: jax.Array
     Z: jax.Array
-    S: jax.Array  # I + H E^T Z
+    lu: jax.Array  # the LU factors of I + H E^T Z (`jax.scipy.linalg.lu_factor`)
+    pivots: jax.Array
 
     def solve(self, rhs):
         x0 = self.ldl.solve(rhs)
         flat = x0.reshape(-1, rhs.shape[-1])
-        y = jnp.linalg.solve(self.S, self.H @ flat[self.index])
+        y = jax.scipy.linalg.lu_solve((self.lu, self.pivots), self.H @ flat[self.index])
         return (flat - self.Z @ y).reshape(rhs.shape)
 
 
@@ -280,7 +282,8 @@ def _coupled_solver(blocks, free, index, H, sigma, pivmin) -> _Coupled:
     m = index.shape[0]
     E = jnp.zeros((n * b, m), H.dtype).at[index, jnp.arange(m)].set(1.0)
     Z = ldl.solve(E.reshape(n, b, m)).reshape(n * b, m)
-    return _Coupled(ldl=ldl, index=index, H=H, Z=Z, S=jnp.eye(m) + H @ Z[index])
+    lu, pivots = jax.scipy.linalg.lu_factor(jnp.eye(m) + H @ Z[index])
+    return _Coupled(ldl=ldl, index=index, H=H, Z=Z, lu=lu, pivots=pivots)
 
 
 def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *, extra: int = 12,
