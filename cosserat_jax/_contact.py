@@ -695,8 +695,7 @@ def pair_friction_jacobians(rod: Rod, contact: Contact, X: Directors, Xdot: Dire
         return _pair_point_force(contact.friction, c[0], n[0], _normal_force(g, wr_k[0], kappa, d_hat), vq, eps_v)
 
     k = nodes.shape[0]
-    Jx = jax.vmap(jax.jacfwd(force, argnums=0))(pts, vp, wr).reshape(k, 12, 12)
-    Jv = jax.vmap(jax.jacfwd(force, argnums=1))(pts, vp, wr).reshape(k, 12, 12)
+    Jx, Jv = (J.reshape(k, 12, 12) for J in jax.vmap(jax.jacfwd(force, argnums=(0, 1)))(pts, vp, wr))
     live = live[:, None, None]
     return nodes, jnp.where(live, Jx, 0.0), jnp.where(live, Jv, 0.0)
 

@@ -114,7 +114,7 @@ def _system_stiffness(rods, joined: Rod, contact: Contact):
     ``d_hat`` and length); `contact`'s own, or None (the default of the joined rod), else."""
     if contact.stiffness is not None or _equal([(r.reference.section, r.material, r.density) for r in rods]):
         return contact.stiffness
-    _, d_hat, _, _ = dataclasses.replace(contact, stiffness=1.0).settings(joined)
+    d_hat = contact.settings(joined)[1]
     el = joined.reference.elements
     L = np.sum(np.where(np.asarray(el.inert), 0.0, np.asarray(el.length)))
     load = max(float(default_stiffness(r.material.young, r.reference.section, r.density, L)) for r in rods)

@@ -122,7 +122,7 @@ def block_ldl(blocks: TangentBlocks, free: Bool[Array, "n b"], sigma=0.0, pivmin
 
 
 def coupled_count_below(blocks: TangentBlocks, free: Bool[Array, "n b"], index, H, sigma=0.0,
-                        pivmin=None) -> Int[Array, ""]:
+                        pivmin=None, ldl=None) -> Int[Array, ""]:
     """`count_below` of ``K = T + E H E^T``: a block-tridiagonal ``T`` (`blocks`) plus a
     coupling ``H`` (m, m, symmetric, possibly singular) at the flat components `index` (m,)
     (``E`` the identity's columns there; the pairs' coupling of contact, `CoupledFactor`), in
@@ -135,8 +135,9 @@ def coupled_count_below(blocks: TangentBlocks, free: Bool[Array, "n b"], index, 
     below `sigma` is ``neg(T - sigma) + pos(C) - pos(L)``.  A zero eigenvalue of ``H`` enters
     as a column of ``W`` that is zero with ``L^{-1} = 1``: it adds one to both ``pos(C)``
     and ``pos(L)``.  Needs ``T - sigma`` nonsingular (generic away from its eigenvalues).
+    ``ldl``: the `block_ldl` of ``T - sigma`` where it is at hand.
     """
-    ldl = block_ldl(blocks, free, sigma, pivmin)
+    ldl = block_ldl(blocks, free, sigma, pivmin) if ldl is None else ldl
     lam, V = jnp.linalg.eigh(0.5 * (H + H.T))
     nonzero = jnp.abs(lam) > 1e-13 * jnp.max(jnp.abs(lam), initial=0.0)
     n, b = free.shape
@@ -348,7 +349,8 @@ def lowest_eigenpairs(blocks: TangentBlocks, free: Bool[Array, "n b"], k: int, *
         shift = lo1 - jnp.maximum(0.5 * (hi_k - lo1), 1e-14 * G)
         return count(-2.0 * pivmin), factor(shift)
 
-    below = count(-1e-12 * G) if coupling is not None else ldl_pd.negative()
+    below = (ldl_pd.negative() if coupling is None else
+             coupled_count_below(blocks, free, index, H, -1e-12 * G, pivmin, ldl=ldl_pd.ldl))
     negative, ldl = jax.lax.cond(below == 0, lambda _: (jnp.zeros_like(below), ldl_pd), bracketed, None)
     p = k + extra
 

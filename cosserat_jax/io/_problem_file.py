@@ -545,8 +545,8 @@ def _parse_system(spec: dict, base) -> Problem:
 
 def _stable(sol):
     """Whether a solution is stable: its lowest eigenvalue positive, or, where the check
-    counted without eigenpairs (`TangentCheck(method="coupled")`), no negative eigenvalue;
-    None where it was not checked."""
+    reported no eigenvalue but a count, no negative eigenvalue; None where it was not
+    checked."""
     w = float(np.asarray(sol.min_eigenvalues)[0])
     if np.isfinite(w):
         return w > 0

@@ -548,11 +548,11 @@ class CosseratJaxSolver:
         bs = [p.boundary(ramp=False) for p in problems]
         try:
             system = join_rods([p.rod for p in problems], bs, contact)
-            free = join_rods([p.rod for p in problems], bs)  # the periods: without the barrier
         except ValueError as e:
             raise NotImplementedError(f"cosserat-jax: {e}") from None
         X0 = jnp.asarray(X0)
-        T = 2.0 * np.pi / lowest_elastic_frequency(free.rod, free.boundary, X0)
+        # the periods without the barrier (off at the initial state)
+        T = 2.0 * np.pi / lowest_elastic_frequency(system.rod, system.boundary.with_contact(None), X0)
         damping = 2.0 * scenario.slowest_frequency() if scenario.quasi_static else 0.0
         kwargs = {}
         if drives:
