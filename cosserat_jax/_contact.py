@@ -723,11 +723,8 @@ def pair_hessians(rod: Rod, contact: Contact, X: Directors):
 
     nearest = lambda index: _nearest_pairs(rod, contact, x, index)
 
-    def gap(p, wr):
-        return mollified_segment_distance(p[0], p[1], p[2], p[3]) - wr[1]
-
-    def barrier_term(p, wr):
-        return _weighted_barrier(gap(p, wr), wr[0], kappa, d_hat)
+    gap = _pair_gap
+    barrier_term = lambda p, wr: _pair_barrier(p, wr, kappa, d_hat)
 
     def slip_term(p, wr, ck, nk, p0):
         return _slip_energy(contact.friction, ck, nk, _normal_force(gap(p, wr), wr[0], kappa, d_hat), p - p0, eps_d)
@@ -753,6 +750,91 @@ def pair_hessians(rod: Rod, contact: Contact, X: Directors):
     pts0 = jnp.where(live_f[:, None, None], lag.x[nodes_f], _FAR)
     H_f = hessians(slip_term, nodes_f, live_f, pts_f, w_f, c[top_f], n[top_f], pts0)
     return jnp.concatenate([nodes, nodes_f]), jnp.concatenate([H, H_f])
+
+
+def _pair_gap(p, wr):
+    # the surface gap of one pair from its end centroids (4, 3) and ``wr = (w, r_i + r_j)``
+    return mollified_segment_distance(p[0], p[1], p[2], p[3]) - wr[1]
+
+
+def _pair_barrier(p, wr, kappa, d_hat):
+    """One element pair's barrier term ``kappa w b(g)`` [J] (`contact_energy`'s)."""
+    return _weighted_barrier(_pair_gap(p, wr), wr[0], kappa, d_hat)
+
+
+def midpoint_discrete_gradient(V, pa, pb):
+    """Gonzalez's (1996) midpoint discrete gradient of the scalar ``V`` between the points
+    ``pa`` and ``pb`` (any shape): ``g = dV(m) + (V(pb) - V(pa) - dV(m) . dp) dp / |dp|^2``,
+    so that ``sum(g * (pb - pa)) = V(pb) - V(pa)`` exactly (``dV(m)`` where they coincide)."""
+    dp = pb - pa
+    gm = jax.grad(V)(0.5 * (pa + pb))
+    dd = jnp.sum(dp * dp)
+    moved = dd > 1e-28 * (1.0 + jnp.sum(pa * pa))
+    corr = (V(pb) - V(pa) - jnp.sum(gm * dp)) / jnp.where(moved, dd, 1.0)
+    return jnp.where(moved, gm + corr * dp, gm)
+
+
+def _pairs_between(rod: Rod, contact: Contact, xa, xb):
+    # the pairs that may touch at either of two states (the broad phase of the spheres each
+    # element sweeps from one to the other): a pair outside it is beyond d_hat at both
+    candidates = _swept_candidates(rod, contact, xa, xb)[0] if contact.sweeps(rod) else None
+    return _contact_pairs(rod, contact, candidates=candidates)
+
+
+def _pair_terms_between(rod: Rod, contact: Contact, xa, xb, nearest: int | None = None):
+    """The element pairs of `_pairs_between`, or its ``nearest`` with the smallest gap at
+    either state: ``(nodes (k, 4), live (k,), wr (k, 2), pa, pb (k, 4, 3))`` -- end nodes,
+    whether checked (and, for the nearest, inside ``d_hat`` at either state), ``(w, r_i +
+    r_j)`` and the end centroids at both states (far where not live)."""
+    index = _pairs_between(rod, contact, xa, xb)
+    i, j, on = (jnp.asarray(a) for a in index)
+    ga, _ = _pair_gaps(rod, contact, xa, index)
+    gb, w = _pair_gaps(rod, contact, xb, index)
+    live = on
+    if nearest is not None:
+        g = jnp.minimum(ga, gb)
+        _, top = jax.lax.top_k(-g, min(nearest, g.shape[0]))
+        i, j, w, live = i[top], j[top], w[top], g[top] < contact.settings(rod)[1]
+    nodes = jnp.stack([i, i + 1, j, j + 1], 1)
+    wr = jnp.stack([jnp.where(live, w, 0.0), contact.radii(rod)[i] + contact.radii(rod)[j]], axis=1)
+    far = lambda x: jnp.where(live[:, None, None], x[nodes], _FAR)
+    return nodes, live, wr, far(xa), far(xb)
+
+
+def _pair_discrete_gradient_term(pa, pb, wr, kappa, d_hat):
+    """One pair's `midpoint_discrete_gradient` (4, 3) from end centroids ``pa`` to ``pb``
+    (4, 3), taken in its relative positions ``p_k - p_0``: the term does not change under a
+    translation, and neither does this gradient, whose four forces then sum to zero (the
+    pairs keep the total momentum, as the barrier's own gradient does)."""
+    V = lambda q: _pair_barrier(jnp.concatenate([jnp.zeros((1, 3)), q]), wr, kappa, d_hat)
+    gq = midpoint_discrete_gradient(V, pa[1:] - pa[0], pb[1:] - pb[0])
+    return jnp.concatenate([-jnp.sum(gq, axis=0, keepdims=True), gq])
+
+
+def pair_discrete_gradient(rod: Rod, contact: Contact, Xa: Directors, Xb: Directors):
+    """The discrete gradient (N+1, 3) on the centroids [N] of the element pairs' barrier
+    (self-contact, between rods) from state ``Xa`` to ``Xb`` (N+1, 3, 3): each pair's term
+    by `midpoint_discrete_gradient` in its relative positions (its forces sum to zero), so
+    that its work over the move is the change of the
+    pairs' part of `contact_energy`, term by term (every pair inside ``d_hat`` at either
+    state is in the list)."""
+    _, d_hat, kappa, _ = contact.settings(rod)
+    nodes, live, wr, pa, pb = _pair_terms_between(rod, contact, Xa[:, 0], Xb[:, 0])
+    g = jax.vmap(_pair_discrete_gradient_term, in_axes=(0, 0, 0, None, None))(pa, pb, wr, kappa, d_hat)
+    return jnp.zeros_like(Xa[:, 0]).at[nodes].add(jnp.where(live[:, None, None], g, 0.0))
+
+
+def pair_discrete_gradient_jacobians(rod: Rod, contact: Contact, Xa: Directors, Xb: Directors):
+    """``(nodes (k, 4), J (k, 12, 12))``: the Jacobians of `pair_discrete_gradient`'s terms
+    in the end centroids at ``Xb`` [N/m] for the `Contact.coupled_pairs` pairs nearest at
+    either state (zero for a pair beyond ``d_hat`` at both): the part of the energy-momentum
+    step's tangent outside the block tridiagonal (not symmetric in general)."""
+    _, d_hat, kappa, _ = contact.settings(rod)
+    nodes, live, wr, pa, pb = _pair_terms_between(rod, contact, Xa[:, 0], Xb[:, 0], contact.coupled_pairs)
+
+    term = lambda b, a, w: _pair_discrete_gradient_term(a, b, w, kappa, d_hat)
+    J = jax.vmap(jax.jacfwd(term))(pb, pa, wr).reshape(nodes.shape[0], 12, 12)
+    return nodes, jnp.where(live[:, None, None], J, 0.0)
 
 
 def _without_pairs(contact: Contact) -> Contact:

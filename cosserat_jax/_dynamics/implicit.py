@@ -51,7 +51,8 @@ import optimistix as optx
 from jaxtyping import Array, Float, Int
 
 from .._boundary import rotation_matrix
-from .._contact import feasible_fraction, local_points, obstacle_terms, pair_friction_jacobians, pair_hessians
+from .._contact import (feasible_fraction, local_points, midpoint_discrete_gradient, obstacle_terms,
+                       pair_discrete_gradient, pair_discrete_gradient_jacobians, pair_friction_jacobians, pair_hessians)
 from .._custom_types import Directors
 from .._mass import local_mass_blocks, mass_operator
 from .._misc.linalg import block_diagonal, det3
@@ -428,7 +429,8 @@ def _newmark_step(terms: MechanicalTerm, coefficients, tol, max_iterations, t0, 
     contact = terms.problem.boundary.contact
     limit = _alpha_limit if contact is not None else None
     pairs = contact is not None and contact.pairs
-    blocks = _alpha_blocks if _hessian_tangent(terms.problem) else _alpha_probe_blocks if pairs else None
+    blocks = (_alpha_blocks if _hessian_tangent(terms.problem) else
+                  _probe_blocks_without_pairs(_alpha_residual) if pairs else None)
     x, (a1, v1, rate), its, ok = _newton_solve(_alpha_residual, x0, args, tol, max_iterations,
                                                 terms.problem.boundary.n_nodes, blocks=blocks,
                                                 limit=limit, start=_scaled(terms, u),
@@ -562,19 +564,22 @@ def _alpha_blocks(x, args) -> TangentBlocks:
     return TangentBlocks(diag=diag, upper=upper, lower=lower)
 
 
-def _alpha_probe_blocks(x, args) -> TangentBlocks:
-    """The blocks of ``d _alpha_residual / d x`` from 27 coloured probes of the residual
-    without the element pairs' contact (barrier and friction), which couple distant nodes
-    and enter by `_alpha_coupling` instead (the probes would alias them)."""
-    terms = args[0]
-    problem = terms.problem
-    contact = dataclasses.replace(problem.boundary.contact, self_contact=False, between_rods=False)
-    alone = dataclasses.replace(terms, problem=dataclasses.replace(problem,
-                                                                   boundary=problem.boundary.with_contact(contact)))
-    local = (alone,) + tuple(args[1:])
-    n = problem.boundary.n_nodes
-    jvp = lambda t: jax.jvp(lambda z: _alpha_residual(z, local)[0], (x,), (t,))[1]
-    return tangent_blocks(jvp, n, np.arange(x.shape[0]), np.zeros((n, 3, 3), bool), default_probe_batch())
+def _probe_blocks_without_pairs(residual):
+    """``(x, args) -> TangentBlocks``: the blocks of ``d residual / d x`` from 27 coloured
+    probes of the residual without the element pairs' contact (barrier and friction), which
+    couple distant nodes and enter by a coupling instead (the probes would alias them);
+    ``args[0]`` is the `MechanicalTerm`."""
+    def blocks(x, args):
+        terms = args[0]
+        problem = terms.problem
+        contact = dataclasses.replace(problem.boundary.contact, self_contact=False, between_rods=False)
+        alone = dataclasses.replace(terms, problem=dataclasses.replace(
+            problem, boundary=problem.boundary.with_contact(contact)))
+        local = (alone,) + tuple(args[1:])
+        n = problem.boundary.n_nodes
+        jvp = lambda t: jax.jvp(lambda z: residual(z, local)[0], (x,), (t,))[1]
+        return tangent_blocks(jvp, n, np.arange(x.shape[0]), np.zeros((n, 3, 3), bool), default_probe_batch())
+    return blocks
 
 
 def _alpha_coupling(x, args):
@@ -599,11 +604,21 @@ def _alpha_coupling(x, args):
         # the force acts against the residual's forces: minus its Jacobian
         H = jnp.concatenate([H, -(Jx + gamma / (beta * h) * Jv)])
         k = nodes.shape[0]
-    F = b.frames_at(problem.motion(ta))[:, 0][nodes]  # (k, 4, 3, 3): X[n, 0, c] = F[n, a, c] u[n, a]
+    return _local_coupling(terms, nodes, H, problem.motion(ta), (1.0 - af) / row)
+
+
+def _local_coupling(terms, nodes, H, motion, row_factor):
+    """Pair blocks ``H`` (k, 12, 12) in the global components of the centroids ``nodes``
+    (k, 4) as `BlockNewton`'s coupling ``(index (m,), H (m, m))`` of a step's residual:
+    carried to the local components (the frames at ``motion``), the rows scaled by
+    ``row_factor`` (the residual's row scale, (9 (N+1),)) and the columns by the unknowns'
+    scale, zero at the prescribed components."""
+    k = nodes.shape[0]
+    F = terms.problem.boundary.frames_at(motion)[:, 0][nodes]  # (k, 4, 3, 3): X[n, 0, c] = F[n, a, c] u[n, a]
     H = jnp.einsum("kpab,kpbqd,kqcd->kpaqc", F, H.reshape(k, 4, 3, 4, 3), F).reshape(k, 12, 12)
     index = (nodes[:, :, None] * 9 + jnp.arange(3)).reshape(-1)
     free = terms.free.astype(jnp.float64)
-    rows = ((1.0 - af) * free / row)[index].reshape(k, 12, 1)
+    rows = (row_factor * free)[index].reshape(k, 12, 1)
     cols = (free * terms.scale)[index].reshape(k, 1, 12)
     return index, block_diagonal(H * rows * cols)
 
@@ -678,37 +693,37 @@ def discrete_gradient(rod: Rod, Xa: Directors, Xb: Directors) -> Directors:
     as ``Xb -> Xa``.  NaN where an element has ``J <= 0`` at either state."""
     el = rod.reference.elements
     da, db = element_directors(Xa, el.length), element_directors(Xb, el.length)
+    # an inert element (padding, the link between the rods of a system) has no energy for
+    # any directors: its couples are zero, from a well-posed stand-in (its own can have J <= 0)
+    inert = el.inert[:, None, None]
+    da, db = (jnp.where(inert, el.directors, d) for d in (da, db))
     t = jax.vmap(_element_discrete_couples, in_axes=(0, 0, 0, material_axis(rod.material), 0))(
         da, db, el, rod.material, rod.psi)
+    t = jnp.where(inert, 0.0, t)
     _, pullback = jax.vjp(lambda Y: element_directors(Y, el.length), Xa)
     return pullback(t)[0]
 
 
 def contact_discrete_gradient(rod: Rod, contact, Xa: Directors, Xb: Directors) -> Directors:
-    """The discrete gradient of the obstacles' barrier energy between two states: for each
-    local term ``V`` (`obstacle_terms`, of one node's or one element's centroids ``p``)
-    Gonzalez's (1996) midpoint rule ``g = dV(m) + (V(p_b) - V(p_a) - dV(m) . dp) dp / |dp|^2``,
-    so that ``sum(g * (Xb - Xa)) = V(Xb) - V(Xa)`` exactly, term by term (``dV(m)`` where a
-    term's points did not move); zero without contact."""
+    """The discrete gradient of the barrier energy between two states: for each local term
+    ``V`` of the obstacles (`obstacle_terms`, of one node's or one element's centroids
+    ``p``) and each element pair (`pair_discrete_gradient`: self-contact, between rods)
+    Gonzalez's (1996) midpoint rule ``g = dV(m) + (V(p_b) - V(p_a) - dV(m) . dp) dp / |dp|^2``
+    (`midpoint_discrete_gradient`), so that ``sum(g * (Xb - Xa)) = V(Xb) - V(Xa)`` exactly,
+    term by term; zero without contact."""
     if contact is None:
         return jnp.zeros_like(Xa)
 
     def term_gradient(energy):
-        def one(pa, pb, i):
-            V = lambda p: energy(p, i)
-            dp = pb - pa
-            gm = jax.grad(V)(0.5 * (pa + pb))
-            dd = jnp.sum(dp * dp)
-            moved = dd > 1e-28 * (1.0 + jnp.sum(pa * pa))
-            corr = (V(pb) - V(pa) - jnp.sum(gm * dp)) / jnp.where(moved, dd, 1.0)
-            return jnp.where(moved, gm + corr * dp, gm)
-        return one
+        return lambda pa, pb, i: midpoint_discrete_gradient(lambda p: energy(p, i), pa, pb)
 
     g = jnp.zeros_like(Xa[:, 0])
     for points, energy in obstacle_terms(rod, contact):
         pa, pb = local_points(Xa[:, 0], points), local_points(Xb[:, 0], points)
         gk = jax.vmap(term_gradient(energy))(pa, pb, jnp.arange(pa.shape[0]))
         g = g + gk[:, 0] if points == 1 else g.at[:-1].add(gk[:, 0]).at[1:].add(gk[:, 1])
+    if contact.pairs:
+        g = g + pair_discrete_gradient(rod, contact, Xa, Xb)
     return jnp.zeros_like(Xa).at[:, 0].set(g)
 
 
@@ -724,8 +739,10 @@ class EnergyMomentum(AbstractMechanicalSolver):
     damping the mechanical energy falls by exactly the dissipation of the step.  Fixed
     constraints only (the prescribed components and frames may not move in time), and dead
     loads only (an end moment's work is not a function of the element metric).  A
-    boundary's `Contact` (obstacles) enters by the midpoint discrete gradient of its
-    barrier (`contact_discrete_gradient`), so the energy stays conserved through impacts.
+    boundary's `Contact` (obstacles, self-contact, between rods) enters by the midpoint
+    discrete gradient of its barrier terms (`contact_discrete_gradient`), so the energy
+    stays conserved through impacts; element pairs enter Newton's tangent by Woodbury's
+    identity (their discrete gradient's Jacobians), as in `GeneralizedAlpha`.
 
     Attributes:
         tol: Newton tolerance on the scaled correction (default 1e-10; the energy error of
@@ -748,11 +765,35 @@ class EnergyMomentum(AbstractMechanicalSolver):
         Xa = problem.X(y0[0], t0)
         args = (terms, (u, v, Xa, t0, tm, h, row))
         x0 = _predictor(terms, u, v, t0, h)
-        limit = _energy_momentum_limit if problem.boundary.contact is not None else None
+        contact = problem.boundary.contact
+        limit = _energy_momentum_limit if contact is not None else None
+        # element pairs couple distant nodes: the probes leave them out, Woodbury takes them
+        pairs = contact is not None and contact.pairs
+        blocks = _probe_blocks_without_pairs(_energy_momentum_residual) if pairs else None
         x, (v1, rate), its, ok = _newton_solve(_energy_momentum_residual, x0, args, self.tol, self.max_iterations,
-                                               problem.boundary.n_nodes, limit=limit, start=_scaled(terms, u))
+                                               problem.boundary.n_nodes, blocks=blocks, limit=limit,
+                                               start=_scaled(terms, u),
+                                               coupling=_energy_momentum_coupling if pairs else None)
         u1 = terms.free_part(x * terms.scale)
         return (u1, terms.free_part(v1), e + h * rate), state.a, its, ok
+
+
+def _energy_momentum_coupling(x, args):
+    """The element pairs' part of ``d _energy_momentum_residual / d x`` (`BlockNewton`'s
+    coupling): the Jacobians of their discrete gradient in the end state
+    (`pair_discrete_gradient_jacobians`) and, with friction between elements, those of
+    its force at the midpoint (``d X_m / d u_{n+1} = 1/2``, ``d Xdot_m / d u_{n+1} = 1/h``)."""
+    terms, (u, v, Xa, t0, tm, h, row) = args
+    problem, contact = terms.problem, terms.problem.boundary.contact
+    u1 = x * terms.scale
+    Xb = problem.X(terms.free_part(u1), t0)
+    nodes, H = pair_discrete_gradient_jacobians(problem.rod, contact, Xa, Xb)
+    if contact.friction > 0:
+        _, Xdot, _ = problem.X_and_rate(terms.free_part(0.5 * (u + u1)), terms.free_part((u1 - u) / h), tm)
+        fn, Jx, Jv = pair_friction_jacobians(problem.rod, contact, 0.5 * (Xa + Xb), Xdot)
+        # the force acts against the residual's forces: minus its Jacobian
+        nodes, H = jnp.concatenate([nodes, fn]), jnp.concatenate([H, -(0.5 * Jx + Jv / h)])
+    return _local_coupling(terms, nodes, H, problem.motion(t0), 1.0 / row)
 
 
 def _energy_momentum_residual(x, args):

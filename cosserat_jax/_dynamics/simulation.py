@@ -457,11 +457,6 @@ def simulate(
         if contact.has_friction and symplectic:
             raise ValueError("SemiImplicitEuler integrates undamped runs only, and friction dissipates: use "
                              "GeneralizedAlpha, EnergyMomentum or a diffrax solver")
-        if contact.pairs and isinstance(solver, EnergyMomentum):
-            # its discrete gradient covers the obstacles' local terms only
-            raise ValueError("EnergyMomentum has no discrete gradient of self-contact or contact between rods: use "
-                             "GeneralizedAlpha, TripleJump or a diffrax solver (obstacles alone work with every "
-                             "integrator)")
     if (symplectic or implicit) and dt0 is None:
         raise ValueError(f"dt0 is required for the fixed-step {type(solver).__name__}")
     if symplectic and problem.rayleigh_damped:

@@ -462,9 +462,6 @@ def _check_dynamics(dyn: dict, contact, motions, moment, floating=()):
     if contact is not None and contact.has_friction and dyn["method"] == "symplectic-euler":
         _fail("dynamics.method", "symplectic-euler integrates undamped runs only, and friction dissipates "
                                  "(use generalized-alpha, energy-conserving, triple-jump or tsit5)")
-    if contact is not None and contact.pairs and dyn["method"] == "energy-conserving":
-        _fail("dynamics.method", "energy-conserving has no discrete gradient of self-contact or contact between rods "
-                                 "(use generalized-alpha, triple-jump or tsit5; obstacles work with every method)")
     if motions:
         if dyn["method"] in ("energy-conserving", "symplectic-euler"):
             _fail("dynamics.method", f"{dyn['method']} integrates fixed ends only, and an end has a motion "

@@ -210,8 +210,6 @@ def test_bad_several_rod_files_name_the_key():
                        "rods[1].initial_velocity.translation"),
                       ({"rods": [rod, beside], "dynamics": dict(dyn, initial_velocity={"translation": [0, 0, 0]})},
                        "dynamics.initial_velocity: with several rods"),
-                      ({"rods": [rod, beside], "dynamics": dict(dyn, method="energy-conserving")},
-                       "dynamics.method: energy-conserving has no discrete gradient"),
                       ({"rods": [rod, moving]}, "rods[1].ends.start.motion"),
                       ({"rods": [rod, dict(beside, ends={"start": "free", "end": "free"})],
                         "dynamics": dict(dyn, start="equilibrium")}, "dynamics.start"),

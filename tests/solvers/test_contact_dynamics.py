@@ -2,7 +2,8 @@
 energy-momentum method conserving the total energy (barrier included) to the Newton
 tolerance, and never touching it; two free rods collide under generalized-alpha (the pairs'
 coupling by Woodbury), keeping their total momentum, with and without friction between
-them; what dynamics with contact refuses."""
+them, and under the energy-momentum method, keeping their total energy too; what dynamics
+with contact refuses."""
 
 import diffrax
 import jax
@@ -46,29 +47,26 @@ def test_a_dropped_rod_bounces_off_a_plane_conserving_energy():
 
 def test_dynamics_with_contact_refuses_what_it_cannot_do():
     rod, b, _ = _dropped_rod()
-    selfish = b.with_contact(cj.Contact(self_contact=True))
-    with pytest.raises(ValueError, match="EnergyMomentum has no discrete gradient of self-contact"):
-        cj.simulate(rod, selfish, t1=0.01, dt0=1e-3, solver=cj.EnergyMomentum())
     low = b.with_contact(cj.Contact(obstacles=(cj.Plane([0.0, 0, 0], [1, 0, 0]),)))
     with pytest.raises(ValueError, match=r"obstacles\[0\] \(plane\) overlaps the initial state"):
         cj.simulate(rod, low, t1=0.01, dt0=1e-3, solver=diffrax.Tsit5())
 
 
-def _colliding_rods(friction=0.0):
-    # two free rubber rods 2 cm apart side by side (their surfaces 1 cm apart); rod A is
+def _colliding_rods(friction=0.0, solver=None, apart=0.02, t1=0.06, dt0=2e-4):
+    # two free rubber rods `apart` side by side (2 cm: their surfaces 1 cm apart); rod A is
     # thrown at rod B at 0.5 m/s, and along its axis at 0.3 m/s (a sliding contact)
     def rod(y):
         pts = np.array([[0.0, y, 0.1 * i] for i in range(N + 1)])
         return cj.make_rod(cj.sampled_rod(pts, np.tile([1.0, 0, 0], (N + 1, 1)), 0.01, 0.01),
                            cj.MooneyRivlin(mu=1e5, nu=0.25), k=0.1)
 
-    a, b = rod(0.0), rod(0.02)
+    a, b = rod(0.0), rod(apart)
     system = cj.join_rods([a, b], [cj.Boundary.free(a.reference), cj.Boundary.free(b.reference)],
                           cj.Contact(d_hat=1e-3, friction=friction))
     V0 = np.zeros(system.rod.reference.nodes.shape)
     V0[: N + 1, 0] = [0.0, 0.5, 0.3]
-    tr = cj.simulate(system.rod, system.boundary, t1=0.06, V0=jnp.asarray(V0), ts=jnp.linspace(0, 0.06, 31),
-                     dt0=2e-4, solver=cj.GeneralizedAlpha())
+    tr = cj.simulate(system.rod, system.boundary, t1=t1, V0=jnp.asarray(V0), ts=jnp.linspace(0, t1, 31),
+                     dt0=dt0, solver=cj.GeneralizedAlpha() if solver is None else solver)
     P = np.asarray(jax.vmap(lambda V: cj.linear_momentum(system.rod, V))(tr.V))
     rods = [np.asarray(jax.vmap(lambda V, r=r: cj.linear_momentum(r, V))(tr.V[:, first:stop]))
             for r, (first, stop) in zip((a, b), system.nodes)]
@@ -98,3 +96,54 @@ def test_two_rods_collide_under_generalized_alpha_keeping_their_momentum(frictio
         assert abs(Pb[-1, 2]) < 5e-4 * P[0, 2]
     # the pairs' coupling keeps Newton quadratic: ~2 iterations a step (measured 1.7)
     assert int(tr.newton_iterations) < 3 * int(tr.steps)
+
+
+def test_two_rods_collide_under_energy_momentum_keeping_energy_and_momentum():
+    # the rods start closer (surfaces 3 mm apart), the run is shorter and the step twice
+    # that above: the same collision in a fifth of the steps
+    tr, P, (Pa, Pb), gaps = _colliding_rods(solver=cj.EnergyMomentum(), apart=0.013, t1=0.024, dt0=4e-4)
+    assert bool(tr.completed)
+    assert float(jnp.min(gaps)) > 0  # no saved state interpenetrates
+    kinetic, total, barrier = (np.asarray(a) for a in (tr.kinetic, tr.total, tr.contact_energy))
+    # the collision happened: the barrier took up a third of the kinetic energy (measured
+    # 0.37), and gave it all back by the end (exactly zero beyond d_hat)
+    assert barrier.max() > 0.1 * kinetic.max() and barrier[-1] == 0.0
+    # each pair's discrete gradient is exact term by term: the total energy is kept to the
+    # Newton tolerance (1e-10 on the scaled correction, the energy error of a step of the
+    # order of its square; measured 1.7e-10 of the kinetic energy over 60 steps, against
+    # 2.2e-2 under generalized-alpha in the same collision)
+    assert np.max(np.abs(total - total[0])) < 1e-8 * kinetic.max()
+    # its forces sum to zero pair by pair (relative positions): the momentum is kept to
+    # the Newton tolerance's residual (measured 3.9e-13 of it)
+    np.testing.assert_allclose(P, np.broadcast_to(P[0], P.shape), atol=1e-10 * np.abs(P[0]).max())
+    assert Pb[-1, 1] > 0.8 * P[0, 1] and Pa[-1, 1] < 0.2 * P[0, 1]
+    # the discrete gradients' Jacobians keep Newton quadratic: ~2 iterations a step (measured 2.2)
+    assert int(tr.newton_iterations) < 3 * int(tr.steps)
+
+
+def test_the_pairs_discrete_gradient_does_the_work_of_the_barrier_change():
+    # two crossing elements inside d_hat at both states: the discrete gradient's work over
+    # the move equals the change of the pairs' barrier energy to round-off, its forces sum
+    # to zero, and it tends to the barrier's gradient as the move shrinks
+    from cosserat_jax._contact import pair_discrete_gradient
+
+    def rod(pts):
+        return cj.make_rod(cj.sampled_rod(np.asarray(pts), np.tile([0.0, 0.0, 1.0], (3, 1)), 0.01, 0.01), k=0.1)
+
+    a = rod([[-0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    b = rod([[0.0, -0.1, 0.0105], [0.0, 0.0, 0.0105], [0.0, 0.1, 0.0105]])
+    system = cj.join_rods([a, b], [cj.Boundary.free(a.reference), cj.Boundary.free(b.reference)],
+                          cj.Contact(d_hat=1e-3))
+    contact = system.boundary.contact
+    Xa = system.rod.reference.nodes
+    move = jnp.zeros_like(Xa).at[:, 0].set(jax.random.normal(jax.random.PRNGKey(0), Xa[:, 0].shape) * 1e-4)
+    energy = lambda X: cj.contact_energy(system.rod, contact, X)
+    for scale in (1.0, 1e-3):
+        Xb = Xa + scale * move
+        g = pair_discrete_gradient(system.rod, contact, Xa, Xb)
+        work, change = float(jnp.sum(g * (Xb - Xa)[:, 0])), float(energy(Xb) - energy(Xa))
+        assert change != 0.0 and abs(work - change) < 1e-12 * abs(energy(Xa))
+        np.testing.assert_allclose(np.asarray(g.sum(axis=0)), 0.0, atol=1e-12 * float(jnp.abs(g).max()))
+    # (a move of 1e-7 m: the midpoint rule's gradient is within O(move^2) of the exact one)
+    exact = jax.grad(energy)(Xa + 0.5 * scale * move)[:, 0]
+    np.testing.assert_allclose(np.asarray(g), np.asarray(exact), atol=1e-6 * float(jnp.abs(exact).max()))
