@@ -815,9 +815,8 @@ def pair_discrete_gradient(rod: Rod, contact: Contact, Xa: Directors, Xb: Direct
     """The discrete gradient (N+1, 3) on the centroids [N] of the element pairs' barrier
     (self-contact, between rods) from state ``Xa`` to ``Xb`` (N+1, 3, 3): each pair's term
     by `midpoint_discrete_gradient` in its relative positions (its forces sum to zero), so
-    that its work over the move is the change of the
-    pairs' part of `contact_energy`, term by term (every pair inside ``d_hat`` at either
-    state is in the list)."""
+    that its work over the move is the change of the pairs' part of `contact_energy`, term
+    by term (every pair inside ``d_hat`` at either state is in the list)."""
     _, d_hat, kappa, _ = contact.settings(rod)
     nodes, live, wr, pa, pb = _pair_terms_between(rod, contact, Xa[:, 0], Xb[:, 0])
     g = jax.vmap(_pair_discrete_gradient_term, in_axes=(0, 0, 0, None, None))(pa, pb, wr, kappa, d_hat)
@@ -995,7 +994,7 @@ class ContactReport(eqx.Module):
         gap = float(self.min_gap)
         return {"min_gap": gap if np.isfinite(gap) else None, "active_contacts": int(self.active_contacts),
                 "contact_force": np.asarray(self.contact_force).tolist(),
-                "rod_contact_force": float(self.rod_contact_force)}
+                "rod_contact_force": float(self.rod_contact_force) + 0.0}  # (no "-0.0")
 
 
 @eqx.filter_jit

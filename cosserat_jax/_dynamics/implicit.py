@@ -429,8 +429,8 @@ def _newmark_step(terms: MechanicalTerm, coefficients, tol, max_iterations, t0, 
     contact = terms.problem.boundary.contact
     limit = _alpha_limit if contact is not None else None
     pairs = contact is not None and contact.pairs
-    blocks = (_alpha_blocks if _hessian_tangent(terms.problem) else
-                  _probe_blocks_without_pairs(_alpha_residual) if pairs else None)
+    blocks = (_alpha_blocks if _hessian_tangent(terms.problem)
+              else _probe_blocks_without_pairs(_alpha_residual) if pairs else None)
     x, (a1, v1, rate), its, ok = _newton_solve(_alpha_residual, x0, args, tol, max_iterations,
                                                 terms.problem.boundary.n_nodes, blocks=blocks,
                                                 limit=limit, start=_scaled(terms, u),
