@@ -37,6 +37,7 @@ function theorem with the same block-tridiagonal solver.
 """
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from typing import ClassVar
 
@@ -218,8 +219,9 @@ class _StepNewton(optx.AbstractRootFinder):
 
     @property
     def _newton(self):
+        # (the tangent is not wanted after a step's solve: not kept, not traced in init)
         return BlockNewton(rtol=self.rtol, atol=self.atol, blocks=self.blocks, norm=self.norm, limit=self.limit,
-                           coupling=self.coupling)
+                           coupling=self.coupling, keep_tangent=False)
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
         inner = self._newton.init(fn, y, args, options, f_struct, aux_struct, tags)
@@ -245,6 +247,11 @@ class _StepNewton(optx.AbstractRootFinder):
         return y, aux, {}
 
 
+# jitted so that its trace is kept: diffrax traces a solver's step three or four times
+# (shape inference of its loop body twice, then the body), and each retrace of a step's
+# Newton solve (residual, tangent, coupling, adjoint) cost seconds; the functions passed
+# are module-level (or cached, `_probe_blocks_without_pairs`), so later traces hit the cache
+@eqx.filter_jit
 def _newton_solve(residual, x0, args, tol, max_iterations, n_nodes, blocks=None, limit=None, start=None,
                   coupling=None):
     """Solve ``residual(x, args) = 0`` (``(9 n,) -> (9 n,)``, with aux) by `_StepNewton`
@@ -564,6 +571,7 @@ def _alpha_blocks(x, args) -> TangentBlocks:
     return TangentBlocks(diag=diag, upper=upper, lower=lower)
 
 
+@functools.cache  # one closure per residual: `_newton_solve`'s traces are cached on it
 def _probe_blocks_without_pairs(residual):
     """``(x, args) -> TangentBlocks``: the blocks of ``d residual / d x`` from 27 coloured
     probes of the residual without the element pairs' contact (barrier and friction), which

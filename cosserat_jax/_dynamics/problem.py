@@ -366,6 +366,10 @@ def local_forces(problem: _Problem, f_ext_unit, t, u, v):
     return to_local(problem, t, f), rate
 
 
+# jitted so that its trace is kept: an explicit solver evaluates the vector field at each
+# stage, and diffrax traces its step three or four times (28 traces of the forces for
+# Tsit5); later ones hit the cache
+@eqx.filter_jit
 def _acceleration(problem: _Problem, factor, f_ext_unit, t, u, v):
     """Free accelerations ``a`` and the dissipation rate at ``(t, u, v)``."""
     f_loc, rate = local_forces(problem, f_ext_unit, t, u, v)

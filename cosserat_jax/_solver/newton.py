@@ -149,8 +149,8 @@ def newton_answer(sol: optx.Solution):
 
 class _BlockNewtonState(eqx.Module):
     y: Float[Array, " n"]
-    blocks: TangentBlocks  # dR/dy at y, 9 x 9 blocks
-    factor: BlockTridiagonalFactor | CoupledFactor  # its elimination (for further solves with it)
+    blocks: TangentBlocks | None  # dR/dy at y, 9 x 9 blocks (None unless `keep_tangent`)
+    factor: BlockTridiagonalFactor | CoupledFactor | None  # its elimination (for further solves with it)
     f: Float[Array, " n"]
     diff: Float[Array, " n"]
 
@@ -174,6 +174,10 @@ class BlockNewton(KeptTangentNewton):
         coupling: ``(y, args) -> (index (m,), H (m, m))``, a part ``E H E^T`` of the tangent
             outside the block tridiagonal (contact between distant elements), solved by
             Woodbury's identity (`CoupledFactor`); static; None: none.
+        keep_tangent: keep the last tangent and its elimination in the state (static;
+            default True: statics reuses them for the stability count).  False leaves them
+            out of the loop's carry, and `init` then need not trace the tangent to learn
+            its structure: the implicit integrators' solves trace about a third faster.
     """
 
     rtol: float
@@ -183,6 +187,7 @@ class BlockNewton(KeptTangentNewton):
     limit: Callable | None = eqx.field(static=True, default=None)
     coupling: Callable | None = eqx.field(static=True, default=None)
     line_search: bool = eqx.field(static=True, default=False)
+    keep_tangent: bool = eqx.field(static=True, default=True)
 
     def factor_at(self, y, args):
         """``(blocks, factor)``: the tangent's blocks at ``y`` and its elimination (with the
@@ -197,7 +202,9 @@ class BlockNewton(KeptTangentNewton):
         del fn, options, aux_struct, tags
         if y.ndim != 1 or f_struct.shape != y.shape or y.shape[0] % BLOCK:
             raise ValueError(f"BlockNewton solves R: (9 n,) -> (9 n,); got y {y.shape} and R {f_struct.shape}")
-        blocks, factor = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(self.factor_at, y, args))
+        blocks = factor = None
+        if self.keep_tangent:
+            blocks, factor = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(self.factor_at, y, args))
         return _BlockNewtonState(y=y, blocks=blocks, factor=factor, f=jnp.full(f_struct.shape, jnp.inf, y.dtype),
                                  diff=jnp.zeros_like(y))
 
@@ -210,5 +217,7 @@ class BlockNewton(KeptTangentNewton):
         diff = limited_step(self.limit, y, factor.solve(f.reshape(n, BLOCK, 1)).reshape(-1), args)
         if self.line_search:
             diff = backtracked(fn, y, f, diff, args)
+        if not self.keep_tangent:
+            K = factor = None
         return y, _BlockNewtonState(y=y, blocks=K, factor=factor, f=f, diff=diff), aux
 

@@ -64,7 +64,10 @@ def figure9_10_11c(options: FigureOptions, summary: dict, progress) -> None:
         "elements": n, "k": f9["k"], "loads": f9["loads"], "fold": f9["fold"],
         **{br: {"tip": [None if X is None else [float(v) for v in X[-1, 0]] for X in f9[br]["X"]],
                 "stable": f9[br]["stable"], "stable_in_plane": f9[br]["stable_in_plane"],
-                "touching": f9[br]["touching"], "gap": f9[br]["gap"]} for br in ("I", "II", "III")}}
+                "touching": f9[br]["touching"], "gap": f9[br]["gap"],
+                "in_contact": [None if c is None else {k: v for k, v in c.items() if k != "X"} | {
+                    "tip": [float(v) for v in c["X"][-1, 0]]} for c in f9[br]["contact"]]}
+            for br in ("I", "II", "III")}}
 
     progress.figure("Fig. 10: branches in the (kappa(0), load) plane")
     rod = paper.paper_rod(n)

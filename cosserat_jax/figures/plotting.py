@@ -156,10 +156,15 @@ def figure10(curves, elastica_curves, limit_points, path=None):
 
 
 def figure9(f9, path=None):
-    """Fig. 9: branches I, II, III (Cosserat, markers) and the elastica (lines) at each load.
+    """Fig. 9: branches I, II, III (Cosserat, markers) and the elastica (lines) at each load;
+    where a branch's state passes through itself, its equilibrium with self-contact
+    (`paper.in_contact_state`) in its place, the contact-free state dotted.
 
     Arguments:
         f9: the dict of `problems.fig9_states`.
+
+    Returns:
+        the (closed) matplotlib figure.
     """
     loads = f9["loads"]
     fig, axes = plt.subplots(1, len(loads), figsize=(3.0 * len(loads), 3.4), sharey=True)
@@ -175,6 +180,13 @@ def figure9(f9, path=None):
             kind = _stability_kind([f9[br]["stable"][i]], [f9[br]["stable_in_plane"][i]])[0]
             mark = {"stable": "o", "in-plane": "s", "unstable": "x"}[kind]
             touch = " touches" if f9[br]["touching"][i] else ""
+            on = (f9[br].get("contact") or [None] * len(loads))[i]
+            if on is not None:  # the contact-free state passes through itself: drawn faint
+                ax.plot(np.asarray(X)[:, 0, 2], np.asarray(X)[:, 0, 0], ":", lw=0.8, color=colors[br],
+                        label=f"{br} without contact (passes through itself)")
+                X, mark = on["X"], "o" if on["stable"] else "x"
+                kind = ("stable" if on["stable"] else "unstable") + f", in contact, {on['rod_contact_force']:.3g} N"
+                touch = ""
             ax.plot(np.asarray(X)[:, 0, 2], np.asarray(X)[:, 0, 0], mark, ms=3, color=colors[br],
                     label=f"{br} ({kind}{touch})")
         ax.set_title(f"({chr(97 + i)}) $P/\\mu^*A$ = {p:g}", fontsize=9)
@@ -185,6 +197,7 @@ def figure9(f9, path=None):
     fig.suptitle(f"Fig. 9: three branches, N = {f9['elements']}, k = {f9['k']:g} "
                  "(markers Cosserat: o stable, s in-plane only, x unstable; lines elastica)", fontsize=9)
     _save(fig, path)
+    return fig
 
 
 def figure11c(rows, path=None):

@@ -14,6 +14,7 @@ from ._branches import (
     curled_sides as curled_sides,
     elastica_branches as elastica_branches,
     fig9_states as fig9_states,
+    in_contact_state as in_contact_state,
     resample as resample,
     solve_on_segment as solve_on_segment,
 )

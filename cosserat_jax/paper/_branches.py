@@ -262,7 +262,8 @@ def fig9_states(n_elements=32, loads=FIG9_LOADS, *, k=HOURGLASS_CONTROL_K, slend
 
     Returns:
         ``{"loads", "k", "elements", "I"/"II"/"III": {"X": [X or None per load], "stable",
-        "stable_in_plane", "touching", "gap", "limit_points"}, "elastica": {"I"/"II"/"III":
+        "stable_in_plane", "touching", "gap", "limit_points", "contact": [`in_contact_state`'s
+        dict where the state touches itself, else None, per load]}, "elastica": {"I"/"II"/"III":
         [(x3 (n,), x1 (n,)) or None per load]}, "fold": load, "paths": {"I": LoadPath,
         "curled": LoadPath}}`` (the paths: branch I up to its first fold or the top load, and
         the curled curve through its fold).
@@ -300,9 +301,47 @@ def fig9_states(n_elements=32, loads=FIG9_LOADS, *, k=HOURGLASS_CONTROL_K, slend
             row["stable"][i] = bool(sols.min_eigenvalues[j, 0] > 0)
             row["stable_in_plane"][i] = st["unstable_in_plane"] == 0
             row["touching"][i], row["gap"][i] = bool(touch), float(gap)
+        # where the contact-free state passes through itself it is no physical state: the
+        # equilibrium with self-contact takes its place in the figure
+        row["contact"] = [in_contact_state(rod, b, lam_seg, X_seg, loads[i]) if row["touching"][i] else None
+                          for i in range(loads.size)]
         out[br] = row
     out["elastica"] = elastica_shapes
     return out
+
+
+def in_contact_state(rod, boundary, lam, X, load, *, contact: Contact | None = None):
+    """The equilibrium at `load` with self-contact on a branch traced without it (issue 28).
+
+    The branch's last state below `load` whose surfaces are apart (`self_contact`'s gap
+    positive) is continued in the load with `contact` (default ``Contact(self_contact=True)``)
+    up to `load`, every point and every move between points feasible, as
+    `curled_in_contact` continues a whole branch.
+
+    Arguments:
+        rod, boundary: the problem without contact (its load factor ``P/(mu* A)``).
+        lam, X: the branch's load factors (n,) and states (n, N+1, 3, 3).
+        load: the load factor to reach.
+
+    Returns:
+        None where no state below `load` is free of contact or the continuation stops
+        short; else ``{"X", "stable", "min_gap" [m], "active_contacts", "rod_contact_force"
+        [N], "from_load"}`` (`from_load`: the load factor the continuation started at).
+    """
+    lam = np.asarray(lam, float)
+    apart = [j for j in np.argsort(lam) if lam[j] < load and float(self_contact(rod, X[j])[1]) > 0]
+    if not apart:
+        return None
+    j = apart[-1]
+    contact = Contact(self_contact=True) if contact is None else contact
+    lp = continue_load(rod, boundary.with_contact(contact), X0=X[j], lam0=float(lam[j]), lam_stop=float(load),
+                       lam_scale=float(load), solver=PseudoArclength(ds=0.02, ds_max=0.1))
+    if not lp.completed:
+        return None
+    c = lp.contact
+    return {"X": np.asarray(lp.X[-1]), "stable": bool(lp.stable[-1]), "min_gap": float(c.min_gap[-1]),
+            "active_contacts": int(c.active_contacts[-1]), "rod_contact_force": float(c.rod_contact_force[-1]),
+            "from_load": float(lam[j])}
 
 
 def _elastica_branch_shapes(loads, unit, EI, L):

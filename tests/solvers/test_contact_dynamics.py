@@ -1,8 +1,8 @@
 """Contact in dynamics (issue 28): a free rod dropped on a plane bounces off it with the
 energy-momentum method conserving the total energy (barrier included) to the Newton
 tolerance, and never touching it; two free rods collide under generalized-alpha (the pairs'
-coupling by Woodbury), keeping their total momentum, with and without friction between
-them, and under the energy-momentum method, keeping their total energy too; what dynamics
+coupling by Woodbury), keeping their total momentum, with friction between them, and
+without it under the energy-momentum method, keeping their total energy too; what dynamics
 with contact refuses."""
 
 import diffrax
@@ -52,8 +52,8 @@ def test_dynamics_with_contact_refuses_what_it_cannot_do():
         cj.simulate(rod, low, t1=0.01, dt0=1e-3, solver=diffrax.Tsit5())
 
 
-def _colliding_rods(friction=0.0, solver=None, apart=0.02, t1=0.06, dt0=2e-4):
-    # two free rubber rods `apart` side by side (2 cm: their surfaces 1 cm apart); rod A is
+def _colliding_rods(friction=0.0, solver=None, apart=0.013, t1=0.024, dt0=4e-4):
+    # two free rubber rods `apart` side by side (1.3 cm: their surfaces 3 mm apart); rod A is
     # thrown at rod B at 0.5 m/s, and along its axis at 0.3 m/s (a sliding contact)
     def rod(y):
         pts = np.array([[0.0, y, 0.1 * i] for i in range(N + 1)])
@@ -74,34 +74,30 @@ def _colliding_rods(friction=0.0, solver=None, apart=0.02, t1=0.06, dt0=2e-4):
     return tr, P, rods, gaps
 
 
-@pytest.mark.parametrize("friction", [0.0, 0.5])
-def test_two_rods_collide_under_generalized_alpha_keeping_their_momentum(friction):
-    tr, P, (Pa, Pb), gaps = _colliding_rods(friction)
+def test_two_rods_collide_with_friction_under_generalized_alpha_keeping_their_momentum():
+    # the collision in 63 steps of 0.4 ms.  (The frictionless collision under
+    # generalized-alpha, 60 s of compilation, is not run: the energy-momentum test below
+    # collides the rods without friction through the same coupling and Woodbury solve.)
+    tr, P, (Pa, Pb), gaps = _colliding_rods(0.5)
     assert bool(tr.completed)
     assert float(jnp.min(gaps)) > 0  # no saved state interpenetrates
     # the barrier and friction between the rods are internal forces (each pair's terms
     # depend on their relative positions and velocities): the total momentum is kept to
-    # the Newton tolerance's residual (measured 3.5e-13 of it)
+    # the Newton tolerance's residual (measured 1.4e-12 of it)
     np.testing.assert_allclose(P, np.broadcast_to(P[0], P.shape), atol=1e-10 * np.abs(P[0]).max())
     # the collision passed the sideways momentum on: B leaves with most of it (equal rods)
     assert Pb[-1, 1] > 0.8 * P[0, 1] and Pa[-1, 1] < 0.2 * P[0, 1]
-    # friction drags B along A's axis; without it the contact pushes (nearly) sideways:
-    # the mollified distance of near-parallel segments tilts its gradient a little
-    # (measured 5.3e-5 of A's axial momentum)
-    if friction:
-        # mu = 0.5 stops the slip during the contact (measured 0.4968): the rods then share
-        # the axial momentum, and friction, which only opposes the slip, passes on no more
-        assert 0.4 * P[0, 2] < Pb[-1, 2] < (0.5 + 1e-3) * P[0, 2]
-    else:
-        assert abs(Pb[-1, 2]) < 5e-4 * P[0, 2]
-    # the pairs' coupling keeps Newton quadratic: ~2 iterations a step (measured 1.7)
+    # friction drags B along A's axis: mu = 0.5 stops the slip during the contact
+    # (measured 0.492): the rods then share the axial momentum, and friction, which only
+    # opposes the slip, passes on no more
+    assert 0.4 * P[0, 2] < Pb[-1, 2] < (0.5 + 1e-3) * P[0, 2]
+    # the pairs' coupling keeps Newton quadratic: ~2 iterations a step (measured 2.0)
     assert int(tr.newton_iterations) < 3 * int(tr.steps)
 
 
 def test_two_rods_collide_under_energy_momentum_keeping_energy_and_momentum():
-    # the rods start closer (surfaces 3 mm apart), the run is shorter and the step twice
-    # that above: the same collision in a fifth of the steps
-    tr, P, (Pa, Pb), gaps = _colliding_rods(solver=cj.EnergyMomentum(), apart=0.013, t1=0.024, dt0=4e-4)
+    # the same collision as above, without friction
+    tr, P, (Pa, Pb), gaps = _colliding_rods(solver=cj.EnergyMomentum())
     assert bool(tr.completed)
     assert float(jnp.min(gaps)) > 0  # no saved state interpenetrates
     kinetic, total, barrier = (np.asarray(a) for a in (tr.kinetic, tr.total, tr.contact_energy))

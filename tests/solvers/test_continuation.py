@@ -260,6 +260,32 @@ def test_branch_two_continued_beyond_its_first_self_contact(curled8):
     # past it they part: at the top the free loop has passed through itself
     assert np.linalg.norm(touching.tip[-1] - free.tip[-1]) > 1e-2 * float(rod.reference.total_length)
 
+    # Fig. 9's contact-on state at the top, by another route: continued with contact from
+    # the free path's last state whose surfaces are apart (above 0.05, where the whole-branch
+    # continuation started).  The same equilibrium, to the corrector's tolerance (1e-8 on the
+    # scaled unknowns, d0* over L0; measured 7.8e-16: both routes end in a Newton solve at
+    # exactly 0.1); the contact force to 1e-3 (the barrier's force varies like 1/gap, the
+    # gap 3e-5 m: an error of 1e-8 m in the state moves it by ~1e-8/3e-5 = 3e-4 of itself;
+    # measured 4.4e-13)
+    b = problems.cantilever_boundary(rod.reference, problems.load_unit(rod), 90.0)
+    on = problems.in_contact_state(rod, b, free.lam, free.X, 0.1)
+    assert on is not None and crossed > on["from_load"] > 0.05
+    assert on["min_gap"] > 0 and on["active_contacts"] > 0
+    np.testing.assert_allclose(on["X"], touching.X[-1], atol=1e-8 * float(rod.reference.total_length))
+    np.testing.assert_allclose(on["rod_contact_force"], touching.contact.rod_contact_force[-1], rtol=1e-3)
+    assert on["stable"] == bool(touching.stable[-1])
+    # the figure draws it in place of the state that passes through itself
+    import matplotlib
+    matplotlib.use("Agg")
+    from cosserat_jax.figures import plotting
+    row = {"X": [free.X[-1]], "stable": [False], "stable_in_plane": [False], "touching": [True], "contact": [on]}
+    empty = {"X": [None], "stable": [None], "stable_in_plane": [None], "touching": [None], "contact": [None]}
+    f9 = {"loads": [0.1], "elements": 8, "k": KC, "I": empty, "II": row, "III": empty,
+          "elastica": {"I": [None], "II": [None], "III": [None]}}
+    fig = plotting.figure9(f9)
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert any("in contact" in t for t in labels) and any("passes through itself" in t for t in labels)
+
 
 def test_cli_cantilever_branch_three(curled8, capsys):
     code = main(["cantilever", "--elements", "8", "--load", "0.05", "--k", str(KC), "--branch", "III",
