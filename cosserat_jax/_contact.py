@@ -664,17 +664,27 @@ def _nearest_pairs(rod: Rod, contact: Contact, x, index):
     at centroids ``x``: ``(top, nodes (k, 4), live (k,), wr (k, 2), points (k, 4, 3))`` --
     their positions in `index`, end nodes, whether inside ``d_hat``, weight and radius sum
     ``(w, r_i + r_j)``, and end points (far where not live)."""
-    d_hat = contact.settings(rod)[1]
-    r = contact.radii(rod)
     i, j, _ = index
     g, w = _pair_gaps(rod, contact, x, index)
-    k = min(contact.coupled_pairs, g.shape[0])
-    _, top = jax.lax.top_k(-g, k)
-    i, j = jnp.asarray(i)[top], jnp.asarray(j)[top]
+    top, live = _nearest_of(rod, contact, g)
+    nodes, wr, points = _pair_rows(rod, contact, jnp.asarray(i)[top], jnp.asarray(j)[top], w[top], live, x)
+    return top, nodes, live, wr, points
+
+
+def _nearest_of(rod: Rod, contact: Contact, g):
+    # the positions of the `coupled_pairs` smallest gaps g (inf for pairs not checked) and
+    # whether each is inside d_hat
+    _, top = jax.lax.top_k(-g, min(contact.coupled_pairs, g.shape[0]))
+    return top, g[top] < contact.settings(rod)[1]
+
+
+def _pair_rows(rod: Rod, contact: Contact, i, j, w, live, *xs):
+    # per pair: end nodes (k, 4), (w, r_i + r_j) (k, 2), with w zero where not live, and the
+    # end centroids of each state in xs (k, 4, 3), far where not live
     nodes = jnp.stack([i, i + 1, j, j + 1], 1)
-    live = g[top] < d_hat  # (g is inf for pairs not checked)
-    wr = jnp.stack([jnp.where(live, w[top], 0.0), r[i] + r[j]], axis=1)
-    return top, nodes, live, wr, jnp.where(live[:, None, None], x[nodes], _FAR)
+    r = contact.radii(rod)
+    wr = jnp.stack([jnp.where(live, w, 0.0), r[i] + r[j]], axis=1)
+    return (nodes, wr) + tuple(jnp.where(live[:, None, None], x[nodes], _FAR) for x in xs)
 
 
 def pair_friction_jacobians(rod: Rod, contact: Contact, X: Directors, Xdot: Directors):
@@ -781,24 +791,22 @@ def _pairs_between(rod: Rod, contact: Contact, xa, xb):
     return _contact_pairs(rod, contact, candidates=candidates)
 
 
-def _pair_terms_between(rod: Rod, contact: Contact, xa, xb, nearest: int | None = None):
-    """The element pairs of `_pairs_between`, or its ``nearest`` with the smallest gap at
-    either state: ``(nodes (k, 4), live (k,), wr (k, 2), pa, pb (k, 4, 3))`` -- end nodes,
-    whether checked (and, for the nearest, inside ``d_hat`` at either state), ``(w, r_i +
-    r_j)`` and the end centroids at both states (far where not live)."""
+def _pair_terms_between(rod: Rod, contact: Contact, xa, xb, nearest: bool = False):
+    """The element pairs of `_pairs_between`, or (``nearest``) its `Contact.coupled_pairs`
+    with the smallest gap at either state: ``(nodes (k, 4), live (k,), wr (k, 2), pa, pb
+    (k, 4, 3))`` -- end nodes, whether checked (and, for the nearest, inside ``d_hat`` at
+    either state), ``(w, r_i + r_j)`` and the end centroids at both states (far where not
+    live)."""
     index = _pairs_between(rod, contact, xa, xb)
     i, j, on = (jnp.asarray(a) for a in index)
     ga, _ = _pair_gaps(rod, contact, xa, index)
     gb, w = _pair_gaps(rod, contact, xb, index)
     live = on
-    if nearest is not None:
-        g = jnp.minimum(ga, gb)
-        _, top = jax.lax.top_k(-g, min(nearest, g.shape[0]))
-        i, j, w, live = i[top], j[top], w[top], g[top] < contact.settings(rod)[1]
-    nodes = jnp.stack([i, i + 1, j, j + 1], 1)
-    wr = jnp.stack([jnp.where(live, w, 0.0), contact.radii(rod)[i] + contact.radii(rod)[j]], axis=1)
-    far = lambda x: jnp.where(live[:, None, None], x[nodes], _FAR)
-    return nodes, live, wr, far(xa), far(xb)
+    if nearest:
+        top, live = _nearest_of(rod, contact, jnp.minimum(ga, gb))
+        i, j, w = i[top], j[top], w[top]
+    nodes, wr, pa, pb = _pair_rows(rod, contact, i, j, w, live, xa, xb)
+    return nodes, live, wr, pa, pb
 
 
 def _pair_discrete_gradient_term(pa, pb, wr, kappa, d_hat):
@@ -829,7 +837,7 @@ def pair_discrete_gradient_jacobians(rod: Rod, contact: Contact, Xa: Directors, 
     either state (zero for a pair beyond ``d_hat`` at both): the part of the energy-momentum
     step's tangent outside the block tridiagonal (not symmetric in general)."""
     _, d_hat, kappa, _ = contact.settings(rod)
-    nodes, live, wr, pa, pb = _pair_terms_between(rod, contact, Xa[:, 0], Xb[:, 0], contact.coupled_pairs)
+    nodes, live, wr, pa, pb = _pair_terms_between(rod, contact, Xa[:, 0], Xb[:, 0], nearest=True)
 
     term = lambda b, a, w: _pair_discrete_gradient_term(a, b, w, kappa, d_hat)
     J = jax.vmap(jax.jacfwd(term))(pb, pa, wr).reshape(nodes.shape[0], 12, 12)

@@ -52,7 +52,7 @@ import optimistix as optx
 from jaxtyping import Array, Float, Int
 
 from .._boundary import rotation_matrix
-from .._contact import (feasible_fraction, local_points, midpoint_discrete_gradient, obstacle_terms,
+from .._contact import (_without_pairs, feasible_fraction, local_points, midpoint_discrete_gradient, obstacle_terms,
                        pair_discrete_gradient, pair_discrete_gradient_jacobians, pair_friction_jacobians, pair_hessians)
 from .._custom_types import Directors
 from .._mass import local_mass_blocks, mass_operator
@@ -580,7 +580,7 @@ def _probe_blocks_without_pairs(residual):
     def blocks(x, args):
         terms = args[0]
         problem = terms.problem
-        contact = dataclasses.replace(problem.boundary.contact, self_contact=False, between_rods=False)
+        contact = _without_pairs(problem.boundary.contact)
         alone = dataclasses.replace(terms, problem=dataclasses.replace(
             problem, boundary=problem.boundary.with_contact(contact)))
         local = (alone,) + tuple(args[1:])
