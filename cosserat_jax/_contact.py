@@ -39,7 +39,7 @@ candidates kept per element, O(N log N).  It is rebuilt from the state at every 
 swept by the step, halving the step until they fit.  A state where more pairs may touch than
 the list holds is reported (`neighbour_overflow`): its solve does not count as converged.
 
-Not yet: finite cylinders with closed ends, meshes.
+Not yet: triangle meshes.
 """
 
 import dataclasses
@@ -54,7 +54,8 @@ from jaxtyping import Array, Float
 from ._custom_types import Directors
 from ._misc.arrays import to_jax
 from ._misc.validate import check_int_at_least, check_nonnegative, check_positive, concrete
-from ._model.contact import (barrier, line_segment_distance, line_segment_parameter,
+from ._model.contact import (barrier, finite_cylinder_closest_point, finite_cylinder_segment_distance,
+                             finite_cylinder_segment_parameter, line_segment_distance, line_segment_parameter,
                              mollified_segment_distance, point_segment_distance, point_segment_parameter,
                              segment_closest_parameters, segment_distance, slip_potential, slip_weight,
                              sweep_and_prune)
@@ -146,33 +147,50 @@ class Sphere(eqx.Module):
 
 
 class Cylinder(eqx.Module):
-    """An infinite rigid cylinder about the line through `point` along `axis` (the rod
-    outside it).
+    """A rigid cylinder about the line through `point` along `axis` (the rod outside it):
+    infinite, or with `length` a solid one of that length centred on `point`, closed by
+    flat ends (cosseratbench's).
 
     Attributes:
-        point: (3,) a point of the axis [m]; axis: (3,) its direction (normalised);
-        radius: [m]; friction: as for `Plane`.
+        point: (3,) a point of the axis [m] (with `length`, the centre); axis: (3,) its
+        direction (normalised); radius: [m]; length: None (infinite) or the length
+        [m] > 0; friction: as for `Plane`.
     """
 
     point: Float[Array, "3"]
     axis: Float[Array, "3"]
     radius: Float[Array, ""]
+    length: Float[Array, ""] | None = None
     friction: float = eqx.field(static=True, default=0.0)
 
-    def __init__(self, point, axis, radius, friction=0.0):
+    def __init__(self, point, axis, radius, friction=0.0, length=None):
         check_positive("cylinder radius", radius)
         self.point = to_jax(_point(point, "cylinder point"))
         self.axis = to_jax(_unit(axis, "cylinder axis"))
         self.radius = to_jax(np.asarray(radius, float))
+        if length is not None:
+            check_positive("cylinder length", length)
+            length = to_jax(np.asarray(length, float))
+        self.length = length
         self.friction = _friction(friction)
 
+    def _finite(self):
+        return self.point, self.axis, self.radius, 0.5 * self.length
+
     def segment_distance(self, a, b):
-        """Distance [m] of the segment ``[a, b]`` from the cylinder's surface."""
+        """Distance [m] of the segment ``[a, b]`` from the cylinder's surface (negative
+        where it cuts into a finite one: `finite_cylinder_segment_distance`)."""
+        if self.length is not None:
+            return finite_cylinder_segment_distance(*self._finite(), a, b)
         return line_segment_distance(self.point, self.axis, a, b) - self.radius
 
     def frame(self, p: Float[Array, "2 3"]):
         """The closest point's weights on the element's end centroids (2,) and the unit
-        normal from the axis to it (3,)."""
+        normal from the cylinder to it (3,)."""
+        if self.length is not None:
+            s = finite_cylinder_segment_parameter(*self._finite(), p[0], p[1])
+            x = (1.0 - s) * p[0] + s * p[1]
+            return jnp.stack([1.0 - s, s]), _direction(x - finite_cylinder_closest_point(x, *self._finite()))
         s = line_segment_parameter(self.point, self.axis, p[0], p[1])
         r = (1.0 - s) * p[0] + s * p[1] - self.point
         return jnp.stack([1.0 - s, s]), _direction(r - jnp.dot(r, self.axis) * self.axis)

@@ -16,6 +16,8 @@ weight is IPC's mollifier ``m(x) = 2 x/eps - x^2/eps^2`` (x < eps, else 1) of
 ``x = PARALLEL_EPS`` it is the exact distance and it is C^1 everywhere.
 """
 
+import math
+
 import jax
 import jax.numpy as jnp
 
@@ -119,6 +121,118 @@ def line_segment_distance(point, axis, a, b, eps=PARALLEL_EPS):
     parallel = _norm(pa + 0.5 * pe)
     m = _mollifier(x, eps)
     return jnp.where(x < eps, m * exact + (1.0 - m) * parallel, exact)
+
+
+# golden-section iterations of `finite_cylinder_segment_distance`'s minimiser along a
+# segment: the bracket shrinks by 0.618 each, to 1e-13 of the segment after 64
+GOLDEN_ITERATIONS = 64
+
+
+def finite_cylinder_point_distance(x, center, axis, radius, half_length):
+    """Signed distance [m] of the point ``x`` (3,) from the solid cylinder of `radius`
+    about `axis` (unit) through `center`, closed by flat ends at ``+-half_length`` along
+    it: outside, ``sqrt(relu(rho - R)^2 + relu(|z| - h)^2)`` with ``rho, z`` the point's
+    radial and axial coordinates; inside, ``max(rho - R, |z| - h) < 0``.  Convex in ``x``
+    (a convex solid's signed distance), C^1 outside."""
+    r = x - center
+    z = jnp.dot(r, axis)
+    dr, dz = _norm(r - z * axis) - radius, jnp.abs(z) - half_length
+    out = (dr > 0) | (dz > 0)
+    both = (dr > 0) & (dz > 0)
+    # one form per region, so each branch's derivative is that of a smooth function
+    rim = jnp.sqrt(jnp.where(both, dr**2 + dz**2, 1.0))
+    outside = jnp.where(both, rim, jnp.maximum(dr, dz))
+    return jnp.where(out, outside, jnp.maximum(dr, dz))
+
+
+def finite_cylinder_closest_point(x, center, axis, radius, half_length):
+    """The point of the finite cylinder's surface nearest to ``x`` (3,) outside it: the
+    axial coordinate clamped to the ends, the radial one to the radius."""
+    r = x - center
+    z = jnp.dot(r, axis)
+    radial = r - z * axis
+    rho = _norm(radial)
+    radial = jnp.where(rho > radius, radial * (radius / jnp.where(rho > radius, rho, 1.0)), radial)
+    return center + jnp.clip(z, -half_length, half_length) * axis + radial
+
+
+def _convex_minimiser(f):
+    """The minimiser in [0, 1] of a convex ``f`` by golden-section search (not
+    differentiated; for a flat ``f`` any point of the flat set)."""
+    shrink = 0.5 * (math.sqrt(5.0) - 1.0)
+
+    def narrow(_, bracket):
+        lo, hi = bracket
+        x1, x2 = hi - shrink * (hi - lo), lo + shrink * (hi - lo)
+        left = f(x1) <= f(x2)
+        return jnp.where(left, lo, x1), jnp.where(left, x2, hi)
+
+    lo, hi = jax.lax.fori_loop(0, GOLDEN_ITERATIONS, narrow, (jnp.zeros(()), jnp.ones(())))
+    return 0.5 * (lo + hi)
+
+
+def _finite_cylinder_parts(center, axis, radius, half_length, a, b, eps):
+    """``(distance, s)`` of `finite_cylinder_segment_distance` and the parameter of the
+    segment's contact point."""
+    e = b - a
+    sd = lambda s, a=a, e=e: finite_cylinder_point_distance(a + s * e, center, axis, radius, half_length)
+    a0, e0 = jax.lax.stop_gradient(a), jax.lax.stop_gradient(e)
+    s_star = jax.lax.stop_gradient(_convex_minimiser(lambda s: sd(s, a0, e0)))
+    # where the segment's distance from the axis line is least at a point beside the
+    # mantle, the distance is the line's (`line_segment_distance`, mollified through a
+    # segment parallel to the axis): there ``sd = rho - R`` and ``sd >= rho - R`` everywhere
+    s_line = jax.lax.stop_gradient(line_segment_parameter(center, axis, a0, a0 + e0))
+    p_line = a0 + s_line * e0 - center
+    z_line = jnp.dot(p_line, axis)
+    beside = (jnp.abs(z_line) <= half_length) & (_norm(p_line - z_line * axis) >= radius)
+    mantle = line_segment_distance(center, axis, a, b, eps) - radius
+    # where the least height over the end face on the nearer side is at an end point above
+    # the face, the distance is that height (``sd >= sigma z - h`` everywhere), mollified
+    # with the midpoint's for a segment (nearly) parallel to the face, both ends above it
+    za, zb = jnp.dot(a - center, axis), jnp.dot(b - center, axis)
+    sigma = jax.lax.stop_gradient(jnp.where(jnp.dot(a0 + s_star * e0 - center, axis) >= 0, 1.0, -1.0))
+    lower = sigma * za <= sigma * zb
+    radial = lambda p: _norm(p - center - jnp.dot(p - center, axis) * axis)
+    over = jax.lax.stop_gradient(jnp.stack([radial(a) <= radius, radial(b) <= radius]))
+    end_over = jnp.where(lower, over[0], over[1])
+    exact_face = jnp.minimum(sigma * za, sigma * zb) - half_length
+    x = jnp.dot(e, axis) ** 2 / jnp.dot(e, e)  # sin^2 of the segment's angle with the face
+    m = _mollifier(x, eps)
+    flat = (x < eps) & over[0] & over[1]
+    face = jnp.where(flat, m * exact_face + (1.0 - m) * (0.5 * sigma * (za + zb) - half_length), exact_face)
+    on_face = end_over & (jnp.minimum(sigma * za, sigma * zb) >= half_length)
+    # elsewhere (the minimiser by a rim, or the segment inside): the signed distance at one
+    # Newton step in s from the minimiser, whose derivative is the implicit function's, so
+    # the distance's gradient and Hessian are exact (clamped: an end point stays there)
+    # (only outside: inside, the signed distance has kinks and the minimiser is a state
+    # of infinite barrier energy anyway)
+    f_s, f_ss = jax.grad(sd)(s_star), jax.grad(jax.grad(sd))(s_star)
+    curved = (f_ss > 1e-12 * jnp.dot(e0, e0) / jnp.maximum(radius, half_length)) & (sd(s_star) > 0)
+    step = jnp.where(curved, f_s / jnp.where(curved, f_ss, 1.0), 0.0)
+    s_ref = jnp.clip(s_star - step, 0.0, 1.0)
+    rim = sd(s_ref)
+    s_face = jnp.where(flat, 0.5, jnp.where(lower, 0.0, 1.0))
+    d = jnp.where(beside, mantle, jnp.where(on_face, face, rim))
+    s = jnp.where(beside, s_line, jnp.where(on_face, s_face, s_star))
+    return d, jax.lax.stop_gradient(s)
+
+
+def finite_cylinder_segment_distance(center, axis, radius, half_length, a, b, eps=PARALLEL_EPS):
+    """Signed distance [m] of the segment ``[a, b]`` from the solid finite cylinder of
+    `finite_cylinder_point_distance`: ``min_s sd(a + s (b - a))``, a convex minimisation
+    solved by golden-section search.  Beside the mantle it is `line_segment_distance`
+    less the radius and over an end face the least height of the end points (both exact,
+    and mollified for a segment parallel to the axis or to the face); by a rim, the signed
+    distance at the minimiser, refined by one Newton step in the parameter so that its
+    gradient and Hessian are exact.  C^1 wherever the nearest point is unique; not
+    mollified: a segment lying flat across a face's rim (a kink in its tilt)."""
+    return _finite_cylinder_parts(center, axis, radius, half_length, a, b, eps)[0]
+
+
+def finite_cylinder_segment_parameter(center, axis, radius, half_length, a, b):
+    """Parameter ``s`` in [0, 1] of the point of ``[a, b]`` nearest to the finite cylinder
+    (0.5 for a segment parallel to the axis beside the mantle, or to a face above it)."""
+    return _finite_cylinder_parts(center, axis, radius, half_length, a, b, PARALLEL_EPS)[1]
 
 
 def contact_radius(section) -> jax.Array:

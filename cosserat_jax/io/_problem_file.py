@@ -27,7 +27,8 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
 
     OBSTACLE = {"kind": "plane", "point": [x, y, z], "normal": [nx, ny, nz], ["friction": 0]}
              | {"kind": "sphere", "center": [x, y, z], "radius": R, ["friction": 0]}
-             | {"kind": "cylinder", "point": [x, y, z], "axis": [ax, ay, az], "radius": R, ["friction": 0]}
+             | {"kind": "cylinder", "point": [x, y, z], "axis": [ax, ay, az], "radius": R, ["friction": 0],
+                ["length": L]}     infinite without a length; with one, centred on point, closed ends
 
     Several rods: {"rods": [ROD, ...], ["joints": [JOINT, ...]], ["obstacles"], ["contact"],
     ["load_steps"]}, each ROD the keys geometry, section, material, [constants], elements,
@@ -391,11 +392,13 @@ def _obstacles(items) -> tuple:
         if kind not in _OBSTACLES:
             _fail(f"{path}.kind", f"expected one of {sorted(_OBSTACLES)}, got {kind!r}")
         keys, cls = _OBSTACLES[kind]
-        _object(ob, path, keys | {"kind"}, {"friction"})
+        _object(ob, path, keys | {"kind"}, {"friction"} | ({"length"} if kind == "cylinder" else set()))
         args = {key: (_number(ob[key], f"{path}.{key}", positive=True) if key == "radius"
                       else _vector(ob[key], f"{path}.{key}")) for key in sorted(keys)}
         if "friction" in ob:
             args["friction"] = _friction(ob["friction"], f"{path}.friction")
+        if "length" in ob:
+            args["length"] = _number(ob["length"], f"{path}.length", positive=True)
         try:
             out.append(cls(**args))
         except ValueError as e:

@@ -41,6 +41,29 @@ def test_solve_reports_the_contact_state_and_balances_the_weight(tmp_path, capsy
     assert code == 0 and "min_gap" not in plain
 
 
+# the plane's file with a finite cylinder in its place: axis along x, its end face where
+# the plane was, wide enough (radius 0.6 about z = 0.5) for the whole rod to lie over it
+FACE = dict(PLANE, obstacles=[{"kind": "cylinder", "point": [-0.105, 0, 0.5], "axis": [1, 0, 0],
+                               "radius": 0.6, "length": 0.1}])
+
+
+def test_a_rod_sagging_onto_a_finite_cylinder_s_end_face_rests_as_on_the_plane(tmp_path, capsys):
+    code, out = _solve(FACE, tmp_path, capsys)
+    assert code == 0 and out["converged"]
+    assert 0 < out["min_gap"] < 1e-4 and out["active_contacts"] >= 1
+    weight = 74.2 * 7800.0 * 1e-4 * 1.0
+    # clamp + end face carry the weight: exact up to the 1e-10 residual of the solve
+    assert out["reactions"][0]["force"][0] + out["contact_force"][0] == pytest.approx(weight, rel=1e-9)
+    code, flat = _solve(PLANE, tmp_path, capsys)
+    # the face is the plane wherever the rod is: the two barrier states differ from hard
+    # contact by less than d_hat = 1e-4 m in every gap (the plane's per node, the face's
+    # per element), so the centre lines and the support's force agree to about that
+    x, x_flat = np.array(out["centerline"]), np.array(flat["centerline"])
+    assert np.max(np.abs(x - x_flat)) < 1e-4
+    assert out["contact_force"][0] == pytest.approx(flat["contact_force"][0], rel=1e-3)
+    assert np.min(x[:, 0]) < -0.045  # it did come down onto the face (0.05 below the clamp, less r)
+
+
 def test_friction_on_the_floor_enters_the_reported_contact_force(tmp_path, capsys):
     # the sagging cantilever slides along the floor as it touches down: friction resists
     floor = [dict(PLANE["obstacles"][0], friction=0.3)]
@@ -176,6 +199,8 @@ BAD = [  # (change to the plane file, the key path the one-line message must nam
     ({"obstacles": [{"kind": "cone"}]}, "obstacles[0].kind"),
     ({"obstacles": [{"kind": "sphere", "center": [0, 0, 0.5], "radius": -1}]}, "obstacles[0].radius"),
     ({"obstacles": [{"kind": "plane", "point": [0, 0, 0], "normal": [0, 0, 0]}]}, "obstacles[0]"),
+    ({"obstacles": [dict(FACE["obstacles"][0], length=-0.1)]}, "obstacles[0].length"),
+    ({"obstacles": [dict(PLANE["obstacles"][0], length=0.1)]}, "obstacles[0]"),  # a plane has none
     # the plane cuts the rod where the file puts it
     ({"obstacles": [{"kind": "plane", "point": [0.001, 0, 0], "normal": [1, 0, 0]}]}, "obstacles"),
     ({"joints": []}, "(top level)"),

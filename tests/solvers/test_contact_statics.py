@@ -233,8 +233,10 @@ def test_obstacle_hessian_blocks_equal_the_probes_in_contact():
     rod = cj.make_rod(ref)
     # a state touching all three (within d_hat = 0.01): sagged towards the plane and curved
     X = ref.nodes.at[:, 0, 0].add(-0.02 * jnp.sin(jnp.linspace(0, jnp.pi, 9)))
+    # (the finite cylinder beyond the tip, its end at x = 0.01: the tip by its rim)
     obstacles = (cj.Plane([-0.035, 0, 0], [1, 0, 0]), cj.Sphere([0.0, 0.04, 0.5], 0.026),
-                 cj.Cylinder([0.024, 0.0, 0.9], [0, 1, 0], 0.015))
+                 cj.Cylinder([0.024, 0.0, 0.9], [0, 1, 0], 0.015),
+                 cj.Cylinder([0.03, 0.0, 1.04], [1, 0, 0], 0.025, length=0.04))
     contact = cj.Contact(obstacles=obstacles, d_hat=0.01)
     gaps = contact_gaps(rod, contact, X[:, 0], exact=True)
     assert all(float(jnp.min(g)) < 0.01 for g, _ in gaps.obstacle)  # every one is active

@@ -11,8 +11,9 @@ import pytest
 
 import cosserat_jax as cj
 from cosserat_jax._contact import Contact, Cylinder, Plane, Sphere, contact_gaps, feasible_fraction
-from cosserat_jax._model.contact import (PARALLEL_EPS, barrier, line_segment_distance,
-                                         mollified_segment_distance, point_segment_distance, segment_distance)
+from cosserat_jax._model.contact import (PARALLEL_EPS, barrier, finite_cylinder_segment_distance,
+                                         line_segment_distance, mollified_segment_distance,
+                                         point_segment_distance, segment_distance)
 
 
 def _point_segment(x, a, b):
@@ -106,6 +107,97 @@ def test_mollified_distance_is_c1_through_parallel_where_the_exact_one_is_not():
     assert bool(jnp.all(jnp.isfinite(g)))
 
 
+# a finite cylinder off the origin with a skew axis (radius 0.5, half-length 0.8)
+_CYL = (np.array([0.1, -0.2, 0.3]), np.array([1.0, 2.0, 2.0]) / 3.0, 0.5, 0.8)
+
+
+def _cylinder_oracle(a, b):
+    """The least signed distance of ``[a, b]`` from the solid `_CYL`, written apart from the
+    library: the point distance in closed form (radial and axial excess), sampled along
+    the segment and refined by ternary search around the best sample (a convex function
+    of the parameter), with the region of the minimiser: rim, face, mantle or inside."""
+    c, ax, R, h = _CYL
+
+    def parts(t):
+        r = a + np.multiply.outer(t, b - a) - c
+        z = r @ ax
+        return np.linalg.norm(r - z[..., None] * ax, axis=-1) - R, np.abs(z) - h
+
+    def sd(t):
+        dr, dz = parts(np.asarray(t, float))
+        out = (dr > 0) | (dz > 0)
+        return np.where(out, np.hypot(np.maximum(dr, 0), np.maximum(dz, 0)), np.maximum(dr, dz))
+
+    ts = np.linspace(0, 1, 2001)
+    k = int(np.argmin(sd(ts)))
+    lo, hi = ts[max(k - 1, 0)], ts[min(k + 1, ts.size - 1)]
+    for _ in range(80):
+        m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+        lo, hi = (lo, m2) if sd(m1) <= sd(m2) else (m1, hi)
+    t = 0.5 * (lo + hi)
+    dr, dz = parts(t)
+    region = "inside" if dr <= 0 and dz <= 0 else "rim" if dr > 0 and dz > 0 else "face" if dz > 0 else "mantle"
+    return float(sd(t)), region
+
+
+def test_finite_cylinder_distance_equals_the_oracle_with_exact_derivatives():
+    c, ax, R, h = _CYL
+    dist = lambda q: finite_cylinder_segment_distance(c, ax, R, h, q[:3], q[3:])
+    rng = np.random.default_rng(0)
+    # about the cylinder, and 100 short ones above its end faces
+    face = c + np.sign(rng.normal(size=(100, 1, 1))) * (h + 0.3) * ax + 0.3 * rng.normal(size=(100, 2, 3))
+    segs = np.concatenate([c + 1.2 * rng.normal(size=(300, 2, 3)), face]).reshape(-1, 6)
+    ours = np.asarray(jax.jit(jax.vmap(dist))(jnp.asarray(segs)))
+    oracle = [_cylinder_oracle(q[:3], q[3:]) for q in segs]
+    want = np.array([d for d, _ in oracle])
+    regions = np.array([r for _, r in oracle])
+    # the golden-section minimiser to 1e-13 of the segment (refined by Newton outside), the
+    # oracle's by ternary search: both distances to float64 round-off of O(1) coordinates
+    np.testing.assert_allclose(ours, want, rtol=0, atol=1e-12)
+    assert np.sum(regions == "inside") >= 20 and np.all(ours[regions == "inside"] < 0)  # cutting segments
+    # gradient and Hessian against central differences of the value and of the gradient,
+    # at segments clear of the cylinder (h = 1e-6: truncation ~h^2 x the third derivative
+    # ~ 1e-12 at gaps >= 0.05, round-off eps/h ~ 1e-10) in each region of the nearest point
+    out = np.array([d > 0.05 for d, _ in oracle])
+    for region in ("rim", "face", "mantle"):
+        assert np.sum(out & (regions == region)) >= 8, region
+    q = jnp.asarray(segs[out])
+    grad, hess = jax.jit(jax.vmap(jax.grad(dist))), jax.jit(jax.vmap(jax.hessian(dist)))
+    step = 1e-6 * np.eye(6)
+    g, H = np.asarray(grad(q)), np.asarray(hess(q))
+    value = jax.jit(jax.vmap(jax.vmap(dist)))
+    plus, minus = q[:, None] + step, q[:, None] - step
+    fd_g = (np.asarray(value(plus)) - np.asarray(value(minus))) / 2e-6
+    fd_H = (np.asarray(jax.vmap(grad)(plus)) - np.asarray(jax.vmap(grad)(minus))) / 2e-6
+    np.testing.assert_allclose(g, fd_g, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(H, fd_H, rtol=0, atol=1e-6 * max(1.0, float(np.max(np.abs(H)))))
+    assert np.max(np.abs(H)) > 0.1  # curved: the Hessian is not trivially zero
+
+
+def test_finite_cylinder_distance_is_c1_through_a_segment_parallel_to_the_mantle_or_a_face():
+    c, ax, R, h = _CYL
+    perp = np.cross(ax, [1.0, 0.0, 0.0])
+    perp /= np.linalg.norm(perp)
+    dist = lambda q: finite_cylinder_segment_distance(c, ax, R, h, q[:3], q[3:])
+    grad = jax.jit(jax.grad(dist))
+    # beside the mantle, 0.1 from it and parallel to the axis, tilted towards the axis;
+    # over an end face, 0.1 above it and parallel to it, tilted towards the face
+    for mid, along, tilt in ((c + (R + 0.1) * perp, ax, perp), (c + (h + 0.1) * ax + 0.1 * perp, perp, ax)):
+
+        def tilted(angle, mid=mid, along=along, tilt=tilt):
+            u = np.cos(angle) * along + np.sin(angle) * tilt
+            return jnp.asarray(np.concatenate([mid - 0.2 * u, mid + 0.2 * u]))
+
+        # exact at parallel: every point of the segment 0.1 from the surface
+        assert float(dist(tilted(0.0))) == pytest.approx(0.1, abs=1e-14)
+        # the gradient (six coordinates) continuous through parallel: over +-1e-7 rad it
+        # changes by O(that angle), where the exact distance's nearest end point switches
+        # (an O(1) jump in the weights of the two ends)
+        jump = np.max(np.abs(np.asarray(grad(tilted(1e-7))) - np.asarray(grad(tilted(-1e-7)))))
+        assert jump < 1e-5
+        assert bool(jnp.all(jnp.isfinite(grad(tilted(0.0)))))
+
+
 def test_barrier_derivatives_match_finite_differences_and_vanish_at_d_hat():
     d_hat = 1e-3
     b = lambda g: barrier(g, d_hat)
@@ -129,11 +221,12 @@ def test_barrier_derivatives_match_finite_differences_and_vanish_at_d_hat():
 
 
 def _near_rod():
-    """A straight rod of 8 elements along z and one obstacle of each kind near it."""
+    """A straight rod of 8 elements along z and one obstacle of each kind near it (a
+    finite cylinder on the rod's axis beyond its tip, its end face 0.02 away)."""
     ref = cj.straight_rod(8, 1.0, 0.02, 0.02)
     rod = cj.make_rod(ref)
     obstacles = (Plane([-0.03, 0, 0], [1, 0, 0]), Sphere([0.0, 0.06, 0.5], 0.04),
-                 Cylinder([0.05, 0.0, 0.0], [0, 1, 0], 0.03))
+                 Cylinder([0.05, 0.0, 0.0], [0, 1, 0], 0.03), Cylinder([0.0, 0.0, 1.07], [0, 0, 1], 0.03, length=0.1))
     return rod, Contact(obstacles=obstacles, self_contact=True, d_hat=0.005)
 
 
@@ -206,6 +299,8 @@ def test_contact_inputs_are_checked():
         Sphere([0, 0, 0], -1.0)
     with pytest.raises(ValueError, match="cylinder axis"):
         Cylinder([0, 0, 0], [0, 0, float("nan")], 1.0)
+    with pytest.raises(ValueError, match="cylinder length must be finite and > 0"):
+        Cylinder([0, 0, 0], [0, 0, 1], 1.0, length=0.0)
     with pytest.raises(ValueError, match="friction must be finite and >= 0"):
         Plane([0, 0, 0], [0, 0, 1], friction=-0.1)
     with pytest.raises(ValueError, match="contact friction must be finite and >= 0"):

@@ -62,8 +62,7 @@ Registered under the entry point group ``cosseratbench.solvers`` as ``cosserat-j
 
 Not modelled, raising `NotImplementedError` (reported "unsupported"): frictional contact in
 dynamics (the pile experiment: its implicit steps fail to converge where the rope meets
-the floor), friction between rods in statics, finite cylinders whose ends the rod reaches,
-motions that do not follow one time profile.
+the floor), friction between rods in statics, motions that do not follow one time profile.
 A numerical breakdown raises the suite's `Diverged` with the time.
 """
 
@@ -269,19 +268,13 @@ class _RodProblem:
 FRICTION_INCREMENTS = 8
 
 
-def _obstacle(o, X0):
-    """The suite's plane or cylinder as ours; a finite cylinder only where the rod's nodes
-    stay between its ends (its closed ends are then never touched)."""
+def _obstacle(o):
+    """The suite's plane or cylinder (finite, with closed ends) as ours."""
     if o.kind == "plane":
         return Plane(o.point, o.normal, friction=o.friction)
     if o.kind != "cylinder":
         raise NotImplementedError(f"cosserat-jax has no {o.kind!r} obstacle")
-    a = o.unit_axis
-    along = (np.asarray(X0)[:, 0] - np.asarray(o.center)) @ a
-    if np.max(np.abs(along)) >= 0.5 * o.length:
-        raise NotImplementedError("cosserat-jax models infinite cylinders: the rod reaches past this finite "
-                                  "cylinder's ends")
-    return Cylinder(o.center, a, o.radius, friction=o.friction)
+    return Cylinder(o.center, o.unit_axis, o.radius, friction=o.friction, length=o.length)
 
 
 def _lifted(rod, contact: Contact, X0, gap: float, iterations: int = 20) -> np.ndarray:
@@ -543,7 +536,7 @@ class CosseratJaxSolver:
             p.X0 = p.relaxed_sections()
         X0 = np.concatenate([p.X0 for p in problems])
         radius = min(p.spec.radius for p in problems)
-        contact = Contact(obstacles=tuple(_obstacle(o, X0) for o in scenario.obstacles),
+        contact = Contact(obstacles=tuple(_obstacle(o) for o in scenario.obstacles),
                           self_contact=bool(scenario.self_contact), d_hat=CONTACT_D_HAT * radius)
         bs = [p.boundary(ramp=False) for p in problems]
         try:
@@ -578,8 +571,8 @@ class CosseratJaxSolver:
         ``eps_d = r / 10``, so a held rope creeps by less than ``eps_d`` an increment).  At
         most `FRICTION_INCREMENTS` increments, spread evenly over the frames.  The initial
         state is lifted off the obstacles to a gap of a quarter of ``d_hat`` where its
-        chords cut in (`_lifted`) and its sections relaxed.  A finite cylinder is taken as
-        infinite where the rod stays between its ends.  An increment with no equilibrium
+        chords cut in (`_lifted`) and its sections relaxed.  The suite's finite cylinders are
+        ours, closed ends included.  An increment with no equilibrium
         -- friction cannot hold the rod: it slides off -- raises `Diverged` at its frame's
         time."""
         if len(problems) > 1 or scenario.self_contact or not scenario.quasi_static:
@@ -588,7 +581,7 @@ class CosseratJaxSolver:
         p = problems[0]
         if p.drive is not None:
             raise NotImplementedError("cosserat-jax models friction without driven ends here")
-        contact = Contact(obstacles=tuple(_obstacle(o, p.X0) for o in scenario.obstacles),
+        contact = Contact(obstacles=tuple(_obstacle(o) for o in scenario.obstacles),
                           d_hat=CONTACT_D_HAT * p.spec.radius)
         p.X0 = _lifted(p.rod, contact, p.X0, 0.25 * CONTACT_D_HAT * p.spec.radius)
         p.X0 = p.relaxed_sections()
