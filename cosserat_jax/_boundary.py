@@ -124,6 +124,9 @@ class Boundary(eqx.Module):
             `mask`); its loads act through the leader.
         tie_maps: (director ties, 3, 2) per ``"directors"`` tie, in order, the follower's
             reference ``D_1*, D_2*`` in the leader's reference section frame.
+        held_loads: (N+1, 3, 3) dead loads applied at every load factor (``load(...,
+            ramp=False)``: a tension held while the load factor turns an end), global
+            components; None without any.
     """
 
     mask: tuple = eqx.field(static=True)
@@ -138,6 +141,7 @@ class Boundary(eqx.Module):
     contact: Contact | None = None
     ties: tuple = eqx.field(static=True, default=())
     tie_maps: Float[Array, "ties 3 2"] | None = None
+    held_loads: Float[Array, "nodes 3 3"] | None = None
 
     @classmethod
     def free(cls, reference: ReferenceRod) -> "Boundary":
@@ -233,12 +237,26 @@ class Boundary(eqx.Module):
             b = b.fix(node, j)
         return b
 
-    def load(self, node: int, director, vector) -> "Boundary":
-        """Add a dead load (global components) on a nodal director at load factor 1."""
+    def load(self, node: int, director, vector, *, ramp=True) -> "Boundary":
+        """Add a dead load (global components) on a nodal director.
+
+        Arguments:
+            node, director: where it acts (as in `fix`).
+            vector: (3,) the load [N on ``d0*``, N m on ``d1*, d2*``].
+            ramp: scale it by the load factor (default: its value at load factor 1);
+                ``False`` applies it at every load factor (`held_loads`), e.g. a tension
+                held while the load factor turns an end (`rotate`).  Load stepping does
+                not ramp a held load: one the rod cannot take in a single Newton solve
+                from its start needs a start state that carries it (``X0``).  Dynamics
+                (`simulate`) refuses held loads.
+        """
         i, j = self._node(node), _director_index(director)
         v = as_float(namespace(vector), vector)
         if v.shape != (3,):
             raise ValueError(f"load vector must have shape (3,), got {tuple(v.shape)}")
+        if not ramp:
+            held = to_jax(np.zeros(self.start.shape)) if self.held_loads is None else self.held_loads
+            return dataclasses.replace(self, held_loads=set_at(held, (i, j), v, add=True))
         return eqx.tree_at(lambda b: b.loads, self, set_at(self.loads, (i, j), v, add=True))
 
     def moment(self, node: int, vector) -> "Boundary":

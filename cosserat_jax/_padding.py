@@ -85,6 +85,7 @@ def pad_boundary(boundary: Boundary, padded_reference_nodes: Directors) -> Bound
         rotation=zeros(boundary.rotation),
         loads=zeros(boundary.loads),
         moments=zeros(boundary.moments),
+        held_loads=None if boundary.held_loads is None else zeros(boundary.held_loads),
     )
 
 

@@ -26,9 +26,13 @@ def gravity_work(rod: Rod, X: Directors, g) -> jax.Array:
 
 
 def external_work(rod: Rod, boundary: Boundary, X: Directors, lam) -> jax.Array:
-    """Work of the dead loads, end moments and body force at load factor ``lam`` [J]."""
-    return lam * (jnp.sum(boundary.loads * X) + gravity_work(rod, X, boundary.body_force)
+    """Work of the dead loads, end moments and body force at load factor ``lam``, and of
+    the held loads (`Boundary.held_loads`, at every load factor) [J]."""
+    work = lam * (jnp.sum(boundary.loads * X) + gravity_work(rod, X, boundary.body_force)
                   + moment_work(rod.reference.nodes, boundary.moments, X))
+    if boundary.held_loads is not None:
+        work = work + jnp.sum(boundary.held_loads * X)
+    return work
 
 
 def total_potential(rod: Rod, boundary: Boundary, X: Directors, lam) -> jax.Array:

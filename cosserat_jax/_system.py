@@ -23,7 +23,8 @@ components are no unknowns, so the equilibrium satisfies the joint exactly and i
 are the Lagrange multipliers' without any being introduced.  A joint couples nodes that are
 not neighbours in the joined chain, so a problem with joints takes the dense tangent
 (`requires_dense_tangent`): statics, stability, continuation and the implicit gradients;
-vibration and dynamics refuse joints for now.
+vibration the dense problem in the reduced coordinates (`free_matrices`: the mass
+``J^T M J``); dynamics refuses joints for now.
 """
 
 import dataclasses
@@ -206,6 +207,8 @@ def join_rods(rods, boundaries, contact: Contact | None = None, joints=()) -> Ro
         **{name: _concat([getattr(b, name) for b in boundaries])
            for name in ("start", "value", "frame", "rotation", "loads", "moments")},
         free_index=to_jax(np.flatnonzero(~np.array(mask, bool))),
+        held_loads=None if all(b.held_loads is None for b in boundaries) else _concat(
+            [np.zeros(b.start.shape) if b.held_loads is None else b.held_loads for b in boundaries]),
     )
     nodes = tuple((int(a), int(b)) for a, b in itertools.pairwise(ends))
     joined, pinned = _with_joints(joined, np.asarray(reference.nodes), nodes, joints)

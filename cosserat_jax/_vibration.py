@@ -43,17 +43,42 @@ class Vibration(eqx.Module):
 
 
 def free_matrices(rod: Rod, boundary: Boundary, X, lam=1.0):
-    """Dense stiffness and mass matrices on the free local components at ``(X, lam)``."""
+    """Dense stiffness and mass matrices on the free local components at ``(X, lam)``.
+
+    With joints (`Boundary.ties`) a follower's tied components move with its leader's:
+    the kinetic energy of ``X = full(u)`` is ``u'^T J^T M J u' / 2`` with ``J = dX/du``,
+    so the mass is ``J^T M J`` (`tied_mass`) and ``K`` the Hessian of the potential in
+    ``u``, the linearisation of the motion in the reduced coordinates about ``X``.
+    """
     lam = jnp.asarray(lam, jnp.float64)
     u0 = boundary.reduce(X, lam)
     pot = lambda u: total_potential(rod, boundary, boundary.full(u, lam), lam)
     K = jax.hessian(pot)(u0)
+    if boundary.ties:
+        M = tied_mass(rod, boundary, X, lam)[0]
+        return 0.5 * (K + K.T), 0.5 * (M + M.T)
     frames = boundary.frames_at(lam)  # (n, 3, 3, 3): [node, director, local, xyz]
     Mfull = mass_operator(rod).as_dense().reshape(frames.shape[0], 3, 3, frames.shape[0], 3, 3)
     Mloc = jnp.einsum("ijab,ijbkcd,kced->ijakce", frames, Mfull, frames)
     n = frames.shape[0] * 9
     Mloc = Mloc.reshape(n, n)[boundary.free_index][:, boundary.free_index]
     return 0.5 * (K + K.T), 0.5 * (Mloc + Mloc.T)
+
+
+def tied_mass(rod: Rod, boundary: Boundary, X, lam=1.0):
+    """``(J^T M J, J)``: the mass on the free local components ``u`` of a boundary with
+    joints, and ``J = d full(u) / du`` (N+1 x 9, n_free) at ``X``, which turns an increment
+    of ``u`` (a mode) into one of the nodal directors, the followers' included."""
+    lam = jnp.asarray(lam, jnp.float64)
+    J = jax.jacfwd(lambda u: boundary.full(u, lam).reshape(-1))(boundary.reduce(X, lam))
+    return J.T @ mass_operator(rod).as_dense() @ J, J
+
+
+@eqx.filter_jit
+def _tied_matrices(rod: Rod, boundary: Boundary, X, lam):
+    """`free_matrices` with joints, and their ``J`` (`tied_mass`): one program per system."""
+    K, M = free_matrices(rod, boundary, X, lam)
+    return K, M, tied_mass(rod, boundary, X, lam)[1]
 
 
 @eqx.filter_jit
@@ -98,9 +123,9 @@ def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0, *, modes: int 
     Called with concrete arrays, the matrices come from one compiled program per size
     bucket (the rod padded with inert elements as in `solve_equilibrium`: a rod of 4
     elements and one of 8 share it) and the eigen-analysis runs in NumPy; under a JAX
-    transformation (`jit`, `vmap`) everything is traced.
+    transformation (`jit`, `vmap`) everything is traced.  A system with joints
+    (`join_rods`) takes the dense problem in its reduced coordinates (`free_matrices`).
     """
-    boundary.refuse_joints("natural_frequencies")
     if modes is not None:
         if int(modes) < 1 or int(modes) > boundary.n_free:
             raise ValueError(f"modes must be between 1 and the {boundary.n_free} free unknowns, got {modes}")
@@ -116,6 +141,15 @@ def natural_frequencies(rod: Rod, boundary: Boundary, X, lam=1.0, *, modes: int 
                              modes=shapes[:, : boundary.n_nodes])
         full = natural_frequencies(rod, boundary, X, lam)
         return jax.tree_util.tree_map(lambda a: a[: int(modes)], full)
+    if boundary.ties:
+        # joints: the dense problem in the reduced coordinates (`free_matrices`), the modes
+        # mapped to every node by J (the followers move with their leaders)
+        xp = jnp if traced(rod, boundary, X, lam) else np
+        K, M, J = (xp.asarray(a) for a in _tied_matrices(rod, boundary, X, lam))
+        w2, vecs = generalized_eigh(K, M, xp)
+        shapes = (J @ vecs).T.reshape((vecs.shape[1],) + boundary.start.shape)
+        out = Vibration(omega2=w2, frequencies_hz=xp.sqrt(xp.maximum(w2, 0.0)) / (2 * np.pi), modes=shapes)
+        return out if xp is jnp else to_jax(out)
     if traced(rod, boundary, X, lam):
         K, M = free_matrices(rod, boundary, X, lam)
         w2, vecs = generalized_eigh(K, M, jnp)

@@ -274,7 +274,8 @@ def _load_path(rod, boundary, scales, path, state_lam):
 
 
 def _blend(b0: Boundary, b1: Boundary, s) -> Boundary:
-    """``b0`` with its loads, moments and body force moved a fraction ``s`` towards ``b1``'s."""
+    """``b0`` with its loads, moments and body force moved a fraction ``s`` towards ``b1``'s
+    (its held loads are ``b0``'s)."""
     return eqx.tree_at(
         lambda b: (b.loads, b.moments, b.body_force), b0,
         (b0.loads + s * (b1.loads - b0.loads), b0.moments + s * (b1.moments - b0.moments),

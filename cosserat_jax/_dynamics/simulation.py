@@ -400,6 +400,9 @@ def simulate(
     meter = _progress_meter(progress)
     boundary.check(rod.reference)
     boundary.refuse_joints("simulate")
+    if boundary.held_loads is not None:
+        raise ValueError("simulate: the boundary has held loads (load(..., ramp=False)); in dynamics every dead "
+                         "load follows the load history `load` (give them as ramped loads)")
     damping = Damping() if damping is None else damping
     rayleigh = Rayleigh() if rayleigh is None else rayleigh
     check_positive("density", rod.density)

@@ -94,6 +94,7 @@ from ._spatial import (
     HelicalSpring as HelicalSpring,
     TwistedRod as TwistedRod,
     critical_twist as critical_twist,
+    end_torque as end_torque,
     helical_spring as helical_spring,
     helical_spring_compliance as helical_spring_compliance,
     lateral_deflection as lateral_deflection,

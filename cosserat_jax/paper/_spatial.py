@@ -11,13 +11,13 @@ import numpy as np
 from .._boundary import Boundary
 from .._continuation import continue_load, switch_branch
 from .._misc.search import root_of_increasing
-from .._misc.validate import check_int_at_least, check_positive
+from .._misc.validate import check_int_at_least, check_nonnegative, check_positive
 from .._model.energy import strain_energy
 from .._model.geometry import helix_rod, straight_rod
 from .._model.material import MooneyRivlin
 from .._model.paper_values import HOURGLASS_CONTROL_K, PAPER_MU, PAPER_NU
 from .._model.rod import Rod, make_rod
-from .._postprocess import bending_stiffness
+from .._postprocess import bending_stiffness, end_reactions
 from .._solver.arclength import PseudoArclength
 from .._solver.load_stepping import LoadStepping
 from .._static import solve_equilibrium
@@ -27,6 +27,7 @@ __all__ = [
     "HelicalSpring",
     "TwistedRod",
     "critical_twist",
+    "end_torque",
     "helical_spring",
     "helical_spring_compliance",
     "lateral_deflection",
@@ -50,21 +51,26 @@ def section_stiffnesses(rod: Rod):
 class TwistedRod(eqx.Module):
     """A straight square rod along ``e3``, clamped at ``x3 = 0``; the far end is turned about
     ``e3`` by the load factor [rad] with its section directors held, its centroid held on
-    the axis and free to slide along it (no axial force: Greenhill's case).
+    the axis and free to slide along it, pulled by a tension held at every twist (none:
+    Greenhill's case).
 
     Attributes:
         rod, boundary: the problem; the load factor is the end twist ``phi`` [rad].
-        phi_greenhill: the classical critical twist ``GREENHILL_CLAMPED E I / (G J)`` [rad]
-            (``T_cr L / (G J)``, independent of the length).
+        phi_greenhill: the classical critical twist without tension,
+            ``GREENHILL_CLAMPED E I / (G J)`` [rad] (``T_cr L / (G J)``, independent of the
+            length).
+        tension: the end's axial force ``T`` [N] (a held load: `Boundary.load` with
+            ``ramp=False``).
     """
 
     rod: Rod
     boundary: Boundary
     phi_greenhill: float
+    tension: float = 0.0
 
 
 def twisted_rod(n_elements=16, length=1.0, side=0.01, *, k=HOURGLASS_CONTROL_K, mu=PAPER_MU, nu=PAPER_NU,
-                gauge=False) -> TwistedRod:
+                gauge=False, tension=0.0) -> TwistedRod:
     """Greenhill's problem: a straight rod twisted by its clamped ends.
 
     Arguments:
@@ -76,9 +82,13 @@ def twisted_rod(n_elements=16, length=1.0, side=0.01, *, k=HOURGLASS_CONTROL_K, 
             every direction, so the buckled states form a family turned about the axis (a
             double zero eigenvalue at the bifurcation); the gauge picks one member so that
             `switch_branch` can follow it.  It leaves the critical twist unchanged.
+        tension: the axial force on the sliding end in units of ``E I / L^2`` (>= 0), held
+            while the twist grows; it raises the critical end torque above Greenhill's
+            ``8.99 E I / L`` towards ``2 sqrt(E I T)`` for a long rod.
     """
     check_int_at_least("n_elements", n_elements, 2)
     check_positive("side", side)
+    check_nonnegative("tension", tension)
     ref = straight_rod(n_elements, length, side, side)
     rod = make_rod(ref, MooneyRivlin(mu, nu), k=k)
     b = (Boundary.free(ref).clamp(0).fix(-1, "d0", [0, 1]).fix(-1, "d1").fix(-1, "d2")
@@ -86,20 +96,35 @@ def twisted_rod(n_elements=16, length=1.0, side=0.01, *, k=HOURGLASS_CONTROL_K, 
     if gauge:
         b = b.fix(n_elements // 2, "d0", [1])
     EI, GJ = section_stiffnesses(rod)
-    return TwistedRod(rod, b, GREENHILL_CLAMPED * EI / GJ)
+    T = float(tension) * EI / length**2
+    if T > 0:
+        b = b.load(-1, "d0", [0.0, 0.0, T], ramp=False)
+    return TwistedRod(rod, b, GREENHILL_CLAMPED * EI / GJ, T)
 
 
-def critical_twist(n_elements=16, length=1.0, side=0.01, *, k=HOURGLASS_CONTROL_K, tol=1e-14) -> dict:
-    """End twist at which the straight twisted rod loses stability (`twisted_rod`).
+def end_torque(tr: TwistedRod, X, phi) -> float:
+    """The twisting moment [N m] that turns the end of a `TwistedRod` at the state ``X``
+    (the support's moment on the rod about ``e3`` at the twisted end).  Against the twist
+    it stiffens with the twist per element: ``M L / (G J phi) = 1.03`` at 0.3 rad per element
+    and 1.0021 at 0.08 (measured, N = 16 and 64 at 5 rad)."""
+    return end_reactions(tr.rod, tr.boundary, X, phi)[-1]["moment"][2]
+
+
+def critical_twist(n_elements=16, length=1.0, side=0.01, *, k=HOURGLASS_CONTROL_K, tol=1e-14,
+                   tension=0.0) -> dict:
+    """End twist at which the straight twisted rod loses stability (`twisted_rod`, its
+    `tension` in units of ``E I / L^2``).
 
     The lowest tangent eigenvalue along the straight, uniformly twisted path is driven to
     zero by regula falsi; each evaluation is a Newton solve continued from the nearest
     state already found.
 
     Returns:
-        ``{"phi_c", "phi_greenhill", "ratio", "converged"}`` (twists in rad).
+        ``{"phi_c", "phi_greenhill", "ratio", "converged", "torque_c"}`` (twists in rad;
+        ``ratio = phi_c / phi_greenhill``; ``torque_c`` the end torque there [N m],
+        `end_torque`).
     """
-    tr = twisted_rod(n_elements, length, side, k=k)
+    tr = twisted_rod(n_elements, length, side, k=k, tension=tension)
     known = [(0.0, tr.rod.reference.nodes)]
 
     def minus_lowest(phi):
@@ -112,9 +137,13 @@ def critical_twist(n_elements=16, length=1.0, side=0.01, *, k=HOURGLASS_CONTROL_
         known.append((phi, sol.X))
         return -float(sol.min_eigenvalues[0])
 
-    phi, _, ok = root_of_increasing(minus_lowest, 0.9 * tr.phi_greenhill, 1.1 * tr.phi_greenhill, tol)
+    # (the critical torque lies between Greenhill's, M_G, and sqrt(M_G^2 + 4 E I T))
+    EI, GJ = section_stiffnesses(tr.rod)
+    high = 1.1 * np.hypot(tr.phi_greenhill, 2.0 * np.sqrt(EI * tr.tension) * length / GJ)
+    phi, _, ok = root_of_increasing(minus_lowest, 0.9 * tr.phi_greenhill, high, tol)
+    _, X = min(known, key=lambda p: abs(p[0] - phi))
     return {"phi_c": phi, "phi_greenhill": tr.phi_greenhill, "ratio": phi / tr.phi_greenhill,
-            "converged": bool(ok)}
+            "converged": bool(ok), "torque_c": end_torque(tr, X, phi)}
 
 
 def twisted_postbuckling(n_elements=16, stop_ratio=0.8, *, length=1.0, side=0.01, k=HOURGLASS_CONTROL_K,

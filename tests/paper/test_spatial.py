@@ -29,6 +29,53 @@ def test_critical_twist_converges_to_greenhill(critical):
     assert abs(richardson) < 6e-3
 
 
+def _clamped_critical_torque(tension):
+    """The lowest end torque ``M L / (E I)`` at which a straight rod clamped at both ends
+    under the axial tension ``T L^2 / (E I)`` buckles, from the linearised Kirchhoff
+    equation ``B w'''' - i M w''' - T w'' = 0`` for the lateral deflection ``w = x + i y``:
+    ``w = c1 + c2 z + c3 e^(m1 z) + c4 e^(m2 z)`` with ``B m^2 - i M m - T = 0``, and the
+    four clamped conditions' determinant, made real by ``e^(-i M L / 2B) / (m1 - m2)``,
+    vanishes (B = L = 1 here; 8.9868 without tension, Greenhill's)."""
+    from scipy.optimize import brentq
+
+    def det(m):
+        s = np.sqrt(complex(4 * tension - m * m))
+        r1, r2 = (s + 1j * m) / 2, (-s + 1j * m) / 2
+        e1, e2 = np.exp(r1), np.exp(r2)
+        A = np.array([[1, 0, 1, 1], [0, 1, r1, r2], [1, 1, e1, e2], [0, 1, r1 * e1, r2 * e2]])
+        return (np.linalg.det(A) / s * np.exp(-0.5j * m)).real
+
+    ms = np.linspace(0.5, 40.0, 4000)
+    k = np.flatnonzero(np.diff(np.sign([det(m) for m in ms])))[0]
+    return brentq(det, ms[k], ms[k + 1], xtol=1e-14)
+
+
+def test_a_held_tension_raises_the_critical_twist_as_the_clamped_kirchhoff_rod_s():
+    # T L^2/(E I) = 10, held by `load(..., ramp=False)` while the load factor turns the end:
+    # the linear theory's critical torque is 10.43 E I / L (14 % above Greenhill's 8.99).
+    # The model's critical twist, as the torque G J phi / L of linear torsion, measured
+    # -2.9 % (N = 8), -0.13 % (16), -0.093 % (32) from it: the discretisation's part falls
+    # fast, and the converged model sits ~0.1-0.2 % below the linear theory (a finite
+    # twist, surface shear strain 0.08, and the material's nonlinearity: cosseratbench's
+    # twist test sees 2.1e-3).  Bound 0.5 % at N = 16, where Greenhill's 8.99 is 14 % off.
+    oracle = _clamped_critical_torque(10.0)
+    assert oracle == pytest.approx(10.4289, abs=1e-4)
+    assert _clamped_critical_torque(1e-9) == pytest.approx(8.9868, abs=1e-4)
+    r = S.critical_twist(16, tension=10.0)
+    tr = S.twisted_rod(16, tension=10.0)
+    EI, GJ = S.section_stiffnesses(tr.rod)
+    assert r["converged"]
+    assert r["phi_c"] * GJ / EI == pytest.approx(oracle, rel=5e-3)
+    # the tension is held along the twist: near the critical twist the sliding end still
+    # carries T (to the solve's residual, 1e-10 of the scale)
+    phi = 0.99 * r["phi_c"]
+    sol = cj.solve_equilibrium(tr.rod, tr.boundary, load=phi, stepping=cj.LoadStepping(steps=20))
+    force = np.asarray(cj.section_forces(tr.rod, sol.X)["force"])
+    np.testing.assert_allclose(force[-1], [0.0, 0.0, tr.tension], atol=1e-8 * tr.tension)
+    # and the end torque is the twist's, stiffened by the twist per element (0.9 rad here)
+    assert 1.0 < S.end_torque(tr, sol.X, phi) / (GJ * phi) < 1.5
+
+
 # the buckled branch is followed down to this fraction of phi_cr (deflection ~0.05 L)
 STOP = 1.04
 

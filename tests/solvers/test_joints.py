@@ -2,6 +2,7 @@
 no moment, an angled welded frame turns rigidly, contact leaves out the elements that
 meet at a joint, and the refusals name what they refuse."""
 
+import equinox as eqx
 import numpy as np
 import pytest
 
@@ -104,6 +105,44 @@ def test_contact_leaves_out_the_elements_that_meet_at_a_joint():
     assert all(b > N >= a for a, b in checked)  # across the rods only (no self-contact asked)
 
 
+def test_vibration_of_joined_rods_in_their_reduced_coordinates():
+    # welded, two collinear halves are one cantilever; pinned between two clamped halves,
+    # the hinge's mirror symmetry splits the spectrum into the half rod's with its free end's
+    # centroid held along the axis (symmetric modes) and held across it (antisymmetric)
+    halves = [_segment([0, 0, 0], [0, 0, 0.5], [1.0, 0, 0]), _segment([0, 0, 0.5], [0, 0, 1.0], [1.0, 0, 0])]
+    free = [cj.Boundary.free(r.reference) for r in halves]
+    one = cj.make_rod(cj.straight_rod(2 * N, 1.0, H, H), k=0.1)
+    b_one = cj.Boundary.free(one.reference).clamp(0)
+    welded = cj.join_rods(halves, [free[0].clamp(0), free[1]], joints=[cj.Joint("welded", (0, "end"), (1, "start"))])
+    vib = cj.natural_frequencies(welded.rod, welded.boundary, welded.rod.reference.nodes)
+    ref = cj.natural_frequencies(one, b_one, one.reference.nodes)
+    w2, w2_ref = np.asarray(vib.omega2), np.asarray(ref.omega2)
+    # dense symmetric eigen-solves of one matrix pencil assembled in two orders: round-off
+    # of eps x the largest eigenvalue in every eigenvalue (measured 5e-16 of it)
+    scale = np.max(np.abs(w2_ref))
+    assert w2.shape == w2_ref.shape
+    np.testing.assert_allclose(w2, w2_ref, rtol=0, atol=1e-12 * scale)
+    # the modes carry the followers: the joint is one section, and each is a mode of the
+    # single rod (its pencil's residual at round-off of the largest term)
+    K, M = (np.asarray(a) for a in eqx.filter_jit(cj.free_matrices)(one, b_one, one.reference.nodes))
+    for k in range(6):
+        a, b = (np.asarray(x) for x in welded.split(vib.modes[k]))
+        np.testing.assert_allclose(a[-1], b[0], atol=1e-14 * np.max(np.abs(a)))
+        v = np.concatenate([a, b[1:]]).reshape(-1)[np.asarray(b_one.free_index)]
+        r = K @ v - w2[k] * (M @ v)
+        assert np.linalg.norm(r) < 1e-9 * np.linalg.norm(K) * np.linalg.norm(v)
+    pinned = cj.join_rods(halves, [free[0].clamp(0), free[1].clamp(-1)],
+                          joints=[cj.Joint("pinned", (0, "end"), (1, "start"))])
+    w2 = np.asarray(cj.natural_frequencies(pinned.rod, pinned.boundary, pinned.rod.reference.nodes).omega2)
+    half, b_half = halves[0], free[0].clamp(0)
+    split = np.sort(np.concatenate([np.asarray(cj.natural_frequencies(half, b_half.fix(-1, "d0", held),
+                                                                      half.reference.nodes).omega2)
+                                    for held in ("z", ["x", "y"])]))
+    assert w2.shape == split.shape
+    np.testing.assert_allclose(w2, split, rtol=0, atol=1e-12 * np.max(np.abs(w2)))
+    assert w2[0] > 10 * w2_ref[0]  # held at both ends: stiffer than the cantilever
+
+
 def test_joints_refuse_what_they_cannot_do():
     rods = [_segment([0, 0, 0], [0, 0, 0.5], [1.0, 0, 0]), _segment([0, 0, 0.5], [0, 0, 1.0], [1.0, 0, 0])]
     clamped = [cj.Boundary.free(r.reference).clamp(0) for r in rods]
@@ -123,8 +162,6 @@ def test_joints_refuse_what_they_cannot_do():
         cj.solve_equilibrium(system.rod, system.boundary, tangent="hessian")
     with pytest.raises(ValueError, match="simulate does not take joints yet"):
         cj.simulate(system.rod, system.boundary, t1=1e-3)
-    with pytest.raises(ValueError, match="natural_frequencies does not take joints yet"):
-        cj.natural_frequencies(system.rod, system.boundary, system.rod.reference.nodes)
 
 
 def test_a_ring_welded_end_to_start_pinched_converges_to_the_closed_form():

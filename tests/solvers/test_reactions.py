@@ -56,3 +56,28 @@ def test_reactions_and_section_forces_balance_the_load(problem):
     sf = section_forces(rod, sol.X)
     np.testing.assert_allclose(np.asarray(sf["force"]), np.broadcast_to(F, X[:, 0].shape), rtol=0, atol=TOL * scale_f)
     np.testing.assert_allclose(np.asarray(sf["moment"]), np.cross(arm, F), rtol=0, atol=TOL * scale_m)
+
+
+def test_a_held_load_acts_at_every_load_factor():
+    # the curved rod's force held (`ramp=False`) is at load factor 0 what the ramped one is
+    # at 1, and the reaction balances it there; with a second, ramped force G the load at
+    # factor lam is F + lam G
+    # (a tenth of the force: load stepping does not ramp a held load, and Newton takes this
+    # one in a single step from the reference)
+    rod, _ = _curved()
+    F = 0.1 * np.array([2.0e3, -1.0e3, 3.0e3])
+    free = cj.Boundary.free(rod.reference).clamp(0)
+    held = free.load(-1, "d0", F, ramp=False)
+    assert np.linalg.norm(np.asarray(held.loads)) == 0
+    ref = cj.solve_equilibrium(rod, free.load(-1, "d0", F))
+    sol = cj.solve_equilibrium(rod, held, load=0.0)
+    # two Newton solves of one equilibrium (from different load paths): their tolerance
+    np.testing.assert_allclose(np.asarray(sol.X), np.asarray(ref.X), atol=1e-9)
+    (clamp,) = end_reactions(rod, held, sol.X, 0.0)
+    np.testing.assert_allclose(clamp["force"], -F, rtol=0, atol=TOL * np.linalg.norm(F))
+    G = np.array([-1.0e3, 0.0, 1.0e3])
+    both = held.load(-1, "d0", G)
+    (clamp,) = end_reactions(rod, both, cj.solve_equilibrium(rod, both, load=0.5).X, 0.5)
+    np.testing.assert_allclose(clamp["force"], -(F + 0.5 * G), rtol=0, atol=TOL * np.linalg.norm(F))
+    with pytest.raises(ValueError, match="held loads"):
+        cj.simulate(rod, held, t1=1e-4)

@@ -162,7 +162,7 @@ EARLIER_MODULE_NAMES = {
                 "rod_kinematics_J solve_on_segment torsion_chain torsion_element uniaxial",
     "motion": "CLAMPED_FREE_ROOTS FREE_FREE_ROOTS KINDS ReleaseResult beam_root bernoulli_euler_hz mode_kind "
               "released_cantilever rigid_velocity signal_frequency support_boundary thrown_rod vibration",
-    "spatial": "GREENHILL_CLAMPED HOURGLASS_CONTROL_K HelicalSpring TwistedRod critical_twist helical_spring "
+    "spatial": "GREENHILL_CLAMPED HOURGLASS_CONTROL_K HelicalSpring TwistedRod critical_twist end_torque helical_spring "
                "helical_spring_compliance lateral_deflection spring_response spring_stiffness_ratio "
                "twisted_postbuckling twisted_rod",
     "calibration": "BEAM_FREE_FREE_K COARSE_LOADS FitReport TRUE_CONSTANTS calibrate_coarse coarse_tip_error "
