@@ -77,6 +77,11 @@ class PseudoArclength(eqx.Module):
 
 
 # the legacy keywords of pseudo_arclength and the continuations, and their fields
+# a "bifurcation" located where dlam/ds is below this fraction of its value at both ends
+# of the step (or of the other sign) is a fold the step went over (lam turns there: ~1e-8
+# after `_locate`; at a bifurcation the path passes through with dlam/ds of the order of
+# its ends' and of their sign)
+FOLD_SLOPE = 1e-3
 SHORTHAND = {name: name for name in ("ds", "ds_min", "ds_max", "max_points", "n_eigs", "max_newton", "tol",
                                      "locate_tol")}
 
@@ -434,8 +439,21 @@ def pseudo_arclength(
         if n_old != n_new:
             k = min(n_old, n_new)  # in ascending order, the eigenvalue that crossed zero
             kind = "fold" if np.sign(ts[-1][m]) != np.sign(t_new[m]) else "bifurcation"
-            special.append(_locate(corrector, tangent_at, y, ws[-1], t, float(t @ (y_new - y)), k, kind,
-                                   len(ys) - 1, m, lam_scale, s.locate_tol))
+            point, dlam_ds = _locate(corrector, tangent_at, y, ws[-1], t, float(t @ (y_new - y)), k, kind,
+                                     len(ys) - 1, m, lam_scale, s.locate_tol)
+            ends = min(abs(float(ts[-1][m])), abs(float(t_new[m])))
+            turned = dlam_ds * float(ts[-1][m]) < 0 or abs(dlam_ds) < FOLD_SLOPE * ends
+            if kind == "bifurcation" and turned and not crossed_stop:
+                # the eigenvalue vanishes where lam turns or runs back (past a fold), yet
+                # lam goes on the same way at both ends of the step: it went over the fold
+                # onto another part of the curve (a branch beyond, with the stability
+                # changed).  Retry shorter
+                ds *= 0.5
+                if ds < s.ds_min:
+                    result = CONTINUATION_RESULTS.turns_too_sharply
+                    break
+                continue
+            special.append(point)
         ys.append(y_new)
         ts.append(t_new)
         ws.append(w_new)
@@ -488,18 +506,20 @@ def _land(corrector, tangent_at, y, t, ds, stop, m):
     return y_end, t_end, w_end, True
 
 
-def _locate(corrector, tangent_at, y, w_y, t, ds, k, kind, index, m, lam_scale, tol) -> SpecialPoint:
+def _locate(corrector, tangent_at, y, w_y, t, ds, k, kind, index, m, lam_scale, tol):
     """The point on the arclength s in (0, ds) from ``y`` where eigenvalue k vanishes
     (``w_y``: the eigenvalues at ``y``), by `illinois`, refined until both the parameter's
-    and the arclength's brackets are within `tol`."""
+    and the arclength's brackets are within `tol`: ``(SpecialPoint, dlam/ds there)`` (the
+    unit tangent's parameter component, ~0 at a fold)."""
     lam_at, last = {0.0: float(y[m]) * lam_scale}, {}
 
     def eigenvalue(s):
         y_s, ok, _, J = corrector(y + s * t, y, t, s)
         ok = ok and float(np.linalg.norm(y_s - y - s * t)) <= 0.5 * s
         lam_at[s] = float(y_s[m]) * lam_scale
-        last["y"] = y_s
-        return float(tangent_at(J, t)[1][k]), ok
+        t_s, w_s = tangent_at(J, t)
+        last["y"], last["t"] = y_s, t_s
+        return float(w_s[k]), ok
 
     fb, _ = eigenvalue(ds)
     scale = max(abs(lam_at[0.0]), lam_scale)
@@ -511,5 +531,6 @@ def _locate(corrector, tangent_at, y, w_y, t, ds, k, kind, index, m, lam_scale, 
 
     a, _, b, _, s, _ = illinois(eigenvalue, 0.0, float(w_y[k]), ds, fb, stop=converged, max_iter=100)
     y_s = last["y"]
-    return SpecialPoint(kind=kind, lam=lam_at[s], lam_tol=abs(lam_at[b] - lam_at[a]), index=index,
-                        eigenvalue_index=k, u=np.asarray(y_s[:m]))
+    point = SpecialPoint(kind=kind, lam=lam_at[s], lam_tol=abs(lam_at[b] - lam_at[a]), index=index,
+                         eigenvalue_index=k, u=np.asarray(y_s[:m]))
+    return point, float(last["t"][m])

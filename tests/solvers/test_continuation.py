@@ -98,6 +98,23 @@ def test_branch_one_fold_by_arclength_equals_bisection():
     assert np.all(w2[: i + 1, 0] > 0) and w2[i + 1, 0] < 0
 
 
+@pytest.mark.parametrize("steps", [dict(ds=0.1, ds_max=0.5), dict(ds=0.2, ds_max=1.0)], ids=["0.1", "0.2"])
+def test_long_steps_do_not_go_over_branch_one_s_fold(steps):
+    # N = 8, k = 0.001: steps of these lengths once went over the fold onto a branch beyond
+    # it with one negative eigenvalue (ds = 0.1 there: reported as a bifurcation at 0.0031025
+    # and continued to lam_stop; the same at N = 16 with 0.2 and N = 32 with 0.1).  A zero
+    # eigenvalue located where dlam/ds runs back now means the step jumped: it is retried
+    # shorter.  The fold against `branch_one`'s bisection (rtol 1e-8): measured 1e-7 apart,
+    # bound 1e-5 (the fold's location, lam bracket 1e-8, and a flat lam there)
+    rod, b = _cantilever(8)
+    lp = continue_load(rod, b, lam_stop=0.05, lam_scale=0.05, stop_at_first_fold=True,
+                       solver=cj.PseudoArclength(max_points=400, **steps))
+    assert lp.path.result == cj.CONTINUATION_RESULTS.stopped_at_fold and not lp.path.bifurcations
+    _, limit = problems.branch_one(8, loads=(0.001, 0.05), rtol=1e-8)
+    assert lp.limit_points[0] == pytest.approx(limit, rel=1e-5)
+    assert np.max(lp.lam) <= limit * (1 + 1e-6)
+
+
 def test_batched_solves_equal_single_solves_and_isolate_failures():
     rod, b = _cantilever(4)
     loads = jnp.array([0.0005, 0.001, 1e3])  # the last, P/(mu* A) = 1000, cannot be reached
