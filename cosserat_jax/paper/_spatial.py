@@ -105,7 +105,7 @@ def twisted_rod(n_elements=16, length=1.0, side=0.01, *, k=HOURGLASS_CONTROL_K, 
 def end_torque(tr: TwistedRod, X, phi) -> float:
     """The twisting moment [N m] that turns the end of a `TwistedRod` at the state ``X``
     (the support's moment on the rod about ``e3`` at the twisted end).  Against the twist
-    it stiffens with the twist per element: ``M L / (G J phi) = 1.03`` at 0.3 rad per element
+    it stiffens with the twist per element: ``M L / (G J phi) = 1.038`` at 0.31 rad per element
     and 1.0021 at 0.08 (measured, N = 16 and 64 at 5 rad)."""
     return end_reactions(tr.rod, tr.boundary, X, phi)[-1]["moment"][2]
 
