@@ -51,18 +51,22 @@ def free_matrices(rod: Rod, boundary: Boundary, X, lam=1.0):
     ``u``, the linearisation of the motion in the reduced coordinates about ``X``.
     """
     lam = jnp.asarray(lam, jnp.float64)
-    u0 = boundary.reduce(X, lam)
-    pot = lambda u: total_potential(rod, boundary, boundary.full(u, lam), lam)
-    K = jax.hessian(pot)(u0)
+    K = _free_stiffness(rod, boundary, X, lam)
     if boundary.ties:
-        M = tied_mass(rod, boundary, X, lam)[0]
-        return 0.5 * (K + K.T), 0.5 * (M + M.T)
+        return K, tied_mass(rod, boundary, X, lam)[0]
     frames = boundary.frames_at(lam)  # (n, 3, 3, 3): [node, director, local, xyz]
     Mfull = mass_operator(rod).as_dense().reshape(frames.shape[0], 3, 3, frames.shape[0], 3, 3)
     Mloc = jnp.einsum("ijab,ijbkcd,kced->ijakce", frames, Mfull, frames)
     n = frames.shape[0] * 9
     Mloc = Mloc.reshape(n, n)[boundary.free_index][:, boundary.free_index]
-    return 0.5 * (K + K.T), 0.5 * (Mloc + Mloc.T)
+    return K, 0.5 * (Mloc + Mloc.T)
+
+
+def _free_stiffness(rod: Rod, boundary: Boundary, X, lam):
+    """The symmetrised Hessian of the total potential in the free local components."""
+    pot = lambda u: total_potential(rod, boundary, boundary.full(u, lam), lam)
+    K = jax.hessian(pot)(boundary.reduce(X, lam))
+    return 0.5 * (K + K.T)
 
 
 def tied_mass(rod: Rod, boundary: Boundary, X, lam=1.0):
@@ -71,14 +75,15 @@ def tied_mass(rod: Rod, boundary: Boundary, X, lam=1.0):
     of ``u`` (a mode) into one of the nodal directors, the followers' included."""
     lam = jnp.asarray(lam, jnp.float64)
     J = jax.jacfwd(lambda u: boundary.full(u, lam).reshape(-1))(boundary.reduce(X, lam))
-    return J.T @ mass_operator(rod).as_dense() @ J, J
+    M = J.T @ mass_operator(rod).as_dense() @ J
+    return 0.5 * (M + M.T), J
 
 
 @eqx.filter_jit
 def _tied_matrices(rod: Rod, boundary: Boundary, X, lam):
     """`free_matrices` with joints, and their ``J`` (`tied_mass`): one program per system."""
-    K, M = free_matrices(rod, boundary, X, lam)
-    return K, M, tied_mass(rod, boundary, X, lam)[1]
+    lam = jnp.asarray(lam, jnp.float64)
+    return (_free_stiffness(rod, boundary, X, lam),) + tied_mass(rod, boundary, X, lam)
 
 
 @eqx.filter_jit

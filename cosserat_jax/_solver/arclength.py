@@ -76,12 +76,12 @@ class PseudoArclength(eqx.Module):
         check_int_at_least("max_newton", self.max_newton, 1)
 
 
-# the legacy keywords of pseudo_arclength and the continuations, and their fields
 # a "bifurcation" located where dlam/ds is below this fraction of its value at both ends
 # of the step (or of the other sign) is a fold the step went over (lam turns there: ~1e-8
 # after `_locate`; at a bifurcation the path passes through with dlam/ds of the order of
 # its ends' and of their sign)
 FOLD_SLOPE = 1e-3
+# the legacy keywords of pseudo_arclength and the continuations, and their fields
 SHORTHAND = {name: name for name in ("ds", "ds_min", "ds_max", "max_points", "n_eigs", "max_newton", "tol",
                                      "locate_tol")}
 
