@@ -19,12 +19,25 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _cli(*args):
+def _cli(log_dir, name, *args):
+    """Start the CLI with stdout and stderr in files of `log_dir`: a rank whose stderr pipe
+    fills while the test waits on the other rank would stall before JAX's shutdown barrier,
+    and the barrier then aborts both."""
     # one CPU device per process: the two processes hold one shard each
     env = dict(os.environ, XLA_FLAGS=" ".join(f for f in os.environ.get("XLA_FLAGS", "").split()
                                                if "force_host_platform_device_count" not in f))
-    return subprocess.Popen([sys.executable, "-m", "cosserat_jax.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
+    out, err = (open(log_dir / f"{name}.{s}", "w+") for s in ("out", "err"))
+    return subprocess.Popen([sys.executable, "-m", "cosserat_jax.cli", *args], stdout=out,
+                            stderr=err, text=True, env=env), out, err
+
+
+def _finish(started):
+    proc, out, err = started
+    proc.wait(timeout=600)
+    out.seek(0), err.seek(0)
+    text = out.read(), err.read()
+    out.close(), err.close()
+    return proc, text
 
 
 def _rows(out):
@@ -32,14 +45,17 @@ def _rows(out):
     return tips, np.array([np.nan if v is None else v for v in out["kappa0"]], float)
 
 
-def test_two_process_sweep_equals_the_one_process_sweep():
+def test_two_process_sweep_equals_the_one_process_sweep(tmp_path):
+    # The one-process sweep runs first, alone: it fills the persistent compilation cache the
+    # subprocesses share (conftest), so the two ranks mostly trace and start level.
+    single = _finish(_cli(tmp_path, "single", *SWEEP))
     port = _free_port()
     dist = ["--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2"]
-    procs = [_cli(*SWEEP, *dist, "--process-id", str(i)) for i in range(2)]
-    single = _cli(*SWEEP)
-    outs = [p.communicate(timeout=600) for p in procs + [single]]
-    for p, (_, err) in zip(procs + [single], outs):
+    started = [_cli(tmp_path, f"rank{i}", *SWEEP, *dist, "--process-id", str(i)) for i in range(2)]
+    runs = [_finish(s) for s in started] + [single]
+    for p, (_, err) in runs:
         assert p.returncode == 0, err[-2000:]
+    outs = [text for _, text in runs]
     # process 0 prints the JSON, process 1 nothing
     assert outs[1][0].strip() == ""
     two, one = json.loads(outs[0][0]), json.loads(outs[2][0])
