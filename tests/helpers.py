@@ -1,13 +1,16 @@
 """Independent NumPy oracles and small utilities shared by the tests.
 
-Nothing here imports the library's kinematics: the oracles recompute ``F``, ``beta``,
-``kappa`` and the paper's explicit force formulas from scratch.
+The oracles use nothing of the library's kinematics: they recompute ``F``, ``beta``,
+``kappa`` and the paper's explicit force formulas from scratch.  The problem builders at the
+end (the hairpin) use the public API.
 """
 
 import numpy as np
 from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation
 from scipy.special import ellipe, ellipeinc, ellipk, ellipkinc
+
+import cosserat_jax as cj
 
 
 def random_rotation(rng):
@@ -184,3 +187,34 @@ def steel_cantilever_spec(rho_inf: float = 0.9) -> dict:
         "dynamics": {"t1": 0.02, "dt": 5e-4, "method": "generalized-alpha", "rho_inf": rho_inf, "save_dt": 2e-3,
                      "load_history": [[0.0, 1.0], [5e-4, 0.0]], "start": "equilibrium"},
     }
+
+
+# the square section of the hairpin (test_contact_statics, test_bordered)
+HAIRPIN_H = 0.01
+
+
+def hairpin(nl=12, nc=8, ell=0.3, rho=0.01):
+    """Two legs of length ell, 2 rho apart (centre lines), joined over the top by a half
+    circle: nodes (2 nl + nc + 1, 3)."""
+    z = np.linspace(0, ell, nl + 1)
+    phi = np.linspace(np.pi, 0, nc + 1)[1:-1]
+    arc = np.stack([rho + rho * np.cos(phi), 0 * phi, ell + rho * np.sin(phi)], 1)
+    return np.concatenate([np.stack([0 * z, 0 * z, z], 1), arc, np.stack([0 * z + 2 * rho, 0 * z, z[::-1]], 1)])
+
+
+def pressed_hairpin(nl=12, nc=8, ell=0.3, rho=0.01, **contact_options):
+    """The hairpin's legs pressed together by tip forces (rod, boundary, contact, F)."""
+    pts = hairpin(nl, nc, ell, rho)
+    d1 = np.tile([0, 1.0, 0], (len(pts), 1))
+    rod = cj.make_rod(cj.sampled_rod(pts, d1, HAIRPIN_H, HAIRPIN_H), k=0.1)
+    EI = float(cj.bending_stiffness(rod))
+    F = 24 * EI * rho / ell**2  # each leg alone would swing 2.4 rho: the tips meet at 0.5 rho
+    contact = cj.Contact(self_contact=True, d_hat=1e-4, **contact_options)
+    b = cj.Boundary.free(rod.reference)
+    for i in range(nl, nl + nc + 1):  # the bend held: two cantilevers 2 rho apart
+        b = b.clamp(i)
+    # in plane: out of it the pressed tips slip past each other (the tangent has a negative
+    # eigenvalue there, which the load stepping stops at)
+    for i in range(rod.n_elements + 1):
+        b = b.fix(i, "d0", "y")
+    return rod, b.load(0, "d0", [F, 0, 0]).load(-1, "d0", [-F, 0, 0]).with_contact(contact), contact, F

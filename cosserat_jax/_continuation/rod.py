@@ -45,6 +45,7 @@ from .._static import (
     residual,
     requires_dense_tangent,
     residual_blocks,
+    residual_blocks_coupled,
     to_state,
     to_unknowns,
 )
@@ -68,12 +69,23 @@ def rod_residual_blocks(u, t, args):
     return residual_blocks(u, (rod, _blend(b0, b1, t), lam0 + t * dlam, scales))
 
 
-def _blocks_for(boundary: Boundary, blocks_fn):
-    """`blocks_fn` where the O(N) corrector pays (above `STRUCTURED_THRESHOLD` free unknowns),
-    and the tangent is block tridiagonal (no element-pair contact: `requires_dense_tangent`)."""
-    if requires_dense_tangent(boundary):
+def rod_residual_coupled_blocks(u, t, args):
+    """`rod_residual_blocks` and the element pairs' coupling (`residual_blocks_coupled`)."""
+    rod, b0, b1, lam0, dlam, scales = args
+    return residual_blocks_coupled(u, (rod, _blend(b0, b1, t), lam0 + t * dlam, scales))
+
+
+def _blocks_for(boundary: Boundary, blocks_fn, coupled_fn=None):
+    """The corrector's tangent: `blocks_fn` where the O(N) corrector pays (above
+    `STRUCTURED_THRESHOLD` free unknowns) and the tangent is block tridiagonal;
+    `coupled_fn` (the blocks and the pairs' coupling) there with element-pair contact;
+    None (the dense Jacobian) otherwise, and with joints (their ties are not a coupling of
+    the blocks but a change of unknowns)."""
+    if boundary.n_free <= STRUCTURED_THRESHOLD or boundary.ties:
         return None
-    return blocks_fn if boundary.n_free > STRUCTURED_THRESHOLD else None
+    if requires_dense_tangent(boundary):  # element pairs (no ties here)
+        return coupled_fn
+    return blocks_fn
 
 
 def load_residual_args(rod, boundary, scales):
@@ -160,7 +172,7 @@ def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, 
     path = pseudo_arclength(rod_residual, u0, lam0, load_residual_args(rod, boundary, scales), lam_stop=lam_stop,
                             solver=s, lam_scale=lam_scale or 1.0, direction=direction,
                             stop_at_first_fold=stop_at_first_fold,
-                            tangent_blocks=_blocks_for(boundary, rod_residual_blocks),
+                            tangent_blocks=_blocks_for(boundary, rod_residual_blocks, rod_residual_coupled_blocks),
                             accept=_feasibility(rod, boundary, scales, lam_scale or 1.0))
     return _load_path(rod, boundary, scales, path, None)
 
@@ -191,35 +203,35 @@ def switch_branch(rod: Rod, boundary: Boundary, point: SpecialPoint, *, lam_stop
     s = arclength_settings(solver, ROD_CONTINUATION, shorthand, "switch_branch")
     scales = default_scales(rod)
     u0 = jnp.asarray(point.u, jnp.float64)
-    mode = _null_mode(u0, jnp.asarray(point.lam, jnp.float64), load_residual_args(rod, boundary, scales),
-                      boundary.n_free > STRUCTURED_THRESHOLD)
+    blocks = _blocks_for(boundary, rod_residual_blocks, rod_residual_coupled_blocks)
+    mode = _null_mode(u0, jnp.asarray(point.lam, jnp.float64), load_residual_args(rod, boundary, scales), blocks)
     lam_scale = abs(float(lam_stop) - point.lam) if lam_scale is None else float(lam_scale)
     t0 = jnp.concatenate([float(np.sign(side) or 1.0) * mode, jnp.zeros(1)])
     path = pseudo_arclength(rod_residual, u0, point.lam, load_residual_args(rod, boundary, scales), lam_stop=lam_stop,
                             solver=s, lam_scale=lam_scale or 1.0, tangent0=t0, stop_at_first_fold=stop_at_first_fold,
-                            tangent_blocks=_blocks_for(boundary, rod_residual_blocks),
+                            tangent_blocks=blocks,
                             accept=_feasibility(rod, boundary, scales, lam_scale or 1.0))
     return _load_path(rod, boundary, scales, path, None)
 
 
-def _null_mode(u, lam, args, structured: bool):
+def _null_mode(u, lam, args, blocks_fn):
     """The eigenvector of the symmetric tangent with the eigenvalue nearest zero, (m,):
-    dense ``eigh`` or, `structured`, from the lowest eigenpairs of the element-Hessian
-    blocks (O(N))."""
-    if not structured:
+    dense ``eigh`` or, given the corrector's `blocks_fn` (`_blocks_for`), from the lowest
+    eigenpairs of its blocks (and coupling), O(N)."""
+    if blocks_fn is None:
         J = jax.jacfwd(rod_residual)(u, lam, args)
         w, V = jnp.linalg.eigh(0.5 * (J + J.T))
         return V[:, int(jnp.argmin(jnp.abs(w)))]
-    spec = _lowest_of_blocks(u, lam, args)
+    spec = _lowest_of_blocks(blocks_fn, u, lam, args)
     free = np.asarray(spec[2]).reshape(-1)
     vectors = np.asarray(spec[1]).reshape(spec[1].shape[0], -1)[:, free]
     return jnp.asarray(vectors[int(np.argmin(np.abs(np.asarray(spec[0]))))])
 
 
 @eqx.filter_jit
-def _lowest_of_blocks(u, lam, args):
-    blocks, free = rod_residual_blocks(u, lam, args)
-    spec = lowest_eigenpairs(blocks, free, 4)
+def _lowest_of_blocks(blocks_fn, u, lam, args):
+    blocks, free, *coupling = blocks_fn(u, lam, args)
+    spec = lowest_eigenpairs(blocks, free, 4, coupling=coupling[0] if coupling else None)
     return spec.values, spec.vectors, free
 
 
@@ -309,7 +321,7 @@ def continue_between(rod: Rod, start: Boundary, end: Boundary, *, X0, s_stop=1.0
     args = (rod, start, end, jnp.asarray(1.0), jnp.asarray(0.0), scales)
     path = pseudo_arclength(rod_residual, u0, 0.0, args, lam_stop=s_stop, solver=s, lam_scale=1.0,
                             direction=direction, stop_at_first_fold=stop_at_first_fold,
-                            tangent_blocks=_blocks_for(start, rod_residual_blocks),
+                            tangent_blocks=_blocks_for(start, rod_residual_blocks, rod_residual_coupled_blocks),
                             accept=_feasibility(rod, start, scales, 1.0, state_lam=1.0))
     return _load_path(rod, start, scales, path, 1.0)
 

@@ -14,7 +14,11 @@ Given ``tangent_blocks`` (``dR/du`` as 9 x 9 blocks of a rod), the corrector is 
 `correct_bordered` solves the bordered system ``[R_u, R_lam; t^T]`` by Keller's block
 elimination -- two block-tridiagonal solves (``R_u a = R_lam``, ``R_u b = R``) and the
 border's scalar equation -- and the eigenvalues come from `lowest_eigenpairs`: no dense
-Jacobian of the augmented system is ever formed.
+Jacobian of the augmented system is ever formed.  Where ``tangent_blocks`` also returns a
+coupling ``E H E^T`` of distant components (element-pair contact), ``R_u`` is the blocks
+plus it: the solves go by Woodbury's identity (`CoupledFactor`), the count of negative
+eigenvalues by Haynsworth's (`lowest_eigenpairs(coupling=)`), O(N m) for m coupled
+components instead of the dense Jacobian's evaluation of every pair per component.
 
 The settings are one `PseudoArclength` object.  The corrector is one jitted function whose
 program is keyed by the residual function (by identity: pass one function object for one
@@ -32,7 +36,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
-from .._misc.linalg import block_tridiagonal_factor
+from .._misc.linalg import block_tridiagonal_factor, coupled_factor
 from .._misc.options import with_shorthand
 from .._misc.search import illinois
 from .._misc.validate import check_int_at_least, check_positive, require_x64
@@ -183,19 +187,27 @@ class BorderedJacobian(eqx.Module):
             components ``R`` does not carry).
         free: (n, 9) the components that are ``u``'s, in ``u``'s order.
         g: (m,) ``R_lam lam_scale``.
+        coupling: ``(index (c,), H (c, c))``: the part ``E H E^T`` of ``R_u`` outside the
+            block tridiagonal, in the padded flat ordering (zero rows and columns at the
+            components ``R`` does not carry); None: none.
     """
 
     blocks: TangentBlocks
     free: Array
     g: Array
+    coupling: tuple | None = None
 
     def solve(self, rhs: Float[Array, "m k"]) -> Float[Array, "m k"]:
-        """``R_u^{-1} rhs`` by block Thomas elimination (O(N))."""
+        """``R_u^{-1} rhs`` by block Thomas elimination (O(N)), with the coupling by
+        Woodbury's identity."""
         n = self.free.shape[0]
         idx = jnp.flatnonzero(self.free.reshape(-1), size=rhs.shape[0])
         full = jnp.zeros((n * BLOCK, rhs.shape[1]), rhs.dtype).at[idx].set(rhs)
         b = self.blocks
-        x = block_tridiagonal_factor(b.diag, b.upper, b.lower).solve(full.reshape(n, BLOCK, -1))
+        factor = block_tridiagonal_factor(b.diag, b.upper, b.lower)
+        if self.coupling is not None:
+            factor = coupled_factor(factor, *self.coupling)
+        x = factor.solve(full.reshape(n, BLOCK, -1))
         return x.reshape(n * BLOCK, -1)[idx]
 
     def bordered_solve(self, t, rhs_u, rhs_c):
@@ -245,7 +257,7 @@ class BorderedNewton(KeptTangentNewton):
 def _correct_bordered_impl(fun, tangent_blocks, max_newton, tol, y_pred, y_c, t, ds, args, lam_scale):
     """`_correct_impl` with the bordered Newton step by block elimination (`BorderedNewton`,
     `BorderedJacobian`): O(N) per step.  ``tangent_blocks(u, lam, args) -> (TangentBlocks,
-    free (n, 9))`` is ``R_u``."""
+    free (n, 9))`` or ``(TangentBlocks, free, coupling)`` is ``R_u``."""
     m = y_pred.shape[0] - 1
 
     def F(y, _):
@@ -255,8 +267,8 @@ def _correct_bordered_impl(fun, tangent_blocks, max_newton, tol, y_pred, y_c, t,
     def linearise(y, _):
         # R and R_lam lam_scale in one forward pass; R_u as blocks
         r, g = jax.jvp(lambda l: fun(y[:m], l * lam_scale, args), (y[m],), (jnp.ones_like(y[m]),))
-        blocks, free = tangent_blocks(y[:m], y[m] * lam_scale, args)
-        J = BorderedJacobian(blocks=blocks, free=free, g=g)
+        blocks, free, *coupling = tangent_blocks(y[:m], y[m] * lam_scale, args)
+        J = BorderedJacobian(blocks=blocks, free=free, g=g, coupling=coupling[0] if coupling else None)
         f = jnp.concatenate([r, (jnp.dot(t, y - y_c) - ds)[None]])
         return f, J, J.bordered_solve(t, f[:m], f[m])
 
@@ -277,7 +289,7 @@ def _bordered_tangent_blocks(J: BorderedJacobian, t_prev, n_eigs):
     m = J.g.shape[0]
     t = J.bordered_solve(t_prev, jnp.zeros(m), jnp.ones(()))
     k = min(n_eigs, m)
-    return t / jnp.linalg.norm(t), lowest_eigenpairs(J.blocks, J.free, k).values
+    return t / jnp.linalg.norm(t), lowest_eigenpairs(J.blocks, J.free, k, coupling=J.coupling).values
 
 
 @functools.partial(jax.jit, static_argnums=2)
@@ -345,7 +357,9 @@ def pseudo_arclength(
             ``u`` does not carry) and the mask of ``u``'s components: the corrector then
             solves its bordered system by block elimination and the eigenvalues come from
             `lowest_eigenpairs`, O(N) in all (`correct_bordered`); default the dense
-            Jacobian (`correct`).  Pass one function object per family, as for `fun`.
+            Jacobian (`correct`).  It may return a third item, ``(index, H)``: a coupling
+            ``E H E^T`` of distant components added to the blocks (element-pair contact;
+            `BorderedJacobian`).  Pass one function object per family, as for `fun`.
         accept: ``(y_from, y_to) -> bool`` on ``(u, lam / lam_scale)`` (m + 1,): whether a
             corrected point may follow the last one (e.g. the straight move between them
             keeps every contact gap positive); a refused step is retried shorter, and the

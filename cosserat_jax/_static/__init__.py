@@ -10,6 +10,7 @@ from .scaling import (
     to_unknowns as to_unknowns,
 )
 from .hessian import requires_dense_tangent as requires_dense_tangent, residual_blocks as residual_blocks
+from .hessian import residual_blocks_coupled as residual_blocks_coupled
 from .spectrum import tangent_blocks_at as tangent_blocks_at, tangent_spectrum as tangent_spectrum
 from .solve import (
     EIGEN_THRESHOLD as EIGEN_THRESHOLD,

@@ -179,9 +179,26 @@ def residual_blocks(u, args):
         u: (free,) scaled free unknowns.
         args: ``(rod, boundary, lam, scales)`` as for `residual`.
     """
+    u_full, masked = _masked_at(u, args)
+    return masked_tangent_blocks(u_full, masked), masked[4].reshape(args[1].n_nodes, 9)
+
+
+def residual_blocks_coupled(u, args):
+    """`residual_blocks` and the element pairs' coupling ``(index, H)`` of ``d residual / d u``
+    in the same padded ordering (`masked_pair_coupling`; zero at the prescribed
+    components): the O(N) tangent of the continuations of a rod in self-contact or in
+    contact with other rods."""
+    u_full, masked = _masked_at(u, args)
+    return (masked_tangent_blocks(u_full, masked), masked[4].reshape(args[1].n_nodes, 9),
+            masked_pair_coupling(u_full, masked))
+
+
+def _masked_at(u, args):
+    """The free-space unknowns `u` of `residual` as the masked problem's: ``(u_full, (rod,
+    all-free boundary, lam, scales, free))``."""
     rod, boundary, lam, scales = args
     X = to_state(boundary, scales, u, lam)
     b_all = boundary.all_free()
     free = jnp.asarray(~boundary.fixed.reshape(-1))
-    u_full = masked_unknowns(b_all, scales, X, lam)
-    return masked_tangent_blocks(u_full, (rod, b_all, lam, scales, free)), free.reshape(boundary.n_nodes, 9)
+    return masked_unknowns(b_all, scales, X, lam), (rod, b_all, lam, scales, free)
+

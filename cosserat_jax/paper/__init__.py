@@ -98,6 +98,7 @@ from ._spatial import (
     helical_spring as helical_spring,
     helical_spring_compliance as helical_spring_compliance,
     lateral_deflection as lateral_deflection,
+    plectoneme as plectoneme,
     section_stiffnesses as section_stiffnesses,
     spring_response as spring_response,
     spring_stiffness_ratio as spring_stiffness_ratio,

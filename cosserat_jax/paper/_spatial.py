@@ -9,6 +9,7 @@ import equinox as eqx
 import numpy as np
 
 from .._boundary import Boundary
+from .._contact import Contact
 from .._continuation import continue_load, switch_branch
 from .._misc.search import root_of_increasing
 from .._misc.validate import check_int_at_least, check_nonnegative, check_positive
@@ -31,6 +32,7 @@ __all__ = [
     "helical_spring",
     "helical_spring_compliance",
     "lateral_deflection",
+    "plectoneme",
     "section_stiffnesses",
     "spring_response",
     "spring_stiffness_ratio",
@@ -170,6 +172,54 @@ def twisted_postbuckling(n_elements=16, stop_ratio=0.8, *, length=1.0, side=0.01
     buckled = switch_branch(tr.rod, tr.boundary, bif, lam_stop=stop_ratio * tr.phi_greenhill,
                             lam_scale=tr.phi_greenhill, solver=PseudoArclength(ds=0.01, ds_max=0.2, max_points=max_points))
     return {"problem": tr, "straight": straight, "bifurcation": bif, "buckled": buckled}
+
+
+def plectoneme(n_elements=32, tension=36.0, *, length=1.0, side=0.01, k=HOURGLASS_CONTROL_K,
+               coupled_pairs=16, max_points=600, ds_max=0.3) -> dict:
+    """A twisted rod under end tension buckling into a loop that rests on itself: the
+    straight path to its bifurcation, then the buckled branch with self-contact.
+
+    The problem is `twisted_rod` (gauged) with the tension held (in ``E I / L^2``) and
+    ``Contact(self_contact=True)``.  The straight path runs from ``0.9 phi_greenhill`` (below
+    the critical twist, which tension raises) to ``1.1 hypot(phi_greenhill, 2 sqrt(E I T) L / (G J))``
+    (above it) and stops at the bifurcation.  The buckled branch (`switch_branch`) first
+    unwinds: under twist control it is unstable, and the twist falls while the rod writhes
+    into a loop.  Where the loop closes on itself the contact stops the writhe, the path
+    turns (a fold) onto a stable stretch, and further twist is stored as twist of the looped
+    rod.  Each continuation corrector solves by block elimination with the element pairs'
+    coupling (`Contact.coupled_pairs` nearest pairs).
+
+    Arguments:
+        n_elements: N; tension: ``T L^2 / (E I)`` (> 0).
+        length, side, k: as `twisted_rod`.
+        coupled_pairs: the pairs in the corrector's tangent (`Contact`): at least the number
+            of pairs inside ``d_hat`` along the path (`LoadPath.contact.active_contacts`).
+        max_points, ds_max: the buckled branch's point budget and largest step.
+
+    Returns:
+        ``{"problem": TwistedRod, "contact": Contact, "straight": LoadPath, "bifurcation":
+        SpecialPoint, "branch": LoadPath, "torque": (points,) end torque [N m] along the
+        branch (`end_torque`)}``; ``branch.lam`` is the end twist [rad].
+    """
+    check_positive("tension", tension)
+    tr = twisted_rod(n_elements, length, side, k=k, gauge=True, tension=tension)
+    contact = Contact(self_contact=True, coupled_pairs=coupled_pairs)
+    b = tr.boundary.with_contact(contact)
+    EI, GJ = section_stiffnesses(tr.rod)
+    start = 0.9 * tr.phi_greenhill
+    stop = 1.1 * np.hypot(tr.phi_greenhill, 2.0 * np.sqrt(EI * tr.tension) * length / GJ)
+    X0 = solve_equilibrium(tr.rod, b, load=start).X
+    straight = continue_load(tr.rod, b, X0=X0, lam0=start, lam_stop=stop, lam_scale=tr.phi_greenhill,
+                             solver=PseudoArclength(ds=0.05, ds_max=1.0))
+    if not straight.path.bifurcations:
+        raise RuntimeError(f"no bifurcation on the straight path up to {stop:.4g} rad "
+                           f"({straight.path.reason or 'completed'})")
+    bif = straight.path.bifurcations[0]
+    branch = switch_branch(tr.rod, b, bif, lam_stop=stop, lam_scale=tr.phi_greenhill,
+                           solver=PseudoArclength(ds=0.01, ds_max=ds_max, max_points=max_points))
+    torque = np.array([end_torque(tr, X, phi) for X, phi in zip(branch.X, branch.lam)])
+    return {"problem": tr, "contact": contact, "straight": straight, "bifurcation": bif, "branch": branch,
+            "torque": torque}
 
 
 def lateral_deflection(X) -> np.ndarray:

@@ -177,3 +177,34 @@ def test_notebook_spatial_and_export_runs():
 
     ns = run_notebook("spatial_and_export", N_ARC=8)
     assert bool(ns["big"].converged) and (ns["out"] / "arc.vtp").exists()
+
+
+@pytest.mark.slow
+def test_a_twisted_rod_under_tension_loops_onto_itself_and_locks():
+    # Issue 28 use (b), N = 32, T L^2 / (E I) = 36 (about 4 min; the plateau beyond needs
+    # some 3000 points: benchmarks/bench_plectoneme.py).  Past the bifurcation the rod
+    # unwinds (unstable under twist control) and writhes into a loop; where the loop closes
+    # on itself the path turns (a fold) onto a stable stretch.
+    out = S.plectoneme(32, 36.0, max_points=450)
+    tr, br, M = out["problem"], out["branch"], out["torque"]
+    EI, GJ = S.section_stiffnesses(tr.rod)
+    phi = np.asarray(br.lam)
+    i = int(np.argmin(phi))
+    assert 50 < i < len(phi) - 100  # the fold lies inside the path, with a stretch beyond
+    stable = np.asarray(br.stable)
+    assert not np.any(stable[1:i]) and np.all(stable[i + 2:])
+    # no interpenetration at any point; the loop closed (a pair inside d_hat) beyond the fold
+    gap = np.asarray(br.contact.min_gap)
+    assert np.all(gap > 0) and np.all(np.asarray(br.contact.active_contacts)[i + 2:] >= 1)
+    assert int(np.max(np.asarray(br.contact.active_contacts))) <= out["contact"].coupled_pairs
+    # Where the loop closes, nearly all of the twist has gone into writhe: Lk = Tw + Wr with
+    # Lk = phi / 2 pi and Tw = M L / (2 pi G J), and a closed loop carries one turn of writhe
+    # (Coyne; Thompson and Champneys), less by its thickness and the discretisation: 0.978
+    # at N = 16, 0.972 at N = 32 (measured); 5 %.
+    writhe = (phi[i] - M[i] / GJ) / (2 * np.pi)
+    assert writhe == pytest.approx(1.0, abs=0.05)
+    # a locked loop stores further twist as twist: dM/dphi = G J / L, stiffened by 4-6 % at
+    # this twist per element (0.3 rad: `end_torque`); 10 %
+    tail = slice(i + (len(phi) - i) // 2, None)
+    slope = np.polyfit(phi[tail], M[tail], 1)[0]
+    assert slope / GJ == pytest.approx(1.0, abs=0.1)

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from helpers import HAIRPIN_H, hairpin, pressed_hairpin
 from scipy.optimize import fsolve
 
 import cosserat_jax as cj
@@ -20,7 +21,7 @@ from cosserat_jax._static.hessian import (coupled_dense_tangent, masked_pair_cou
 from cosserat_jax._static.scaling import masked_residual, masked_state, masked_unknowns
 from cosserat_jax._static.solve import choose_solver, default_solver, solve_arguments
 
-H = 0.01  # square section, L / H = 100: shear and extension are ~1e-4 corrections
+H = HAIRPIN_H  # square section, L / H = 100: shear and extension are ~1e-4 corrections
 R_TUBE = H / 2
 DROP = 0.05  # the clamp's centre line above the floor's resting level [m]
 
@@ -111,38 +112,11 @@ def test_newton_iterates_stay_feasible_where_plain_newton_would_not():
     np.testing.assert_allclose(np.asarray(X), np.asarray(sol.X), atol=1e-9)
 
 
-def _hairpin(nl=12, nc=8, ell=0.3, rho=0.01):
-    """Two legs of length ell, 2 rho apart (centre lines), joined over the top by a half
-    circle: nodes (2 nl + nc + 1, 3)."""
-    z = np.linspace(0, ell, nl + 1)
-    phi = np.linspace(np.pi, 0, nc + 1)[1:-1]
-    arc = np.stack([rho + rho * np.cos(phi), 0 * phi, ell + rho * np.sin(phi)], 1)
-    return np.concatenate([np.stack([0 * z, 0 * z, z], 1), arc, np.stack([0 * z + 2 * rho, 0 * z, z[::-1]], 1)])
-
-
-def _pressed_hairpin(nl=12, nc=8, ell=0.3, rho=0.01, **contact_options):
-    """The hairpin's legs pressed together by tip forces (rod, boundary, contact, F)."""
-    pts = _hairpin(nl, nc, ell, rho)
-    d1 = np.tile([0, 1.0, 0], (len(pts), 1))
-    rod = cj.make_rod(cj.sampled_rod(pts, d1, H, H), k=0.1)
-    EI = float(cj.bending_stiffness(rod))
-    F = 24 * EI * rho / ell**2  # each leg alone would swing 2.4 rho: the tips meet at 0.5 rho
-    contact = cj.Contact(self_contact=True, d_hat=1e-4, **contact_options)
-    b = cj.Boundary.free(rod.reference)
-    for i in range(nl, nl + nc + 1):  # the bend held: two cantilevers 2 rho apart
-        b = b.clamp(i)
-    # in plane: out of it the pressed tips slip past each other (the tangent has a negative
-    # eigenvalue there, which the load stepping stops at)
-    for i in range(rod.n_elements + 1):
-        b = b.fix(i, "d0", "y")
-    return rod, b.load(0, "d0", [F, 0, 0]).load(-1, "d0", [-F, 0, 0]).with_contact(contact), contact, F
-
-
 def test_legs_pressed_together_by_self_contact_equal_one_leg_on_the_symmetry_plane():
     nl, nc, ell, rho = 12, 8, 0.3, 0.01
-    pts = _hairpin(nl, nc, ell, rho)
+    pts = hairpin(nl, nc, ell, rho)
     d1 = np.tile([0, 1.0, 0], (len(pts), 1))
-    rod, b, contact, F = _pressed_hairpin(nl, nc, ell, rho)
+    rod, b, contact, F = pressed_hairpin(nl, nc, ell, rho)
     EI = float(cj.bending_stiffness(rod))
     d_hat = float(contact.d_hat)
     sol = cj.solve_equilibrium(rod, b)
@@ -175,7 +149,7 @@ def test_legs_pressed_together_by_self_contact_equal_one_leg_on_the_symmetry_pla
 
 
 def test_the_swept_broad_phase_finds_the_all_pairs_equilibrium():
-    rod, b, contact, _ = _pressed_hairpin()
+    rod, b, contact, _ = pressed_hairpin()
     ref = cj.solve_equilibrium(rod, b)
     # sweep and prune with a window of 16 per element: the bend's eight short elements all
     # lie within each other's spheres, and with the legs' top ends they need 12
@@ -196,7 +170,7 @@ def test_the_swept_broad_phase_finds_the_all_pairs_equilibrium():
 
 
 def test_the_coupled_inertia_of_a_contact_tangent_is_the_dense_one():
-    rod, b, contact, _ = _pressed_hairpin()
+    rod, b, contact, _ = pressed_hairpin()
     ref = cj.solve_equilibrium(rod, b)
     # the tangent at the equilibrium in contact: its blocks and the pairs' coupling
     b_all, free, _, scales, *_ = solve_arguments(rod, b, choose_solver(b, None, "hessian"))
