@@ -201,4 +201,3 @@ def _masked_at(u, args):
     b_all = boundary.all_free()
     free = jnp.asarray(~boundary.fixed.reshape(-1))
     return masked_unknowns(b_all, scales, X, lam), (rod, b_all, lam, scales, free)
-

@@ -182,12 +182,14 @@ def plectoneme(n_elements=32, tension=36.0, *, length=1.0, side=0.01, k=HOURGLAS
     The problem is `twisted_rod` (gauged) with the tension held (in ``E I / L^2``) and
     ``Contact(self_contact=True)``.  The straight path runs from ``0.9 phi_greenhill`` (below
     the critical twist, which tension raises) to ``1.1 hypot(phi_greenhill, 2 sqrt(E I T) L / (G J))``
-    (above it) and stops at the bifurcation.  The buckled branch (`switch_branch`) first
-    unwinds: under twist control it is unstable, and the twist falls while the rod writhes
-    into a loop.  Where the loop closes on itself the contact stops the writhe, the path
-    turns (a fold) onto a stable stretch, and further twist is stored as twist of the looped
-    rod.  Each continuation corrector solves by block elimination with the element pairs'
-    coupling (`Contact.coupled_pairs` nearest pairs).
+    (above it), where it locates the bifurcation.  The buckled branch (`switch_branch`)
+    first unwinds: under twist control it is unstable, and the twist falls while the rod
+    writhes into a loop.  Where the loop closes on itself the contact stops the writhe, the
+    path turns (a fold) onto a stable stretch, and further twist is stored as twist of the
+    looped rod until the torque levels off and the end shortens again (the plectoneme
+    grows; at N = 32, T L^2 / (E I) = 36 from about 16 rad, some 3000 points:
+    benchmarks/bench_plectoneme.py).  Each continuation corrector solves by block
+    elimination with the element pairs' coupling (`Contact.coupled_pairs` nearest pairs).
 
     Arguments:
         n_elements: N; tension: ``T L^2 / (E I)`` (> 0).
