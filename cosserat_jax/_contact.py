@@ -219,7 +219,9 @@ class Contact(eqx.Module):
         between_rods: whether elements of different rods of a `RodSystem` repel (static;
             `join_rods` sets it).
         coupled_pairs: how many of the nearest element pairs enter the Newton tangent
-            (static; `pair_hessians`).
+            (static; `pair_hessians`) and the continuation corrector's, whose eigenvalues
+            then miss the stiffness of any further pair inside ``d_hat``: keep it at least
+            the number of such pairs.
         d_hat: the barrier's activation distance [m] (default ``r / 10``).
         stiffness: the barrier's ``kappa`` [N/m^2] (default ``max(E I / L^3, rho A g0) / d_hat``).
         radius: the tube radius ``r`` of every element [m] (default: each element's own,
