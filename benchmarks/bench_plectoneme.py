@@ -38,7 +38,7 @@ def main():
     wall = time.perf_counter() - t
     tr, br, M = out["problem"], out["branch"], out["torque"]
     EI, GJ = section_stiffnesses(tr.rod)
-    L = 1.0
+    L = float(np.sum(np.asarray(tr.rod.reference.elements.length)))  # the rod's length (paper.plectoneme: 1 m)
     unit = EI / L  # torques in E I / L
     phi = np.asarray(br.lam)
     gap = np.asarray(br.contact.min_gap)
