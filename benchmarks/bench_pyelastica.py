@@ -15,7 +15,8 @@ and torsion stiffness scaled to the square's), clamped at one end, the end force
 at once, `AnalyticalLinearDamper` with the uniform constant twice the first bending
 frequency (critical for the first mode; the deprecated single ``damping_constant`` damps
 rotations by the mass-to-inertia ratio more and relaxes ~30x slower), `PositionVerlet` at dt = 0.3 dx / c, run until the tip moves less than
-1e-8 m over 1000 steps.  Its time is the wall time of the stepping loop (set-up excluded).
+1e-8 m over 1000 steps.  Its time is the wall time of the stepping loop (set-up and the first 10 steps, which
+compile its numba kernels, excluded).
 
 The two models differ (a Cosserat point per element with the paper's constitutive law
 against PyElastica's discrete Cosserat rod with its shear factor 4/3), so their tips
@@ -76,6 +77,10 @@ for load in loads:
         do_step, stages = extend_stepper_interface(stepper, sim)
         step = lambda t: do_step(stepper, stages, sim, t, dt)
     t_sim, steps, window = 0.0, 0, 1000
+    # the first steps compile PyElastica's numba kernels (~20 s): run them outside the clock
+    for _ in range(10):
+        t_sim = step(t_sim)
+    steps = 10
     prev = rod.position_collection[:, -1].copy()
     t0 = time.perf_counter()
     while steps < 5_000_000:

@@ -72,6 +72,10 @@ class DenseNewton(KeptTangentNewton):
         limit: ``(y, y_next, args) -> alpha`` in (0, 1], the fraction of each step taken
             (static; None: whole steps), e.g. to keep contact gaps positive.
         line_search: backtrack each step on the residual norm (`backtracked`; static).
+        update: ``(y, y_next, args) -> y_new``, how a step is applied (static; None: ``y_new
+            = y_next``, additive), e.g. `masked_retraction`, which applies a rod's rotations
+            exactly; it must equal ``y_next`` to first order in the step, which keeps
+            Newton's quadratic convergence and its fixed points.
     """
 
     rtol: float
@@ -79,6 +83,7 @@ class DenseNewton(KeptTangentNewton):
     norm: Callable = eqx.field(static=True, default=optx.max_norm)
     limit: Callable | None = eqx.field(static=True, default=None)
     line_search: bool = eqx.field(static=True, default=False)
+    update: Callable | None = eqx.field(static=True, default=None)
 
     def init(self, fn, y, args, options: dict[str, Any], f_struct, aux_struct, tags) -> _DenseNewtonState:
         del fn, args, options, aux_struct, tags
@@ -90,7 +95,7 @@ class DenseNewton(KeptTangentNewton):
 
     def step(self, fn, y, args, options, state: _DenseNewtonState, tags):
         del options, tags
-        y = y - state.diff
+        y = applied_step(self.update, y, state.diff, args)
 
         def value(v):
             out, aux = fn(v, args)
@@ -101,6 +106,12 @@ class DenseNewton(KeptTangentNewton):
         if self.line_search:
             diff = backtracked(fn, y, f, diff, args)
         return y, _DenseNewtonState(y=y, tangent=K, f=f, diff=diff), aux
+
+
+def applied_step(update, y, diff, args):
+    """The iterate after the Newton step ``diff`` (applied as ``y - diff``): additive, or by
+    ``update(y, y - diff, args)`` (a retraction, e.g. `masked_retraction`)."""
+    return y - diff if update is None else update(y, y - diff, args)
 
 
 def limited_step(limit, y, diff, args):
@@ -170,7 +181,7 @@ class BlockNewton(KeptTangentNewton):
         rtol, atol: tolerances of the Cauchy termination.
         blocks: ``(y, args) -> TangentBlocks``, the exact tangent of ``fn`` at ``y`` (static).
         norm: the norm of the criterion (default `optimistix.max_norm`).
-        limit, line_search: as for `DenseNewton`.
+        limit, line_search, update: as for `DenseNewton`.
         coupling: ``(y, args) -> (index (m,), H (m, m))``, a part ``E H E^T`` of the tangent
             outside the block tridiagonal (contact between distant elements), solved by
             Woodbury's identity (`CoupledFactor`); static; None: none.
@@ -188,6 +199,7 @@ class BlockNewton(KeptTangentNewton):
     coupling: Callable | None = eqx.field(static=True, default=None)
     line_search: bool = eqx.field(static=True, default=False)
     keep_tangent: bool = eqx.field(static=True, default=True)
+    update: Callable | None = eqx.field(static=True, default=None)
 
     def factor_at(self, y, args):
         """``(blocks, factor)``: the tangent's blocks at ``y`` and its elimination (with the
@@ -210,7 +222,7 @@ class BlockNewton(KeptTangentNewton):
 
     def step(self, fn, y, args, options, state: _BlockNewtonState, tags):
         del options, tags
-        y = y - state.diff
+        y = applied_step(self.update, y, state.diff, args)
         f, aux = fn(y, args)
         K, factor = self.factor_at(y, args)
         n = K.diag.shape[0]

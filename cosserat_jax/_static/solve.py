@@ -43,6 +43,7 @@ from .._solver.spectrum import block_ldl, lowest_eigenpairs
 from .._solver.tangent_check import TangentCheck, tangent_eigen_check
 from .hessian import (coupled_dense_tangent, masked_pair_coupling, masked_probe_blocks, masked_tangent_blocks,
                       requires_dense_tangent)
+from .retraction import masked_retraction
 from .scaling import (Scales, component_scale, default_scales, masked_residual, masked_state,
                       masked_step_fraction, masked_unknowns)
 
@@ -83,9 +84,14 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
     ``tangent="structured"``: `optimistix.Newton` with the tangent recovered block by block
     from 27 coloured Jacobian-vector products (`BlockTridiagonal`), O(N); needs the `boundary`.
     With contact on the `boundary`, every Newton step is shortened to keep the gaps positive
-    (`masked_step_fraction`).
+    (`masked_step_fraction`); without contact and joints, `DenseNewton` and `BlockNewton`
+    apply each step with its rotations exact (`masked_retraction`: fewer iterations where
+    sections rotate much, the same equilibria).
     """
     limit = masked_step_fraction if boundary is not None and boundary.contact is not None else None
+    # the retraction bends a step off its straight segment, which contact's step limit
+    # assumes, and it knows nothing of tied nodes
+    update = masked_retraction if boundary is not None and boundary.contact is None and not boundary.ties else None
     pairs = boundary is not None and requires_dense_tangent(boundary)
     if pairs and tangent not in ("dense", "hessian"):
         raise ValueError(f"tangent={tangent!r} is block tridiagonal, and self-contact or contact between rods "
@@ -94,13 +100,13 @@ def default_solver(rtol=1e-10, atol=1e-10, boundary: Boundary | None = None, tan
         raise ValueError(f"tangent={tangent!r} assembles element blocks, and joints tie nodes that are not "
                          "neighbours: use tangent='dense' or 'auto'")
     if tangent == "dense":
-        return DenseNewton(rtol=rtol, atol=atol, limit=limit)
+        return DenseNewton(rtol=rtol, atol=atol, limit=limit, update=update)
     if tangent == "hessian":
         # element pairs in contact couple distant nodes: their Hessians enter by Woodbury
         return BlockNewton(rtol=rtol, atol=atol, blocks=masked_tangent_blocks, limit=limit,
-                           coupling=masked_pair_coupling if pairs else None)
+                           coupling=masked_pair_coupling if pairs else None, update=update)
     if tangent == "probes":
-        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_probe_blocks, limit=limit)
+        return BlockNewton(rtol=rtol, atol=atol, blocks=masked_probe_blocks, limit=limit, update=update)
     if tangent == "structured":
         if limit is not None:
             raise ValueError("tangent='structured' (optimistix.Newton) cannot limit its steps for contact: "
@@ -293,11 +299,19 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         factor = kept[1]
         return -factor.solve(dr.reshape(factor.c.shape[0], 9, 1)).reshape(-1)
 
-    limit = None
+    limit = move = None
     if boundary.contact is not None:
         limit = lambda u_from, u_to, lam: masked_step_fraction(u_from, u_to, (rod_c, boundary_c, lam, scales_c, free_c))
+    update = getattr(solver, "update", None)
+    if update is not None:  # the predictor moves as Newton's steps do
+        move = lambda u_from, u_to, lam: update(u_from, u_to, (rod_c, boundary_c, lam, scales_c, free_c))
+    def predictor_error(u_from, u_pred, lam):
+        a = (rod_c, boundary_c, lam, scales_c, free_c)
+        r_from = jnp.max(jnp.abs(masked_residual(u_from, a)), initial=0.0)
+        return jnp.max(jnp.abs(masked_residual(u_pred, a)), initial=0.0) / jnp.maximum(r_from, jnp.finfo(r_from.dtype).tiny)
+
     path = step_load(attempt, u0, lam0, load_sg, step, kept0, rate if (keeps_tangent or keeps_blocks) else None,
-                     limit)
+                     limit, move, predictor_error)
     loop_ok = path.reached
     # a failed direct solve reached no load at all
     lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(jnp.where(step.continuation, path.lam, 0.0)))
