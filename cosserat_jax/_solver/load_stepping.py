@@ -36,19 +36,19 @@ def _check_settings(obj):
 # attempt reports from the factorisation Newton already has) differs from the last state's:
 # the increment crossed a fold or a bifurcation, a change of stability the path must not
 # step past.  The whole-path try must also end with an even count.
-# Where the caller measures the predictor's error (``predictor_error``: the residual the
-# predictor leaves at the new load over the residual the last state has there, 0 on a
-# linear path), an increment whose predictor leaves more than MAX_PREDICTOR_ERROR of it is
-# shrunk before any Newton iteration is spent on it (that error grows about linearly with
-# the increment, so it is scaled to PREDICTOR_ERROR_TARGET, at least halved, at most cut
-# to a tenth).  Measured on the paper's N = 32 cantilever (P / (mu* A) = 0.01): the
-# whole path's predictor leaves 1.75 of the load's residual and its Newton solve fails
-# after 6 iterations; a third of the path leaves 0.72 and takes 5.
+# Where the caller measures the predictor's error (``predictor_error``: the first Newton
+# correction at the predictor, by the start's tangent, over the predictor's step; 0 on a
+# linear path), a whole-path predictor whose correction would exceed MAX_PREDICTOR_ERROR
+# of its step is not tried: the path starts from NOMINAL_STEPS increments at once, as
+# after a failed try.  Measured on the paper's N = 32 cantilever: at P / (mu* A) = 0.01
+# the error is 2.1, and the whole-path try failed after 6 Newton iterations; at 0.001 it
+# is 0.022, and the try converges in 4.  (Later increments are left to Crisfield's rule:
+# there the error estimate, by a tangent that is not the predictor's, is too coarse --
+# increments with errors of 1-2 converged in 4 iterations.)
 EASY_ITERATIONS = 8
 NOMINAL_STEPS = 3
 TARGET_ITERATIONS = 10.0
 MAX_PREDICTOR_ERROR = 1.0
-PREDICTOR_ERROR_TARGET = 0.7
 
 
 class LoadStepping(eqx.Module):
@@ -178,9 +178,10 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0,
             ``u + alpha (u_pred - u)`` (a feasibility limit, e.g. contact gaps).
         move: ``(u, u_pred, lam) -> u_pred'``: how the predictor's step is applied (None:
             additively), e.g. Newton's own retraction (`masked_retraction`).
-        predictor_error: ``(u, u_pred, lam) -> e``: the residual at ``(u_pred, lam)`` over
-            that at ``(u, lam)`` (NaN where ``u_pred`` is inadmissible); under error control
-            an increment with ``e > MAX_PREDICTOR_ERROR`` is shrunk without a Newton solve.
+        predictor_error: ``(kept, u, u_pred, lam) -> e``: the size of the first Newton
+            correction at ``(u_pred, lam)`` (by the tangent in ``kept``) over the predictor's
+            step ``u_pred - u`` (NaN where ``u_pred`` is inadmissible); under error control
+            a whole-path try with ``e > MAX_PREDICTOR_ERROR`` is skipped (no Newton solve).
 
     Returns:
         The final `LoadState`.
@@ -209,8 +210,9 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0,
             skip = jnp.array(False)
             u_new, solved, n_it, kept, parity = attempt(u_pred, lam_try)
         else:
-            err = predictor_error(c.u, u_pred, lam_try)
-            skip = control & ~probe & ~(err <= MAX_PREDICTOR_ERROR)  # (a NaN error too)
+            err = jax.lax.cond(whole, lambda: predictor_error(c.kept, c.u, u_pred, lam_try),
+                               lambda: jnp.zeros((), u_pred.dtype))
+            skip = whole & ~(err <= MAX_PREDICTOR_ERROR)  # (a NaN error too)
             shapes = jax.eval_shape(attempt, u_pred, lam_try)
             skipped = lambda: jax.tree_util.tree_map(
                 lambda like, v: jnp.asarray(v, like.dtype), shapes, (u_pred, False, 0, c.kept, c.parity))
@@ -226,9 +228,6 @@ def step_load(attempt: Callable, u0, lam0, load, settings: StepSettings, kept0,
         controlled_next = jnp.where(whole, dlam0, c.dlam * crisfield)
         dlam = jnp.where(probe, c.dlam, jnp.where(whole & ~ok, dlam0,
                          jnp.where(ok, jnp.where(control, controlled_next, fixed_next), 0.5 * c.dlam)))
-        if predictor_error is not None:
-            shrink = jnp.clip(PREDICTOR_ERROR_TARGET / jnp.where(jnp.isfinite(err), err, jnp.inf), 0.1, 0.5)
-            dlam = jnp.where(skip, (lam_try - c.lam) * shrink, dlam)
         # a path of zero length is done by the probe
         done = (ok | (probe & solved)) & (lam_try == load)
         # (<=: a path of zero length, load == lam0, cannot shrink its increment)

@@ -29,8 +29,10 @@ from .scaling import masked_state, masked_unknowns
 
 # weight of a node's own additive centroid in the least-squares fit of the centroids to the
 # rotated chords, where the boundary prescribes none of its centroid: small, so the chords
-# decide, but nonzero, so a rod held nowhere (or a chain of inert elements) stays determinate
-FREE_ANCHOR = 1e-6
+# decide (it moves the fit by ~ FREE_ANCHOR N^2 of the chords' second-order defect), but
+# nonzero, so a rod held nowhere stays determinate (its mean then carries round-off of
+# ~ eps / FREE_ANCHOR of that defect: the update stays the additive one to first order)
+FREE_ANCHOR = 1e-12
 
 
 def rotate(w: Float[Array, "3"], v: Float[Array, "*k 3"]) -> Float[Array, "*k 3"]:

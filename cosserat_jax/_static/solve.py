@@ -305,13 +305,21 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     update = getattr(solver, "update", None)
     if update is not None:  # the predictor moves as Newton's steps do
         move = lambda u_from, u_to, lam: update(u_from, u_to, (rod_c, boundary_c, lam, scales_c, free_c))
-    def predictor_error(u_from, u_pred, lam):
-        a = (rod_c, boundary_c, lam, scales_c, free_c)
-        r_from = jnp.max(jnp.abs(masked_residual(u_from, a)), initial=0.0)
-        return jnp.max(jnp.abs(masked_residual(u_pred, a)), initial=0.0) / jnp.maximum(r_from, jnp.finfo(r_from.dtype).tiny)
+
+    def predictor_error(kept, u_from, u_pred, lam):
+        # the first Newton correction at the predictor, by the last accepted state's tangent,
+        # against the predictor's own step (only for a rotating predictor: an additive one's
+        # error is mostly the stretch its rotations make, which Newton's first step removes)
+        r = masked_residual(u_pred, (rod_c, boundary_c, lam, scales_c, free_c))
+        if keeps_tangent:
+            du = jnp.linalg.solve(kept[0], r)
+        else:
+            du = kept[1].solve(r.reshape(kept[1].c.shape[0], 9, 1)).reshape(-1)
+        step_size = jnp.max(jnp.abs(u_pred - u_from), initial=0.0)
+        return jnp.max(jnp.abs(du), initial=0.0) / jnp.maximum(step_size, jnp.finfo(step_size.dtype).tiny)
 
     path = step_load(attempt, u0, lam0, load_sg, step, kept0, rate if (keeps_tangent or keeps_blocks) else None,
-                     limit, move, predictor_error)
+                     limit, move, predictor_error if move is not None and (keeps_tangent or keeps_blocks) else None)
     loop_ok = path.reached
     # a failed direct solve reached no load at all
     lam_f = jnp.where(loop_ok, load, jax.lax.stop_gradient(jnp.where(step.continuation, path.lam, 0.0)))

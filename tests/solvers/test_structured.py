@@ -67,7 +67,9 @@ def test_coloured_probes_with_rotated_end_frames():
 
 def test_structured_newton_and_its_adjoint_equal_the_dense_ones():
     rod = problems.paper_rod(N_BIG)
-    b = problems.cantilever_boundary(rod.reference, P_BIG, 90.0)
+    # P / (mu* A) = 0.004: below branch I's fold of N = 12 (between 0.005 and 0.01), past
+    # which the fixed increments snap to a state that depends on the path they take
+    b = problems.cantilever_boundary(rod.reference, 0.4 * P_BIG, 90.0)
     assert b.n_free > STRUCTURED_THRESHOLD
 
     def tip(load, kind):
@@ -81,9 +83,11 @@ def test_structured_newton_and_its_adjoint_equal_the_dense_ones():
     # BlockNewton: the element-Hessian tangent, its implicit adjoint by BlockTridiagonal
     (_, hessian), g_hess = jax.value_and_grad(tip, has_aux=True)(one, "hessian")
     assert bool(dense.converged) and bool(structured.converged) and bool(hessian.converged)
+    # the element-Hessian Newton takes the dense one's steps (both apply them with their
+    # rotations exact, `masked_retraction`); optimistix.Newton's are additive, so its path differs
+    assert int(hessian.iterations) == int(dense.iterations)
+    assert int(hessian.load_steps) == int(dense.load_steps)
     for other, g in ((structured, g_struct), (hessian, g_hess)):
-        assert int(other.iterations) == int(dense.iterations)
-        assert int(other.load_steps) == int(dense.load_steps)
         # Newton tolerance 1e-10 on the scaled unknowns; the linear solves differ by
         # round-off, which the last quadratic step squares away: agreement to ~1e-13 m
         np.testing.assert_allclose(other.X, dense.X, rtol=0, atol=1e-11)
