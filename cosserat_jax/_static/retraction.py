@@ -6,8 +6,8 @@ one that rotates an element's chord ``d0*(I+1) - d0*(I)`` lengthens the element 
 In a slender rod those spurious strains are stiff: an axial strain of ``(H / L)^2`` already
 gives an axial force of the order of the rod's Euler load, whose geometric stiffness then
 spoils the next tangent's bending block.  Measured (the paper's N = 32 cantilever at
-``P / (mu* A) = 0.01``, `benchmarks/bench_pyelastica.py`): Newton zig-zags between
-stretched and bent iterates, 23 iterations in three increments.
+``P / (mu* A) = 0.01``): Newton zig-zags between stretched and bent iterates, 23
+iterations in three equal increments.
 
 `masked_retraction` keeps the step's first-order part and applies its rotations exactly:
 per node the infinitesimal rotation ``w`` that best explains the change of ``d1*, d2*``
@@ -16,7 +16,8 @@ stretch and shear) added on; per element the chord is rotated likewise, and the 
 are rebuilt from the chords by a least-squares fit (a tridiagonal solve, O(N)) anchored
 at the nodes whose centroid the boundary prescribes.  Since the update is the additive
 one to first order (``u + du + O(du^2)``), Newton keeps its quadratic convergence and its
-fixed points (the equilibria); measured, the same cantilever takes 14 iterations.
+fixed points (the equilibria); measured, the same three increments take 14 iterations
+(`solve_equilibrium`'s default stepping: 27 -> 16, `benchmarks/README.md`).
 Prescribed components keep their values.  Not for contact (whose step limit is a
 straight segment) or joints (tied nodes): `default_solver` uses it without either.
 """

@@ -2,7 +2,9 @@
 
 `solve_equilibrium` runs the stepping object's load path (`LoadStepping`, `DirectSolve`) in
 one jitted `lax.while_loop` (`step_load`): each increment is an `optimistix.root_find` with
-`DenseNewton` (or `optimistix.Newton` with the structured tangent) from a secant predictor;
+`DenseNewton` or `BlockNewton` (or `optimistix.Newton` with the structured tangent) from a
+tangent predictor, steps and predictor applied with their rotations exact
+(`masked_retraction`) where there is no contact and no joint;
 an increment whose Newton solve fails -- including one whose iterates reach ``J <= 0``, where
 the residual is NaN by construction -- is cut in half and retried.  The state reached carries
 the implicit-function derivative (`_at_equilibrium`), so `jax.grad` of anything computed
@@ -571,8 +573,10 @@ def solve_equilibrium(
             probes), ``"structured"`` (coloured probes + block-tridiagonal, O(N)), or
             ``"auto"``: element Hessians above `STRUCTURED_THRESHOLD` free unknowns, dense
             below (a singular tangent, e.g. at k = 0, needs the dense pseudo-inverse
-            step).  All give the same Newton iterates to round-off.  Only with the
-            default `solver`.
+            step).  All reach the same equilibria; all but ``"structured"`` (whose
+            steps are additive) take the same Newton iterates to round-off (without
+            contact and joints each step is applied with its rotations exact:
+            `masked_retraction`).  Only with the default `solver`.
         pad: solve the rod as one of `padded_elements(N)` elements (8, then multiples
             of 8; the extra elements carry no energy, the extra nodes are held), so that
             rods of N = 1..8, 9..16, ... share one compiled program (compiling takes
