@@ -291,15 +291,18 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     else:
         kept0 = ()
 
+    def solve_kept(kept, r):
+        # K^{-1} r with the tangent the last accepted Newton solve kept (dense, or its blocks' elimination)
+        if keeps_tangent:
+            return jnp.linalg.solve(kept[0], r)
+        return kept[1].solve(r.reshape(kept[1].c.shape[0], 9, 1)).reshape(-1)
+
     def rate(kept, u, lam):
         # du/dlam = -K^{-1} dR/dlam with the tangent the last accepted Newton solve kept
         # (at its last iterate, as good as at u): the tangent predictor of the next increment
         _, dr = jax.jvp(lambda l: masked_residual(u, (rod_c, boundary_c, l, scales_c, free_c)), (lam,),
                         (jnp.ones_like(lam),))
-        if keeps_tangent:
-            return -jnp.linalg.solve(kept[0], dr)
-        factor = kept[1]
-        return -factor.solve(dr.reshape(factor.c.shape[0], 9, 1)).reshape(-1)
+        return -solve_kept(kept, dr)
 
     limit = move = None
     if boundary.contact is not None:
@@ -313,10 +316,7 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         # against the predictor's own step (only for a rotating predictor: an additive one's
         # error is mostly the stretch its rotations make, which Newton's first step removes)
         r = masked_residual(u_pred, (rod_c, boundary_c, lam, scales_c, free_c))
-        if keeps_tangent:
-            du = jnp.linalg.solve(kept[0], r)
-        else:
-            du = kept[1].solve(r.reshape(kept[1].c.shape[0], 9, 1)).reshape(-1)
+        du = solve_kept(kept, r)
         step_size = jnp.max(jnp.abs(u_pred - u_from), initial=0.0)
         return jnp.max(jnp.abs(du), initial=0.0) / jnp.maximum(step_size, jnp.finfo(step_size.dtype).tiny)
 
