@@ -2,7 +2,10 @@
 
 Each measurement is a fresh process with its own compilation cache directory
 (``XDG_CACHE_HOME`` pointed at a temporary folder), run twice: first with the cache empty,
-then warm (the same folder again):
+then warm (the same folder again); and twice more with the traced-program cache off
+(``COSSERAT_JAX_NO_PROGRAM_CACHE=1``: XLA's compiled programs only, as before issue 27's
+exported programs; columns ``off``), whose first run compiles anew (XLA's cache holds the
+exported programs' compilations) and second is warm:
 
 * ``import``: ``python -c "import cosserat_jax"``;
 * ``first_solve``: import, then one `solve_equilibrium` of the paper's N = 32 cantilever at
@@ -68,7 +71,8 @@ def main():
         cases["cli_big"] = [sys.executable, "-m", "cosserat_jax.cli", "cantilever", "--elements", "16384",
                             "--load", "0.01", "--angle", "90", "--json"]
     rows = {}
-    print(f"{'case':>12} {'empty cache [s]':>16} {'warm cache [s]':>15} {'peak RSS [MB]':>14}")
+    print(f"{'case':>12} {'empty cache [s]':>16} {'warm cache [s]':>15} {'off: empty [s]':>15} "
+          f"{'off: warm [s]':>14} {'peak RSS [MB]':>14}")
     for name, cmd in cases.items():
         with tempfile.TemporaryDirectory() as cache:
             env = dict(os.environ, XDG_CACHE_HOME=cache)
@@ -77,13 +81,19 @@ def main():
                 env["PYTHONPATH"] = os.path.abspath(args.code)
             empty = run(cmd, env)
             warm = run(cmd, env)
-        rows[name] = {"empty": empty, "warm": warm}
+            env["COSSERAT_JAX_NO_PROGRAM_CACHE"] = "1"
+            # XLA's cache holds the exported programs' compilations, not these: compiled anew
+            compiled_empty = run(cmd, env)
+            compiled = run(cmd, env)
+        rows[name] = {"empty": empty, "warm": warm, "compiled_only_empty": compiled_empty, "compiled_only": compiled}
         rss = warm["peak_rss_bytes"] or empty["peak_rss_bytes"]
-        print(f"{name:>12} {empty['wall_s']:>16.2f} {warm['wall_s']:>15.2f} "
+        print(f"{name:>12} {empty['wall_s']:>16.2f} {warm['wall_s']:>15.2f} {compiled_empty['wall_s']:>15.2f} "
+              f"{compiled['wall_s']:>14.2f} "
               f"{(rss or 0) / 1e6:>14.0f}" + ("" if empty["rc"] == warm["rc"] == 0 else f"  rc {empty['rc']}/{warm['rc']}"),
               flush=True)
         if name == "first_solve":
-            print(f"{'':>12} child: empty {empty['stdout_tail'].strip()} | warm {warm['stdout_tail'].strip()}")
+            print(f"{'':>12} child: empty {empty['stdout_tail'].strip()} | warm {warm['stdout_tail'].strip()}"
+                  f" | off: empty {compiled_empty['stdout_tail'].strip()} | off: warm {compiled['stdout_tail'].strip()}")
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
     with open(os.path.join(HERE, "results", f"{args.out}.json"), "w") as f:
         json.dump({"machine": platform.platform(), "cpus": os.cpu_count(), "code": args.code or "this checkout",

@@ -4,18 +4,17 @@ The functions are jitted: they are mostly called outside any jit, on solutions a
 load paths, where each would dispatch -- and on first use compile -- dozens of single
 operations per rod size.  Under an outer `jit`, `grad` or `vmap` they trace inline."""
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
-
 import numpy as np
 
 from ._boundary import Boundary
 from ._contact import Contact, contact_energy, contact_gaps
 from ._custom_types import Directors
+from ._misc.exported import exported_jit
 from ._model.energy import element_energy, strain_energy
-from ._model.material import material_axis
 from ._model.kinematics import element_directors, rod_kinematics
+from ._model.material import material_axis
 from ._model.rod import Rod
 from ._potential import external_work
 
@@ -34,7 +33,7 @@ def _element_node_gradients(rod: Rod, X: Directors, g=None):
     )
 
 
-@eqx.filter_jit
+@exported_jit
 def section_couples(rod: Rod, X: Directors, body_force=None) -> Directors:
     """Forces and director couples ``m^{0*}, m^{1*}, m^{2*}`` on every section (143, 148).
 
@@ -49,7 +48,7 @@ def section_couples(rod: Rod, X: Directors, body_force=None) -> Directors:
     return jnp.concatenate([-grads[:1, 0], grads[:, 1]], axis=0)
 
 
-@eqx.filter_jit
+@exported_jit
 def section_moments(X: Directors, couples: Directors) -> jax.Array:
     """Moments ``m*_I = d1*_I x m^{1*}_I + d2*_I x m^{2*}_I`` (144), (N+1, 3) [N m]."""
     return jnp.cross(X[:, 1], couples[:, 1]) + jnp.cross(X[:, 2], couples[:, 2])
@@ -67,7 +66,7 @@ def nodal_reactions(rod: Rod, boundary: Boundary, X: Directors, lam=1.0) -> Dire
     return _nodal_reactions(rod, boundary, jnp.asarray(X, jnp.float64), jnp.asarray(lam, jnp.float64))
 
 
-@eqx.filter_jit
+@exported_jit
 def _nodal_reactions(rod, boundary, X, lam):
     # the obstacles' and self-contact's barrier forces act on the rod like the loads
     f_int = jax.grad(lambda Y: strain_energy(rod, Y) + contact_energy(rod, boundary.contact, Y))(X)
@@ -99,27 +98,27 @@ def bending_stiffness(rod: Rod):
     return rod.material.young * rod.reference.section.I1
 
 
-@eqx.filter_jit
+@exported_jit
 def clamp_curvature(rod: Rod, X: Directors, body_force=None) -> jax.Array:
     """``kappa(0) = m*_1 . e2 / (E* I*)`` (163) [1/m]."""
     m = section_moments(X, section_couples(rod, X, body_force))
     return m[0, 1] / bending_stiffness(rod)
 
 
-@eqx.filter_jit
+@exported_jit
 def nodal_stretches(X: Directors) -> jax.Array:
     """Section stretches ``(lambda_1, lambda_2) = (|d1*|, |d2*|)`` per node (N+1, 2)."""
     return jnp.linalg.norm(X[:, 1:], axis=-1)
 
 
-@eqx.filter_jit
+@exported_jit
 def axial_stretches(rod: Rod, X: Directors) -> jax.Array:
     """Axial stretch ``lambda_3 = |d_3|`` of every element (N,)."""
     d = element_directors(X, rod.reference.elements.length)
     return jnp.linalg.norm(d[:, 3], axis=-1)
 
 
-@eqx.filter_jit
+@exported_jit
 def strains(rod: Rod, X: Directors) -> dict:
     """Engineering strains (84): ``eps1, eps2`` per node, ``eps3`` and ``epsv = J - 1`` per element."""
     lam = nodal_stretches(X)
@@ -132,13 +131,13 @@ def strains(rod: Rod, X: Directors) -> dict:
     }
 
 
-@eqx.filter_jit
+@exported_jit
 def section_angle(X: Directors) -> jax.Array:
     """In-plane rotation ``theta`` of every section, ``d1* ~ cos t e1 - sin t e3`` (154) [rad]."""
     return jnp.arctan2(-X[:, 1, 2], X[:, 1, 0])
 
 
-@eqx.filter_jit
+@exported_jit
 def hourglass_indicator(X: Directors) -> jax.Array:
     """Alternation of the nodal section stretches ``|d1*|``, ``|d2*|``.
 
@@ -155,7 +154,7 @@ def hourglass_indicator(X: Directors) -> jax.Array:
     return jnp.max(amp) / 4
 
 
-@eqx.filter_jit
+@exported_jit
 def self_contact(rod: Rod, X: Directors, *, thickness=None, exclude=None):
     """Self-contact check of the deformed lateral surface (no contact forces), on the
     geometry of contact (`cosserat_jax.Contact`): each element a segment between its end

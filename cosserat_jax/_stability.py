@@ -6,13 +6,19 @@ The tangent of `planar_stability` is the one the arclength corrector keeps
 instead of a Jacobian program of its own.
 """
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ._boundary import Boundary
-from ._continuation.rod import ROD_CONTINUATION, LoadPath, load_residual_args, rod_residual, scaled_unknowns
+from ._continuation.rod import (
+    ROD_CONTINUATION,
+    LoadPath,
+    load_residual_args,
+    rod_residual,
+    scaled_unknowns,
+)
+from ._misc.exported import exported_jit
 from ._misc.validate import check_int_at_least
 from ._model.rod import Rod
 from ._solver.arclength import jacobian_at
@@ -23,7 +29,7 @@ from ._static.spectrum import tangent_blocks_at
 from ._vibration import natural_frequencies
 
 
-@eqx.filter_jit
+@exported_jit
 def _path_omega2(rod, boundary, X, lam, n_modes):
     # (the lowest n_modes only: O(N) each above EIGEN_THRESHOLD free unknowns)
     return jax.vmap(lambda x, l: natural_frequencies(rod, boundary, x, l, modes=n_modes).omega2)(X, lam)
@@ -129,7 +135,7 @@ def _planar_structured(rod, boundary, X, lam, out_node, n_eigs) -> dict:
     return res
 
 
-@eqx.filter_jit
+@exported_jit
 def _part_spectrum(blocks, free, k):
     return lowest_eigenpairs(blocks, free, k)
 

@@ -17,6 +17,7 @@ from jaxtyping import Array, Float
 from ._boundary import Boundary
 from ._mass import local_mass_blocks, mass_operator
 from ._misc.arrays import to_jax, traced
+from ._misc.exported import exported_jit
 from ._misc.linalg import generalized_eigh
 from ._model.rod import Rod
 from ._padding import pad_problem
@@ -79,14 +80,14 @@ def tied_mass(rod: Rod, boundary: Boundary, X, lam=1.0):
     return 0.5 * (M + M.T), J
 
 
-@eqx.filter_jit
+@exported_jit
 def _tied_matrices(rod: Rod, boundary: Boundary, X, lam):
     """`free_matrices` with joints, and their ``J`` (`tied_mass`): one program per system."""
     lam = jnp.asarray(lam, jnp.float64)
     return (_free_stiffness(rod, boundary, X, lam),) + tied_mass(rod, boundary, X, lam)
 
 
-@eqx.filter_jit
+@exported_jit
 def _bucket_matrices(rod: Rod, all_free: Boundary, X, lam):
     """`free_matrices` over every local component of a padded rod, and its local frames:
     one compiled program per size bucket (`padded_elements`)."""
@@ -94,7 +95,7 @@ def _bucket_matrices(rod: Rod, all_free: Boundary, X, lam):
     return K, M, all_free.frames_at(jnp.asarray(lam, jnp.float64))
 
 
-@eqx.filter_jit
+@exported_jit
 def _lowest_modes(rod: Rod, all_free: Boundary, free, X, lam, k: int):
     """The `k` lowest pairs of ``K v = w2 M v`` by `lowest_generalized_eigenpairs`, and the
     modes as global nodal increments (k, N+1, 3, 3)."""

@@ -10,6 +10,13 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 # depend on it (the key is the program and the JAX/XLA version).
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(tempfile.gettempdir(), "cosserat-jax-test-xla-cache"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+# The traced-program cache (`cosserat_jax._misc.exported`) is off in the suite: a process
+# that exports a program traces it no faster than one that does not, and then lowers the
+# exported module too (the suite's processes are new to most of their programs: measured
+# +10 % on a cold run of the solver tests).  tests/unit/test_exported.py and test_config.py
+# turn it on to test it.
+os.environ.setdefault("COSSERAT_JAX_NO_PROGRAM_CACHE", "1")
+os.environ.setdefault("COSSERAT_JAX_PROGRAM_DIR", os.path.join(tempfile.gettempdir(), "cosserat-jax-test-programs"))
 
 import cosserat_jax  # noqa: E402,F401  (enables float64)
 import jax  # noqa: E402

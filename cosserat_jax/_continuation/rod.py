@@ -28,6 +28,7 @@ from .._boundary import Boundary
 from .._contact import ContactReport, contact_report, feasible_fraction
 from .._misc.arrays import pad_rows
 from .._misc.buckets import power_of_two_bucket
+from .._misc.exported import exported_jit
 from .._model.rod import Rod
 from .._postprocess import clamp_curvature, hourglass_indicator
 from .._solution import CONTINUATION_RESULTS
@@ -42,8 +43,8 @@ from .._solver.spectrum import lowest_eigenpairs
 from .._static import (
     STRUCTURED_THRESHOLD,
     default_scales,
-    residual,
     requires_dense_tangent,
+    residual,
     residual_blocks,
     residual_blocks_coupled,
     to_state,
@@ -95,7 +96,7 @@ def load_residual_args(rod, boundary, scales):
 
 # `to_unknowns` as one program for the eager calls below (its small operations would each
 # be compiled anew per rod size)
-scaled_unknowns = eqx.filter_jit(to_unknowns)
+scaled_unknowns = exported_jit(to_unknowns)
 
 
 class LoadPath(eqx.Module):
@@ -228,21 +229,21 @@ def _null_mode(u, lam, args, blocks_fn):
     return jnp.asarray(vectors[int(np.argmin(np.abs(np.asarray(spec[0]))))])
 
 
-@eqx.filter_jit
+@exported_jit
 def _lowest_of_blocks(blocks_fn, u, lam, args):
     blocks, free, *coupling = blocks_fn(u, lam, args)
     spec = lowest_eigenpairs(blocks, free, 4, coupling=coupling[0] if coupling else None)
     return spec.values, spec.vectors, free
 
 
-@eqx.filter_jit
+@exported_jit
 def _path_states(rod, boundary, scales, u, lam):
     """States, ``kappa(0)`` and hour-glass indicator along a path (one compiled program)."""
     X = jax.vmap(lambda v, l: to_state(boundary, scales, v, l))(u, lam)
     return X, jax.vmap(lambda x: clamp_curvature(rod, x))(X), jax.vmap(hourglass_indicator)(X)
 
 
-@eqx.filter_jit
+@exported_jit
 def _move_is_feasible(rod, boundary, scales, u0, lam0, u1, lam1):
     x0, x1 = (to_state(boundary, scales, u, lam)[:, 0] for u, lam in ((u0, lam0), (u1, lam1)))
     return feasible_fraction(rod, boundary.contact, x0, x1) >= 1.0
@@ -263,7 +264,7 @@ def _feasibility(rod, boundary, scales, lam_scale, state_lam=None):
     return accept
 
 
-@eqx.filter_jit
+@exported_jit
 def _path_contact(rod, contact, X):
     return jax.vmap(lambda x: contact_report(rod, contact, x))(X)
 

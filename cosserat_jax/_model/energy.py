@@ -7,12 +7,12 @@ identity (13) with zero elastic dissipation (23)) and the nodal internal forces 
 gradient of the total strain energy with respect to the nodal directors ``X``.
 """
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._custom_types import Directors
+from .._misc.exported import exported_jit
 from .kinematics import element_directors, element_kinematics
 from .material import material_axis
 from .rod import Rod
@@ -49,7 +49,7 @@ def strain_energy(rod: Rod, X: Directors) -> Float[Array, ""]:
     return jnp.sum(element_energies(rod, X))
 
 
-@eqx.filter_jit
+@exported_jit
 def internal_forces(rod: Rod, X: Directors) -> Directors:
     """Nodal internal forces ``dE/dX`` (N+1, 3, 3): [N] for ``d0*``, [N m] for ``d1*, d2*``.
 
@@ -58,7 +58,7 @@ def internal_forces(rod: Rod, X: Directors) -> Directors:
     return jax.grad(strain_energy, argnums=1)(rod, X)
 
 
-@eqx.filter_jit
+@exported_jit
 def element_couples(rod: Rod, X: Directors) -> Float[Array, "elements 6 3"]:
     """Intrinsic director couples ``t^0..t^5`` (N, 6, 3) of every element (Eq. 9).
 
@@ -71,7 +71,7 @@ def element_couples(rod: Rod, X: Directors) -> Float[Array, "elements 6 3"]:
         d, rod.reference.elements, rod.material, rod.psi)
 
 
-@eqx.filter_jit
+@exported_jit
 def element_stress(rod: Rod, X: Directors) -> Float[Array, "elements 3 3"]:
     """The tensor ``T = d^{-1/2} sum_i t^i x d_i`` (9) of every element [N m]."""
     d = element_directors(X, rod.reference.elements.length)

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._custom_types import Directors
+from .._misc.exported import exported_jit
 from .._misc.linalg import det3, inv3
 
 
@@ -88,7 +89,7 @@ def element_kinematics(d: Float[Array, "6 3"], eref) -> Kinematics:
 
 # jitted: called eagerly (post-processing), its small operations would each be compiled
 # anew per rod size; as one program it compiles once per size
-@eqx.filter_jit
+@exported_jit
 def rod_kinematics(X: Directors, reference) -> Kinematics:
     """`element_kinematics` of every element (leaves with a leading element axis)."""
     d = element_directors(X, reference.elements.length)

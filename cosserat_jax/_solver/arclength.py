@@ -26,7 +26,6 @@ problem family), the Newton iteration cap and the tolerance; the data travel as 
 arguments, so repeated continuations of one family share one compilation.
 """
 
-import functools
 from collections.abc import Callable
 
 import equinox as eqx
@@ -36,12 +35,13 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
+from .._misc.exported import exported_jit
 from .._misc.linalg import block_tridiagonal_factor, coupled_factor
 from .._misc.options import with_shorthand
+from .._misc.progress import progress_bar
 from .._misc.search import illinois
 from .._misc.validate import check_int_at_least, check_positive, require_x64
 from .._solution import CONTINUATION_RESULTS
-from .._misc.progress import progress_bar
 from .block_tridiagonal import BLOCK, TangentBlocks
 from .newton import DenseNewton, KeptTangentNewton, newton_answer
 from .spectrum import lowest_eigenpairs
@@ -175,7 +175,7 @@ def _correct_impl(fun, max_newton, tol, y_pred, y_c, t, ds, args, lam_scale):
 
 
 # `fun` (static, by identity), `max_newton` and `tol` (static numbers) key the program
-correct = eqx.filter_jit(_correct_impl)
+correct = exported_jit(_correct_impl)
 
 
 class BorderedJacobian(eqx.Module):
@@ -279,10 +279,10 @@ def _correct_bordered_impl(fun, tangent_blocks, max_newton, tol, y_pred, y_c, t,
     return y, ok, sol.stats["num_steps"], sol.state.jacobian
 
 
-correct_bordered = eqx.filter_jit(_correct_bordered_impl)
+correct_bordered = exported_jit(_correct_bordered_impl)
 
 
-@functools.partial(jax.jit, static_argnums=2)
+@exported_jit  # n_eigs, a Python int, is static
 def _bordered_tangent_blocks(J: BorderedJacobian, t_prev, n_eigs):
     """`_bordered_tangent` from a `BorderedJacobian`: ``t`` by block elimination, the
     `n_eigs` lowest eigenvalues of ``R_u`` by `lowest_eigenpairs`."""
@@ -292,7 +292,7 @@ def _bordered_tangent_blocks(J: BorderedJacobian, t_prev, n_eigs):
     return t / jnp.linalg.norm(t), lowest_eigenpairs(J.blocks, J.free, k, coupling=J.coupling).values
 
 
-@functools.partial(jax.jit, static_argnums=2)
+@exported_jit  # n_eigs, a Python int, is static
 def _bordered_tangent(J, t_prev, n_eigs):
     """From ``J = [R_u, R_lam lam_scale]`` (m, m + 1): the unit tangent ``t`` of the
     bordered system ``[J; t_prev] t = e_m`` and the `n_eigs` lowest eigenvalues of the

@@ -32,6 +32,7 @@ from jaxtyping import Array, Bool, Float
 from .._boundary import Boundary
 from .._contact import check_feasible, friction_lag, neighbour_overflow
 from .._custom_types import Directors
+from .._misc.exported import exported_call
 from .._misc.options import warn_shorthand
 from .._misc.validate import concrete, require_x64
 from .._model.rod import Rod
@@ -43,11 +44,23 @@ from .._solver.load_stepping import DirectSolve, LoadStepping, StepSettings, ste
 from .._solver.newton import BlockNewton, DenseNewton, newton_answer
 from .._solver.spectrum import block_ldl, lowest_eigenpairs
 from .._solver.tangent_check import TangentCheck, tangent_eigen_check
-from .hessian import (coupled_dense_tangent, masked_pair_coupling, masked_probe_blocks, masked_tangent_blocks,
-                      requires_dense_tangent)
+from .hessian import (
+    coupled_dense_tangent,
+    masked_pair_coupling,
+    masked_probe_blocks,
+    masked_tangent_blocks,
+    requires_dense_tangent,
+)
 from .retraction import masked_retraction
-from .scaling import (Scales, component_scale, default_scales, masked_residual, masked_state,
-                      masked_step_fraction, masked_unknowns)
+from .scaling import (
+    Scales,
+    component_scale,
+    default_scales,
+    masked_residual,
+    masked_state,
+    masked_step_fraction,
+    masked_unknowns,
+)
 
 N_EIGEN = 6
 # Free unknowns above which the default solver assembles the tangent from element Hessians
@@ -621,7 +634,9 @@ def solve_equilibrium(
         rod, boundary, solver, X0, scales, stepping=stepping, check=check)
     load = jnp.asarray(load, jnp.float64)  # an array, so new loads reuse the compilation
     load_start = jnp.asarray(load_start, jnp.float64)
-    sol = _solve(rod, b_all, free, load, load_start, X0, scales, solver, max_newton, settings, method)
+    # a new process loads the traced program instead of tracing it (`exported_call`)
+    sol = exported_call(_solve, (rod, b_all, free, load, load_start, X0, scales, solver, max_newton, settings,
+                                 method))
     if m != n:  # the rod's own nodes
         sol = eqx.tree_at(lambda s: (s.X, s.null_modes), sol,
                           (sol.X[..., : n + 1, :, :], sol.null_modes[..., : n + 1, :, :]))

@@ -7,11 +7,11 @@ its inertia and lowest eigenpairs (`lowest_eigenpairs`), the O(N) counterpart of
 eigen-analysis.
 """
 
-import equinox as eqx
 import jax.numpy as jnp
 
 from .._boundary import Boundary
 from .._custom_types import Directors
+from .._misc.exported import exported_jit
 from .._model.rod import Rod
 from .._solver.block_tridiagonal import TangentBlocks
 from .._solver.spectrum import Spectrum, lowest_eigenpairs
@@ -19,7 +19,7 @@ from .hessian import masked_probe_blocks, requires_dense_tangent
 from .scaling import Scales, default_scales, masked_unknowns
 
 
-@eqx.filter_jit
+@exported_jit
 def tangent_blocks_at(rod: Rod, boundary: Boundary, X: Directors, lam=1.0, scales: Scales | None = None):
     """The scaled tangent of `rod` under `boundary` at ``(X, lam)`` as `TangentBlocks` over
     every component (identity rows and columns at the prescribed ones), and the mask of the
@@ -49,6 +49,6 @@ def tangent_spectrum(rod: Rod, boundary: Boundary, X: Directors, lam=1.0, k: int
     return _spectrum(blocks, free, k)
 
 
-@eqx.filter_jit
+@exported_jit
 def _spectrum(blocks: TangentBlocks, free, k):
     return lowest_eigenpairs(blocks, free, k)

@@ -98,3 +98,52 @@ def test_library_import_turns_the_compile_cache_on_in_its_documented_place(tmp_p
     user = _cache_probe(tmp_path / "user", {"JAX_COMPILATION_CACHE_DIR": str(mine),
                                                  "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"})
     assert user["dir"] == str(mine) and any(mine.iterdir())
+
+
+_PROGRAM_PROBE = """
+import json, logging
+import jax
+import cosserat_jax as cj
+from cosserat_jax import problems
+traced = []
+class Grab(logging.Handler):
+    def emit(self, record):
+        # the solve's program, traced by itself or for export (`exported_call`'s "flat")
+        if record.getMessage().startswith(("Finished tracing _solve ", "Finished tracing flat ")):
+            traced.append(1)
+logging.getLogger("jax").addHandler(Grab())
+rod = cj.make_rod(cj.straight_rod(4))
+b = problems.cantilever_boundary(rod.reference, 0.001 * problems.load_unit(rod), 90.0)
+with jax.log_compiles(True):
+    sol = cj.solve_equilibrium(rod, b, load=1.0)
+print(json.dumps({"traced": len(traced), "X": sol.X.tolist(), "stable": bool(sol.stable),
+                  "iterations": int(sol.iterations)}))
+"""
+
+
+def test_a_new_process_loads_the_traced_solve_instead_of_tracing_it(tmp_path):
+    # issue 27 item 6: the first solve of a new process is set by loading programs, not by
+    # tracing them (`_misc/exported.py`): the second process traces no `_solve` and gets
+    # the first's answer to the bit; without the program cache it traces, same answer.
+    from cosserat_jax._misc.exported import PROGRAM_DIR_ENV, PROGRAM_OPT_OUT, _serializable
+
+    if not _serializable():
+        pytest.skip("flatbuffers (jax.export's serialization) is not installed")
+
+    def probe(extra):
+        env = {k: v for k, v in os.environ.items() if k not in (PROGRAM_DIR_ENV, PROGRAM_OPT_OUT)}
+        env.update({PROGRAM_DIR_ENV: str(tmp_path / "programs"), **extra})
+        r = subprocess.run([sys.executable, "-c", _PROGRAM_PROBE], capture_output=True, text=True, env=env,
+                           timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+        return json.loads(r.stdout.strip().splitlines()[-1])
+
+    first = probe({})
+    assert first["traced"] >= 1 and first["stable"] and len(list((tmp_path / "programs").iterdir())) == 1
+    second = probe({})
+    assert second["traced"] == 0
+    assert second["X"] == first["X"] and second["iterations"] == first["iterations"]
+    plain = probe({PROGRAM_OPT_OUT: "1"})
+    assert plain["traced"] >= 1
+    # the same program, traced again: the same floating-point operations
+    assert plain["X"] == first["X"]
