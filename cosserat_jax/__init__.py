@@ -82,6 +82,7 @@ from ._contact import (
     contact_report as contact_report,
     friction_forces as friction_forces,
     friction_lag as friction_lag,
+    coupling_overflow as coupling_overflow,
     neighbour_overflow as neighbour_overflow,
 )
 from ._model.contact import barrier as barrier, contact_radius as contact_radius, sweep_and_prune as sweep_and_prune

@@ -450,6 +450,18 @@ def neighbour_overflow(rod: Rod, contact: Contact | None, X: Directors) -> jax.A
     return overflow
 
 
+def coupling_overflow(rod: Rod, contact: Contact | None, X: Directors) -> jax.Array:
+    """Whether more element pairs are inside ``d_hat`` at state ``X`` (N+1, 3, 3) than the
+    `Contact.coupled_pairs` nearest ones that the block tangent couples (`pair_hessians`):
+    that tangent then misses the others' barrier stiffness, so its eigenvalues -- the
+    stability check -- are not those of the equilibrium.  False without element pairs."""
+    if contact is None or not contact.pairs:
+        return jnp.array(False)
+    x = X[:, 0]
+    g, _ = _pair_gaps(rod, contact, x, _contact_pairs(rod, contact, x))
+    return jnp.sum(g < contact.settings(rod)[1]) > contact.coupled_pairs
+
+
 def _pair_points(x, i, j, on):
     """The end centroids ``(x_i, x_{i+1}, x_j, x_{j+1})`` of each pair (pairs, 4, 3); pairs
     left out get a far, well-posed configuration, so that their (masked) distance and its
@@ -1011,18 +1023,23 @@ class ContactReport(eqx.Module):
         active_contacts: gaps inside ``d_hat`` (nodes, elements, pairs).
         contact_force: (3,) vector sum of the obstacles' forces on the rod [N].
         rod_contact_force: sum of the magnitudes of the self-contact normal forces [N].
+        active_pairs: element pairs (self-contact, between rods) inside ``d_hat``, by the
+            gap the barrier sees: keep `Contact.coupled_pairs` at least this
+            (`coupling_overflow`).
     """
 
     min_gap: Float[Array, ""]
     active_contacts: jax.Array
     contact_force: Float[Array, "3"]
     rod_contact_force: Float[Array, ""]
+    active_pairs: jax.Array
 
     def to_json(self) -> dict:
         gap = float(self.min_gap)
         return {"min_gap": gap if np.isfinite(gap) else None, "active_contacts": int(self.active_contacts),
                 "contact_force": np.asarray(self.contact_force).tolist(),
-                "rod_contact_force": float(self.rod_contact_force) + 0.0}  # (no "-0.0")
+                "rod_contact_force": float(self.rod_contact_force) + 0.0,  # (no "-0.0")
+                "active_pairs": int(self.active_pairs)}
 
 
 @eqx.filter_jit
@@ -1041,12 +1058,14 @@ def contact_report(rod: Rod, contact: Contact, X: Directors, start: Directors | 
     obstacles_only = _without_pairs(contact)
     # the obstacles' force on the rod is minus the gradient of their barrier energy
     force = -jnp.sum(jax.grad(lambda y: contact_energy(rod, obstacles_only, X.at[:, 0].set(y)))(x), axis=0)
-    rod_force = jnp.zeros(())
+    rod_force, pairs = jnp.zeros(()), jnp.zeros((), jnp.int32)
     if gaps.pairs:
         # each pair's normal force: the derivative of its barrier term in its (mollified) gap
         g, w = contact_gaps(rod, contact, x).pairs
         rod_force = jnp.sum(_normal_forces(g, w, kappa, d_hat))
-    return ContactReport(min_gap=min_gap, active_contacts=active, contact_force=force, rod_contact_force=rod_force)
+        pairs = jnp.sum(g < d_hat).astype(jnp.int32)
+    return ContactReport(min_gap=min_gap, active_contacts=active, contact_force=force, rod_contact_force=rod_force,
+                         active_pairs=pairs)
 
 
 def check_feasible(rod: Rod, contact: Contact | None, X: Directors, what: str = "the initial state") -> None:

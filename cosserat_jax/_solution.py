@@ -37,6 +37,11 @@ class RESULTS(optx.RESULTS):  # pyright: ignore
         "The contact broad phase overflowed: more element pairs may touch than Contact.neighbours "
         "per element holds, so some may have been missed; raise Contact.neighbours."
     )
+    coupling_overflow = (
+        "More element pairs are inside d_hat than the Contact.coupled_pairs nearest ones in the block "
+        "tangent, so its eigen-check misses the others' stiffness (the equilibrium itself is exact); "
+        "raise Contact.coupled_pairs, or give check=None."
+    )
 
 
 class StaticSolution(eqx.Module):

@@ -19,6 +19,8 @@ by the barrier itself (infinite energy, a non-finite residual).
 
 from collections.abc import Callable
 
+import warnings
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -173,9 +175,10 @@ def continue_load(rod: Rod, boundary: Boundary, *, lam_stop, X0=None, lam0=0.0, 
     path = pseudo_arclength(rod_residual, u0, lam0, load_residual_args(rod, boundary, scales), lam_stop=lam_stop,
                             solver=s, lam_scale=lam_scale or 1.0, direction=direction,
                             stop_at_first_fold=stop_at_first_fold,
-                            tangent_blocks=_blocks_for(boundary, rod_residual_blocks, rod_residual_coupled_blocks),
+                            tangent_blocks=(blocks := _blocks_for(boundary, rod_residual_blocks,
+                                                                  rod_residual_coupled_blocks)),
                             accept=_feasibility(rod, boundary, scales, lam_scale or 1.0))
-    return _load_path(rod, boundary, scales, path, None)
+    return _load_path(rod, boundary, scales, path, None, blocks is rod_residual_coupled_blocks)
 
 
 def switch_branch(rod: Rod, boundary: Boundary, point: SpecialPoint, *, lam_stop, side=1.0,
@@ -212,7 +215,7 @@ def switch_branch(rod: Rod, boundary: Boundary, point: SpecialPoint, *, lam_stop
                             solver=s, lam_scale=lam_scale or 1.0, tangent0=t0, stop_at_first_fold=stop_at_first_fold,
                             tangent_blocks=blocks,
                             accept=_feasibility(rod, boundary, scales, lam_scale or 1.0))
-    return _load_path(rod, boundary, scales, path, None)
+    return _load_path(rod, boundary, scales, path, None, blocks is rod_residual_coupled_blocks)
 
 
 def _null_mode(u, lam, args, blocks_fn):
@@ -269,8 +272,10 @@ def _path_contact(rod, contact, X):
     return jax.vmap(lambda x: contact_report(rod, contact, x))(X)
 
 
-def _load_path(rod, boundary, scales, path, state_lam):
-    """`LoadPath` of a `Path`; states at load factor ``state_lam`` (None: the path's own)."""
+def _load_path(rod, boundary, scales, path, state_lam, coupled: bool = False):
+    """`LoadPath` of a `Path`; states at load factor ``state_lam`` (None: the path's own);
+    `coupled`: its corrector's tangent coupled the nearest element pairs only (a warning
+    where more were inside ``d_hat``)."""
     lam = np.asarray(path.lam, float) if state_lam is None else np.full(path.lam.shape, float(state_lam))
     # padded to a power-of-two bucket: paths of different lengths share a few programs
     m = lam.shape[0]
@@ -281,6 +286,13 @@ def _load_path(rod, boundary, scales, path, state_lam):
     if boundary.contact is not None:
         reports = _path_contact(rod, boundary.contact, jnp.asarray(pad_rows(X, size)))
         contact = jax.tree_util.tree_map(lambda a: np.asarray(a)[:m], reports)
+        most = int(np.max(contact.active_pairs, initial=0))
+        if coupled and most > boundary.contact.coupled_pairs:
+            # the bordered corrector's tangent couples only the nearest pairs: its eigenvalues
+            # (stability, folds) miss the others' stiffness (`coupling_overflow`)
+            warnings.warn(f"the path has up to {most} element pairs inside d_hat, more than Contact.coupled_pairs="
+                          f"{boundary.contact.coupled_pairs} the corrector's tangent couples: its eigenvalues (stable, "
+                          "folds) miss the others' stiffness; raise Contact.coupled_pairs", stacklevel=3)
     return LoadPath(path=path, X=X, lam=path.lam, tip=X[:, -1, 0], kappa0=k0, hourglass=hg,
                     eigenvalues=path.eigenvalues, stable=path.eigenvalues[:, 0] > 0,
                     boundary=boundary, scales=scales, contact=contact)
@@ -322,9 +334,10 @@ def continue_between(rod: Rod, start: Boundary, end: Boundary, *, X0, s_stop=1.0
     args = (rod, start, end, jnp.asarray(1.0), jnp.asarray(0.0), scales)
     path = pseudo_arclength(rod_residual, u0, 0.0, args, lam_stop=s_stop, solver=s, lam_scale=1.0,
                             direction=direction, stop_at_first_fold=stop_at_first_fold,
-                            tangent_blocks=_blocks_for(start, rod_residual_blocks, rod_residual_coupled_blocks),
+                            tangent_blocks=(blocks := _blocks_for(start, rod_residual_blocks,
+                                                                  rod_residual_coupled_blocks)),
                             accept=_feasibility(rod, start, scales, 1.0, state_lam=1.0))
-    return _load_path(rod, start, scales, path, 1.0)
+    return _load_path(rod, start, scales, path, 1.0, blocks is rod_residual_coupled_blocks)
 
 
 def _parameter_residual(u, p, args):

@@ -110,7 +110,9 @@ def _canonical(x, static: bool = False) -> str:
     value where `static`), or `_Unkeyable`."""
     if x is None or isinstance(x, (bool, int, float, complex, str, bytes)):
         return f"{type(x).__name__}:{x!r}"
-    if isinstance(x, (jax.Array, np.ndarray, np.generic)):
+    if isinstance(x, np.generic):  # a NumPy scalar is no array leaf: static, by value
+        return f"{x.dtype}:{x!r}"
+    if isinstance(x, (jax.Array, np.ndarray)):
         if isinstance(x, jax.core.Tracer):
             raise _Unkeyable("a tracer")
         text = f"A{tuple(np.shape(x))}{x.dtype}{getattr(x, 'weak_type', False)}"
@@ -177,7 +179,9 @@ def _read(path):
     return template, export.deserialize(bytearray(data[at + 8 + n:]))
 
 
-_PROGRAMS: dict = {}  # in-process: (fn, treedef, leaf signature) -> _Program, or None: not exportable
+# in-process: (fn, treedef, leaf signature) -> _Program, or None: the traced path (not
+# exportable, or no key)
+_PROGRAMS: dict = {}
 
 
 @functools.cache
@@ -236,6 +240,15 @@ def exported_call(fn, args: tuple, kwargs: dict | None = None):
     if program is False:
         program = _PROGRAMS[memo_key] = _load_or_export(fn, (tuple(args), kwargs), leaves, treedef, dynamic,
                                                         folder)
+    if isinstance(program, str):  # jax.export could not carry it: say so to later processes
+        out = fn(*args, **kwargs)
+        _PROGRAMS[memo_key] = None
+        try:
+            with open(program, "wb"):
+                pass
+        except OSError:
+            pass
+        return out
     if program is None:
         return fn(*args, **kwargs)
     return program([leaves[i] for i in dynamic])
@@ -247,6 +260,8 @@ def _load_or_export(fn, args, leaves, treedef, dynamic, folder):
     except _Unkeyable:
         return None
     path = os.path.join(folder, hashlib.sha256(text.encode()).hexdigest() + ".exported")
+    if os.path.exists(path + ".traced"):  # an earlier process found it not exportable
+        return None
     try:
         template, exported = _read(path)
         if len(exported.in_avals) == len(dynamic):
@@ -276,13 +291,22 @@ def _load_or_export(fn, args, leaves, treedef, dynamic, folder):
         template = jax.tree_util.tree_unflatten(structure[-1], list(range(structure[-1].num_leaves)))
         pickle.dumps(template)
     except Exception:  # noqa: BLE001 (what jax.export or pickle cannot carry: callbacks, effects, closures)
-        return None
+        # traced as usual; once that succeeds, a marker spares later processes the attempt
+        return path + ".traced" if os.path.isdir(folder) or _makedirs(folder) else None
     try:
         os.makedirs(folder, exist_ok=True)
         _write(path, template, blob)
     except OSError:
         pass  # a read-only cache: the program still serves this process
     return _Program(exported, template)
+
+
+def _makedirs(folder) -> bool:
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return False
+    return True
 
 
 def exported_jit(fn):

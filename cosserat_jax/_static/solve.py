@@ -30,7 +30,7 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float
 
 from .._boundary import Boundary
-from .._contact import check_feasible, friction_lag, neighbour_overflow
+from .._contact import check_feasible, coupling_overflow, friction_lag, neighbour_overflow
 from .._custom_types import Directors
 from .._misc.exported import exported_call
 from .._misc.options import warn_shorthand
@@ -429,12 +429,19 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
 
     # the swept broad phase may have missed pairs where it overflowed
     overflow = neighbour_overflow(rod_c, boundary_c.contact, jax.lax.stop_gradient(X))
-    converged = loop_ok & finite & ~singular & ~overflow
+    # a tangent that couples only the nearest element pairs (BlockNewton's coupling) misses
+    # the stiffness of any further pair inside d_hat: its eigen-check cannot certify the
+    # state, and a Newton that failed on it may have failed for that reason
+    coupled = keeps_blocks and solver.coupling is not None
+    beyond = (coupling_overflow(rod_c, boundary_c.contact, jax.lax.stop_gradient(X)) if coupled
+              else jnp.array(False))
+    converged = loop_ok & finite & ~singular & ~overflow & ~(beyond & settings.check)
     # The state's own defects explain the outcome only where the load path was completed;
     # a failed path keeps its reason (its last state is the start of the failed increment,
     # whose tangent may be meaningless: from a residual that is NaN, jacfwd gives zeros).
     code = RESULTS.where(loop_ok & ~finite, RESULTS.nonfinite_state, path.code)
     code = RESULTS.where(loop_ok & singular, RESULTS.singular_tangent, code)
+    code = RESULTS.where(beyond & (settings.check | ~loop_ok), RESULTS.coupling_overflow, code)
     code = RESULTS.where(overflow, RESULTS.neighbour_overflow, code)
     return StaticSolution(
         X=X,

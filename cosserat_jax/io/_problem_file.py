@@ -90,8 +90,8 @@ A problem file is a JSON object with these keys (SI units; ``[..]`` optional, wi
   all element pairs up to 128 elements, sweep and prune above) and ``neighbours`` (the
   sweep's candidates per element) choose how element pairs are found.  An obstacle overlapping the file's geometry,
   or a rod interpenetrating itself or another, is an error.  ``solve`` reports
-  ``min_gap`` [m], ``active_contacts``, ``contact_force`` [N] and ``rod_contact_force``
-  [N]; with several rods also ``rods: [{"tip", "centerline"}, ...]``.
+  ``min_gap`` [m], ``active_contacts``, ``contact_force`` [N], ``rod_contact_force``
+  [N] and ``active_pairs``; with several rods also ``rods: [{"tip", "centerline"}, ...]``.
 
 Unknown keys are rejected, and every error names its key path (`ProblemFileError`).
 """
@@ -845,7 +845,8 @@ def simulate_problem(problem: Problem, *, progress: bool = False, record=None, r
         ...], "energy": {"t", "kinetic", "strain", "load_potential", "dissipated", "total"}}``
         (saved rows up to the time reached; with `record`, those of the whole record); with
         contact also ``min_gap`` [m, the smallest over the saved states], and
-        ``active_contacts``, ``contact_force`` [N], ``rod_contact_force`` [N] at the last.
+        ``active_contacts``, ``contact_force`` [N], ``rod_contact_force`` [N], ``active_pairs`` at
+        the last.
     """
     d = problem.dynamics
     if d is None:

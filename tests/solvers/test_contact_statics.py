@@ -169,6 +169,36 @@ def test_the_swept_broad_phase_finds_the_all_pairs_equilibrium():
         cj.solve_equilibrium(rod, b.with_contact(narrow))
 
 
+def test_more_pairs_inside_d_hat_than_the_tangent_couples_is_reported():
+    # The block tangent couples the Contact.coupled_pairs nearest element pairs; with a
+    # d_hat of 3 mm the pressed legs have 7 pairs inside it (counted here from the pairs'
+    # gaps, independently of the flag).  Coupling 4 of them, the eigen-check cannot certify
+    # the state: not converged, with the reason; unchecked, the same equilibrium.
+    rod, b, contact, _ = pressed_hairpin()
+    wide = dataclasses.replace(contact, d_hat=jnp.asarray(3e-3))
+    ref = cj.solve_equilibrium(rod, b.with_contact(wide))
+    assert isinstance(choose_solver(b, None), cj.BlockNewton)  # 192 free unknowns: the coupled tangent
+    g = contact_gaps(rod, wide, ref.X[:, 0]).pairs[0]
+    live = int(jnp.sum(g < 3e-3))
+    assert live == 7 and not bool(cj.coupling_overflow(rod, wide, ref.X))  # 32 coupled
+    few = dataclasses.replace(wide, coupled_pairs=4)
+    assert bool(cj.coupling_overflow(rod, few, ref.X))
+    assert not bool(cj.coupling_overflow(rod, dataclasses.replace(wide, coupled_pairs=live), ref.X))
+    sol = cj.solve_equilibrium(rod, b.with_contact(few), throw=False)
+    assert not bool(sol.converged) and sol.reason == cj.RESULTS[cj.RESULTS.coupling_overflow]
+    with pytest.raises(Exception, match="Contact.coupled_pairs"):
+        cj.solve_equilibrium(rod, b.with_contact(few))
+    unchecked = cj.solve_equilibrium(rod, b.with_contact(few), check=None)
+    assert bool(unchecked.converged) and unchecked.reason == ""
+    # the same equilibrium: Newton's tolerance (1e-10 on the scaled residual, O(1) tangent)
+    np.testing.assert_allclose(np.asarray(unchecked.X), np.asarray(ref.X), rtol=0, atol=1e-9)
+    assert int(cj.contact_report(rod, few, ref.X).active_pairs) == live
+    # continued from there, the bordered corrector's tangent couples 4 of the 7: a warning
+    with pytest.warns(UserWarning, match="more than Contact.coupled_pairs=4"):
+        path = cj.continue_load(rod, b.with_contact(few), X0=ref.X, lam0=1.0, lam_stop=1.01)
+    assert np.all(path.contact.active_pairs >= 5) and np.all(path.contact.min_gap > 0)
+
+
 def test_the_coupled_inertia_of_a_contact_tangent_is_the_dense_one():
     rod, b, contact, _ = pressed_hairpin()
     ref = cj.solve_equilibrium(rod, b)

@@ -105,6 +105,27 @@ def test_transformed_calls_unkeyable_arguments_and_opt_out_take_the_plain_path(p
     assert _files(programs) == []
 
 
+def _host_square(x):
+    # a host callback: jax.export cannot serialize it
+    return jax.pure_callback(lambda v: np.asarray(v) ** 2, jax.ShapeDtypeStruct(x.shape, x.dtype), x)
+
+
+host_square = ex.exported_jit(_host_square)
+
+
+def test_a_program_jax_export_cannot_carry_is_traced_and_marked(programs, monkeypatch):
+    x = jnp.array([1.5, -2.0])
+    np.testing.assert_array_equal(host_square(x), [2.25, 4.0])
+    names = os.listdir(programs)
+    assert len(names) == 1 and names[0].endswith(".exported.traced")
+    ex._PROGRAMS.clear()  # a new process does not try again
+    exports = []
+    real = jax.export.export
+    monkeypatch.setattr(jax.export, "export", lambda *a, **k: exports.append(a) or real(*a, **k))
+    np.testing.assert_array_equal(host_square(x), [2.25, 4.0])
+    assert exports == [] and os.listdir(programs) == names
+
+
 def test_an_unreadable_program_file_is_replaced(programs):
     if not ex._serializable():
         pytest.skip("flatbuffers (jax.export's serialization) is not installed")
@@ -122,6 +143,7 @@ def test_canonical_names_hold_across_processes_and_refuse_what_cannot(programs):
     a = ex._canonical((Spring(k=jnp.ones(2)), np.float64(1.0), "x", None, (True, 3)))
     b = ex._canonical((Spring(k=jnp.zeros(2)), np.float64(1.0), "x", None, (True, 3)))
     assert a == b  # dynamic arrays by shape and dtype only
+    assert ex._canonical(np.float64(2.0)) != ex._canonical(np.float64(1.0))  # a NumPy scalar is static
     assert ex._canonical(Spring(k=jnp.ones(2), power=3)) != ex._canonical(Spring(k=jnp.ones(2)))
     assert ex._canonical(Spring(k=jnp.ones(3))) != ex._canonical(Spring(k=jnp.ones(2)))
     assert "0x" not in ex._canonical(ex.exported_call)
