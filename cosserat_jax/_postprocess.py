@@ -2,7 +2,8 @@
 
 The functions are jitted: they are mostly called outside any jit, on solutions and along
 load paths, where each would dispatch -- and on first use compile -- dozens of single
-operations per rod size.  Under an outer `jit`, `grad` or `vmap` they trace inline."""
+operations per rod size; called so, their traced programs are also kept between processes
+(`exported_jit`).  Under an outer `jit`, `grad` or `vmap` they trace inline."""
 
 import jax
 import jax.numpy as jnp

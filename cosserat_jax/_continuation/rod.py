@@ -17,9 +17,8 @@ every point (`LoadPath.contact`).  Infeasible predictors and corrector iterates 
 by the barrier itself (infinite energy, a non-finite residual).
 """
 
-from collections.abc import Callable
-
 import warnings
+from collections.abc import Callable
 
 import equinox as eqx
 import jax
