@@ -457,8 +457,7 @@ def coupling_overflow(rod: Rod, contact: Contact | None, X: Directors) -> jax.Ar
     stability check -- are not those of the equilibrium.  False without element pairs."""
     if contact is None or not contact.pairs:
         return jnp.array(False)
-    x = X[:, 0]
-    g, _ = _pair_gaps(rod, contact, x, _contact_pairs(rod, contact, x))
+    g = contact_gaps(rod, contact, X[:, 0]).pairs[0]  # the gaps the barrier sees (`contact_report`'s)
     return jnp.sum(g < contact.settings(rod)[1]) > contact.coupled_pairs
 
 

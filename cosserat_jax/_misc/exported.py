@@ -158,12 +158,23 @@ class _Program:
 MAGIC = b"cosserat-jax program 1\n"
 
 
-def _write(path, out_template, blob):
+def _write(f, out_template, blob):
     head = pickle.dumps(out_template)
+    f.write(MAGIC + len(head).to_bytes(8, "little") + head + blob)
+
+
+def _keep(path, write) -> None:
+    """``write(file)`` into `path`, atomically (processes sharing the folder never read half
+    a file); nothing where the folder cannot be written (the program still serves this
+    process)."""
     tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "wb") as f:
-        f.write(MAGIC + len(head).to_bytes(8, "little") + head + blob)
-    os.replace(tmp, path)  # atomic: processes sharing the folder never read half a file
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(tmp, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except OSError:
+        pass
 
 
 def _read(path):
@@ -195,19 +206,19 @@ def _kind(leaf_type) -> str:
 
 
 def _leaf_signature(leaves):
-    """Per leaf its shape, dtype and weak type (arrays) or itself; None if one is a tracer."""
-    sig = []
-    for leaf in leaves:
+    """Per leaf its shape, dtype and weak type (arrays) or itself, and the positions of the
+    array leaves (the program's inputs); None if a leaf is a tracer."""
+    sig, dynamic = [], []
+    for i, leaf in enumerate(leaves):
         kind = _kind(type(leaf))
         if kind == "tracer":
             return None
-        if kind == "jax":
-            sig.append(leaf.aval)
-        elif kind == "numpy":
-            sig.append((leaf.shape, leaf.dtype, False))
-        else:
+        if kind == "other":
             sig.append(leaf)
-    return tuple(sig)
+            continue
+        sig.append(leaf.aval if kind == "jax" else (leaf.shape, leaf.dtype, False))
+        dynamic.append(i)
+    return tuple(sig), dynamic
 
 
 def exported_call(fn, args: tuple, kwargs: dict | None = None):
@@ -228,27 +239,18 @@ def exported_call(fn, args: tuple, kwargs: dict | None = None):
     if folder is None or not _serializable():
         return fn(*args, **kwargs)
     leaves, treedef = jax.tree_util.tree_flatten((tuple(args), kwargs))
-    sig = _leaf_signature(leaves)
-    if sig is None:  # under a transformation
+    signature = _leaf_signature(leaves)
+    if signature is None:  # under a transformation
         return fn(*args, **kwargs)
+    sig, dynamic = signature
     try:
         memo_key = (fn, treedef, sig)
         program = _PROGRAMS.get(memo_key, False)
     except TypeError:  # an unhashable static leaf
         return fn(*args, **kwargs)
-    dynamic = [i for i, leaf in enumerate(leaves) if _kind(type(leaf)) != "other"]
     if program is False:
         program = _PROGRAMS[memo_key] = _load_or_export(fn, (tuple(args), kwargs), leaves, treedef, dynamic,
                                                         folder)
-    if isinstance(program, str):  # jax.export could not carry it: say so to later processes
-        out = fn(*args, **kwargs)
-        _PROGRAMS[memo_key] = None
-        try:
-            with open(program, "wb"):
-                pass
-        except OSError:
-            pass
-        return out
     if program is None:
         return fn(*args, **kwargs)
     return program([leaves[i] for i in dynamic])
@@ -291,22 +293,12 @@ def _load_or_export(fn, args, leaves, treedef, dynamic, folder):
         template = jax.tree_util.tree_unflatten(structure[-1], list(range(structure[-1].num_leaves)))
         pickle.dumps(template)
     except Exception:  # noqa: BLE001 (what jax.export or pickle cannot carry: callbacks, effects, closures)
-        # traced as usual; once that succeeds, a marker spares later processes the attempt
-        return path + ".traced" if os.path.isdir(folder) or _makedirs(folder) else None
-    try:
-        os.makedirs(folder, exist_ok=True)
-        _write(path, template, blob)
-    except OSError:
-        pass  # a read-only cache: the program still serves this process
+        # traced as usual; a marker spares later processes the attempt (the same key fails
+        # the same way)
+        _keep(path + ".traced", lambda f: None)
+        return None
+    _keep(path, lambda f: _write(f, template, blob))
     return _Program(exported, template)
-
-
-def _makedirs(folder) -> bool:
-    try:
-        os.makedirs(folder, exist_ok=True)
-    except OSError:
-        return False
-    return True
 
 
 def exported_jit(fn):

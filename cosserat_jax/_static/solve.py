@@ -268,6 +268,8 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     # reads them instead of compiling a second tangent
     keeps_tangent = isinstance(solver, DenseNewton)
     keeps_blocks = isinstance(solver, BlockNewton)
+    # BlockNewton with element pairs' coupling: blocks plus the nearest pairs (`pair_hessians`)
+    coupled = keeps_blocks and solver.coupling is not None
 
     def attempt(u_pred, lam):
         lam = jax.lax.stop_gradient(lam)
@@ -351,7 +353,7 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         # linearly (a singular tangent, e.g. k = 0).
         if keeps_tangent:  # at the iterate before Newton's last step
             K, r0, base = path.kept
-        elif keeps_blocks and solver.coupling is not None:
+        elif coupled:
             # element-pair contact: the blocks and the pairs' coupling, assembled (a jacfwd of
             # the residual would evaluate every pair once per component)
             K = coupled_dense_tangent(solver.blocks(u, args_c), *solver.coupling(u, args_c))
@@ -413,7 +415,7 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
         return u, jnp.any(zero), spec.scale, spec.values, _modes(spec.vectors.reshape(n_modes, -1)), spec.negative
 
     # traced: a check is one program with the unchecked solve (the eigen-analysis compiles once)
-    if check_method == "coupled" and not (keeps_blocks and solver.coupling is not None):
+    if check_method == "coupled" and not coupled:
         check_method = "dense"  # a dense or user-given solver: its tangent is checked densely
     check_fn = {"structured": checked_structured, "coupled": checked_coupled}.get(check_method, checked)
     u, singular, scale, min_eigs, modes, negative = jax.lax.cond(settings.check, check_fn, unchecked, u)
@@ -432,7 +434,6 @@ def _solve(rod, boundary, free, load, load_start, X0, scales, solver, max_newton
     # a tangent that couples only the nearest element pairs (BlockNewton's coupling) misses
     # the stiffness of any further pair inside d_hat: its eigen-check cannot certify the
     # state, and a Newton that failed on it may have failed for that reason
-    coupled = keeps_blocks and solver.coupling is not None
     beyond = (coupling_overflow(rod_c, boundary_c.contact, jax.lax.stop_gradient(X)) if coupled
               else jnp.array(False))
     converged = loop_ok & finite & ~singular & ~overflow & ~(beyond & settings.check)

@@ -127,8 +127,8 @@ def test_a_new_process_loads_the_traced_solve_instead_of_tracing_it(tmp_path):
     # the first's answer to the bit; without the program cache it traces, same answer.
     from cosserat_jax._misc.exported import PROGRAM_DIR_ENV, PROGRAM_OPT_OUT, _serializable
 
-    if not _serializable():
-        pytest.skip("flatbuffers (jax.export's serialization) is not installed")
+    # flatbuffers (jax.export's serialization) is a dependency (pyproject.toml): no skip
+    assert _serializable()
 
     def probe(extra):
         env = {k: v for k, v in os.environ.items() if k not in (PROGRAM_DIR_ENV, PROGRAM_OPT_OUT)}

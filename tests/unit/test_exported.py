@@ -54,8 +54,8 @@ def _files(folder):
 
 
 def test_a_new_process_loads_the_program_and_gets_the_same_bits(programs, monkeypatch):
-    if not ex._serializable():
-        pytest.skip("flatbuffers (jax.export's serialization) is not installed")
+    # flatbuffers (jax.export's serialization) is a dependency (pyproject.toml): no skip
+    assert ex._serializable()
     assert jax.config.jax_compilation_cache_dir  # the suite runs with the persistent cache
     export_fn = jax.export.export
     spring, x = Spring(k=jnp.array([1.0, 3.0])), jnp.array([0.5, -2.0])
@@ -127,8 +127,8 @@ def test_a_program_jax_export_cannot_carry_is_traced_and_marked(programs, monkey
 
 
 def test_an_unreadable_program_file_is_replaced(programs):
-    if not ex._serializable():
-        pytest.skip("flatbuffers (jax.export's serialization) is not installed")
+    # flatbuffers (jax.export's serialization) is a dependency (pyproject.toml): no skip
+    assert ex._serializable()
     spring, x = Spring(k=jnp.array([1.5])), jnp.array([2.0])
     energy_exported(spring, x)
     (name,) = _files(programs)
@@ -163,8 +163,8 @@ def test_the_library_entry_points_through_the_cache_equal_their_plain_path(progr
     # (a BorderedJacobian out, pickled as the output's template), the vibration and the
     # post-processing, each exported, then loaded as a new process would: every result
     # equal to the traced path's to the bit (one program, the same operations).
-    if not ex._serializable():
-        pytest.skip("flatbuffers (jax.export's serialization) is not installed")
+    # flatbuffers (jax.export's serialization) is a dependency (pyproject.toml): no skip
+    assert ex._serializable()
     import cosserat_jax as cj
     from cosserat_jax import problems
 
