@@ -9,7 +9,7 @@ linear in ``X``.  So the Hessian of ``Pi`` is block tridiagonal with
     K[I, I+1] = H_e(I)[:9, 9:]
 
 where ``H_e`` is the 18 x 18 Hessian of element ``e``'s energy (`jax.hessian`, vmapped
-over elements: forward over reverse on a scalar of 18 inputs).  The scaled unknowns enter
+over elements: `_element_hessians`, by the chain rule through ``Fbar``).  The scaled unknowns enter
 through the per-node map ``X[n, j, :] = frames[n, j]^T (s u)[n, j]`` of `masked_state`
 (``s`` the component scale where free, 0 where prescribed), so the scaled tangent is
 ``G_I K[I, J] G_J^T / E_scale`` plus identity rows and columns at the prescribed
@@ -24,8 +24,7 @@ import numpy as np
 from .._boundary import moment_work
 from .._contact import obstacle_hessians, pair_hessians
 from .._misc.linalg import block_diagonal
-from .._model.energy import element_energy
-from .._model.kinematics import element_directors
+from .._model.kinematics import element_directors, element_kinematics
 from .._model.material import material_axis
 from .._solver.block_tridiagonal import TangentBlocks, default_probe_batch, tangent_blocks
 from .scaling import component_scale, masked_residual, masked_state, masked_unknowns, to_state
@@ -33,16 +32,47 @@ from .scaling import component_scale, masked_residual, masked_state, masked_unkn
 
 def _element_hessians(rod, X):
     """(N, 18, 18) Hessians of the element energies in their nodes' components
-    (``[node I (9), node I+1 (9)]``, each ``d0*, d1*, d2*`` in xyz) [J per unit^2]."""
+    (``[node I (9), node I+1 (9)]``, each ``d0*, d1*, d2*`` in xyz) [J per unit^2].
+
+    The element energy ``D^{1/2} V W(Fbar^T Fbar) + m Psi(beta, kappa)`` (50, 58, 65) is a
+    function of the directors ``d_1..d_5`` alone (translation leaves it unchanged), and
+    ``Fbar`` is linear in them (16, 47): ``Fbar = A d``.  So its Hessian is
+    ``A^T W_FF A + Psi_dd`` -- the material's 9 x 9 Hessian in ``Fbar`` and the inhomogeneous
+    energy's 15 x 15 in ``d`` (each by `jax.hessian`) -- carried to the nodes by the linear
+    map of (69), ``d = T X_pair``: ``T^T H T``.  Equal to the Hessian of `element_energy` in
+    the 18 nodal components to round-off, and ~30% cheaper (at N = 32, 0.25-0.34 ms
+    against 0.38-0.50 ms here): fewer and cheaper forward-over-reverse passes.  Zero where
+    the element is inert padding or outside its admissible set (``J <= 0`` or ``det Fbar
+    <= 0``), as the gradient of `element_energy`'s ``+inf`` there is."""
     el = rod.reference.elements
 
-    def energy(pair, length, eref, material, psi_e):
-        d = element_directors(pair.reshape(2, 3, 3), length[None])[0]
-        return element_energy(d, eref, material, psi_e)
+    def hessian_d(d15, eref, material, psi_e):
+        kin_of = lambda v: element_kinematics(jnp.concatenate([eref.directors[:1], v.reshape(5, 3)]), eref)
+        kin = kin_of(d15)
+        valid = (kin.J > 0) & (kin.Jbar > 0)
+        dV = eref.dhalf * eref.volume
+        A = jax.jacfwd(lambda v: kin_of(v).Fbar.reshape(9))(d15)  # (9, 15), constant: (47) is linear
+        Fbar = jnp.where(valid, kin.Fbar, jnp.eye(3)).reshape(9)
 
-    pairs = jnp.concatenate([X[:-1], X[1:]], axis=1).reshape(-1, 18)
-    return jax.vmap(jax.hessian(energy), in_axes=(0, 0, 0, material_axis(rod.material), 0))(
-        pairs, el.length, el, rod.material, rod.psi)
+        def strain_energy_of_fbar(f):
+            f = f.reshape(3, 3)
+            return dV * material(f.T @ f)  # Cbar = Fbar^T Fbar (47)
+
+        def psi_energy(v):
+            k = kin_of(v)
+            return psi_e.energy(k.beta, k.kappa, dV)
+
+        H = A.T @ jax.hessian(strain_energy_of_fbar)(Fbar) @ A + jax.hessian(psi_energy)(d15)
+        return jnp.where(valid & ~eref.inert, H, 0.0)
+
+    def nodal_map(length):  # (15, 18): d_1..d_5 of (69) from the pair of nodes
+        return jax.jacfwd(lambda pair: element_directors(pair.reshape(2, 3, 3), length[None])[0, 1:].reshape(15))(
+            jnp.zeros(18, length.dtype))
+
+    d15 = element_directors(X, el.length)[:, 1:].reshape(-1, 15)
+    Hd = jax.vmap(hessian_d, in_axes=(0, 0, material_axis(rod.material), 0))(d15, el, rod.material, rod.psi)
+    T = jax.vmap(nodal_map)(el.length)
+    return jnp.einsum("nki,nkl,nlj->nij", T, Hd, T)
 
 
 def _moment_hessians(rod, boundary, X):

@@ -135,3 +135,45 @@ def test_element_hessian_blocks_equal_the_coloured_probes():
     probe_blocks = jax.jit(masked_probe_blocks)(u, (rod, b_all, lam, sc, free_flat))
     np.testing.assert_allclose(np.asarray(probe_blocks.as_dense()), K, rtol=0, atol=1e-12 * np.abs(K).max())
     assert isinstance(choose_solver(b, None, "probes"), cj.BlockNewton)
+
+
+def test_element_hessians_equal_the_hessian_of_the_element_energy():
+    # `_element_hessians` assembles A^T W_FF A + Psi_dd through Fbar (47); the oracle is
+    # jax.hessian of `element_energy` itself in the 18 nodal components, for materials and
+    # Psi other than the paper's, an inert padding element and an inadmissible one
+    from cosserat_jax._misc.buckets import padded_elements
+    from cosserat_jax._model.energy import element_energy
+    from cosserat_jax._model.kinematics import element_directors
+    from cosserat_jax._model.material import material_axis
+    from cosserat_jax._padding import pad_rod
+    from cosserat_jax._static.hessian import _element_hessians
+
+    def oracle(rod, X):
+        def energy(pair, length, eref, material, psi_e):
+            return element_energy(element_directors(pair.reshape(2, 3, 3), length[None])[0], eref, material, psi_e)
+
+        pairs = jnp.concatenate([X[:-1], X[1:]], axis=1).reshape(-1, 18)
+        el = rod.reference.elements
+        return jax.vmap(jax.hessian(energy), in_axes=(0, 0, 0, material_axis(rod.material), 0))(
+            pairs, el.length, el, rod.material, rod.psi)
+
+    ref = problems.paper_rod(3).reference
+    neo = cj.make_rod(ref, cj.NeoHookean())
+    rods = {
+        "neo-Hookean, paper Psi": neo,
+        "St Venant-Kirchhoff, quadratic Psi": cj.make_rod(ref, cj.StVenantKirchhoff(),
+                                                          constants=neo.psi.as_quadratic(ref)),
+        "padded to its bucket": pad_rod(neo, padded_elements(3)),
+    }
+    for name, rod in rods.items():
+        X = _perturbed(rod, 3, size=0.01)
+        H, H_ref = np.asarray(_element_hessians(rod, X)), np.asarray(oracle(rod, X))
+        assert np.abs(H_ref).max() > 0, name
+        # two association orders of the same second derivatives: round-off of the largest entry
+        np.testing.assert_allclose(H, H_ref, rtol=0, atol=1e-12 * np.abs(H_ref).max(), err_msg=name)
+    # an element turned inside out (J < 0): element_energy is +inf there, its Hessian zero
+    X = neo.reference.nodes.at[1, 0, 2].set(-0.5)
+    H = np.asarray(_element_hessians(neo, X))
+    H_ref = np.asarray(oracle(neo, X))
+    assert not np.any(H[0]) and not np.any(H_ref[0]) and np.all(np.isfinite(H))
+    np.testing.assert_allclose(H, H_ref, rtol=0, atol=1e-12 * np.abs(H_ref).max())
