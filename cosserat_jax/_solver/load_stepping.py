@@ -14,6 +14,7 @@ from collections.abc import Callable
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from .._misc.validate import check_int_at_least, check_positive
@@ -119,9 +120,11 @@ class StepSettings(eqx.Module):
     @classmethod
     def build(cls, steps, adaptive, continuation, max_increments, min_increment,
               error_control=False) -> "StepSettings":
-        return cls(jnp.asarray(steps, jnp.float64), jnp.asarray(bool(adaptive)), jnp.asarray(bool(continuation)),
-                   jnp.asarray(max_increments), jnp.asarray(min_increment, jnp.float64),
-                   jnp.asarray(bool(error_control)))
+        # NumPy scalars: a compiled solve takes them as data like JAX arrays, and building
+        # them costs no device transfer each (eight jnp.asarray were 0.4 ms of a 15 ms solve)
+        return cls(np.asarray(steps, np.float64), np.asarray(bool(adaptive)), np.asarray(bool(continuation)),
+                   np.asarray(max_increments, np.int64), np.asarray(min_increment, np.float64),
+                   np.asarray(bool(error_control)))
 
 
 class LoadState(eqx.Module):

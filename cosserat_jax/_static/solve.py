@@ -207,7 +207,7 @@ class SolveSettings(eqx.Module):
     @classmethod
     def build(cls, stepping, check: TangentCheck | None) -> "SolveSettings":
         tol = TangentCheck().singular_tol if check is None else check.singular_tol
-        return cls(stepping.settings(), jnp.asarray(check is not None), jnp.asarray(tol, jnp.float64))
+        return cls(stepping.settings(), np.asarray(check is not None), np.asarray(tol, np.float64))
 
 
 def check_method(check: TangentCheck | None, n_free: int, dense_only: bool = False, pairs: bool = False) -> str:
