@@ -15,6 +15,8 @@ The public names below are grouped by layer (docs/design.md); the paper's proble
 `cosserat_jax.figures`.
 """
 
+from typing import TYPE_CHECKING
+
 from . import _config
 
 _config.configure()
@@ -116,7 +118,6 @@ from ._postprocess import (
 from ._potential import gravity_work as gravity_work, min_jacobian as min_jacobian, total_potential as total_potential
 from ._solution import (
     CONTINUATION_RESULTS as CONTINUATION_RESULTS,
-    DYNAMICS_RESULTS as DYNAMICS_RESULTS,
     FIT_RESULTS as FIT_RESULTS,
     RESULTS as RESULTS,
     StaticSolution as StaticSolution,
@@ -140,25 +141,7 @@ from ._solver.newton import BlockNewton as BlockNewton, DenseNewton as DenseNewt
 from ._solver.spectrum import Spectrum as Spectrum, lowest_eigenpairs as lowest_eigenpairs
 from ._solver.tangent_check import TangentCheck as TangentCheck
 
-# ---------------------------------------------------------------- statics, dynamics, vibration, elastica
-from ._dynamics import (
-    METHODS as METHODS,
-    EnergyMomentum as EnergyMomentum,
-    GeneralizedAlpha as GeneralizedAlpha,
-    MechanicalTerm as MechanicalTerm,
-    NewtonStepHalving as NewtonStepHalving,
-    ClampedMotion as ClampedMotion,
-    PiecewiseLinear as PiecewiseLinear,
-    Trajectory as Trajectory,
-    TripleJump as TripleJump,
-    discrete_gradient as discrete_gradient,
-    solver_named as solver_named,
-    angular_momentum as angular_momentum,
-    implicit_solver as implicit_solver,
-    kinetic_energy as kinetic_energy,
-    linear_momentum as linear_momentum,
-    simulate as simulate,
-)
+# ---------------------------------------------------------------- statics, vibration, elastica (dynamics: at the end)
 from ._elastica import (
     ElasticaSolution as ElasticaSolution,
     elastica as elastica,
@@ -174,7 +157,7 @@ from ._static import (
 )
 from ._vibration import Vibration as Vibration, free_matrices as free_matrices, natural_frequencies as natural_frequencies
 
-# ---------------------------------------------------------------- continuation, batches, stability, fitting
+# ---------------------------------------------------------------- continuation, batches, stability (fitting: at the end)
 from ._batch import solve_batch as solve_batch
 from ._config import initialize_distributed as initialize_distributed
 from ._continuation import (
@@ -185,13 +168,80 @@ from ._continuation import (
     continue_parameter as continue_parameter,
     switch_branch as switch_branch,
 )
-from ._fit import FitError as FitError, FitResult as FitResult, fit as fit, relative_mse as relative_mse
 from ._stability import (
     path_frequencies as path_frequencies,
     path_planar_stability as path_planar_stability,
     planar_stability as planar_stability,
 )
 
+# ---------------------------------------------------------------- imported on first use
+# Dynamics (diffrax) and fitting (optax) load their packages, ~0.3 s of a 2.6 s import that
+# statics, continuation and the paper's statics never need: these names import their
+# module when first read (PEP 562), and are public like the rest.  The imports below are
+# for readers of the source (type checkers, the API docs' griffe) only.
+if TYPE_CHECKING:
+    from ._dynamics import (
+        METHODS as METHODS,
+        ClampedMotion as ClampedMotion,
+        EnergyMomentum as EnergyMomentum,
+        GeneralizedAlpha as GeneralizedAlpha,
+        MechanicalTerm as MechanicalTerm,
+        NewtonStepHalving as NewtonStepHalving,
+        PiecewiseLinear as PiecewiseLinear,
+        Trajectory as Trajectory,
+        TripleJump as TripleJump,
+        angular_momentum as angular_momentum,
+        discrete_gradient as discrete_gradient,
+        implicit_solver as implicit_solver,
+        kinetic_energy as kinetic_energy,
+        linear_momentum as linear_momentum,
+        simulate as simulate,
+        solver_named as solver_named,
+    )
+    from ._dynamics.results import DYNAMICS_RESULTS as DYNAMICS_RESULTS
+    from ._fit import FitError as FitError, FitResult as FitResult, fit as fit, relative_mse as relative_mse
+
+_LAZY = {
+    "METHODS": "._dynamics",
+    "EnergyMomentum": "._dynamics",
+    "GeneralizedAlpha": "._dynamics",
+    "MechanicalTerm": "._dynamics",
+    "NewtonStepHalving": "._dynamics",
+    "ClampedMotion": "._dynamics",
+    "PiecewiseLinear": "._dynamics",
+    "Trajectory": "._dynamics",
+    "TripleJump": "._dynamics",
+    "discrete_gradient": "._dynamics",
+    "solver_named": "._dynamics",
+    "angular_momentum": "._dynamics",
+    "implicit_solver": "._dynamics",
+    "kinetic_energy": "._dynamics",
+    "linear_momentum": "._dynamics",
+    "simulate": "._dynamics",
+    "DYNAMICS_RESULTS": "._dynamics.results",
+    "FitError": "._fit",
+    "FitResult": "._fit",
+    "fit": "._fit",
+    "relative_mse": "._fit",
+}
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'cosserat_jax' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value  # later reads skip this function
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
+
 __version__ = "0.1.0"
 
-__all__ = sorted(name for name in dir() if not name.startswith("_") and name not in ("annotations",))
+__all__ = sorted({name for name in dir() if not name.startswith("_") and name not in ("annotations", "TYPE_CHECKING")}
+                 | set(_LAZY))

@@ -8,7 +8,6 @@ reasons -- and a ``reason`` property (``""`` on success); the ones the CLI print
 `result_messages`.
 """
 
-import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -114,19 +113,6 @@ class CONTINUATION_RESULTS(optx.RESULTS):  # pyright: ignore
     infeasible_step = (
         "Every step down to ds_min left the feasible set: the straight move from the last point "
         "to the corrected one would bring a contact gap to zero (conservative advancement)."
-    )
-
-
-class DYNAMICS_RESULTS(diffrax.RESULTS):  # pyright: ignore
-    """Result codes of `simulate` (diffrax's, plus why a run was stopped)."""
-
-    element_inverted = (
-        "An element's J or det(Fbar) fell to `jacobian_floor` (the rod is inverting, J <= 0)."
-    )
-    nonfinite_state = "The state became non-finite (the integration blew up)."
-    newton_failed = (
-        "The Newton iteration of an implicit step did not converge, even at the smallest step "
-        "(dt0 halved down to NewtonStepHalving.min_fraction)."
     )
 
 

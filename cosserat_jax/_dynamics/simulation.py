@@ -24,7 +24,7 @@ from .._misc.validate import check_positive, concrete, require_x64
 from .._model.energy import strain_energy
 from .._model.rod import Rod
 from .._potential import external_work, min_jacobian
-from .._solution import DYNAMICS_RESULTS
+from .results import DYNAMICS_RESULTS
 from .._vibration import natural_frequencies
 from .implicit import (AbstractMechanicalSolver, EnergyMomentum, GeneralizedAlpha, MechanicalTerm, NewtonStepHalving,
                        TripleJump)

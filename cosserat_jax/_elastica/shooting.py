@@ -8,7 +8,6 @@ is found by `optimistix.Newton` on the end-moment residual, differentiating thro
 ``q = P L0^2 / E*I*``).
 """
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -44,6 +43,8 @@ class ElasticaSolution(eqx.Module):
 
 
 def _integrate(k0, q, alpha, ts):
+    import diffrax  # on first use: `import cosserat_jax` does not load it (0.25 s)
+
     def rhs(s, y, args):
         x1, x3, th, dth = y
         return jnp.stack([jnp.sin(th), jnp.cos(th), dth, -q * jnp.sin(th + alpha)])

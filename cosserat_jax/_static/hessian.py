@@ -40,8 +40,9 @@ def _element_hessians(rod, X):
     ``A^T W_FF A + Psi_dd`` -- the material's 9 x 9 Hessian in ``Fbar`` and the inhomogeneous
     energy's 15 x 15 in ``d`` (each by `jax.hessian`) -- carried to the nodes by the linear
     map of (69), ``d = T X_pair``: ``T^T H T``.  Equal to the Hessian of `element_energy` in
-    the 18 nodal components to round-off, and ~30% cheaper (at N = 32, 0.25-0.34 ms
-    against 0.38-0.50 ms here): fewer and cheaper forward-over-reverse passes.  Zero where
+    the 18 nodal components to round-off, and cheaper at scale: fewer and cheaper
+    forward-over-reverse passes (`benchmarks/bench_hessian.py`: -22% at N = 256, -16% at
+    N = 2048; at N = 32 within this machine's run-to-run spread).  Zero where
     the element is inert padding or outside its admissible set (``J <= 0`` or ``det Fbar
     <= 0``), as the gradient of `element_energy`'s ``+inf`` there is."""
     el = rod.reference.elements

@@ -126,6 +126,23 @@ def test_only_the_figures_import_matplotlib():
     assert out.stdout.strip() == "False"
 
 
+def test_importing_the_library_loads_neither_diffrax_nor_optax():
+    # issue 27 item 6: dynamics and fitting are imported on first use of their names
+    code = ("import sys, cosserat_jax as cj; before = {'diffrax' in sys.modules, 'optax' in sys.modules}; "
+            "from cosserat_jax._dynamics import simulate; from cosserat_jax._fit import fit; "
+            "print(before == {False}, cj.simulate is simulate, cj.fit is fit, 'diffrax' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "True", "True", "True"]
+    # the names read on first use are those the source declares for type checkers and the docs
+    tree = ast.parse((PACKAGE / "__init__.py").read_text())
+    declared = {a.asname or a.name for n in ast.walk(tree) if isinstance(n, ast.If)
+                and getattr(n.test, "id", None) == "TYPE_CHECKING"
+                for m in n.body if isinstance(m, ast.ImportFrom) for a in m.names}
+    assert declared == set(cj._LAZY) and set(cj._LAZY) <= set(cj.__all__) <= set(dir(cj))
+    with pytest.raises(AttributeError, match="no attribute 'simulat'"):
+        cj.simulat  # noqa: B018
+
+
 def test_every_public_name_resolves_and_is_documented():
     assert cj.__all__ == sorted(cj.__all__)
     for name in cj.__all__:
