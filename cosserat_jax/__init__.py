@@ -15,6 +15,7 @@ The public names below are grouped by layer (docs/design.md); the paper's proble
 `cosserat_jax.figures`.
 """
 
+import importlib
 from typing import TYPE_CHECKING
 
 from . import _config
@@ -230,8 +231,6 @@ def __getattr__(name):
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'cosserat_jax' has no attribute {name!r}")
-    import importlib
-
     value = getattr(importlib.import_module(module, __name__), name)
     globals()[name] = value  # later reads skip this function
     return value
@@ -243,5 +242,5 @@ def __dir__():
 
 __version__ = "0.1.0"
 
-__all__ = sorted({name for name in dir() if not name.startswith("_") and name not in ("annotations", "TYPE_CHECKING")}
+__all__ = sorted({name for name in dir() if not name.startswith("_") and name not in ("annotations", "TYPE_CHECKING", "importlib")}
                  | set(_LAZY))
